@@ -1,0 +1,155 @@
+//! Linear colour spaces known without OpenColorIO, and the sRGB encoding used for previews.
+//!
+//! The solve is colour-space agnostic (it works in the frames' own linear space); colour matters
+//! where we measure (CIEDE2000 needs XYZ) and where we tag files (EXR `chromaticities`). Each
+//! space is defined once, by its chromaticities; its RGB→XYZ matrix is derived from them.
+
+/// CIE xy chromaticities of a space's primaries and white point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chromaticities {
+    /// Red primary (x, y).
+    pub red: [f64; 2],
+    /// Green primary (x, y).
+    pub green: [f64; 2],
+    /// Blue primary (x, y).
+    pub blue: [f64; 2],
+    /// White point (x, y).
+    pub white: [f64; 2],
+}
+
+/// A scene-linear RGB space the core understands without OpenColorIO.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinearSpace {
+    /// Linear Rec.709 / sRGB primaries, D65 white (`lin_rec709`).
+    Rec709,
+    /// ACES AP1 primaries, ACES white (`ACEScg`).
+    AcesCg,
+}
+
+impl LinearSpace {
+    /// The names the manifest may use, with the space each means.
+    pub const NAMES: &'static [(&'static str, LinearSpace)] = &[
+        ("lin_rec709", LinearSpace::Rec709),
+        ("Linear Rec.709", LinearSpace::Rec709),
+        ("ACEScg", LinearSpace::AcesCg),
+        ("acescg", LinearSpace::AcesCg),
+    ];
+
+    /// Look a space up by a name or alias from [`Self::NAMES`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::NAMES.iter().find(|(n, _)| *n == name).map(|(_, s)| *s)
+    }
+
+    /// The canonical name written into output files.
+    pub fn name(self) -> &'static str {
+        match self {
+            LinearSpace::Rec709 => "lin_rec709",
+            LinearSpace::AcesCg => "ACEScg",
+        }
+    }
+
+    /// The space's primaries and white.
+    pub fn chromaticities(self) -> Chromaticities {
+        match self {
+            LinearSpace::Rec709 => Chromaticities {
+                red: [0.64, 0.33],
+                green: [0.30, 0.60],
+                blue: [0.15, 0.06],
+                white: [0.3127, 0.3290],
+            },
+            LinearSpace::AcesCg => Chromaticities {
+                red: [0.713, 0.293],
+                green: [0.165, 0.830],
+                blue: [0.128, 0.044],
+                white: [0.32168, 0.33767],
+            },
+        }
+    }
+
+    /// The matrix taking linear RGB to CIE XYZ (Y of RGB white = 1), derived from the
+    /// chromaticities the standard way (SMPTE RP 177).
+    pub fn rgb_to_xyz(self) -> [[f64; 3]; 3] {
+        rgb_to_xyz(&self.chromaticities())
+    }
+}
+
+fn xy_to_xyz([x, y]: [f64; 2]) -> [f64; 3] {
+    [x / y, 1.0, (1.0 - x - y) / y]
+}
+
+/// RGB→XYZ for any chromaticities: columns are the primaries' XYZ, scaled so RGB (1,1,1) maps to
+/// the white point with Y = 1.
+pub fn rgb_to_xyz(c: &Chromaticities) -> [[f64; 3]; 3] {
+    let p = [xy_to_xyz(c.red), xy_to_xyz(c.green), xy_to_xyz(c.blue)];
+    let primaries = [[p[0][0], p[1][0], p[2][0]], [p[0][1], p[1][1], p[2][1]], [p[0][2], p[1][2], p[2][2]]];
+    let scale = mul_vec(&invert3(&primaries), xy_to_xyz(c.white));
+    let mut m = primaries;
+    for row in &mut m {
+        for (v, s) in row.iter_mut().zip(scale) {
+            *v *= s;
+        }
+    }
+    m
+}
+
+/// `m · v` for a 3×3 matrix.
+pub fn mul_vec(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|r| m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2])
+}
+
+/// The inverse of a 3×3 matrix (the callers' matrices are well conditioned by construction).
+pub fn invert3(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let cof = |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
+    let det = m[0][0] * cof(1, 2, 1, 2) - m[0][1] * cof(1, 2, 0, 2) + m[0][2] * cof(1, 2, 0, 1);
+    let adj = [
+        [cof(1, 2, 1, 2), -cof(0, 2, 1, 2), cof(0, 1, 1, 2)],
+        [-cof(1, 2, 0, 2), cof(0, 2, 0, 2), -cof(0, 1, 0, 2)],
+        [cof(1, 2, 0, 1), -cof(0, 2, 0, 1), cof(0, 1, 0, 1)],
+    ];
+    adj.map(|row| row.map(|v| v / det))
+}
+
+/// The sRGB transfer function (IEC 61966-2-1) for display previews; clamps to [0, 1].
+pub fn srgb_encode(linear: f32) -> f32 {
+    let v = if linear.is_finite() { linear.clamp(0.0, 1.0) } else { 0.0 };
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rec709_luminance_row_matches_bt709() {
+        let m = LinearSpace::Rec709.rgb_to_xyz();
+        for (got, want) in m[1].iter().zip([0.2126, 0.7152, 0.0722]) {
+            assert!((got - want).abs() < 1e-4, "{got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn acescg_matrix_matches_aces_tb_2014_004() {
+        // Published AP1→XYZ matrix (ACES TB-2014-004).
+        let want = [
+            [0.6624541811, 0.1340042065, 0.1561876870],
+            [0.2722287168, 0.6740817658, 0.0536895174],
+            [-0.0055746495, 0.0040607335, 1.0103391003],
+        ];
+        let m = LinearSpace::AcesCg.rgb_to_xyz();
+        for r in 0..3 {
+            for c in 0..3 {
+                assert!((m[r][c] - want[r][c]).abs() < 1e-6, "[{r}][{c}] {} vs {}", m[r][c], want[r][c]);
+            }
+        }
+    }
+
+    #[test]
+    fn srgb_encodes_mid_grey() {
+        assert!((srgb_encode(0.18) - 0.461_356).abs() < 1e-5);
+        assert_eq!(srgb_encode(f32::NAN), 0.0);
+    }
+}

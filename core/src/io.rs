@@ -1,0 +1,290 @@
+//! Files in and out: EXR frames and solved captures through the `exr` crate, PNG previews.
+//!
+//! Every write goes to a temporary file in the destination folder, is synced, and is renamed
+//! into place only when complete: a failed or interrupted command leaves no partial output.
+//!
+//! The solved EXR (one scanline part, ZIP) holds `beta.<fixture>` per fixture,
+//! `reflectance.R/G/B`, `ambient.R/G/B` when the capture had a dark frame, all float, and header
+//! attributes `symlight:manifest` (the capture manifest as JSON), `symlight:colorspace` and
+//! `symlight:version`, plus standard `chromaticities`.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::{Path, PathBuf};
+
+use exr::prelude::{self as x, ReadChannels, ReadLayers, ReadSpecificChannel, WritableImage};
+
+use crate::colour::LinearSpace;
+use crate::manifest::{Capture, Manifest};
+use crate::{Error, Image, Result, Solved};
+
+/// Header attribute holding the capture manifest (JSON) in a solved EXR.
+pub const MANIFEST_ATTRIBUTE: &str = "symlight:manifest";
+/// Header attribute naming the colour space of the pixels.
+pub const COLORSPACE_ATTRIBUTE: &str = "symlight:colorspace";
+/// Header attribute with the solved-file layout version.
+pub const VERSION_ATTRIBUTE: &str = "symlight:version";
+/// Layout version of the solved EXR this build writes.
+pub const SOLVED_VERSION: &str = "1";
+
+const RGB: [&str; 3] = ["R", "G", "B"];
+
+/// The β channel of a fixture in a solved EXR.
+pub fn beta_channel(fixture: &str) -> String {
+    format!("beta.{fixture}")
+}
+
+/// Run an EXR decode, turning a panic inside the decoder into an error about `path`.
+fn guarded<T>(path: &Path, decode: impl FnOnce() -> std::result::Result<T, x::Error>) -> Result<T> {
+    match catch_unwind(AssertUnwindSafe(decode)) {
+        Ok(Ok(value)) => Ok(value),
+        Ok(Err(x::Error::Io(e))) if e.kind() == std::io::ErrorKind::NotFound => Err(Error::image(path, "file not found")),
+        Ok(Err(e)) => Err(Error::image(path, format!("not a readable EXR: {e}"))),
+        Err(_) => Err(Error::image(path, "not a readable EXR: the decoder failed on this file")),
+    }
+}
+
+/// Read the R, G and B channels of an EXR (half, float or uint; alpha and other channels ignored).
+pub fn read_rgb(path: &Path) -> Result<Image> {
+    if !path.exists() {
+        return Err(Error::image(path, "file not found"));
+    }
+    let image = guarded(path, || {
+        x::read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .specific_channels()
+            .required("R")
+            .required("G")
+            .required("B")
+            .collect_pixels(
+                |size: x::Vec2<usize>, _| Image::zeros(size.width(), size.height(), 3),
+                |image: &mut Image, at: x::Vec2<usize>, (r, g, b): (f32, f32, f32)| {
+                    let i = at.y() * image.width + at.x();
+                    image.channels[0][i] = r;
+                    image.channels[1][i] = g;
+                    image.channels[2][i] = b;
+                },
+            )
+            .first_valid_layer()
+            .all_attributes()
+            .from_file(path)
+    })?;
+    Ok(image.layer_data.channel_data.pixels)
+}
+
+/// A capture's frames read from disk, with the files they came from.
+#[derive(Debug)]
+pub struct CaptureFrames {
+    /// The frames in schedule order.
+    pub images: Vec<Image>,
+    /// The ambient frame, if any.
+    pub ambient: Option<Image>,
+    /// The file of each image: frames first, then the ambient frame.
+    pub paths: Vec<PathBuf>,
+}
+
+/// Read every frame of a capture and check they all have frame 0's size.
+pub fn read_capture_frames(capture: &Capture) -> Result<CaptureFrames> {
+    let mut paths: Vec<PathBuf> = (0..capture.manifest.frames.len()).map(|k| capture.frame_path(k)).collect::<Result<_>>()?;
+    let ambient_path = capture.ambient_path()?;
+    paths.extend(ambient_path.clone());
+    let mut images = Vec::with_capacity(paths.len());
+    for path in &paths {
+        let image = read_rgb(path)?;
+        if let Some(first) = images.first() {
+            let first: &Image = first;
+            if (image.width, image.height) != (first.width, first.height) {
+                return Err(Error::image(
+                    path,
+                    format!(
+                        "is {}x{} but {} is {}x{} (frames of one capture must match)",
+                        image.width,
+                        image.height,
+                        paths[0].display(),
+                        first.width,
+                        first.height
+                    ),
+                ));
+            }
+        }
+        images.push(image);
+    }
+    let ambient = if ambient_path.is_some() { images.pop() } else { None };
+    Ok(CaptureFrames { images, ambient, paths })
+}
+
+/// Write `path` atomically: `write` fills a temporary file beside it, which is synced and
+/// renamed over `path` only if `write` succeeds.
+pub fn write_atomically(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let temp = tempfile::Builder::new()
+        .prefix(&format!(".{}.", path.file_name().and_then(|n| n.to_str()).unwrap_or("out")))
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(|e| Error::io(dir, e))?;
+    let (file, temp_path) = temp.into_parts();
+    let mut writer = BufWriter::new(file);
+    write(&mut writer)?;
+    let file = writer.into_inner().map_err(|e| Error::io(path, e.into_error()))?;
+    file.sync_all().map_err(|e| Error::io(path, e))?;
+    temp_path.persist(path).map_err(|e| Error::io(path, e.error))?;
+    Ok(())
+}
+
+fn text(s: &str) -> x::Text {
+    // EXR text is 8-bit; JSON escapes keep any UTF-8 input representable.
+    let ascii: String = s
+        .chars()
+        .flat_map(|c| {
+            if c.is_ascii() {
+                vec![c.to_string()]
+            } else {
+                let mut units = [0u16; 2];
+                c.encode_utf16(&mut units).iter().map(|u| format!("\\u{u:04x}")).collect()
+            }
+        })
+        .collect();
+    x::Text::from(ascii.as_str())
+}
+
+fn chromaticities(space: LinearSpace) -> x::attribute::Chromaticities {
+    let c = space.chromaticities();
+    let v = |p: [f64; 2]| x::Vec2(p[0] as f32, p[1] as f32);
+    x::attribute::Chromaticities { red: v(c.red), green: v(c.green), blue: v(c.blue), white: v(c.white) }
+}
+
+fn write_channels(
+    path: &Path,
+    width: usize,
+    height: usize,
+    channels: Vec<(String, &[f32])>,
+    space: LinearSpace,
+    attributes: &[(&str, String)],
+) -> Result<()> {
+    let list: Vec<x::AnyChannel<x::FlatSamples>> = channels
+        .into_iter()
+        .map(|(name, data)| x::AnyChannel::new(text(&name), x::FlatSamples::F32(data.to_vec())))
+        .collect();
+    let encoding = x::Encoding {
+        compression: x::Compression::ZIP16,
+        blocks: x::Blocks::ScanLines,
+        line_order: x::LineOrder::Increasing,
+    };
+    let mut layer_attributes = x::LayerAttributes::default();
+    for (name, value) in attributes {
+        layer_attributes.other.insert(text(name), x::AttributeValue::Text(text(value)));
+    }
+    let layer = x::Layer::new((width, height), layer_attributes, encoding, x::AnyChannels::sort(list.into()));
+    let mut image = x::Image::from_layer(layer);
+    image.attributes.chromaticities = Some(chromaticities(space));
+    write_atomically(path, |out| {
+        image
+            .write()
+            .to_buffered(&mut *out)
+            .map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
+        out.flush().map_err(|e| Error::io(path, e))
+    })
+}
+
+/// Write an RGB float EXR tagged with its colour space.
+pub fn write_rgb(path: &Path, image: &Image, space: LinearSpace) -> Result<()> {
+    let channels = RGB.iter().zip(&image.channels).map(|(n, p)| (n.to_string(), p.as_slice())).collect();
+    write_channels(path, image.width, image.height, channels, space, &[(COLORSPACE_ATTRIBUTE, space.name().into())])
+}
+
+fn space_of(manifest: &Manifest) -> Result<LinearSpace> {
+    manifest.linear_space().ok_or_else(|| Error::Invalid(format!("unknown colour space {:?}", manifest.colorspace)))
+}
+
+/// Write a solved capture (layout in the module docs).
+pub fn write_solved(path: &Path, solved: &Solved) -> Result<()> {
+    let space = space_of(&solved.manifest)?;
+    let mut channels: Vec<(String, &[f32])> = Vec::new();
+    for (fixture, plane) in solved.manifest.fixtures.iter().zip(&solved.beta.channels) {
+        channels.push((beta_channel(fixture), plane));
+    }
+    for (n, plane) in RGB.iter().zip(&solved.reflectance.channels) {
+        channels.push((format!("reflectance.{n}"), plane));
+    }
+    if let Some(ambient) = &solved.ambient {
+        for (n, plane) in RGB.iter().zip(&ambient.channels) {
+            channels.push((format!("ambient.{n}"), plane));
+        }
+    }
+    let manifest = serde_json::to_string(&solved.manifest).map_err(|e| Error::Invalid(e.to_string()))?;
+    let attributes = [
+        (MANIFEST_ATTRIBUTE, manifest),
+        (COLORSPACE_ATTRIBUTE, space.name().to_string()),
+        (VERSION_ATTRIBUTE, SOLVED_VERSION.to_string()),
+    ];
+    write_channels(path, solved.width(), solved.height(), channels, space, &attributes)
+}
+
+/// Read a solved capture written by [`write_solved`].
+pub fn read_solved(path: &Path) -> Result<Solved> {
+    if !path.exists() {
+        return Err(Error::image(path, "file not found"));
+    }
+    let image = guarded(path, || {
+        x::read().no_deep_data().largest_resolution_level().all_channels().first_valid_layer().all_attributes().from_file(path)
+    })?;
+    let layer = image.layer_data;
+    let attribute = |name: &str| -> Option<String> {
+        match layer.attributes.other.get(&x::Text::from(name)) {
+            Some(x::AttributeValue::Text(t)) => Some(t.to_string()),
+            _ => None,
+        }
+    };
+    let manifest_json = attribute(MANIFEST_ATTRIBUTE)
+        .ok_or_else(|| Error::image(path, format!("has no {MANIFEST_ATTRIBUTE} attribute: not a solved capture from `symlight solve`")))?;
+    let manifest = Manifest::parse(&manifest_json, path)?;
+    let (width, height) = (layer.size.width(), layer.size.height());
+    let channel = |name: &str| -> Option<Vec<f32>> {
+        layer
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+            .map(|c| c.sample_data.values_as_f32().collect())
+    };
+    let require = |name: String| channel(&name).ok_or_else(|| Error::image(path, format!("has no channel {name}")));
+    let beta = Image {
+        width,
+        height,
+        channels: manifest.fixtures.iter().map(|f| require(beta_channel(f))).collect::<Result<_>>()?,
+    };
+    let reflectance =
+        Image { width, height, channels: RGB.iter().map(|c| require(format!("reflectance.{c}"))).collect::<Result<_>>()? };
+    let ambient = match channel("ambient.R") {
+        Some(_) => Some(Image { width, height, channels: RGB.iter().map(|c| require(format!("ambient.{c}"))).collect::<Result<_>>()? }),
+        None => None,
+    };
+    Ok(Solved { manifest, beta, reflectance, ambient })
+}
+
+/// Write an 8-bit sRGB PNG preview of a linear RGB image, scaled by `exposure` first.
+pub fn write_preview_png(path: &Path, image: &Image, exposure: f32) -> Result<()> {
+    let pixels = image.pixel_count();
+    let mut bytes = Vec::with_capacity(pixels * 3);
+    for p in 0..pixels {
+        for plane in image.channels.iter().cycle().take(3) {
+            let v = crate::colour::srgb_encode(plane[p] * exposure);
+            bytes.push((v * 255.0 + 0.5) as u8);
+        }
+    }
+    write_atomically(path, |out| {
+        let fail = |e: png::EncodingError| Error::image(path, format!("could not write PNG: {e}"));
+        let mut encoder = png::Encoder::new(out, image.width as u32, image.height as u32);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+        let mut writer = encoder.write_header().map_err(fail)?;
+        writer.write_image_data(&bytes).map_err(fail)?;
+        writer.finish().map_err(fail)
+    })
+}

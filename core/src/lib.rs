@@ -1,0 +1,40 @@
+//! # symlight-core
+//!
+//! The physics and the pixels of symmetric lighting (Lindsay & Agu, ISVC 2014).
+//!
+//! A locked-off camera photographs a set lit by fixtures of known colours, once per entry of a
+//! colour schedule (two fixtures with their colours swapped, in the paper). Light transport is
+//! linear, so frame `k` is `I_k = Σ_i emit_{k,i} ⊙ X_i (+ ambient)`, with `X_i` the image fixture
+//! `i` alone gives under unit white light. The paper's model writes `X_i = S ⊙ β_i`: one
+//! reflectance-and-shading image `S` and per-pixel shares `β_i ≥ 0`, `Σ β_i = 1`.
+//!
+//! Data flows through small modules, each with one job:
+//!
+//! - [`manifest`]: the capture manifest (serde types, schema check, path safety);
+//! - [`schedule`]: the manifest's colour schedule compiled once into per-channel matrices;
+//! - [`solve`]: frames → β per fixture and the reflectance `S` (row-parallel, branch-light);
+//! - [`relight`]: β and `S` → a frame under any new colours and gains;
+//! - [`io`]: EXR in and out (the `exr` crate), PNG previews, atomic writes;
+//! - [`scene`]: the generator of test scenes that returns each fixture's image alone;
+//! - [`eval`]: CIEDE2000 and error statistics;
+//! - [`bench`]: kernel timings against the memory-bandwidth floor.
+//!
+//! Pixels live in planar [`Image`] buffers; file formats stay at the edges.
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod bench;
+pub mod colour;
+mod error;
+pub mod eval;
+mod image;
+pub mod io;
+pub mod manifest;
+pub mod relight;
+pub mod scene;
+pub mod schedule;
+pub mod solve;
+
+pub use error::{Error, Result};
+pub use image::Image;
+pub use solve::Solved;

@@ -1,0 +1,259 @@
+//! The capture manifest: what was shot, under which colours, and where the frames are.
+//!
+//! Loading goes through three gates, each naming the manifest and the place in it that failed:
+//! JSON syntax, the JSON Schema in `schemas/capture.schema.json` (the published contract), and
+//! the rules a schema cannot express (fixtures named in `emit` must exist; image paths must stay
+//! inside the manifest's folder, symlinks included).
+
+use std::collections::BTreeMap;
+use std::path::{Component, Path, PathBuf};
+use std::sync::OnceLock;
+
+use serde::{Deserialize, Serialize};
+
+use crate::colour::LinearSpace;
+use crate::{Error, Result};
+
+/// The JSON Schema every manifest must satisfy (the file under `schemas/`, compiled in).
+pub const SCHEMA: &str = include_str!("../../schemas/capture.schema.json");
+
+/// The manifest format version this build reads and writes.
+pub const VERSION: u32 = 1;
+
+/// A capture manifest, as written by the capture crew.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Format version, always [`VERSION`].
+    pub symlight: u32,
+    /// The capture's name (shot and take), used for output names.
+    pub name: String,
+    /// The linear colour space of frames and emit colours.
+    pub colorspace: String,
+    /// Fixture names, in the order of the solved β channels.
+    pub fixtures: Vec<String>,
+    /// The frames of the colour schedule; frame 0 is the reference.
+    pub frames: Vec<FrameSpec>,
+    /// Optional dark frame (every fixture off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ambient: Option<String>,
+}
+
+/// One frame of the schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameSpec {
+    /// Image path relative to the manifest's folder.
+    pub image: String,
+    /// Linear RGB each fixture gave; a fixture left out was off.
+    pub emit: BTreeMap<String, [f32; 3]>,
+    /// Exposure gain of the frame relative to the ambient frame.
+    #[serde(default = "unit_exposure", skip_serializing_if = "is_unit")]
+    pub exposure: f32,
+}
+
+fn unit_exposure() -> f32 {
+    1.0
+}
+
+fn is_unit(v: &f32) -> bool {
+    *v == 1.0
+}
+
+impl Manifest {
+    /// Parse and check a manifest's text; `path` is only used to name the file in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Manifest> {
+        let value: serde_json::Value = serde_json::from_str(text)
+            .map_err(|e| Error::manifest(path, format!("not valid JSON: {e}")))?;
+        check_schema(&value, path)?;
+        let manifest: Manifest = serde_json::from_value(value)
+            .map_err(|e| Error::manifest(path, format!("does not match the manifest format: {e}")))?;
+        manifest.check(path)?;
+        Ok(manifest)
+    }
+
+    /// The colour space the frames are in.
+    pub fn linear_space(&self) -> Option<LinearSpace> {
+        LinearSpace::from_name(&self.colorspace)
+    }
+
+    /// The colour fixture `fixture` (an index into `fixtures`) gave in frame `frame`.
+    pub fn emit(&self, frame: usize, fixture: usize) -> [f32; 3] {
+        self.frames[frame].emit.get(&self.fixtures[fixture]).copied().unwrap_or([0.0; 3])
+    }
+
+    /// The rules the schema cannot express.
+    fn check(&self, path: &Path) -> Result<()> {
+        if self.linear_space().is_none() {
+            let known: Vec<&str> = LinearSpace::NAMES.iter().map(|(n, _)| *n).collect();
+            return Err(Error::manifest(
+                path,
+                format!(
+                    "/colorspace: unknown colour space {:?}; without OpenColorIO the known linear spaces are {}",
+                    self.colorspace,
+                    known.join(", ")
+                ),
+            ));
+        }
+        for (k, frame) in self.frames.iter().enumerate() {
+            for name in frame.emit.keys() {
+                if !self.fixtures.contains(name) {
+                    return Err(Error::manifest(
+                        path,
+                        format!(
+                            "/frames/{k}/emit: fixture {name:?} is not in \"fixtures\" ({})",
+                            self.fixtures.join(", ")
+                        ),
+                    ));
+                }
+            }
+            for (name, rgb) in &frame.emit {
+                if rgb.iter().any(|v| !v.is_finite()) {
+                    return Err(Error::manifest(path, format!("/frames/{k}/emit/{name}: colour is not finite")));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn schema_validator() -> &'static jsonschema::Validator {
+    static VALIDATOR: OnceLock<jsonschema::Validator> = OnceLock::new();
+    VALIDATOR.get_or_init(|| {
+        let schema: serde_json::Value = serde_json::from_str(SCHEMA).expect("the bundled schema is valid JSON");
+        jsonschema::validator_for(&schema).expect("the bundled schema compiles")
+    })
+}
+
+fn check_schema(value: &serde_json::Value, path: &Path) -> Result<()> {
+    let problems: Vec<String> = schema_validator()
+        .iter_errors(value)
+        .map(|e| {
+            let at = e.instance_path().to_string();
+            format!("at {}: {e}", if at.is_empty() { "/" } else { &at })
+        })
+        .collect();
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::manifest(path, format!("schema violation {}", problems.join("; "))))
+    }
+}
+
+/// A manifest loaded from disk, with its folder, so frame paths can be resolved safely.
+#[derive(Debug, Clone)]
+pub struct Capture {
+    /// The parsed manifest.
+    pub manifest: Manifest,
+    /// The manifest file as given.
+    pub path: PathBuf,
+    /// The folder image paths are relative to.
+    pub dir: PathBuf,
+}
+
+impl Capture {
+    /// Read and check the manifest at `path`.
+    pub fn load(path: &Path) -> Result<Capture> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let manifest = Manifest::parse(&text, path)?;
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let capture = Capture { manifest, path: path.to_path_buf(), dir };
+        for k in 0..capture.manifest.frames.len() {
+            capture.frame_path(k)?;
+        }
+        capture.ambient_path()?;
+        Ok(capture)
+    }
+
+    /// Where frame `k` is, checked to stay inside the manifest's folder.
+    pub fn frame_path(&self, k: usize) -> Result<PathBuf> {
+        self.resolve(&self.manifest.frames[k].image, &format!("/frames/{k}/image"))
+    }
+
+    /// Where the ambient frame is, if there is one.
+    pub fn ambient_path(&self) -> Result<Option<PathBuf>> {
+        self.manifest.ambient.as_deref().map(|p| self.resolve(p, "/ambient")).transpose()
+    }
+
+    fn resolve(&self, relative: &str, pointer: &str) -> Result<PathBuf> {
+        let refuse = |why: &str| Error::manifest(&self.path, format!("{pointer}: {relative:?} {why}"));
+        let rel = Path::new(relative);
+        if rel.is_absolute() || relative.starts_with('\\') || relative.contains(':') {
+            return Err(refuse("is absolute; image paths must be relative to the manifest's folder"));
+        }
+        let mut depth = 0usize;
+        for part in rel.components() {
+            match part {
+                Component::Normal(_) => depth += 1,
+                Component::CurDir => {}
+                Component::ParentDir if depth > 0 => depth -= 1,
+                _ => return Err(refuse("leaves the manifest's folder")),
+            }
+        }
+        let joined = self.dir.join(rel);
+        // A symlink may point anywhere: compare where it really lands.
+        if let (Ok(real), Ok(root)) = (joined.canonicalize(), self.dir_canonical()) {
+            if !real.starts_with(&root) {
+                return Err(refuse(&format!("resolves to {}, outside the manifest's folder", real.display())));
+            }
+        }
+        Ok(joined)
+    }
+
+    fn dir_canonical(&self) -> std::io::Result<PathBuf> {
+        let dir = if self.dir.as_os_str().is_empty() { Path::new(".") } else { &self.dir };
+        dir.canonicalize()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"{ "symlight": 1, "name": "shot010_take03", "colorspace": "lin_rec709",
+      "fixtures": ["key", "fill"],
+      "frames": [ {"image": "A.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.08, 0.23]}},
+                  {"image": "B.exr", "emit": {"key": [0.07, 0.08, 0.23], "fill": [0.77, 0.11, 0.19]}} ],
+      "ambient": "dark.exr" }"#;
+
+    fn parse(text: &str) -> Result<Manifest> {
+        Manifest::parse(text, Path::new("shot/capture.json"))
+    }
+
+    #[test]
+    fn the_issue_example_parses() {
+        let m = parse(GOOD).unwrap();
+        assert_eq!(m.fixtures, ["key", "fill"]);
+        assert_eq!(m.emit(1, 0), [0.07, 0.08, 0.23]);
+        assert_eq!(m.frames[0].exposure, 1.0);
+        assert_eq!(m.ambient.as_deref(), Some("dark.exr"));
+    }
+
+    #[test]
+    fn schema_violation_says_where() {
+        let bad = GOOD.replace("[0.07, 0.08, 0.23]}}", "[0.07, 0.08]}}");
+        let err = parse(&bad).unwrap_err().to_string();
+        assert!(err.starts_with("shot/capture.json: schema violation at /frames/0/emit/fill"), "{err}");
+    }
+
+    #[test]
+    fn unknown_fixture_in_emit_is_named() {
+        let bad = GOOD.replacen("\"fill\": [0.07", "\"rim\": [0.07", 1);
+        let err = parse(&bad).unwrap_err().to_string();
+        assert!(err.contains("/frames/0/emit: fixture \"rim\" is not in \"fixtures\""), "{err}");
+    }
+
+    #[test]
+    fn unknown_colour_space_lists_the_known_ones() {
+        let err = parse(&GOOD.replace("lin_rec709", "sRGB")).unwrap_err().to_string();
+        assert!(err.contains("unknown colour space \"sRGB\"") && err.contains("ACEScg"), "{err}");
+    }
+
+    #[test]
+    fn paths_may_not_leave_the_folder() {
+        let m = parse(GOOD).unwrap();
+        let capture = Capture { manifest: m, path: "shot/capture.json".into(), dir: "shot".into() };
+        assert!(capture.resolve("sub/../A.exr", "/x").is_ok());
+        for bad in ["../A.exr", "/etc/passwd", "sub/../../A.exr"] {
+            assert!(capture.resolve(bad, "/x").is_err(), "{bad} accepted");
+        }
+    }
+}

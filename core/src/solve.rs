@@ -1,0 +1,227 @@
+//! Frames → β per fixture and the reflectance image `S`.
+//!
+//! Per channel the compiled [`Schedule`] unmixes the frames into each fixture's light,
+//! `X_i(c) = Σ_k P_c[i][k] · I_k(c)` (ambient taken off), and `S(c) = Σ_i X_i(c)`. The β model
+//! `X_i(c) = β_i S(c)` is then fitted across the three channels by weighted least squares:
+//!
+//! `β_i = Σ_c w_c S(c) X_i(c) / Σ_c w_c S(c)²`
+//!
+//! For the paper's two-frame swap, `S = (I1+I2)/(L1+L2)`, `w_c = (L2²−L1²)²`, and this is exactly
+//! the paper's pooled solution of `β·(I1+I2)(L2−L1) = I2·L2 − I1·L1`; it extends unchanged to more
+//! frames and fixtures. β is clamped to the physical range and renormalised (`Σ β_i = 1`); a pixel
+//! no light reaches gets equal shares and `S = 0`.
+//!
+//! The kernel runs over chunks of pixels in parallel (rayon), each chunk a handful of
+//! straight-line loops over slices that the compiler vectorises; nothing is allocated per pixel
+//! and nothing branches on the model.
+
+use rayon::prelude::*;
+
+use crate::manifest::{Capture, Manifest};
+use crate::schedule::Schedule;
+use crate::image::{chunk_planes_mut, window};
+use crate::{io, Error, Image, Result};
+
+/// Pixels per work item: small enough that a chunk's scratch stays in L1/L2.
+const CHUNK: usize = 4096;
+
+/// Below this `Σ_c w_c S(c)²` a pixel counts as unlit.
+const UNLIT: f32 = 1e-24;
+
+/// A solved capture: everything later commands (relight, edit, export) need.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solved {
+    /// The capture's manifest (fixtures, schedule colours, colour space).
+    pub manifest: Manifest,
+    /// Per fixture (manifest order), its share β of the light at each pixel.
+    pub beta: Image,
+    /// The reflectance-and-shading image `S` (RGB): the frames with the light colours divided out.
+    pub reflectance: Image,
+    /// The ambient (dark) frame, if the capture had one, at exposure 1.
+    pub ambient: Option<Image>,
+}
+
+impl Solved {
+    /// Image width in pixels.
+    pub fn width(&self) -> usize {
+        self.reflectance.width
+    }
+
+    /// Image height in pixels.
+    pub fn height(&self) -> usize {
+        self.reflectance.height
+    }
+}
+
+/// What [`solve_capture`] may tolerate.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SolveOptions {
+    /// Treat NaN/infinite pixels as unlit (counted and logged) instead of refusing the frame.
+    pub allow_non_finite: bool,
+}
+
+/// Read a capture's frames from disk and solve it.
+pub fn solve_capture(capture: &Capture, options: SolveOptions) -> Result<Solved> {
+    let schedule = Schedule::compile(&capture.manifest).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
+    let mut frames = io::read_capture_frames(capture)?;
+    let mut invalid = 0;
+    for (image, path) in frames.images.iter().chain(frames.ambient.as_ref()).zip(&frames.paths) {
+        let (count, first) = image.non_finite();
+        if count > 0 && !options.allow_non_finite {
+            let (x, y) = first.unwrap_or_default();
+            return Err(Error::image(
+                path,
+                format!("{count} samples are NaN or infinite (first at pixel {x},{y}); fix the frame or pass --allow-non-finite to treat them as unlit"),
+            ));
+        }
+        invalid += count;
+    }
+    if invalid > 0 {
+        let pixels = zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
+        tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
+    }
+    solve(&capture.manifest, &schedule, &frames.images, frames.ambient.as_ref())
+}
+
+/// Set every sample of a pixel to 0 in every image where any image has a non-finite sample
+/// there; returns how many pixels that was.
+fn zero_non_finite_pixels<'a>(images: impl Iterator<Item = &'a mut Image>) -> usize {
+    let mut images: Vec<&mut Image> = images.collect();
+    let pixels = images.first().map_or(0, |i| i.pixel_count());
+    let mut bad = vec![false; pixels];
+    for image in images.iter() {
+        for plane in &image.channels {
+            for (b, v) in bad.iter_mut().zip(plane) {
+                *b |= !v.is_finite();
+            }
+        }
+    }
+    for image in images.iter_mut() {
+        for plane in &mut image.channels {
+            for (v, b) in plane.iter_mut().zip(&bad) {
+                if *b {
+                    *v = 0.0;
+                }
+            }
+        }
+    }
+    bad.iter().filter(|b| **b).count()
+}
+
+/// Solve frames (RGB, in schedule order) already in memory.
+pub fn solve(manifest: &Manifest, schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) -> Result<Solved> {
+    let first = frames.first().ok_or_else(|| Error::Invalid("no frames to solve".into()))?;
+    let (width, height) = (first.width, first.height);
+    if frames.len() != schedule.frames {
+        return Err(Error::Invalid(format!("{} frames given, the schedule has {}", frames.len(), schedule.frames)));
+    }
+    for image in frames.iter().chain(ambient) {
+        if (image.width, image.height) != (width, height) || image.channels.len() != 3 {
+            return Err(Error::Invalid("frames must all be RGB images of one size".into()));
+        }
+    }
+    let mut beta = Image::zeros(width, height, schedule.fixtures);
+    let mut reflectance = Image::zeros(width, height, 3);
+    let inputs: Vec<&[f32]> = frames.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect();
+    let ambient_planes: Option<Vec<&[f32]>> = ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
+    solve_planes(schedule, &inputs, ambient_planes.as_deref(), &mut beta.channels, &mut reflectance.channels);
+    Ok(Solved { manifest: manifest.clone(), beta, reflectance, ambient: ambient.cloned() })
+}
+
+/// The kernel on bare planes: `frames[k * 3 + c]` is channel `c` of frame `k`, `ambient[c]`
+/// the dark frame; writes `beta[i]` and `reflectance[c]`. All planes have one length.
+pub fn solve_planes(
+    schedule: &Schedule,
+    frames: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    beta: &mut [Vec<f32>],
+    reflectance: &mut [Vec<f32>],
+) {
+    let n = schedule.fixtures;
+    let outputs = chunk_planes_mut(beta.iter_mut().chain(reflectance.iter_mut()), CHUNK);
+    outputs.into_par_iter().enumerate().for_each_init(
+        || vec![0.0f32; (n + 1) * CHUNK],
+        |scratch, (chunk, mut out)| {
+            let (start, len) = (chunk * CHUNK, out[0].len());
+            let inputs = window(frames, chunk * CHUNK, len);
+            let ambient = ambient.map(|a| window(a, start, len));
+            let (betas, refl) = out.split_at_mut(n);
+            solve_chunk(schedule, &inputs, ambient.as_deref(), betas, refl, &mut scratch[..(n + 1) * len]);
+        },
+    );
+}
+
+fn solve_chunk(
+    schedule: &Schedule,
+    frames: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    beta: &mut [&mut [f32]],
+    reflectance: &mut [&mut [f32]],
+    scratch: &mut [f32],
+) {
+    let (n, k) = (schedule.fixtures, schedule.frames);
+    let len = reflectance[0].len();
+    let (light, den) = scratch.split_at_mut(n * len);
+    den.fill(0.0);
+    for b in beta.iter_mut() {
+        b.fill(0.0);
+    }
+    for c in 0..3 {
+        let unmix = &schedule.unmix[c];
+        let s = &mut *reflectance[c];
+        s.fill(0.0);
+        // X_i(c) for every fixture, and S(c) = Σ_i X_i(c).
+        for i in 0..n {
+            let x = &mut light[i * len..(i + 1) * len];
+            x.fill(0.0);
+            for f in 0..k {
+                let coefficient = unmix[i * k + f];
+                for (x, v) in x.iter_mut().zip(frames[f * 3 + c]) {
+                    *x += coefficient * v;
+                }
+            }
+            if let Some(ambient) = ambient {
+                let coefficient = schedule.ambient[c][i];
+                for (x, a) in x.iter_mut().zip(ambient[c]) {
+                    *x -= coefficient * a;
+                }
+            }
+            for (s, x) in s.iter_mut().zip(x.iter()) {
+                *s += x;
+            }
+        }
+        // Accumulate the weighted normal equations of X_i(c) = β_i S(c).
+        let w = schedule.weight[c];
+        if w == 0.0 {
+            continue;
+        }
+        for i in 0..n {
+            let x = &light[i * len..(i + 1) * len];
+            for ((b, x), s) in beta[i].iter_mut().zip(x).zip(s.iter()) {
+                *b += w * s * x;
+            }
+        }
+        for (d, s) in den.iter_mut().zip(s.iter()) {
+            *d += w * s * s;
+        }
+    }
+    // β = num / den, clamped to [0, 1] and renormalised; unlit pixels get equal shares.
+    for d in den.iter_mut() {
+        *d = if *d > UNLIT { 1.0 / *d } else { 0.0 };
+    }
+    let total = &mut light[..len];
+    total.fill(0.0);
+    for b in beta.iter_mut() {
+        for ((b, inv), t) in b.iter_mut().zip(den.iter()).zip(total.iter_mut()) {
+            let v = (*b * inv).clamp(0.0, 1.0);
+            *b = v;
+            *t += v;
+        }
+    }
+    let equal = 1.0 / n as f32;
+    for b in beta.iter_mut() {
+        for (b, t) in b.iter_mut().zip(total.iter()) {
+            *b = if *t > 0.0 { *b / t } else { equal };
+        }
+    }
+}

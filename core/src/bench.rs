@@ -1,1 +1,156 @@
-//! Placeholder replaced below.
+//! Kernel timings against the memory-bandwidth floor measured in the same run.
+//!
+//! The solve and relight kernels are memory-bound: per pixel they do a few multiply-adds on
+//! bytes that must stream from and to RAM. So their speed is reported as a ratio to a floor: a
+//! parallel copy (same thread pool) moving the same number of bytes as the kernel reads plus
+//! writes, i.e. `(read + write) / 2` bytes copied. A ratio of 1.0 is as fast as memory allows.
+//! Each timing is the median of several runs on buffers allocated (and faulted in) beforehand.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::manifest::Manifest;
+use crate::relight::{relight_planes, Coefficients, Look};
+use crate::schedule::Schedule;
+use crate::solve::solve_planes;
+use crate::Image;
+
+/// One kernel's median time and its floor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Timing {
+    /// Median seconds per run of the kernel.
+    pub seconds: f64,
+    /// Median seconds to copy the same number of bytes.
+    pub floor_seconds: f64,
+    /// `seconds / floor_seconds`.
+    pub ratio: f64,
+    /// Bytes the kernel reads plus writes per run.
+    pub bytes: usize,
+}
+
+/// The whole benchmark.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Image width.
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+    /// Threads in the pool that ran every kernel and floor.
+    pub threads: usize,
+    /// Runs per median.
+    pub runs: usize,
+    /// Relight of two fixtures (5 planes in, 3 out).
+    pub relight: Timing,
+    /// Solve of a two-frame swap (6 planes in, 5 out).
+    pub solve: Timing,
+}
+
+fn median(mut samples: Vec<f64>) -> f64 {
+    samples.sort_by(f64::total_cmp);
+    samples[samples.len() / 2]
+}
+
+fn time(runs: usize, mut run: impl FnMut()) -> f64 {
+    run();
+    median(
+        (0..runs)
+            .map(|_| {
+                let start = Instant::now();
+                run();
+                start.elapsed().as_secs_f64()
+            })
+            .collect(),
+    )
+}
+
+/// Median time of a parallel copy of `bytes` bytes (f32 planes).
+fn floor(bytes: usize, runs: usize) -> f64 {
+    let len = bytes / 4;
+    let source: Vec<f32> = (0..len).map(|i| i as f32).collect();
+    let mut target = vec![0.0f32; len];
+    time(runs, || {
+        target
+            .par_chunks_mut(1 << 16)
+            .zip(source.par_chunks(1 << 16))
+            .for_each(|(t, s)| t.copy_from_slice(s));
+    })
+}
+
+fn swap_manifest() -> Manifest {
+    let text = serde_json::json!({
+        "symlight": 1, "name": "bench", "colorspace": "lin_rec709", "fixtures": ["key", "fill"],
+        "frames": [ {"image": "A.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.08, 0.23]}},
+                    {"image": "B.exr", "emit": {"key": [0.07, 0.08, 0.23], "fill": [0.77, 0.11, 0.19]}} ] });
+    Manifest::parse(&text.to_string(), std::path::Path::new("bench"))
+        .expect("the bench manifest is valid")
+}
+
+fn plane(len: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> Vec<f32> {
+    (0..len).into_par_iter().map(f).collect()
+}
+
+/// Run the benchmark at `width × height`, `runs` timed runs per median; `step` is told what runs.
+pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str)) -> Report {
+    let len = width * height;
+    let manifest = swap_manifest();
+    let schedule = Schedule::compile(&manifest).expect("the bench schedule solves");
+    step("making data");
+    let frames: Vec<Vec<f32>> = (0..6)
+        .map(|p| plane(len, |i| 0.1 + ((i * 7 + p * 13) % 97) as f32 / 120.0))
+        .collect();
+    let frame_refs: Vec<&[f32]> = frames.iter().map(Vec::as_slice).collect();
+    let mut beta = Image::zeros(width, height, 2);
+    let mut reflectance = Image::zeros(width, height, 3);
+    let plane_bytes = len * 4;
+
+    step("solve");
+    let solve_seconds = time(runs, || {
+        solve_planes(
+            &schedule,
+            &frame_refs,
+            None,
+            &mut beta.channels,
+            &mut reflectance.channels,
+        )
+    });
+    let solve_bytes = (6 + 5) * plane_bytes;
+    step("solve floor");
+    let solve_floor = floor(solve_bytes / 2, runs);
+
+    step("relight");
+    let mut look = Look::captured(&manifest);
+    look.colours[1] = [0.2, 0.5, 0.9];
+    let coefficients = Coefficients::new(&look, 1.0);
+    let beta_refs: Vec<&[f32]> = beta.channels.iter().map(Vec::as_slice).collect();
+    let reflectance_refs: Vec<&[f32]> = reflectance.channels.iter().map(Vec::as_slice).collect();
+    let mut out = Image::zeros(width, height, 3);
+    let relight_seconds = time(runs, || {
+        relight_planes(
+            &coefficients,
+            &beta_refs,
+            &reflectance_refs,
+            None,
+            &mut out.channels,
+        )
+    });
+    let relight_bytes = (5 + 3) * plane_bytes;
+    step("relight floor");
+    let relight_floor = floor(relight_bytes / 2, runs);
+
+    let timing = |seconds: f64, floor_seconds: f64, bytes: usize| Timing {
+        seconds,
+        floor_seconds,
+        ratio: seconds / floor_seconds,
+        bytes,
+    };
+    Report {
+        width,
+        height,
+        threads: rayon::current_num_threads(),
+        runs,
+        relight: timing(relight_seconds, relight_floor, relight_bytes),
+        solve: timing(solve_seconds, solve_floor, solve_bytes),
+    }
+}

@@ -19,7 +19,13 @@ pub fn ciede2000(lab1: [f64; 3], lab2: [f64; 3]) -> f64 {
     let g = 0.5 * (1.0 - (c7 / (c7 + 25f64.powi(7))).sqrt());
     let (a1p, a2p) = ((1.0 + g) * a1, (1.0 + g) * a2);
     let (c1p, c2p) = (a1p.hypot(b1), a2p.hypot(b2));
-    let hue = |b: f64, a: f64| if b == 0.0 && a == 0.0 { 0.0 } else { b.atan2(a).to_degrees().rem_euclid(360.0) };
+    let hue = |b: f64, a: f64| {
+        if b == 0.0 && a == 0.0 {
+            0.0
+        } else {
+            b.atan2(a).to_degrees().rem_euclid(360.0)
+        }
+    };
     let (h1p, h2p) = (hue(b1, a1p), hue(b2, a2p));
     let dl = l2 - l1;
     let dc = c2p - c1p;
@@ -62,7 +68,13 @@ pub fn ciede2000(lab1: [f64; 3], lab2: [f64; 3]) -> f64 {
 pub fn xyz_to_lab(xyz: [f64; 3], white: [f64; 3]) -> [f64; 3] {
     const EPSILON: f64 = 216.0 / 24389.0;
     const KAPPA: f64 = 24389.0 / 27.0;
-    let f = |t: f64| if t > EPSILON { t.cbrt() } else { (KAPPA * t + 16.0) / 116.0 };
+    let f = |t: f64| {
+        if t > EPSILON {
+            t.cbrt()
+        } else {
+            (KAPPA * t + 16.0) / 116.0
+        }
+    };
     let [fx, fy, fz] = [0, 1, 2].map(|i| f(xyz[i] / white[i]));
     [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
 }
@@ -118,7 +130,10 @@ pub struct Stats {
 /// Per-pixel ΔE00 between two RGB images of one size (∞ where a sample is not finite).
 pub fn delta_e_image(a: &Image, b: &Image, converter: &LabConverter) -> Result<Vec<f32>> {
     if (a.width, a.height) != (b.width, b.height) {
-        return Err(Error::Invalid(format!("images are {}x{} and {}x{}", a.width, a.height, b.width, b.height)));
+        return Err(Error::Invalid(format!(
+            "images are {}x{} and {}x{}",
+            a.width, a.height, b.width, b.height
+        )));
     }
     if a.channels.len() < 3 || b.channels.len() < 3 {
         return Err(Error::Invalid("both images need R, G and B".into()));
@@ -147,9 +162,14 @@ fn summarise(delta: &mut [f32], space: LinearSpace, white_y: f64) -> Stats {
     let pixels = delta.len();
     let non_finite = delta.iter().filter(|d| !d.is_finite()).count();
     let finite = pixels - non_finite;
-    let share = |limit: f32| delta.iter().filter(|&&d| d < limit).count() as f64 / pixels.max(1) as f64;
+    let share =
+        |limit: f32| delta.iter().filter(|&&d| d < limit).count() as f64 / pixels.max(1) as f64;
     let (under_1, under_2_3, under_5) = (share(1.0), share(2.3), share(5.0));
-    let mean = if non_finite > 0 { f64::INFINITY } else { delta.iter().map(|&d| f64::from(d)).sum::<f64>() / finite.max(1) as f64 };
+    let mean = if non_finite > 0 {
+        f64::INFINITY
+    } else {
+        delta.iter().map(|&d| f64::from(d)).sum::<f64>() / finite.max(1) as f64
+    };
     delta.sort_unstable_by(f32::total_cmp);
     let rank = |q: f64| -> f64 {
         if pixels == 0 {
@@ -189,12 +209,21 @@ mod tests {
     #[test]
     fn ciede2000_matches_all_34_sharma_pairs() {
         let path = sharma_table();
-        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (set SYMLIGHT_SHARED)", path.display()));
+        let text = std::fs::read_to_string(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} (set SYMLIGHT_SHARED)", path.display()));
         let mut checked = 0;
-        for line in text.lines().filter(|l| !l.starts_with('#') && !l.starts_with("pair")) {
+        for line in text
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.starts_with("pair"))
+        {
             let v: Vec<f64> = line.split(',').map(|f| f.trim().parse().unwrap()).collect();
             let got = ciede2000([v[1], v[2], v[3]], [v[4], v[5], v[6]]);
-            assert!((got - v[7]).abs() < 1e-4, "pair {}: {got} vs {}", v[0], v[7]);
+            assert!(
+                (got - v[7]).abs() < 1e-4,
+                "pair {}: {got} vs {}",
+                v[0],
+                v[7]
+            );
             // The formula is symmetric.
             assert!((ciede2000([v[4], v[5], v[6]], [v[1], v[2], v[3]]) - got).abs() < 1e-9);
             checked += 1;
@@ -205,16 +234,25 @@ mod tests {
     #[test]
     fn white_maps_to_l_100() {
         let lab = LabConverter::new(LinearSpace::Rec709, 1.0).lab([1.0; 3]);
-        assert!((lab[0] - 100.0).abs() < 1e-9 && lab[1].abs() < 1e-9 && lab[2].abs() < 1e-9, "{lab:?}");
+        assert!(
+            (lab[0] - 100.0).abs() < 1e-9 && lab[1].abs() < 1e-9 && lab[2].abs() < 1e-9,
+            "{lab:?}"
+        );
         let lab = LabConverter::new(LinearSpace::AcesCg, 1.0).lab([0.18; 3]);
-        assert!((lab[0] - 49.496).abs() < 1e-2 && lab[1].abs() < 1e-9, "{lab:?}");
+        assert!(
+            (lab[0] - 49.496).abs() < 1e-2 && lab[1].abs() < 1e-9,
+            "{lab:?}"
+        );
     }
 
     #[test]
     fn stats_count_shares_and_ranks() {
         let mut d = vec![0.5f32, 1.5, 3.0, 10.0];
         let s = summarise(&mut d, LinearSpace::Rec709, 1.0);
-        assert_eq!((s.mean, s.max, s.under_1, s.under_2_3, s.under_5), (3.75, 10.0, 0.25, 0.5, 0.75));
+        assert_eq!(
+            (s.mean, s.max, s.under_1, s.under_2_3, s.under_5),
+            (3.75, 10.0, 0.25, 0.5, 0.75)
+        );
         assert_eq!(s.p95, 10.0);
     }
 }

@@ -14,7 +14,11 @@ pub struct Image {
 impl Image {
     /// An image of `channel_count` planes filled with zeros.
     pub fn zeros(width: usize, height: usize, channel_count: usize) -> Self {
-        Image { width, height, channels: vec![vec![0.0; width * height]; channel_count] }
+        Image {
+            width,
+            height,
+            channels: vec![vec![0.0; width * height]; channel_count],
+        }
     }
 
     /// Number of pixels in one plane.
@@ -24,7 +28,11 @@ impl Image {
 
     /// `self += gain ⊙ other`, channel by channel (`gain` has one entry per channel).
     pub fn add_scaled(&mut self, other: &Image, gain: &[f32]) {
-        assert_eq!((self.width, self.height), (other.width, other.height), "image sizes differ");
+        assert_eq!(
+            (self.width, self.height),
+            (other.width, other.height),
+            "image sizes differ"
+        );
         for ((dst, src), g) in self.channels.iter_mut().zip(&other.channels).zip(gain) {
             for (d, s) in dst.iter_mut().zip(src) {
                 *d += g * s;
@@ -60,7 +68,10 @@ impl Image {
 
 /// Cut several planes into aligned chunks of `chunk` pixels: element `j` of the result holds
 /// chunk `j` of every plane, in order, ready to hand to one parallel work item.
-pub(crate) fn chunk_planes_mut<'a>(planes: impl Iterator<Item = &'a mut Vec<f32>>, chunk: usize) -> Vec<Vec<&'a mut [f32]>> {
+pub(crate) fn chunk_planes_mut<'a>(
+    planes: impl Iterator<Item = &'a mut Vec<f32>>,
+    chunk: usize,
+) -> Vec<Vec<&'a mut [f32]>> {
     let mut chunks: Vec<Vec<&mut [f32]>> = Vec::new();
     for plane in planes {
         for (j, slice) in plane.chunks_mut(chunk).enumerate() {

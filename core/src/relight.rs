@@ -32,11 +32,20 @@ impl Look {
     /// The colours of frame `k` of the schedule.
     pub fn frame(manifest: &Manifest, k: usize) -> Look {
         let n = manifest.fixtures.len();
-        Look { colours: (0..n).map(|i| manifest.emit(k, i)).collect(), gains: vec![1.0; n], ambient: true }
+        Look {
+            colours: (0..n).map(|i| manifest.emit(k, i)).collect(),
+            gains: vec![1.0; n],
+            ambient: true,
+        }
     }
 
     /// Set a fixture's colour by name.
-    pub fn set_colour(&mut self, manifest: &Manifest, fixture: &str, colour: [f32; 3]) -> Result<()> {
+    pub fn set_colour(
+        &mut self,
+        manifest: &Manifest,
+        fixture: &str,
+        colour: [f32; 3],
+    ) -> Result<()> {
         let i = fixture_index(manifest, fixture)?;
         self.colours[i] = colour;
         Ok(())
@@ -52,21 +61,43 @@ impl Look {
 
 /// The index of a fixture, or an error listing the capture's fixtures.
 pub fn fixture_index(manifest: &Manifest, fixture: &str) -> Result<usize> {
-    manifest.fixtures.iter().position(|f| f == fixture).ok_or_else(|| {
-        Error::Invalid(format!("no fixture {fixture:?} in capture {:?} (fixtures: {})", manifest.name, manifest.fixtures.join(", ")))
-    })
+    manifest
+        .fixtures
+        .iter()
+        .position(|f| f == fixture)
+        .ok_or_else(|| {
+            Error::Invalid(format!(
+                "no fixture {fixture:?} in capture {:?} (fixtures: {})",
+                manifest.name,
+                manifest.fixtures.join(", ")
+            ))
+        })
 }
 
 /// Relight a solved capture.
 pub fn relight(solved: &Solved, look: &Look) -> Image {
     let mut out = Image::zeros(solved.width(), solved.height(), 3);
     let beta: Vec<&[f32]> = solved.beta.channels.iter().map(Vec::as_slice).collect();
-    let reflectance: Vec<&[f32]> = solved.reflectance.channels.iter().map(Vec::as_slice).collect();
-    let ambient: Option<Vec<&[f32]>> =
-        solved.ambient.as_ref().filter(|_| look.ambient).map(|a| a.channels.iter().map(Vec::as_slice).collect());
+    let reflectance: Vec<&[f32]> = solved
+        .reflectance
+        .channels
+        .iter()
+        .map(Vec::as_slice)
+        .collect();
+    let ambient: Option<Vec<&[f32]>> = solved
+        .ambient
+        .as_ref()
+        .filter(|_| look.ambient)
+        .map(|a| a.channels.iter().map(Vec::as_slice).collect());
     let exposure = solved.manifest.frames[0].exposure;
     let coefficients = Coefficients::new(look, exposure);
-    relight_planes(&coefficients, &beta, &reflectance, ambient.as_deref(), &mut out.channels);
+    relight_planes(
+        &coefficients,
+        &beta,
+        &reflectance,
+        ambient.as_deref(),
+        &mut out.channels,
+    );
     out
 }
 
@@ -83,9 +114,16 @@ impl Coefficients {
     /// Fold a look and frame 0's exposure.
     pub fn new(look: &Look, exposure: f32) -> Self {
         let per_fixture = [0, 1, 2].map(|c| {
-            look.colours.iter().zip(&look.gains).map(|(colour, gain)| exposure * gain * colour[c]).collect()
+            look.colours
+                .iter()
+                .zip(&look.gains)
+                .map(|(colour, gain)| exposure * gain * colour[c])
+                .collect()
         });
-        Coefficients { per_fixture, ambient: exposure }
+        Coefficients {
+            per_fixture,
+            ambient: exposure,
+        }
     }
 }
 
@@ -98,28 +136,31 @@ pub fn relight_planes(
     out: &mut [Vec<f32>],
 ) {
     let outputs = chunk_planes_mut(out.iter_mut(), CHUNK);
-    outputs.into_par_iter().enumerate().for_each(|(chunk, mut out)| {
-        let (start, len) = (chunk * CHUNK, out[0].len());
-        let beta = window(beta, start, len);
-        let reflectance = window(reflectance, start, len);
-        let ambient = ambient.map(|a| window(a, start, len));
-        for (c, out) in out.iter_mut().enumerate() {
-            let out = &mut **out;
-            out.fill(0.0);
-            for (b, k) in beta.iter().zip(&coefficients.per_fixture[c]) {
-                for (o, b) in out.iter_mut().zip(b.iter()) {
-                    *o += k * b;
+    outputs
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(chunk, mut out)| {
+            let (start, len) = (chunk * CHUNK, out[0].len());
+            let beta = window(beta, start, len);
+            let reflectance = window(reflectance, start, len);
+            let ambient = ambient.map(|a| window(a, start, len));
+            for (c, out) in out.iter_mut().enumerate() {
+                let out = &mut **out;
+                out.fill(0.0);
+                for (b, k) in beta.iter().zip(&coefficients.per_fixture[c]) {
+                    for (o, b) in out.iter_mut().zip(b.iter()) {
+                        *o += k * b;
+                    }
+                }
+                for (o, s) in out.iter_mut().zip(reflectance[c]) {
+                    *o *= s;
+                }
+                if let Some(ambient) = &ambient {
+                    let g = coefficients.ambient;
+                    for (o, a) in out.iter_mut().zip(ambient[c]) {
+                        *o += g * a;
+                    }
                 }
             }
-            for (o, s) in out.iter_mut().zip(reflectance[c]) {
-                *o *= s;
-            }
-            if let Some(ambient) = &ambient {
-                let g = coefficients.ambient;
-                for (o, a) in out.iter_mut().zip(ambient[c]) {
-                    *o += g * a;
-                }
-            }
-        }
-    });
+        });
 }

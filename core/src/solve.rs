@@ -17,9 +17,9 @@
 
 use rayon::prelude::*;
 
+use crate::image::{chunk_planes_mut, window};
 use crate::manifest::{Capture, Manifest};
 use crate::schedule::Schedule;
-use crate::image::{chunk_planes_mut, window};
 use crate::{io, Error, Image, Result};
 
 /// Pixels per work item: small enough that a chunk's scratch stays in L1/L2.
@@ -62,10 +62,16 @@ pub struct SolveOptions {
 
 /// Read a capture's frames from disk and solve it.
 pub fn solve_capture(capture: &Capture, options: SolveOptions) -> Result<Solved> {
-    let schedule = Schedule::compile(&capture.manifest).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
+    let schedule = Schedule::compile(&capture.manifest)
+        .map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
     let mut frames = io::read_capture_frames(capture)?;
     let mut invalid = 0;
-    for (image, path) in frames.images.iter().chain(frames.ambient.as_ref()).zip(&frames.paths) {
+    for (image, path) in frames
+        .images
+        .iter()
+        .chain(frames.ambient.as_ref())
+        .zip(&frames.paths)
+    {
         let (count, first) = image.non_finite();
         if count > 0 && !options.allow_non_finite {
             let (x, y) = first.unwrap_or_default();
@@ -77,10 +83,19 @@ pub fn solve_capture(capture: &Capture, options: SolveOptions) -> Result<Solved>
         invalid += count;
     }
     if invalid > 0 {
-        let pixels = zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
-        tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
+        let pixels =
+            zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
+        tracing::warn!(
+            pixels,
+            "pixels with NaN or infinite samples are treated as unlit"
+        );
     }
-    solve(&capture.manifest, &schedule, &frames.images, frames.ambient.as_ref())
+    solve(
+        &capture.manifest,
+        &schedule,
+        &frames.images,
+        frames.ambient.as_ref(),
+    )
 }
 
 /// Set every sample of a pixel to 0 in every image where any image has a non-finite sample
@@ -109,23 +124,51 @@ fn zero_non_finite_pixels<'a>(images: impl Iterator<Item = &'a mut Image>) -> us
 }
 
 /// Solve frames (RGB, in schedule order) already in memory.
-pub fn solve(manifest: &Manifest, schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) -> Result<Solved> {
-    let first = frames.first().ok_or_else(|| Error::Invalid("no frames to solve".into()))?;
+pub fn solve(
+    manifest: &Manifest,
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+) -> Result<Solved> {
+    let first = frames
+        .first()
+        .ok_or_else(|| Error::Invalid("no frames to solve".into()))?;
     let (width, height) = (first.width, first.height);
     if frames.len() != schedule.frames {
-        return Err(Error::Invalid(format!("{} frames given, the schedule has {}", frames.len(), schedule.frames)));
+        return Err(Error::Invalid(format!(
+            "{} frames given, the schedule has {}",
+            frames.len(),
+            schedule.frames
+        )));
     }
     for image in frames.iter().chain(ambient) {
         if (image.width, image.height) != (width, height) || image.channels.len() != 3 {
-            return Err(Error::Invalid("frames must all be RGB images of one size".into()));
+            return Err(Error::Invalid(
+                "frames must all be RGB images of one size".into(),
+            ));
         }
     }
     let mut beta = Image::zeros(width, height, schedule.fixtures);
     let mut reflectance = Image::zeros(width, height, 3);
-    let inputs: Vec<&[f32]> = frames.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect();
-    let ambient_planes: Option<Vec<&[f32]>> = ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
-    solve_planes(schedule, &inputs, ambient_planes.as_deref(), &mut beta.channels, &mut reflectance.channels);
-    Ok(Solved { manifest: manifest.clone(), beta, reflectance, ambient: ambient.cloned() })
+    let inputs: Vec<&[f32]> = frames
+        .iter()
+        .flat_map(|f| f.channels.iter().map(Vec::as_slice))
+        .collect();
+    let ambient_planes: Option<Vec<&[f32]>> =
+        ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
+    solve_planes(
+        schedule,
+        &inputs,
+        ambient_planes.as_deref(),
+        &mut beta.channels,
+        &mut reflectance.channels,
+    );
+    Ok(Solved {
+        manifest: manifest.clone(),
+        beta,
+        reflectance,
+        ambient: ambient.cloned(),
+    })
 }
 
 /// The kernel on bare planes: `frames[k * 3 + c]` is channel `c` of frame `k`, `ambient[c]`
@@ -146,7 +189,14 @@ pub fn solve_planes(
             let inputs = window(frames, chunk * CHUNK, len);
             let ambient = ambient.map(|a| window(a, start, len));
             let (betas, refl) = out.split_at_mut(n);
-            solve_chunk(schedule, &inputs, ambient.as_deref(), betas, refl, &mut scratch[..(n + 1) * len]);
+            solve_chunk(
+                schedule,
+                &inputs,
+                ambient.as_deref(),
+                betas,
+                refl,
+                &mut scratch[..(n + 1) * len],
+            );
         },
     );
 }

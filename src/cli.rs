@@ -1,0 +1,111 @@
+//! The command line: clap definitions only; each command lives in `commands/`.
+
+use std::path::PathBuf;
+
+use clap::{ArgAction, Parser, Subcommand};
+
+/// Capture, relight and edit on-set lighting from symmetric-lighting photographs.
+#[derive(Debug, Parser)]
+#[command(name = "symlight", version, about, propagate_version = true)]
+pub struct Cli {
+    /// More log output (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, action = ArgAction::Count, global = true)]
+    pub verbose: u8,
+    /// Only errors.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Solve a capture: frames → β per fixture and the reflectance image, in one EXR.
+    Solve {
+        /// The capture manifest (JSON, schemas/capture.schema.json).
+        manifest: PathBuf,
+        /// The solved EXR to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Treat NaN or infinite pixels as unlit (counted in the log) instead of failing.
+        #[arg(long)]
+        allow_non_finite: bool,
+    },
+    /// Relight a solved capture with new fixture colours and gains.
+    Relight {
+        /// A solved EXR from `symlight solve`.
+        solved: PathBuf,
+        /// The RGB EXR to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// A fixture's new linear RGB colour, NAME=R,G,B (repeatable; 0,0,0 removes the light).
+        /// Fixtures not named keep their frame colour.
+        #[arg(long = "light", value_name = "NAME=R,G,B")]
+        lights: Vec<String>,
+        /// A fixture's intensity gain, NAME=GAIN (repeatable).
+        #[arg(long = "gain", value_name = "NAME=GAIN")]
+        gains: Vec<String>,
+        /// Start from frame K's colours instead of frame 0's.
+        #[arg(long, value_name = "K", default_value_t = 0)]
+        frame: usize,
+        /// Leave the ambient (dark) frame out.
+        #[arg(long)]
+        no_ambient: bool,
+        /// Also write an sRGB PNG preview here.
+        #[arg(long, value_name = "PNG")]
+        preview: Option<PathBuf>,
+        /// Exposure gain applied to the preview only.
+        #[arg(long, default_value_t = 1.0)]
+        preview_exposure: f32,
+    },
+    /// CIEDE2000 statistics of an image against a reference.
+    Eval {
+        /// The image to judge (RGB EXR).
+        relit: PathBuf,
+        /// The reference (RGB EXR).
+        truth: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Scene-linear luminance taken as diffuse white (L* = 100).
+        #[arg(long, default_value_t = 1.0)]
+        white: f64,
+        /// Colour space of both images (default: the files' symlight:colorspace, else lin_rec709).
+        #[arg(long)]
+        colorspace: Option<String>,
+    },
+    /// Time the solve and relight kernels against the memory-bandwidth floor.
+    Bench {
+        /// Image size, WIDTHxHEIGHT.
+        #[arg(long, default_value = "3840x2160")]
+        size: String,
+        /// Timed runs per median.
+        #[arg(long, default_value_t = 15)]
+        runs: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the whole job on a built-in sample scene, checked against its ground truth.
+    Demo {
+        /// Where to write the sample capture and the results.
+        #[arg(long, default_value = "symlight-demo")]
+        out: PathBuf,
+    },
+}
+
+pub fn init_logging(cli: &Cli) {
+    let level = match (cli.quiet, cli.verbose) {
+        (true, _) => "error",
+        (false, 0) => "warn",
+        (false, 1) => "info",
+        (false, _) => "debug",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
+}

@@ -1,0 +1,277 @@
+//! `symlight demo [--out DIR]`: the whole job on a built-in sample, checked against ground truth.
+//!
+//! Renders a two-fixture set with the project's scene generator, writes the swapped capture pair
+//! and a dark frame with a manifest, solves it through the same path as `symlight solve`, relights
+//! four looks, and compares each with the look composed directly from the per-fixture images.
+
+use std::fs;
+use std::path::Path;
+
+use anyhow::{ensure, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+use symlight_core::colour::LinearSpace;
+use symlight_core::eval::compare;
+use symlight_core::relight::{relight, Look};
+use symlight_core::scene::{compose, render, SceneSpec};
+use symlight_core::{io, Image};
+
+const KEY: [f32; 3] = [0.77, 0.11, 0.19];
+const FILL: [f32; 3] = [0.07, 0.08, 0.23];
+const WIDTH: usize = 480;
+const HEIGHT: usize = 300;
+/// A demo look must match its ground truth at least this well (mean ΔE00).
+const LOOK_TOLERANCE: f64 = 0.01;
+
+struct DemoLook {
+    name: &'static str,
+    colours: [[f32; 3]; 2],
+    gains: [f32; 2],
+}
+
+const LOOKS: [DemoLook; 4] = [
+    DemoLook {
+        name: "tungsten_and_sky",
+        colours: [[1.0, 0.62, 0.32], [0.3, 0.5, 1.0]],
+        gains: [1.0, 1.0],
+    },
+    DemoLook {
+        name: "key_only",
+        colours: [KEY, [0.0; 3]],
+        gains: [1.0, 1.0],
+    },
+    DemoLook {
+        name: "moonlight_fill",
+        colours: [[0.9, 0.85, 0.8], [0.35, 0.55, 1.0]],
+        gains: [0.3, 2.5],
+    },
+    DemoLook {
+        name: "warm_fill_only",
+        colours: [[0.0; 3], [1.0, 0.7, 0.4]],
+        gains: [1.0, 1.5],
+    },
+];
+
+pub fn run(out: &Path) -> anyhow::Result<()> {
+    let steps = 5 + LOOKS.len() as u64;
+    let bar = ProgressBar::new(steps)
+        .with_style(ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")?);
+    let dirs = ["capture", "looks", "truth", "previews"].map(|d| out.join(d));
+    for dir in &dirs {
+        fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let [capture_dir, looks_dir, truth_dir, previews_dir] = &dirs;
+
+    bar.set_message("rendering the sample set");
+    let mut spec = SceneSpec::two_fixtures(WIDTH, HEIGHT, 2014);
+    spec.ambient = 0.04;
+    let scene = render(&spec);
+    bar.inc(1);
+
+    bar.set_message("writing the capture");
+    let frame_a = compose(&scene, &[KEY, FILL], true, 1.0);
+    let frame_b = compose(&scene, &[FILL, KEY], true, 1.0);
+    let dark = scene
+        .ambient
+        .clone()
+        .context("the demo scene has ambient")?;
+    let space = LinearSpace::Rec709;
+    for (name, image) in [
+        ("A.exr", &frame_a),
+        ("B.exr", &frame_b),
+        ("dark.exr", &dark),
+    ] {
+        io::write_rgb(&capture_dir.join(name), image, space)?;
+    }
+    let manifest_path = capture_dir.join("capture.json");
+    let manifest = serde_json::json!({
+        "symlight": 1, "name": "demo_shot010_take01", "colorspace": space.name(),
+        "fixtures": ["key", "fill"],
+        "frames": [ {"image": "A.exr", "emit": {"key": KEY, "fill": FILL}},
+                    {"image": "B.exr", "emit": {"key": FILL, "fill": KEY}} ],
+        "ambient": "dark.exr" });
+    fs::write(
+        &manifest_path,
+        serde_json::to_string_pretty(&manifest)? + "\n",
+    )
+    .with_context(|| format!("cannot write {}", manifest_path.display()))?;
+    bar.inc(1);
+
+    bar.set_message("solving");
+    let solved = super::solve::solve_manifest(&manifest_path, false)?;
+    let solved_path = out.join("solved.exr");
+    io::write_solved(&solved_path, &solved)?;
+    bar.inc(1);
+
+    let exposure = preview_exposure(&frame_a);
+    let mut sheet = vec![
+        frame_a.clone(),
+        frame_b.clone(),
+        solved.beta.clone(),
+        solved.reflectance.clone(),
+    ];
+    let mut report = Vec::new();
+    for look in &LOOKS {
+        bar.set_message(format!("relighting {}", look.name));
+        let mut chosen = Look::captured(&solved.manifest);
+        chosen.colours = look.colours.to_vec();
+        chosen.gains = look.gains.to_vec();
+        let relit = relight(&solved, &chosen);
+        let colours: Vec<[f32; 3]> = look
+            .colours
+            .iter()
+            .zip(look.gains)
+            .map(|(c, g)| c.map(|v| v * g))
+            .collect();
+        let truth = compose(&scene, &colours, true, 1.0);
+        let stats = compare(&relit, &truth, space, 1.0)?;
+        let exr = looks_dir.join(format!("{}.exr", look.name));
+        io::write_rgb(&exr, &relit, space)?;
+        io::write_rgb(&truth_dir.join(format!("{}.exr", look.name)), &truth, space)?;
+        let look_exposure = preview_exposure(&relit);
+        io::write_preview_png(
+            &looks_dir.join(format!("{}.png", look.name)),
+            &relit,
+            look_exposure,
+        )?;
+        report.push((look.name, stats.mean, stats.max, exr));
+        sheet.push(relit.scaled(look_exposure));
+        bar.inc(1);
+    }
+
+    bar.set_message("previews");
+    let reflectance_exposure = preview_exposure(&solved.reflectance);
+    io::write_preview_png(&previews_dir.join("A.png"), &frame_a, exposure)?;
+    io::write_preview_png(&previews_dir.join("B.png"), &frame_b, exposure)?;
+    io::write_preview_png(
+        &previews_dir.join("beta_key.png"),
+        &first_channel(&solved.beta),
+        1.0,
+    )?;
+    io::write_preview_png(
+        &previews_dir.join("reflectance.png"),
+        &solved.reflectance,
+        reflectance_exposure,
+    )?;
+    let exposures = [
+        exposure,
+        exposure,
+        1.0,
+        reflectance_exposure,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+    ];
+    let panels: Vec<Image> = sheet
+        .iter()
+        .zip(exposures)
+        .map(|(i, e)| half_size(&first_three(i)).scaled(e))
+        .collect();
+    let contact = out.join("contact.png");
+    io::write_preview_png(&contact, &tile(&panels, 4), 1.0)?;
+    bar.inc(1);
+    bar.finish_and_clear();
+
+    println!("symlight demo: a {WIDTH}x{HEIGHT} two-fixture set, captured as a swapped pair plus a dark frame");
+    println!("  capture   {}", manifest_path.display());
+    println!(
+        "  solved    {}  (beta.key, beta.fill, reflectance.RGB, ambient.RGB)",
+        solved_path.display()
+    );
+    println!("  previews  {}", previews_dir.display());
+    println!(
+        "  contact   {}  (A, B, beta (magenta key, green fill), reflectance / four relit looks)",
+        contact.display()
+    );
+    println!("  looks, against ground truth composed from each fixture alone (CIEDE2000):");
+    for (name, mean, max, path) in &report {
+        println!(
+            "    {name:<18} mean {mean:.5}  max {max:.4}  {}",
+            path.display()
+        );
+    }
+    for (name, mean, _, _) in &report {
+        ensure!(
+            *mean <= LOOK_TOLERANCE,
+            "look {name}: mean ΔE00 {mean:.4} exceeds {LOOK_TOLERANCE}"
+        );
+    }
+    Ok(())
+}
+
+/// An exposure putting the 99th-percentile luminance of `image` at 0.9 for previews.
+fn preview_exposure(image: &Image) -> f32 {
+    let mut y: Vec<f32> = (0..image.pixel_count())
+        .map(|p| {
+            0.2126 * image.channels[0][p]
+                + 0.7152 * image.channels[1][p]
+                + 0.0722 * image.channels[2][p]
+        })
+        .collect();
+    y.sort_by(f32::total_cmp);
+    let p99 = y[(y.len() * 99 / 100).min(y.len() - 1)];
+    if p99 > 0.0 {
+        0.9 / p99
+    } else {
+        1.0
+    }
+}
+
+fn first_channel(image: &Image) -> Image {
+    Image {
+        width: image.width,
+        height: image.height,
+        channels: vec![image.channels[0].clone()],
+    }
+}
+
+/// RGB of an image (a one-channel image becomes grey).
+fn first_three(image: &Image) -> Image {
+    let channels = image.channels.iter().cycle().take(3).cloned().collect();
+    Image {
+        width: image.width,
+        height: image.height,
+        channels,
+    }
+}
+
+/// Box-filter to half size (for the contact sheet).
+fn half_size(image: &Image) -> Image {
+    let (w, h) = (image.width / 2, image.height / 2);
+    let channels = image
+        .channels
+        .iter()
+        .map(|plane| {
+            let at = |x: usize, y: usize| plane[y * image.width + x];
+            (0..w * h)
+                .map(|p| {
+                    let (x, y) = (2 * (p % w), 2 * (p / w));
+                    0.25 * (at(x, y) + at(x + 1, y) + at(x, y + 1) + at(x + 1, y + 1))
+                })
+                .collect()
+        })
+        .collect();
+    Image {
+        width: w,
+        height: h,
+        channels,
+    }
+}
+
+/// Lay equal-size RGB panels out in rows of `columns`.
+fn tile(panels: &[Image], columns: usize) -> Image {
+    let (pw, ph) = (panels[0].width, panels[0].height);
+    let rows = panels.len().div_ceil(columns);
+    let mut sheet = Image::zeros(pw * columns, ph * rows, 3);
+    for (n, panel) in panels.iter().enumerate() {
+        let (ox, oy) = ((n % columns) * pw, (n / columns) * ph);
+        for c in 0..3 {
+            for y in 0..ph {
+                let row = &panel.channels[c][y * pw..(y + 1) * pw];
+                let start = (oy + y) * sheet.width + ox;
+                sheet.channels[c][start..start + pw].copy_from_slice(row);
+            }
+        }
+    }
+    sheet
+}

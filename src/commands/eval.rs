@@ -1,0 +1,59 @@
+//! `symlight eval RELIT.exr TRUTH.exr [--json]`
+
+use std::path::Path;
+
+use anyhow::Context;
+use symlight_core::colour::LinearSpace;
+use symlight_core::eval::{compare, Stats};
+use symlight_core::io;
+
+pub fn run(
+    relit: &Path,
+    truth: &Path,
+    json: bool,
+    white: f64,
+    colorspace: Option<&str>,
+) -> anyhow::Result<()> {
+    let name = match colorspace {
+        Some(name) => name.to_string(),
+        None => io::read_colorspace(truth)?
+            .or(io::read_colorspace(relit)?)
+            .unwrap_or_else(|| "lin_rec709".into()),
+    };
+    let space = LinearSpace::from_name(&name)
+        .with_context(|| format!("unknown colour space {name:?} (lin_rec709, ACEScg)"))?;
+    let (a, b) = (io::read_rgb(relit)?, io::read_rgb(truth)?);
+    let stats = compare(&a, &b, space, white).with_context(|| {
+        format!(
+            "cannot compare {} with {}",
+            relit.display(),
+            truth.display()
+        )
+    })?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&stats)?);
+    } else {
+        print_table(&stats);
+    }
+    Ok(())
+}
+
+pub fn print_table(s: &Stats) {
+    println!(
+        "CIEDE2000 over {} pixels ({}, white Y = {}):",
+        s.pixels, s.colorspace, s.white_y
+    );
+    println!(
+        "  mean {:.4}  p95 {:.4}  p99 {:.4}  max {:.4}",
+        s.mean, s.p95, s.p99, s.max
+    );
+    println!(
+        "  under 1: {:.2}%  under 2.3: {:.2}%  under 5: {:.2}%",
+        100.0 * s.under_1,
+        100.0 * s.under_2_3,
+        100.0 * s.under_5
+    );
+    if s.non_finite > 0 {
+        println!("  {} pixels are NaN or infinite", s.non_finite);
+    }
+}

@@ -10,7 +10,7 @@ use crate::image::{chunk_planes_mut, window};
 use crate::manifest::Manifest;
 use crate::{Error, Image, Result, Solved};
 
-const CHUNK: usize = 8192;
+const CHUNK: usize = 4096;
 
 /// New colours and gains for every fixture of a capture.
 #[derive(Debug, Clone, PartialEq)]
@@ -144,23 +144,83 @@ pub fn relight_planes(
             let beta = window(beta, start, len);
             let reflectance = window(reflectance, start, len);
             let ambient = ambient.map(|a| window(a, start, len));
-            for (c, out) in out.iter_mut().enumerate() {
-                let out = &mut **out;
-                out.fill(0.0);
-                for (b, k) in beta.iter().zip(&coefficients.per_fixture[c]) {
-                    for (o, b) in out.iter_mut().zip(b.iter()) {
-                        *o += k * b;
-                    }
-                }
-                for (o, s) in out.iter_mut().zip(reflectance[c]) {
-                    *o *= s;
-                }
-                if let Some(ambient) = &ambient {
-                    let g = coefficients.ambient;
-                    for (o, a) in out.iter_mut().zip(ambient[c]) {
-                        *o += g * a;
-                    }
-                }
+            let [r, g, b] = &mut out[..] else {
+                unreachable!("three output planes")
+            };
+            let out = [&mut **r, &mut **g, &mut **b];
+            match beta.len() {
+                2 => relight_fixed::<2>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
+                3 => relight_fixed::<3>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
+                4 => relight_fixed::<4>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
+                _ => relight_any(coefficients, &beta, &reflectance, ambient.as_deref(), out),
             }
         });
+}
+
+/// One fused pass per pixel for a fixture count known at compile time (the common rigs).
+fn relight_fixed<const N: usize>(
+    coefficients: &Coefficients,
+    beta: &[&[f32]],
+    reflectance: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    out: [&mut [f32]; 3],
+) {
+    let len = out[0].len();
+    let beta: [&[f32]; N] = std::array::from_fn(|i| &beta[i][..len]);
+    let k: [[f32; N]; 3] =
+        std::array::from_fn(|c| std::array::from_fn(|i| coefficients.per_fixture[c][i]));
+    let [out_r, out_g, out_b] = out;
+    let (s_r, s_g, s_b) = (
+        &reflectance[0][..len],
+        &reflectance[1][..len],
+        &reflectance[2][..len],
+    );
+    let (out_r, out_g, out_b) = (&mut out_r[..len], &mut out_g[..len], &mut out_b[..len]);
+    for p in 0..len {
+        let mut light = [0.0f32; 3];
+        for i in 0..N {
+            let b = beta[i][p];
+            light[0] += k[0][i] * b;
+            light[1] += k[1][i] * b;
+            light[2] += k[2][i] * b;
+        }
+        out_r[p] = light[0] * s_r[p];
+        out_g[p] = light[1] * s_g[p];
+        out_b[p] = light[2] * s_b[p];
+    }
+    if let Some(ambient) = ambient {
+        add_ambient(coefficients.ambient, ambient, [out_r, out_g, out_b]);
+    }
+}
+
+/// Any number of fixtures: plane-at-a-time passes.
+fn relight_any(
+    coefficients: &Coefficients,
+    beta: &[&[f32]],
+    reflectance: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    mut out: [&mut [f32]; 3],
+) {
+    for (c, out) in out.iter_mut().enumerate() {
+        out.fill(0.0);
+        for (b, k) in beta.iter().zip(&coefficients.per_fixture[c]) {
+            for (o, b) in out.iter_mut().zip(b.iter()) {
+                *o += k * b;
+            }
+        }
+        for (o, s) in out.iter_mut().zip(reflectance[c]) {
+            *o *= s;
+        }
+    }
+    if let Some(ambient) = ambient {
+        add_ambient(coefficients.ambient, ambient, out);
+    }
+}
+
+fn add_ambient(gain: f32, ambient: &[&[f32]], out: [&mut [f32]; 3]) {
+    for (out, ambient) in out.into_iter().zip(ambient) {
+        for (o, a) in out.iter_mut().zip(ambient.iter()) {
+            *o += gain * a;
+        }
+    }
 }

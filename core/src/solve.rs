@@ -186,19 +186,102 @@ pub fn solve_planes(
         || vec![0.0f32; (n + 1) * CHUNK],
         |scratch, (chunk, mut out)| {
             let (start, len) = (chunk * CHUNK, out[0].len());
-            let inputs = window(frames, chunk * CHUNK, len);
+            let inputs = window(frames, start, len);
             let ambient = ambient.map(|a| window(a, start, len));
             let (betas, refl) = out.split_at_mut(n);
-            solve_chunk(
-                schedule,
-                &inputs,
-                ambient.as_deref(),
-                betas,
-                refl,
-                &mut scratch[..(n + 1) * len],
-            );
+            let ambient = ambient.as_deref();
+            match (n, schedule.frames, ambient.is_some()) {
+                (2, 2, false) => {
+                    solve_fixed::<2, 2, false>(schedule, &inputs, ambient, betas, refl)
+                }
+                (2, 2, true) => solve_fixed::<2, 2, true>(schedule, &inputs, ambient, betas, refl),
+                (2, 3, false) => {
+                    solve_fixed::<2, 3, false>(schedule, &inputs, ambient, betas, refl)
+                }
+                (2, 3, true) => solve_fixed::<2, 3, true>(schedule, &inputs, ambient, betas, refl),
+                (3, 3, false) => {
+                    solve_fixed::<3, 3, false>(schedule, &inputs, ambient, betas, refl)
+                }
+                (3, 3, true) => solve_fixed::<3, 3, true>(schedule, &inputs, ambient, betas, refl),
+                _ => solve_chunk(
+                    schedule,
+                    &inputs,
+                    ambient,
+                    betas,
+                    refl,
+                    &mut scratch[..(n + 1) * len],
+                ),
+            }
         },
     );
+}
+
+/// One fused pass per pixel for schedule shapes known at compile time (the common rigs):
+/// the same arithmetic as [`solve_chunk`], with every small loop unrolled.
+fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
+    schedule: &Schedule,
+    frames: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    beta: &mut [&mut [f32]],
+    reflectance: &mut [&mut [f32]],
+) {
+    let len = reflectance[0].len();
+    let frames: [[&[f32]; 3]; K] =
+        std::array::from_fn(|k| std::array::from_fn(|c| &frames[k * 3 + c][..len]));
+    let dark: [&[f32]; 3] = std::array::from_fn(|c| ambient.map_or(&[][..], |a| &a[c][..len]));
+    let unmix: [[[f32; K]; N]; 3] = std::array::from_fn(|c| {
+        std::array::from_fn(|i| std::array::from_fn(|k| schedule.unmix[c][i * K + k]))
+    });
+    let dark_unmix: [[f32; N]; 3] =
+        std::array::from_fn(|c| std::array::from_fn(|i| schedule.ambient[c][i]));
+    let weight = schedule.weight;
+    let [refl_r, refl_g, refl_b] = reflectance else {
+        unreachable!("three reflectance planes")
+    };
+    let refl: [&mut [f32]; 3] = [&mut refl_r[..len], &mut refl_g[..len], &mut refl_b[..len]];
+    let mut beta_slices = beta.iter_mut();
+    let beta: [&mut [f32]; N] = std::array::from_fn(|_| {
+        let plane = beta_slices.next().expect("one β plane per fixture");
+        &mut plane[..len]
+    });
+    let equal = 1.0 / N as f32;
+    for p in 0..len {
+        let mut num = [0.0f32; N];
+        let mut den = 0.0f32;
+        for c in 0..3 {
+            let a = if AMBIENT { dark[c][p] } else { 0.0 };
+            let mut x = [0.0f32; N];
+            let mut s = 0.0f32;
+            for i in 0..N {
+                let mut v = if AMBIENT { -dark_unmix[c][i] * a } else { 0.0 };
+                for k in 0..K {
+                    v += unmix[c][i][k] * frames[k][c][p];
+                }
+                x[i] = v;
+                s += v;
+            }
+            refl[c][p] = s;
+            for i in 0..N {
+                num[i] += weight[c] * s * x[i];
+            }
+            den += weight[c] * s * s;
+        }
+        let inv = if den > UNLIT { 1.0 / den } else { 0.0 };
+        let mut shares = [0.0f32; N];
+        let mut total = 0.0f32;
+        for i in 0..N {
+            shares[i] = (num[i] * inv).clamp(0.0, 1.0);
+            total += shares[i];
+        }
+        let renorm = if total > 0.0 { 1.0 / total } else { 0.0 };
+        for i in 0..N {
+            beta[i][p] = if total > 0.0 {
+                shares[i] * renorm
+            } else {
+                equal
+            };
+        }
+    }
 }
 
 fn solve_chunk(

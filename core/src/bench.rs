@@ -71,10 +71,7 @@ fn floor(bytes: usize, runs: usize) -> f64 {
     let source: Vec<f32> = (0..len).map(|i| i as f32).collect();
     let mut target = vec![0.0f32; len];
     time(runs, || {
-        target
-            .par_chunks_mut(1 << 16)
-            .zip(source.par_chunks(1 << 16))
-            .for_each(|(t, s)| t.copy_from_slice(s));
+        target.par_chunks_mut(1 << 16).zip(source.par_chunks(1 << 16)).for_each(|(t, s)| t.copy_from_slice(s));
     })
 }
 
@@ -83,8 +80,7 @@ fn swap_manifest() -> Manifest {
         "symlight": 1, "name": "bench", "colorspace": "lin_rec709", "fixtures": ["key", "fill"],
         "frames": [ {"image": "A.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.08, 0.23]}},
                     {"image": "B.exr", "emit": {"key": [0.07, 0.08, 0.23], "fill": [0.77, 0.11, 0.19]}} ] });
-    Manifest::parse(&text.to_string(), std::path::Path::new("bench"))
-        .expect("the bench manifest is valid")
+    Manifest::parse(&text.to_string(), std::path::Path::new("bench")).expect("the bench manifest is valid")
 }
 
 fn plane(len: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> Vec<f32> {
@@ -97,24 +93,15 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     let manifest = swap_manifest();
     let schedule = Schedule::compile(&manifest).expect("the bench schedule solves");
     step("making data");
-    let frames: Vec<Vec<f32>> = (0..6)
-        .map(|p| plane(len, |i| 0.1 + ((i * 7 + p * 13) % 97) as f32 / 120.0))
-        .collect();
+    let frames: Vec<Vec<f32>> = (0..6).map(|p| plane(len, |i| 0.1 + ((i * 7 + p * 13) % 97) as f32 / 120.0)).collect();
     let frame_refs: Vec<&[f32]> = frames.iter().map(Vec::as_slice).collect();
     let mut beta = Image::zeros(width, height, 2);
     let mut reflectance = Image::zeros(width, height, 3);
     let plane_bytes = len * 4;
 
     step("solve");
-    let solve_seconds = time(runs, || {
-        solve_planes(
-            &schedule,
-            &frame_refs,
-            None,
-            &mut beta.channels,
-            &mut reflectance.channels,
-        )
-    });
+    let solve_seconds =
+        time(runs, || solve_planes(&schedule, &frame_refs, None, &mut beta.channels, &mut reflectance.channels));
     let solve_bytes = (6 + 5) * plane_bytes;
     step("solve floor");
     let solve_floor = floor(solve_bytes / 2, runs);
@@ -126,15 +113,8 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     let beta_refs: Vec<&[f32]> = beta.channels.iter().map(Vec::as_slice).collect();
     let reflectance_refs: Vec<&[f32]> = reflectance.channels.iter().map(Vec::as_slice).collect();
     let mut out = Image::zeros(width, height, 3);
-    let relight_seconds = time(runs, || {
-        relight_planes(
-            &coefficients,
-            &beta_refs,
-            &reflectance_refs,
-            None,
-            &mut out.channels,
-        )
-    });
+    let relight_seconds =
+        time(runs, || relight_planes(&coefficients, &beta_refs, &reflectance_refs, None, &mut out.channels));
     let relight_bytes = (5 + 3) * plane_bytes;
     step("relight floor");
     let relight_floor = floor(relight_bytes / 2, runs);

@@ -37,10 +37,7 @@ impl LinearSpace {
 
     /// Look a space up by a name or alias from [`Self::NAMES`].
     pub fn from_name(name: &str) -> Option<Self> {
-        Self::NAMES
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, s)| *s)
+        Self::NAMES.iter().find(|(n, _)| *n == name).map(|(_, s)| *s)
     }
 
     /// The canonical name written into output files.
@@ -54,12 +51,9 @@ impl LinearSpace {
     /// The space's primaries and white.
     pub fn chromaticities(self) -> Chromaticities {
         match self {
-            LinearSpace::Rec709 => Chromaticities {
-                red: [0.64, 0.33],
-                green: [0.30, 0.60],
-                blue: [0.15, 0.06],
-                white: [0.3127, 0.3290],
-            },
+            LinearSpace::Rec709 => {
+                Chromaticities { red: [0.64, 0.33], green: [0.30, 0.60], blue: [0.15, 0.06], white: [0.3127, 0.3290] }
+            }
             LinearSpace::AcesCg => Chromaticities {
                 red: [0.713, 0.293],
                 green: [0.165, 0.830],
@@ -84,11 +78,7 @@ fn xy_to_xyz([x, y]: [f64; 2]) -> [f64; 3] {
 /// the white point with Y = 1.
 pub fn rgb_to_xyz(c: &Chromaticities) -> [[f64; 3]; 3] {
     let p = [xy_to_xyz(c.red), xy_to_xyz(c.green), xy_to_xyz(c.blue)];
-    let primaries = [
-        [p[0][0], p[1][0], p[2][0]],
-        [p[0][1], p[1][1], p[2][1]],
-        [p[0][2], p[1][2], p[2][2]],
-    ];
+    let primaries = [[p[0][0], p[1][0], p[2][0]], [p[0][1], p[1][1], p[2][1]], [p[0][2], p[1][2], p[2][2]]];
     let scale = mul_vec(&invert3(&primaries), xy_to_xyz(c.white));
     let mut m = primaries;
     for row in &mut m {
@@ -106,8 +96,7 @@ pub fn mul_vec(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
 
 /// The inverse of a 3×3 matrix (the callers' matrices are well conditioned by construction).
 pub fn invert3(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let cof =
-        |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
+    let cof = |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
     let det = m[0][0] * cof(1, 2, 1, 2) - m[0][1] * cof(1, 2, 0, 2) + m[0][2] * cof(1, 2, 0, 1);
     let adj = [
         [cof(1, 2, 1, 2), -cof(0, 2, 1, 2), cof(0, 1, 1, 2)],
@@ -119,11 +108,7 @@ pub fn invert3(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
 
 /// The sRGB transfer function (IEC 61966-2-1) for display previews; clamps to [0, 1].
 pub fn srgb_encode(linear: f32) -> f32 {
-    let v = if linear.is_finite() {
-        linear.clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let v = if linear.is_finite() { linear.clamp(0.0, 1.0) } else { 0.0 };
     if v <= 0.003_130_8 {
         12.92 * v
     } else {
@@ -154,12 +139,7 @@ mod tests {
         let m = LinearSpace::AcesCg.rgb_to_xyz();
         for r in 0..3 {
             for c in 0..3 {
-                assert!(
-                    (m[r][c] - want[r][c]).abs() < 1e-6,
-                    "[{r}][{c}] {} vs {}",
-                    m[r][c],
-                    want[r][c]
-                );
+                assert!((m[r][c] - want[r][c]).abs() < 1e-6, "[{r}][{c}] {} vs {}", m[r][c], want[r][c]);
             }
         }
     }

@@ -44,23 +44,14 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
     pub(crate) fn manifest(path: &Path, message: impl Into<String>) -> Self {
-        Error::Manifest {
-            path: path.to_path_buf(),
-            message: message.into(),
-        }
+        Error::Manifest { path: path.to_path_buf(), message: message.into() }
     }
 
     pub(crate) fn image(path: &Path, message: impl Into<String>) -> Self {
-        Error::Image {
-            path: path.to_path_buf(),
-            message: message.into(),
-        }
+        Error::Image { path: path.to_path_buf(), message: message.into() }
     }
 
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
-        Error::Io {
-            path: path.to_path_buf(),
-            source,
-        }
+        Error::Io { path: path.to_path_buf(), source }
     }
 }

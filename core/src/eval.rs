@@ -130,10 +130,7 @@ pub struct Stats {
 /// Per-pixel ΔE00 between two RGB images of one size (∞ where a sample is not finite).
 pub fn delta_e_image(a: &Image, b: &Image, converter: &LabConverter) -> Result<Vec<f32>> {
     if (a.width, a.height) != (b.width, b.height) {
-        return Err(Error::Invalid(format!(
-            "images are {}x{} and {}x{}",
-            a.width, a.height, b.width, b.height
-        )));
+        return Err(Error::Invalid(format!("images are {}x{} and {}x{}", a.width, a.height, b.width, b.height)));
     }
     if a.channels.len() < 3 || b.channels.len() < 3 {
         return Err(Error::Invalid("both images need R, G and B".into()));
@@ -162,8 +159,7 @@ fn summarise(delta: &mut [f32], space: LinearSpace, white_y: f64) -> Stats {
     let pixels = delta.len();
     let non_finite = delta.iter().filter(|d| !d.is_finite()).count();
     let finite = pixels - non_finite;
-    let share =
-        |limit: f32| delta.iter().filter(|&&d| d < limit).count() as f64 / pixels.max(1) as f64;
+    let share = |limit: f32| delta.iter().filter(|&&d| d < limit).count() as f64 / pixels.max(1) as f64;
     let (under_1, under_2_3, under_5) = (share(1.0), share(2.3), share(5.0));
     let mean = if non_finite > 0 {
         f64::INFINITY
@@ -209,21 +205,13 @@ mod tests {
     #[test]
     fn ciede2000_matches_all_34_sharma_pairs() {
         let path = sharma_table();
-        let text = std::fs::read_to_string(&path)
-            .unwrap_or_else(|e| panic!("{}: {e} (set SYMLIGHT_SHARED)", path.display()));
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (set SYMLIGHT_SHARED)", path.display()));
         let mut checked = 0;
-        for line in text
-            .lines()
-            .filter(|l| !l.starts_with('#') && !l.starts_with("pair"))
-        {
+        for line in text.lines().filter(|l| !l.starts_with('#') && !l.starts_with("pair")) {
             let v: Vec<f64> = line.split(',').map(|f| f.trim().parse().unwrap()).collect();
             let got = ciede2000([v[1], v[2], v[3]], [v[4], v[5], v[6]]);
-            assert!(
-                (got - v[7]).abs() < 1e-4,
-                "pair {}: {got} vs {}",
-                v[0],
-                v[7]
-            );
+            assert!((got - v[7]).abs() < 1e-4, "pair {}: {got} vs {}", v[0], v[7]);
             // The formula is symmetric.
             assert!((ciede2000([v[4], v[5], v[6]], [v[1], v[2], v[3]]) - got).abs() < 1e-9);
             checked += 1;
@@ -234,25 +222,16 @@ mod tests {
     #[test]
     fn white_maps_to_l_100() {
         let lab = LabConverter::new(LinearSpace::Rec709, 1.0).lab([1.0; 3]);
-        assert!(
-            (lab[0] - 100.0).abs() < 1e-9 && lab[1].abs() < 1e-9 && lab[2].abs() < 1e-9,
-            "{lab:?}"
-        );
+        assert!((lab[0] - 100.0).abs() < 1e-9 && lab[1].abs() < 1e-9 && lab[2].abs() < 1e-9, "{lab:?}");
         let lab = LabConverter::new(LinearSpace::AcesCg, 1.0).lab([0.18; 3]);
-        assert!(
-            (lab[0] - 49.496).abs() < 1e-2 && lab[1].abs() < 1e-9,
-            "{lab:?}"
-        );
+        assert!((lab[0] - 49.496).abs() < 1e-2 && lab[1].abs() < 1e-9, "{lab:?}");
     }
 
     #[test]
     fn stats_count_shares_and_ranks() {
         let mut d = vec![0.5f32, 1.5, 3.0, 10.0];
         let s = summarise(&mut d, LinearSpace::Rec709, 1.0);
-        assert_eq!(
-            (s.mean, s.max, s.under_1, s.under_2_3, s.under_5),
-            (3.75, 10.0, 0.25, 0.5, 0.75)
-        );
+        assert_eq!((s.mean, s.max, s.under_1, s.under_2_3, s.under_5), (3.75, 10.0, 0.25, 0.5, 0.75));
         assert_eq!(s.p95, 10.0);
     }
 }

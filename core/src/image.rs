@@ -14,11 +14,7 @@ pub struct Image {
 impl Image {
     /// An image of `channel_count` planes filled with zeros.
     pub fn zeros(width: usize, height: usize, channel_count: usize) -> Self {
-        Image {
-            width,
-            height,
-            channels: vec![vec![0.0; width * height]; channel_count],
-        }
+        Image { width, height, channels: vec![vec![0.0; width * height]; channel_count] }
     }
 
     /// Number of pixels in one plane.
@@ -28,11 +24,7 @@ impl Image {
 
     /// `self += gain ⊙ other`, channel by channel (`gain` has one entry per channel).
     pub fn add_scaled(&mut self, other: &Image, gain: &[f32]) {
-        assert_eq!(
-            (self.width, self.height),
-            (other.width, other.height),
-            "image sizes differ"
-        );
+        assert_eq!((self.width, self.height), (other.width, other.height), "image sizes differ");
         for ((dst, src), g) in self.channels.iter_mut().zip(&other.channels).zip(gain) {
             for (d, s) in dst.iter_mut().zip(src) {
                 *d += g * s;

@@ -43,10 +43,7 @@ fn guarded<T>(path: &Path, decode: impl FnOnce() -> std::result::Result<T, x::Er
             Err(Error::image(path, "file not found"))
         }
         Ok(Err(e)) => Err(Error::image(path, format!("not a readable EXR: {e}"))),
-        Err(_) => Err(Error::image(
-            path,
-            "not a readable EXR: the decoder failed on this file",
-        )),
+        Err(_) => Err(Error::image(path, "not a readable EXR: the decoder failed on this file")),
     }
 }
 
@@ -92,9 +89,8 @@ pub struct CaptureFrames {
 
 /// Read every frame of a capture and check they all have frame 0's size.
 pub fn read_capture_frames(capture: &Capture) -> Result<CaptureFrames> {
-    let mut paths: Vec<PathBuf> = (0..capture.manifest.frames.len())
-        .map(|k| capture.frame_path(k))
-        .collect::<Result<_>>()?;
+    let mut paths: Vec<PathBuf> =
+        (0..capture.manifest.frames.len()).map(|k| capture.frame_path(k)).collect::<Result<_>>()?;
     let ambient_path = capture.ambient_path()?;
     paths.extend(ambient_path.clone());
     let mut images = Vec::with_capacity(paths.len());
@@ -103,39 +99,26 @@ pub fn read_capture_frames(capture: &Capture) -> Result<CaptureFrames> {
         if let Some(first) = images.first() {
             let first: &Image = first;
             if (image.width, image.height) != (first.width, first.height) {
-                return Err(Error::image(
-                    path,
-                    format!(
-                        "is {}x{} but {} is {}x{} (frames of one capture must match)",
-                        image.width,
-                        image.height,
-                        paths[0].display(),
-                        first.width,
-                        first.height
-                    ),
-                ));
+                return Err(Error::Invalid(format!(
+                    "{} is {}x{} but {} is {}x{} (frames of one capture must match)",
+                    path.display(),
+                    image.width,
+                    image.height,
+                    paths[0].display(),
+                    first.width,
+                    first.height
+                )));
             }
         }
         images.push(image);
     }
-    let ambient = if ambient_path.is_some() {
-        images.pop()
-    } else {
-        None
-    };
-    Ok(CaptureFrames {
-        images,
-        ambient,
-        paths,
-    })
+    let ambient = if ambient_path.is_some() { images.pop() } else { None };
+    Ok(CaptureFrames { images, ambient, paths })
 }
 
 /// Write `path` atomically: `write` fills a temporary file beside it, which is synced and
 /// renamed over `path` only if `write` succeeds.
-pub fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> Result<()>,
-) -> Result<()> {
+pub fn write_atomically(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
@@ -145,23 +128,16 @@ pub fn write_atomically(
     #[cfg(unix)]
     builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
     let temp = builder
-        .prefix(&format!(
-            ".{}.",
-            path.file_name().and_then(|n| n.to_str()).unwrap_or("out")
-        ))
+        .prefix(&format!(".{}.", path.file_name().and_then(|n| n.to_str()).unwrap_or("out")))
         .suffix(".tmp")
         .tempfile_in(dir)
         .map_err(|e| Error::io(dir, e))?;
     let (file, temp_path) = temp.into_parts();
     let mut writer = BufWriter::new(file);
     write(&mut writer)?;
-    let file = writer
-        .into_inner()
-        .map_err(|e| Error::io(path, e.into_error()))?;
+    let file = writer.into_inner().map_err(|e| Error::io(path, e.into_error()))?;
     file.sync_all().map_err(|e| Error::io(path, e))?;
-    temp_path
-        .persist(path)
-        .map_err(|e| Error::io(path, e.error))?;
+    temp_path.persist(path).map_err(|e| Error::io(path, e.error))?;
     Ok(())
 }
 
@@ -174,10 +150,7 @@ fn text(s: &str) -> x::Text {
                 vec![c.to_string()]
             } else {
                 let mut units = [0u16; 2];
-                c.encode_utf16(&mut units)
-                    .iter()
-                    .map(|u| format!("\\u{u:04x}"))
-                    .collect()
+                c.encode_utf16(&mut units).iter().map(|u| format!("\\u{u:04x}")).collect()
             }
         })
         .collect();
@@ -187,12 +160,7 @@ fn text(s: &str) -> x::Text {
 fn chromaticities(space: LinearSpace) -> x::attribute::Chromaticities {
     let c = space.chromaticities();
     let v = |p: [f64; 2]| x::Vec2(p[0] as f32, p[1] as f32);
-    x::attribute::Chromaticities {
-        red: v(c.red),
-        green: v(c.green),
-        blue: v(c.blue),
-        white: v(c.white),
-    }
+    x::attribute::Chromaticities { red: v(c.red), green: v(c.green), blue: v(c.blue), white: v(c.white) }
 }
 
 fn write_channels(
@@ -214,48 +182,25 @@ fn write_channels(
     };
     let mut layer_attributes = x::LayerAttributes::default();
     for (name, value) in attributes {
-        layer_attributes
-            .other
-            .insert(text(name), x::AttributeValue::Text(text(value)));
+        layer_attributes.other.insert(text(name), x::AttributeValue::Text(text(value)));
     }
-    let layer = x::Layer::new(
-        (width, height),
-        layer_attributes,
-        encoding,
-        x::AnyChannels::sort(list.into()),
-    );
+    let layer = x::Layer::new((width, height), layer_attributes, encoding, x::AnyChannels::sort(list.into()));
     let mut image = x::Image::from_layer(layer);
     image.attributes.chromaticities = Some(chromaticities(space));
     write_atomically(path, |out| {
-        image
-            .write()
-            .to_buffered(&mut *out)
-            .map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
+        image.write().to_buffered(&mut *out).map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
         out.flush().map_err(|e| Error::io(path, e))
     })
 }
 
 /// Write an RGB float EXR tagged with its colour space.
 pub fn write_rgb(path: &Path, image: &Image, space: LinearSpace) -> Result<()> {
-    let channels = RGB
-        .iter()
-        .zip(&image.channels)
-        .map(|(n, p)| (n.to_string(), p.as_slice()))
-        .collect();
-    write_channels(
-        path,
-        image.width,
-        image.height,
-        channels,
-        space,
-        &[(COLORSPACE_ATTRIBUTE, space.name().into())],
-    )
+    let channels = RGB.iter().zip(&image.channels).map(|(n, p)| (n.to_string(), p.as_slice())).collect();
+    write_channels(path, image.width, image.height, channels, space, &[(COLORSPACE_ATTRIBUTE, space.name().into())])
 }
 
 fn space_of(manifest: &Manifest) -> Result<LinearSpace> {
-    manifest
-        .linear_space()
-        .ok_or_else(|| Error::Invalid(format!("unknown colour space {:?}", manifest.colorspace)))
+    manifest.linear_space().ok_or_else(|| Error::Invalid(format!("unknown colour space {:?}", manifest.colorspace)))
 }
 
 /// Write a solved capture (layout in the module docs).
@@ -273,21 +218,13 @@ pub fn write_solved(path: &Path, solved: &Solved) -> Result<()> {
             channels.push((format!("ambient.{n}"), plane));
         }
     }
-    let manifest =
-        serde_json::to_string(&solved.manifest).map_err(|e| Error::Invalid(e.to_string()))?;
+    let manifest = serde_json::to_string(&solved.manifest).map_err(|e| Error::Invalid(e.to_string()))?;
     let attributes = [
         (MANIFEST_ATTRIBUTE, manifest),
         (COLORSPACE_ATTRIBUTE, space.name().to_string()),
         (VERSION_ATTRIBUTE, SOLVED_VERSION.to_string()),
     ];
-    write_channels(
-        path,
-        solved.width(),
-        solved.height(),
-        channels,
-        space,
-        &attributes,
-    )
+    write_channels(path, solved.width(), solved.height(), channels, space, &attributes)
 }
 
 /// Read a solved capture written by [`write_solved`].
@@ -312,12 +249,7 @@ pub fn read_solved(path: &Path) -> Result<Solved> {
         }
     };
     let manifest_json = attribute(MANIFEST_ATTRIBUTE).ok_or_else(|| {
-        Error::image(
-            path,
-            format!(
-                "has no {MANIFEST_ATTRIBUTE} attribute: not a solved capture from `symlight solve`"
-            ),
-        )
+        Error::image(path, format!("has no {MANIFEST_ATTRIBUTE} attribute: not a solved capture from `symlight solve`"))
     })?;
     let manifest = Manifest::parse(&manifest_json, path)?;
     let (width, height) = (layer.size.width(), layer.size.height());
@@ -329,43 +261,26 @@ pub fn read_solved(path: &Path) -> Result<Solved> {
             .find(|c| c.name.to_string() == name)
             .map(|c| c.sample_data.values_as_f32().collect())
     };
-    let require = |name: String| {
-        channel(&name).ok_or_else(|| Error::image(path, format!("has no channel {name}")))
-    };
+    let require = |name: String| channel(&name).ok_or_else(|| Error::image(path, format!("has no channel {name}")));
     let beta = Image {
         width,
         height,
-        channels: manifest
-            .fixtures
-            .iter()
-            .map(|f| require(beta_channel(f)))
-            .collect::<Result<_>>()?,
+        channels: manifest.fixtures.iter().map(|f| require(beta_channel(f))).collect::<Result<_>>()?,
     };
     let reflectance = Image {
         width,
         height,
-        channels: RGB
-            .iter()
-            .map(|c| require(format!("reflectance.{c}")))
-            .collect::<Result<_>>()?,
+        channels: RGB.iter().map(|c| require(format!("reflectance.{c}"))).collect::<Result<_>>()?,
     };
     let ambient = match channel("ambient.R") {
         Some(_) => Some(Image {
             width,
             height,
-            channels: RGB
-                .iter()
-                .map(|c| require(format!("ambient.{c}")))
-                .collect::<Result<_>>()?,
+            channels: RGB.iter().map(|c| require(format!("ambient.{c}"))).collect::<Result<_>>()?,
         }),
         None => None,
     };
-    Ok(Solved {
-        manifest,
-        beta,
-        reflectance,
-        ambient,
-    })
+    Ok(Solved { manifest, beta, reflectance, ambient })
 }
 
 /// Write an 8-bit sRGB PNG preview of a linear RGB image, scaled by `exposure` first.
@@ -396,14 +311,8 @@ pub fn read_colorspace(path: &Path) -> Result<Option<String>> {
         return Err(Error::image(path, "file not found"));
     }
     let meta = guarded(path, || exr::meta::MetaData::read_from_file(path, false))?;
-    Ok(meta.headers.first().and_then(|h| {
-        match h
-            .own_attributes
-            .other
-            .get(&x::Text::from(COLORSPACE_ATTRIBUTE))
-        {
-            Some(x::AttributeValue::Text(t)) => Some(t.to_string()),
-            _ => None,
-        }
+    Ok(meta.headers.first().and_then(|h| match h.own_attributes.other.get(&x::Text::from(COLORSPACE_ATTRIBUTE)) {
+        Some(x::AttributeValue::Text(t)) => Some(t.to_string()),
+        _ => None,
     }))
 }

@@ -17,7 +17,7 @@
 //! - [`io`]: EXR in and out (the `exr` crate), PNG previews, atomic writes;
 //! - [`scene`]: the generator of test scenes that returns each fixture's image alone;
 //! - [`eval`]: CIEDE2000 and error statistics;
-//! - [`bench`]: kernel timings against the memory-bandwidth floor.
+//! - [`bench`](mod@bench): kernel timings against the memory-bandwidth floor.
 //!
 //! Pixels live in planar [`Image`] buffers; file formats stay at the edges.
 #![forbid(unsafe_code)]

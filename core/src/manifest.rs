@@ -61,12 +61,11 @@ fn is_unit(v: &f32) -> bool {
 impl Manifest {
     /// Parse and check a manifest's text; `path` is only used to name the file in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Manifest> {
-        let value: serde_json::Value = serde_json::from_str(text)
-            .map_err(|e| Error::manifest(path, format!("not valid JSON: {e}")))?;
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| Error::manifest(path, format!("not valid JSON: {e}")))?;
         check_schema(&value, path)?;
-        let manifest: Manifest = serde_json::from_value(value).map_err(|e| {
-            Error::manifest(path, format!("does not match the manifest format: {e}"))
-        })?;
+        let manifest: Manifest = serde_json::from_value(value)
+            .map_err(|e| Error::manifest(path, format!("does not match the manifest format: {e}")))?;
         manifest.check(path)?;
         Ok(manifest)
     }
@@ -78,11 +77,7 @@ impl Manifest {
 
     /// The colour fixture `fixture` (an index into `fixtures`) gave in frame `frame`.
     pub fn emit(&self, frame: usize, fixture: usize) -> [f32; 3] {
-        self.frames[frame]
-            .emit
-            .get(&self.fixtures[fixture])
-            .copied()
-            .unwrap_or([0.0; 3])
+        self.frames[frame].emit.get(&self.fixtures[fixture]).copied().unwrap_or([0.0; 3])
     }
 
     /// The rules the schema cannot express.
@@ -112,10 +107,7 @@ impl Manifest {
             }
             for (name, rgb) in &frame.emit {
                 if rgb.iter().any(|v| !v.is_finite()) {
-                    return Err(Error::manifest(
-                        path,
-                        format!("/frames/{k}/emit/{name}: colour is not finite"),
-                    ));
+                    return Err(Error::manifest(path, format!("/frames/{k}/emit/{name}: colour is not finite")));
                 }
             }
         }
@@ -126,8 +118,7 @@ impl Manifest {
 fn schema_validator() -> &'static jsonschema::Validator {
     static VALIDATOR: OnceLock<jsonschema::Validator> = OnceLock::new();
     VALIDATOR.get_or_init(|| {
-        let schema: serde_json::Value =
-            serde_json::from_str(SCHEMA).expect("the bundled schema is valid JSON");
+        let schema: serde_json::Value = serde_json::from_str(SCHEMA).expect("the bundled schema is valid JSON");
         jsonschema::validator_for(&schema).expect("the bundled schema compiles")
     })
 }
@@ -143,10 +134,7 @@ fn check_schema(value: &serde_json::Value, path: &Path) -> Result<()> {
     if problems.is_empty() {
         Ok(())
     } else {
-        Err(Error::manifest(
-            path,
-            format!("schema violation {}", problems.join("; ")),
-        ))
+        Err(Error::manifest(path, format!("schema violation {}", problems.join("; "))))
     }
 }
 
@@ -167,11 +155,7 @@ impl Capture {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let manifest = Manifest::parse(&text, path)?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        let capture = Capture {
-            manifest,
-            path: path.to_path_buf(),
-            dir,
-        };
+        let capture = Capture { manifest, path: path.to_path_buf(), dir };
         for k in 0..capture.manifest.frames.len() {
             capture.frame_path(k)?;
         }
@@ -181,29 +165,19 @@ impl Capture {
 
     /// Where frame `k` is, checked to stay inside the manifest's folder.
     pub fn frame_path(&self, k: usize) -> Result<PathBuf> {
-        self.resolve(
-            &self.manifest.frames[k].image,
-            &format!("/frames/{k}/image"),
-        )
+        self.resolve(&self.manifest.frames[k].image, &format!("/frames/{k}/image"))
     }
 
     /// Where the ambient frame is, if there is one.
     pub fn ambient_path(&self) -> Result<Option<PathBuf>> {
-        self.manifest
-            .ambient
-            .as_deref()
-            .map(|p| self.resolve(p, "/ambient"))
-            .transpose()
+        self.manifest.ambient.as_deref().map(|p| self.resolve(p, "/ambient")).transpose()
     }
 
     fn resolve(&self, relative: &str, pointer: &str) -> Result<PathBuf> {
-        let refuse =
-            |why: &str| Error::manifest(&self.path, format!("{pointer}: {relative:?} {why}"));
+        let refuse = |why: &str| Error::manifest(&self.path, format!("{pointer}: {relative:?} {why}"));
         let rel = Path::new(relative);
         if rel.is_absolute() || relative.starts_with('\\') || relative.contains(':') {
-            return Err(refuse(
-                "is absolute; image paths must be relative to the manifest's folder",
-            ));
+            return Err(refuse("is absolute; image paths must be relative to the manifest's folder"));
         }
         let mut depth = 0usize;
         for part in rel.components() {
@@ -218,21 +192,14 @@ impl Capture {
         // A symlink may point anywhere: compare where it really lands.
         if let (Ok(real), Ok(root)) = (joined.canonicalize(), self.dir_canonical()) {
             if !real.starts_with(&root) {
-                return Err(refuse(&format!(
-                    "resolves to {}, outside the manifest's folder",
-                    real.display()
-                )));
+                return Err(refuse(&format!("resolves to {}, outside the manifest's folder", real.display())));
             }
         }
         Ok(joined)
     }
 
     fn dir_canonical(&self) -> std::io::Result<PathBuf> {
-        let dir = if self.dir.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            &self.dir
-        };
+        let dir = if self.dir.as_os_str().is_empty() { Path::new(".") } else { &self.dir };
         dir.canonicalize()
     }
 }
@@ -264,41 +231,26 @@ mod tests {
     fn schema_violation_says_where() {
         let bad = GOOD.replace("[0.07, 0.08, 0.23]}}", "[0.07, 0.08]}}");
         let err = parse(&bad).unwrap_err().to_string();
-        assert!(
-            err.starts_with("shot/capture.json: schema violation at /frames/0/emit/fill"),
-            "{err}"
-        );
+        assert!(err.starts_with("shot/capture.json: schema violation at /frames/0/emit/fill"), "{err}");
     }
 
     #[test]
     fn unknown_fixture_in_emit_is_named() {
         let bad = GOOD.replacen("\"fill\": [0.07", "\"rim\": [0.07", 1);
         let err = parse(&bad).unwrap_err().to_string();
-        assert!(
-            err.contains("/frames/0/emit: fixture \"rim\" is not in \"fixtures\""),
-            "{err}"
-        );
+        assert!(err.contains("/frames/0/emit: fixture \"rim\" is not in \"fixtures\""), "{err}");
     }
 
     #[test]
     fn unknown_colour_space_lists_the_known_ones() {
-        let err = parse(&GOOD.replace("lin_rec709", "sRGB"))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("unknown colour space \"sRGB\"") && err.contains("ACEScg"),
-            "{err}"
-        );
+        let err = parse(&GOOD.replace("lin_rec709", "sRGB")).unwrap_err().to_string();
+        assert!(err.contains("unknown colour space \"sRGB\"") && err.contains("ACEScg"), "{err}");
     }
 
     #[test]
     fn paths_may_not_leave_the_folder() {
         let m = parse(GOOD).unwrap();
-        let capture = Capture {
-            manifest: m,
-            path: "shot/capture.json".into(),
-            dir: "shot".into(),
-        };
+        let capture = Capture { manifest: m, path: "shot/capture.json".into(), dir: "shot".into() };
         assert!(capture.resolve("sub/../A.exr", "/x").is_ok());
         for bad in ["../A.exr", "/etc/passwd", "sub/../../A.exr"] {
             assert!(capture.resolve(bad, "/x").is_err(), "{bad} accepted");

@@ -32,20 +32,11 @@ impl Look {
     /// The colours of frame `k` of the schedule.
     pub fn frame(manifest: &Manifest, k: usize) -> Look {
         let n = manifest.fixtures.len();
-        Look {
-            colours: (0..n).map(|i| manifest.emit(k, i)).collect(),
-            gains: vec![1.0; n],
-            ambient: true,
-        }
+        Look { colours: (0..n).map(|i| manifest.emit(k, i)).collect(), gains: vec![1.0; n], ambient: true }
     }
 
     /// Set a fixture's colour by name.
-    pub fn set_colour(
-        &mut self,
-        manifest: &Manifest,
-        fixture: &str,
-        colour: [f32; 3],
-    ) -> Result<()> {
+    pub fn set_colour(&mut self, manifest: &Manifest, fixture: &str, colour: [f32; 3]) -> Result<()> {
         let i = fixture_index(manifest, fixture)?;
         self.colours[i] = colour;
         Ok(())
@@ -61,43 +52,25 @@ impl Look {
 
 /// The index of a fixture, or an error listing the capture's fixtures.
 pub fn fixture_index(manifest: &Manifest, fixture: &str) -> Result<usize> {
-    manifest
-        .fixtures
-        .iter()
-        .position(|f| f == fixture)
-        .ok_or_else(|| {
-            Error::Invalid(format!(
-                "no fixture {fixture:?} in capture {:?} (fixtures: {})",
-                manifest.name,
-                manifest.fixtures.join(", ")
-            ))
-        })
+    manifest.fixtures.iter().position(|f| f == fixture).ok_or_else(|| {
+        Error::Invalid(format!(
+            "no fixture {fixture:?} in capture {:?} (fixtures: {})",
+            manifest.name,
+            manifest.fixtures.join(", ")
+        ))
+    })
 }
 
 /// Relight a solved capture.
 pub fn relight(solved: &Solved, look: &Look) -> Image {
     let mut out = Image::zeros(solved.width(), solved.height(), 3);
     let beta: Vec<&[f32]> = solved.beta.channels.iter().map(Vec::as_slice).collect();
-    let reflectance: Vec<&[f32]> = solved
-        .reflectance
-        .channels
-        .iter()
-        .map(Vec::as_slice)
-        .collect();
-    let ambient: Option<Vec<&[f32]>> = solved
-        .ambient
-        .as_ref()
-        .filter(|_| look.ambient)
-        .map(|a| a.channels.iter().map(Vec::as_slice).collect());
+    let reflectance: Vec<&[f32]> = solved.reflectance.channels.iter().map(Vec::as_slice).collect();
+    let ambient: Option<Vec<&[f32]>> =
+        solved.ambient.as_ref().filter(|_| look.ambient).map(|a| a.channels.iter().map(Vec::as_slice).collect());
     let exposure = solved.manifest.frames[0].exposure;
     let coefficients = Coefficients::new(look, exposure);
-    relight_planes(
-        &coefficients,
-        &beta,
-        &reflectance,
-        ambient.as_deref(),
-        &mut out.channels,
-    );
+    relight_planes(&coefficients, &beta, &reflectance, ambient.as_deref(), &mut out.channels);
     out
 }
 
@@ -113,17 +86,9 @@ pub struct Coefficients {
 impl Coefficients {
     /// Fold a look and frame 0's exposure.
     pub fn new(look: &Look, exposure: f32) -> Self {
-        let per_fixture = [0, 1, 2].map(|c| {
-            look.colours
-                .iter()
-                .zip(&look.gains)
-                .map(|(colour, gain)| exposure * gain * colour[c])
-                .collect()
-        });
-        Coefficients {
-            per_fixture,
-            ambient: exposure,
-        }
+        let per_fixture = [0, 1, 2]
+            .map(|c| look.colours.iter().zip(&look.gains).map(|(colour, gain)| exposure * gain * colour[c]).collect());
+        Coefficients { per_fixture, ambient: exposure }
     }
 }
 
@@ -136,25 +101,20 @@ pub fn relight_planes(
     out: &mut [Vec<f32>],
 ) {
     let outputs = chunk_planes_mut(out.iter_mut(), CHUNK);
-    outputs
-        .into_par_iter()
-        .enumerate()
-        .for_each(|(chunk, mut out)| {
-            let (start, len) = (chunk * CHUNK, out[0].len());
-            let beta = window(beta, start, len);
-            let reflectance = window(reflectance, start, len);
-            let ambient = ambient.map(|a| window(a, start, len));
-            let [r, g, b] = &mut out[..] else {
-                unreachable!("three output planes")
-            };
-            let out = [&mut **r, &mut **g, &mut **b];
-            match beta.len() {
-                2 => relight_fixed::<2>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
-                3 => relight_fixed::<3>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
-                4 => relight_fixed::<4>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
-                _ => relight_any(coefficients, &beta, &reflectance, ambient.as_deref(), out),
-            }
-        });
+    outputs.into_par_iter().enumerate().for_each(|(chunk, mut out)| {
+        let (start, len) = (chunk * CHUNK, out[0].len());
+        let beta = window(beta, start, len);
+        let reflectance = window(reflectance, start, len);
+        let ambient = ambient.map(|a| window(a, start, len));
+        let [r, g, b] = &mut out[..] else { unreachable!("three output planes") };
+        let out = [&mut **r, &mut **g, &mut **b];
+        match beta.len() {
+            2 => relight_fixed::<2>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
+            3 => relight_fixed::<3>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
+            4 => relight_fixed::<4>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
+            _ => relight_any(coefficients, &beta, &reflectance, ambient.as_deref(), out),
+        }
+    });
 }
 
 /// One fused pass per pixel for a fixture count known at compile time (the common rigs).
@@ -167,14 +127,9 @@ fn relight_fixed<const N: usize>(
 ) {
     let len = out[0].len();
     let beta: [&[f32]; N] = std::array::from_fn(|i| &beta[i][..len]);
-    let k: [[f32; N]; 3] =
-        std::array::from_fn(|c| std::array::from_fn(|i| coefficients.per_fixture[c][i]));
+    let k: [[f32; N]; 3] = std::array::from_fn(|c| std::array::from_fn(|i| coefficients.per_fixture[c][i]));
     let [out_r, out_g, out_b] = out;
-    let (s_r, s_g, s_b) = (
-        &reflectance[0][..len],
-        &reflectance[1][..len],
-        &reflectance[2][..len],
-    );
+    let (s_r, s_g, s_b) = (&reflectance[0][..len], &reflectance[1][..len], &reflectance[2][..len]);
     let (out_r, out_g, out_b) = (&mut out_r[..len], &mut out_g[..len], &mut out_b[..len]);
     for p in 0..len {
         let mut light = [0.0f32; 3];

@@ -43,14 +43,8 @@ impl SceneSpec {
             width,
             height,
             lights: vec![
-                PointLight {
-                    position: [0.22 * aspect, 0.25, 0.55],
-                    intensity: 0.45,
-                },
-                PointLight {
-                    position: [0.8 * aspect, 0.72, 0.42],
-                    intensity: 0.3,
-                },
+                PointLight { position: [0.22 * aspect, 0.25, 0.55], intensity: 0.45 },
+                PointLight { position: [0.8 * aspect, 0.72, 0.42], intensity: 0.3 },
             ],
             specular: 0.0,
             ambient: 0.0,
@@ -83,7 +77,7 @@ pub fn compose(scene: &Scene, colours: &[[f32; 3]], include_ambient: bool, expos
 
 /// Add zero-mean Gaussian noise of standard deviation `sigma` (deterministic for a seed).
 pub fn add_noise(image: &mut Image, sigma: f32, seed: u64) {
-    let mut rng = SplitMix(seed ^ 0x5eed_0f_5e75);
+    let mut rng = SplitMix(seed ^ 0x5eed_5e75);
     for plane in &mut image.channels {
         for v in plane.iter_mut() {
             *v += sigma * rng.gaussian();
@@ -106,14 +100,13 @@ pub fn render(spec: &SceneSpec) -> Scene {
             let normal = terrain.normal(x, y);
             for (image, light) in fixtures.iter_mut().zip(&spec.lights) {
                 let (diffuse, specular) = terrain.shade(point, normal, light, spec.specular);
-                for c in 0..3 {
-                    image.channels[c][p] = albedo[c] * diffuse + specular;
+                for (plane, a) in image.channels.iter_mut().zip(albedo) {
+                    plane[p] = a * diffuse + specular;
                 }
             }
             if let Some(ambient) = ambient.as_mut() {
                 for c in 0..3 {
-                    ambient.channels[c][p] =
-                        spec.ambient * SKY[c] * albedo[c] * (0.5 + 0.5 * normal[2]);
+                    ambient.channels[c][p] = spec.ambient * SKY[c] * albedo[c] * (0.5 + 0.5 * normal[2]);
                 }
             }
         }
@@ -138,14 +131,7 @@ impl Terrain {
         let aspect = w as f32 / h as f32;
         let mut rng = SplitMix(spec.seed);
         let bumps: Vec<[f32; 4]> = (0..7)
-            .map(|_| {
-                [
-                    rng.uniform() * aspect,
-                    rng.uniform(),
-                    0.03 + 0.06 * rng.uniform(),
-                    0.02 + 0.07 * rng.uniform(),
-                ]
-            })
+            .map(|_| [rng.uniform() * aspect, rng.uniform(), 0.03 + 0.06 * rng.uniform(), 0.02 + 0.07 * rng.uniform()])
             .collect();
         let block = [0.45 * aspect, 0.4, 0.12 * aspect.min(1.5), 0.1];
         let noise: Vec<ValueNoise> = (0..3).map(|_| ValueNoise::new(&mut rng)).collect();
@@ -164,24 +150,12 @@ impl Terrain {
                     z = f32::max(z, top);
                 }
                 heights[y * w + x] = z;
-                let checker = if ((u * 10.0).floor() + (v * 10.0).floor()) as i64 % 2 == 0 {
-                    1.0
-                } else {
-                    0.7
-                };
-                albedo[y * w + x] =
-                    [0, 1, 2].map(|c| (0.12 + 0.78 * noise[c].at(u * 6.0, v * 6.0)) * checker);
+                let checker = if ((u * 10.0).floor() + (v * 10.0).floor()) as i64 % 2 == 0 { 1.0 } else { 0.7 };
+                albedo[y * w + x] = [0, 1, 2].map(|c| (0.12 + 0.78 * noise[c].at(u * 6.0, v * 6.0)) * checker);
             }
         }
         let max_height = heights.iter().cloned().fold(0.0, f32::max);
-        Terrain {
-            width: w,
-            height: h,
-            scale,
-            heights,
-            max_height,
-            albedo,
-        }
+        Terrain { width: w, height: h, scale, heights, max_height, albedo }
     }
 
     fn albedo(&self, x: usize, y: usize) -> [f32; 3] {
@@ -189,11 +163,7 @@ impl Terrain {
     }
 
     fn point(&self, x: usize, y: usize) -> [f32; 3] {
-        [
-            (x as f32 + 0.5) * self.scale,
-            (y as f32 + 0.5) * self.scale,
-            self.heights[y * self.width + x],
-        ]
+        [(x as f32 + 0.5) * self.scale, (y as f32 + 0.5) * self.scale, self.heights[y * self.width + x]]
     }
 
     fn height_at_pixel(&self, x: isize, y: isize) -> f32 {
@@ -209,28 +179,19 @@ impl Terrain {
         let (tx, ty) = (fx - x0, fy - y0);
         let (x0, y0) = (x0 as isize, y0 as isize);
         let top = self.height_at_pixel(x0, y0) * (1.0 - tx) + self.height_at_pixel(x0 + 1, y0) * tx;
-        let bottom = self.height_at_pixel(x0, y0 + 1) * (1.0 - tx)
-            + self.height_at_pixel(x0 + 1, y0 + 1) * tx;
+        let bottom = self.height_at_pixel(x0, y0 + 1) * (1.0 - tx) + self.height_at_pixel(x0 + 1, y0 + 1) * tx;
         top * (1.0 - ty) + bottom * ty
     }
 
     fn normal(&self, x: usize, y: usize) -> [f32; 3] {
         let (x, y) = (x as isize, y as isize);
-        let dx =
-            (self.height_at_pixel(x + 1, y) - self.height_at_pixel(x - 1, y)) / (2.0 * self.scale);
-        let dy =
-            (self.height_at_pixel(x, y + 1) - self.height_at_pixel(x, y - 1)) / (2.0 * self.scale);
+        let dx = (self.height_at_pixel(x + 1, y) - self.height_at_pixel(x - 1, y)) / (2.0 * self.scale);
+        let dy = (self.height_at_pixel(x, y + 1) - self.height_at_pixel(x, y - 1)) / (2.0 * self.scale);
         normalise([-dx, -dy, 1.0])
     }
 
     /// Diffuse irradiance and white specular from one light, shadows included.
-    fn shade(
-        &self,
-        point: [f32; 3],
-        normal: [f32; 3],
-        light: &PointLight,
-        specular: f32,
-    ) -> (f32, f32) {
+    fn shade(&self, point: [f32; 3], normal: [f32; 3], light: &PointLight, specular: f32) -> (f32, f32) {
         let to_light = [0, 1, 2].map(|i| light.position[i] - point[i]);
         let distance2 = dot(to_light, to_light);
         let l = normalise(to_light);
@@ -240,8 +201,7 @@ impl Terrain {
         }
         let irradiance = light.intensity * cos / distance2;
         let half = normalise([l[0], l[1], l[2] + 1.0]);
-        let highlight =
-            specular * dot(normal, half).max(0.0).powi(64) * light.intensity / distance2;
+        let highlight = specular * dot(normal, half).max(0.0).powi(64) * light.intensity / distance2;
         (irradiance, highlight)
     }
 
@@ -291,9 +251,7 @@ impl ValueNoise {
         let (x0, y0) = (u.floor(), v.floor());
         let smooth = |t: f32| t * t * (3.0 - 2.0 * t);
         let (tx, ty) = (smooth(u - x0), smooth(v - y0));
-        let get = |x: f32, y: f32| {
-            self.lattice[(y as i64).rem_euclid(8) as usize][(x as i64).rem_euclid(8) as usize]
-        };
+        let get = |x: f32, y: f32| self.lattice[(y as i64).rem_euclid(8) as usize][(x as i64).rem_euclid(8) as usize];
         let top = get(x0, y0) * (1.0 - tx) + get(x0 + 1.0, y0) * tx;
         let bottom = get(x0, y0 + 1.0) * (1.0 - tx) + get(x0 + 1.0, y0 + 1.0) * tx;
         top * (1.0 - ty) + bottom * ty

@@ -46,23 +46,17 @@ impl Schedule {
         let mut weight = [0.0f64; 3];
         let mut independence = [0.0f64; 3];
         for c in 0..3 {
-            let design: Vec<Vec<f64>> = (0..k)
-                .map(|f| (0..n).map(|i| f64::from(manifest.emit(f, i)[c])).collect())
-                .collect();
-            let compiled = compile_channel(&design).map_err(|why| {
-                Error::Schedule(format!("the {} channel: {why}", CHANNEL_NAMES[c]))
-            })?;
+            let design: Vec<Vec<f64>> =
+                (0..k).map(|f| (0..n).map(|i| f64::from(manifest.emit(f, i)[c])).collect()).collect();
+            let compiled = compile_channel(&design)
+                .map_err(|why| Error::Schedule(format!("the {} channel: {why}", CHANNEL_NAMES[c])))?;
             unmix[c] = (0..n)
                 .flat_map(|i| {
                     let row = &compiled.pinv[i];
                     (0..k).map(move |f| (row[f] / f64::from(manifest.frames[f].exposure)) as f32)
                 })
                 .collect();
-            ambient[c] = compiled
-                .pinv
-                .iter()
-                .map(|row| row.iter().sum::<f64>() as f32)
-                .collect();
+            ambient[c] = compiled.pinv.iter().map(|row| row.iter().sum::<f64>() as f32).collect();
             weight[c] = compiled.det;
             independence[c] = compiled.independence;
         }
@@ -80,13 +74,7 @@ impl Schedule {
         }
         let strongest = weight.iter().cloned().fold(0.0, f64::max);
         let weight = weight.map(|w| (w / strongest) as f32);
-        Ok(Schedule {
-            fixtures: n,
-            frames: k,
-            unmix,
-            ambient,
-            weight,
-        })
+        Ok(Schedule { fixtures: n, frames: k, unmix, ambient, weight })
     }
 }
 
@@ -101,13 +89,8 @@ struct CompiledChannel {
 
 fn compile_channel(design: &[Vec<f64>]) -> std::result::Result<CompiledChannel, String> {
     let (k, n) = (design.len(), design[0].len());
-    let gram: Vec<Vec<f64>> = (0..n)
-        .map(|a| {
-            (0..n)
-                .map(|b| (0..k).map(|f| design[f][a] * design[f][b]).sum())
-                .collect()
-        })
-        .collect();
+    let gram: Vec<Vec<f64>> =
+        (0..n).map(|a| (0..n).map(|b| (0..k).map(|f| design[f][a] * design[f][b]).sum()).collect()).collect();
     let norm2: f64 = (0..n).map(|i| gram[i][i]).sum();
     if norm2 <= 0.0 {
         return Err("no frame gives any light in it, so its reflectance cannot be measured".into());
@@ -134,33 +117,24 @@ fn compile_channel(design: &[Vec<f64>]) -> std::result::Result<CompiledChannel, 
     // the all-ones vector has to lie in the row space of the design.
     let sum_error: f64 = (0..n)
         .map(|i| {
-            let reproduced: f64 = (0..k)
-                .map(|f| (0..n).map(|m| pinv[m][f]).sum::<f64>() * design[f][i])
-                .sum();
+            let reproduced: f64 = (0..k).map(|f| (0..n).map(|m| pinv[m][f]).sum::<f64>() * design[f][i]).sum();
             (reproduced - 1.0).abs()
         })
         .fold(0.0, f64::max);
     if sum_error > 1e-6 {
-        return Err(
-            "the frames do not determine the total light (some fixture is never lit in it)".into(),
-        );
+        return Err("the frames do not determine the total light (some fixture is never lit in it)".into());
     }
     let det: f64 = values.iter().product();
-    Ok(CompiledChannel {
-        pinv,
-        det,
-        independence: (det / norm2.powi(n as i32)).max(0.0),
-    })
+    Ok(CompiledChannel { pinv, det, independence: (det / norm2.powi(n as i32)).max(0.0) })
 }
 
 /// Eigen-decomposition of a small symmetric matrix by cyclic Jacobi rotations:
 /// returns (eigenvalues, eigenvectors as columns).
+#[allow(clippy::needless_range_loop)] // index notation mirrors the rotation formulas
 fn symmetric_eigen(matrix: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
     let n = matrix.len();
     let mut a = matrix.to_vec();
-    let mut v: Vec<Vec<f64>> = (0..n)
-        .map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect())
-        .collect();
+    let mut v: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect()).collect();
     for _sweep in 0..64 {
         let off: f64 = (0..n)
             .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
@@ -227,30 +201,19 @@ mod tests {
     #[test]
     fn swap_weights_are_the_papers() {
         let (l1, l2) = ([0.77f64, 0.11, 0.19], [0.07f64, 0.08, 0.23]);
-        let s =
-            Schedule::compile(&swap_manifest(l1.map(|v| v as f32), l2.map(|v| v as f32))).unwrap();
+        let s = Schedule::compile(&swap_manifest(l1.map(|v| v as f32), l2.map(|v| v as f32))).unwrap();
         // Relative weights must be (L2² - L1²)² per channel.
-        let paper: Vec<f64> = (0..3)
-            .map(|c| (l2[c] * l2[c] - l1[c] * l1[c]).powi(2))
-            .collect();
+        let paper: Vec<f64> = (0..3).map(|c| (l2[c] * l2[c] - l1[c] * l1[c]).powi(2)).collect();
         let top = paper.iter().cloned().fold(0.0, f64::max);
-        for c in 0..3 {
-            assert!(
-                (f64::from(s.weight[c]) - paper[c] / top).abs() < 1e-5,
-                "channel {c}"
-            );
+        for (c, (weight, paper)) in s.weight.iter().zip(&paper).enumerate() {
+            assert!((f64::from(*weight) - paper / top).abs() < 1e-5, "channel {c}");
         }
     }
 
     #[test]
     fn identical_colours_are_refused_naming_the_fixtures() {
-        let err = Schedule::compile(&swap_manifest([0.5, 0.2, 0.1], [0.5, 0.2, 0.1]))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("fixtures key and fill have the same colours"),
-            "{err}"
-        );
+        let err = Schedule::compile(&swap_manifest([0.5, 0.2, 0.1], [0.5, 0.2, 0.1])).unwrap_err().to_string();
+        assert!(err.contains("fixtures key and fill have the same colours"), "{err}");
     }
 
     #[test]

@@ -62,16 +62,10 @@ pub struct SolveOptions {
 
 /// Read a capture's frames from disk and solve it.
 pub fn solve_capture(capture: &Capture, options: SolveOptions) -> Result<Solved> {
-    let schedule = Schedule::compile(&capture.manifest)
-        .map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
+    let schedule = Schedule::compile(&capture.manifest).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
     let mut frames = io::read_capture_frames(capture)?;
     let mut invalid = 0;
-    for (image, path) in frames
-        .images
-        .iter()
-        .chain(frames.ambient.as_ref())
-        .zip(&frames.paths)
-    {
+    for (image, path) in frames.images.iter().chain(frames.ambient.as_ref()).zip(&frames.paths) {
         let (count, first) = image.non_finite();
         if count > 0 && !options.allow_non_finite {
             let (x, y) = first.unwrap_or_default();
@@ -83,19 +77,10 @@ pub fn solve_capture(capture: &Capture, options: SolveOptions) -> Result<Solved>
         invalid += count;
     }
     if invalid > 0 {
-        let pixels =
-            zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
-        tracing::warn!(
-            pixels,
-            "pixels with NaN or infinite samples are treated as unlit"
-        );
+        let pixels = zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
+        tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
     }
-    solve(
-        &capture.manifest,
-        &schedule,
-        &frames.images,
-        frames.ambient.as_ref(),
-    )
+    solve(&capture.manifest, &schedule, &frames.images, frames.ambient.as_ref())
 }
 
 /// Set every sample of a pixel to 0 in every image where any image has a non-finite sample
@@ -124,51 +109,23 @@ fn zero_non_finite_pixels<'a>(images: impl Iterator<Item = &'a mut Image>) -> us
 }
 
 /// Solve frames (RGB, in schedule order) already in memory.
-pub fn solve(
-    manifest: &Manifest,
-    schedule: &Schedule,
-    frames: &[Image],
-    ambient: Option<&Image>,
-) -> Result<Solved> {
-    let first = frames
-        .first()
-        .ok_or_else(|| Error::Invalid("no frames to solve".into()))?;
+pub fn solve(manifest: &Manifest, schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) -> Result<Solved> {
+    let first = frames.first().ok_or_else(|| Error::Invalid("no frames to solve".into()))?;
     let (width, height) = (first.width, first.height);
     if frames.len() != schedule.frames {
-        return Err(Error::Invalid(format!(
-            "{} frames given, the schedule has {}",
-            frames.len(),
-            schedule.frames
-        )));
+        return Err(Error::Invalid(format!("{} frames given, the schedule has {}", frames.len(), schedule.frames)));
     }
     for image in frames.iter().chain(ambient) {
         if (image.width, image.height) != (width, height) || image.channels.len() != 3 {
-            return Err(Error::Invalid(
-                "frames must all be RGB images of one size".into(),
-            ));
+            return Err(Error::Invalid("frames must all be RGB images of one size".into()));
         }
     }
     let mut beta = Image::zeros(width, height, schedule.fixtures);
     let mut reflectance = Image::zeros(width, height, 3);
-    let inputs: Vec<&[f32]> = frames
-        .iter()
-        .flat_map(|f| f.channels.iter().map(Vec::as_slice))
-        .collect();
-    let ambient_planes: Option<Vec<&[f32]>> =
-        ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
-    solve_planes(
-        schedule,
-        &inputs,
-        ambient_planes.as_deref(),
-        &mut beta.channels,
-        &mut reflectance.channels,
-    );
-    Ok(Solved {
-        manifest: manifest.clone(),
-        beta,
-        reflectance,
-        ambient: ambient.cloned(),
-    })
+    let inputs: Vec<&[f32]> = frames.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect();
+    let ambient_planes: Option<Vec<&[f32]>> = ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
+    solve_planes(schedule, &inputs, ambient_planes.as_deref(), &mut beta.channels, &mut reflectance.channels);
+    Ok(Solved { manifest: manifest.clone(), beta, reflectance, ambient: ambient.cloned() })
 }
 
 /// The kernel on bare planes: `frames[k * 3 + c]` is channel `c` of frame `k`, `ambient[c]`
@@ -191,26 +148,13 @@ pub fn solve_planes(
             let (betas, refl) = out.split_at_mut(n);
             let ambient = ambient.as_deref();
             match (n, schedule.frames, ambient.is_some()) {
-                (2, 2, false) => {
-                    solve_fixed::<2, 2, false>(schedule, &inputs, ambient, betas, refl)
-                }
+                (2, 2, false) => solve_fixed::<2, 2, false>(schedule, &inputs, ambient, betas, refl),
                 (2, 2, true) => solve_fixed::<2, 2, true>(schedule, &inputs, ambient, betas, refl),
-                (2, 3, false) => {
-                    solve_fixed::<2, 3, false>(schedule, &inputs, ambient, betas, refl)
-                }
+                (2, 3, false) => solve_fixed::<2, 3, false>(schedule, &inputs, ambient, betas, refl),
                 (2, 3, true) => solve_fixed::<2, 3, true>(schedule, &inputs, ambient, betas, refl),
-                (3, 3, false) => {
-                    solve_fixed::<3, 3, false>(schedule, &inputs, ambient, betas, refl)
-                }
+                (3, 3, false) => solve_fixed::<3, 3, false>(schedule, &inputs, ambient, betas, refl),
                 (3, 3, true) => solve_fixed::<3, 3, true>(schedule, &inputs, ambient, betas, refl),
-                _ => solve_chunk(
-                    schedule,
-                    &inputs,
-                    ambient,
-                    betas,
-                    refl,
-                    &mut scratch[..(n + 1) * len],
-                ),
+                _ => solve_chunk(schedule, &inputs, ambient, betas, refl, &mut scratch[..(n + 1) * len]),
             }
         },
     );
@@ -226,18 +170,13 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
     reflectance: &mut [&mut [f32]],
 ) {
     let len = reflectance[0].len();
-    let frames: [[&[f32]; 3]; K] =
-        std::array::from_fn(|k| std::array::from_fn(|c| &frames[k * 3 + c][..len]));
+    let frames: [[&[f32]; 3]; K] = std::array::from_fn(|k| std::array::from_fn(|c| &frames[k * 3 + c][..len]));
     let dark: [&[f32]; 3] = std::array::from_fn(|c| ambient.map_or(&[][..], |a| &a[c][..len]));
-    let unmix: [[[f32; K]; N]; 3] = std::array::from_fn(|c| {
-        std::array::from_fn(|i| std::array::from_fn(|k| schedule.unmix[c][i * K + k]))
-    });
-    let dark_unmix: [[f32; N]; 3] =
-        std::array::from_fn(|c| std::array::from_fn(|i| schedule.ambient[c][i]));
+    let unmix: [[[f32; K]; N]; 3] =
+        std::array::from_fn(|c| std::array::from_fn(|i| std::array::from_fn(|k| schedule.unmix[c][i * K + k])));
+    let dark_unmix: [[f32; N]; 3] = std::array::from_fn(|c| std::array::from_fn(|i| schedule.ambient[c][i]));
     let weight = schedule.weight;
-    let [refl_r, refl_g, refl_b] = reflectance else {
-        unreachable!("three reflectance planes")
-    };
+    let [refl_r, refl_g, refl_b] = reflectance else { unreachable!("three reflectance planes") };
     let refl: [&mut [f32]; 3] = [&mut refl_r[..len], &mut refl_g[..len], &mut refl_b[..len]];
     let mut beta_slices = beta.iter_mut();
     let beta: [&mut [f32]; N] = std::array::from_fn(|_| {
@@ -275,11 +214,7 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
         }
         let renorm = if total > 0.0 { 1.0 / total } else { 0.0 };
         for i in 0..N {
-            beta[i][p] = if total > 0.0 {
-                shares[i] * renorm
-            } else {
-                equal
-            };
+            beta[i][p] = if total > 0.0 { shares[i] * renorm } else { equal };
         }
     }
 }
@@ -355,6 +290,47 @@ fn solve_chunk(
     for b in beta.iter_mut() {
         for (b, t) in b.iter_mut().zip(total.iter()) {
             *b = if *t > 0.0 { *b / t } else { equal };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// The fused kernels and the general one are the same arithmetic.
+    #[test]
+    fn fused_and_general_kernels_agree() {
+        for (frames, ambient) in [(2, false), (2, true), (3, false), (3, true)] {
+            let colours = [[0.77, 0.11, 0.19], [0.07, 0.08, 0.23], [0.3, 0.6, 0.1]];
+            let frame_json: Vec<_> = (0..frames)
+                .map(|k| serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": colours[k % 3], "fill": colours[(k + 1) % 3]}, "exposure": 1.0 + k as f32}))
+                .collect();
+            let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "lin_rec709", "fixtures": ["key", "fill"], "frames": frame_json});
+            let manifest = Manifest::parse(&text.to_string(), Path::new("t.json")).unwrap();
+            let schedule = Schedule::compile(&manifest).unwrap();
+            let len = 1000;
+            let planes: Vec<Vec<f32>> = (0..frames * 3 + 3)
+                .map(|p| (0..len).map(|i| ((i * 31 + p * 17) % 101) as f32 / 50.0).collect())
+                .collect();
+            let inputs: Vec<&[f32]> = planes[..frames * 3].iter().map(Vec::as_slice).collect();
+            let dark: Vec<&[f32]> = planes[frames * 3..].iter().map(|p| &p[..]).collect();
+            let dark = ambient.then_some(&dark[..]);
+            let (mut beta, mut refl) = (vec![vec![0.0; len]; 2], vec![vec![0.0; len]; 3]);
+            solve_planes(&schedule, &inputs, dark, &mut beta, &mut refl);
+            let (mut beta2, mut refl2) = (vec![vec![0.0; len]; 2], vec![vec![0.0; len]; 3]);
+            let mut b: Vec<&mut [f32]> = beta2.iter_mut().map(|v| &mut v[..]).collect();
+            let mut r: Vec<&mut [f32]> = refl2.iter_mut().map(|v| &mut v[..]).collect();
+            solve_chunk(&schedule, &inputs, dark, &mut b, &mut r, &mut vec![0.0; 3 * len]);
+            for (x, y) in beta
+                .iter()
+                .flatten()
+                .zip(beta2.iter().flatten())
+                .chain(refl.iter().flatten().zip(refl2.iter().flatten()))
+            {
+                assert!((x - y).abs() <= 1e-5 * x.abs().max(1.0), "{frames} frames, ambient {ambient}: {x} vs {y}");
+            }
         }
     }
 }

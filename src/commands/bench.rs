@@ -17,14 +17,8 @@ pub fn run(size: &str, runs: usize, json: bool) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!(
-        "{}x{}, {} threads, median of {} runs",
-        report.width, report.height, report.threads, report.runs
-    );
-    println!(
-        "{:<8} {:>10} {:>12} {:>8} {:>10}",
-        "kernel", "ms", "floor ms", "ratio", "fps"
-    );
+    println!("{}x{}, {} threads, median of {} runs", report.width, report.height, report.threads, report.runs);
+    println!("{:<8} {:>10} {:>12} {:>8} {:>10}", "kernel", "ms", "floor ms", "ratio", "fps");
     for (name, t) in [("relight", report.relight), ("solve", report.solve)] {
         println!(
             "{:<8} {:>10.2} {:>12.2} {:>8.2} {:>10.1}",

@@ -29,32 +29,15 @@ struct DemoLook {
 }
 
 const LOOKS: [DemoLook; 4] = [
-    DemoLook {
-        name: "tungsten_and_sky",
-        colours: [[1.0, 0.62, 0.32], [0.3, 0.5, 1.0]],
-        gains: [1.0, 1.0],
-    },
-    DemoLook {
-        name: "key_only",
-        colours: [KEY, [0.0; 3]],
-        gains: [1.0, 1.0],
-    },
-    DemoLook {
-        name: "moonlight_fill",
-        colours: [[0.9, 0.85, 0.8], [0.35, 0.55, 1.0]],
-        gains: [0.3, 2.5],
-    },
-    DemoLook {
-        name: "warm_fill_only",
-        colours: [[0.0; 3], [1.0, 0.7, 0.4]],
-        gains: [1.0, 1.5],
-    },
+    DemoLook { name: "tungsten_and_sky", colours: [[1.0, 0.62, 0.32], [0.3, 0.5, 1.0]], gains: [1.0, 1.0] },
+    DemoLook { name: "key_only", colours: [KEY, [0.0; 3]], gains: [1.0, 1.0] },
+    DemoLook { name: "moonlight_fill", colours: [[0.9, 0.85, 0.8], [0.35, 0.55, 1.0]], gains: [0.3, 2.5] },
+    DemoLook { name: "warm_fill_only", colours: [[0.0; 3], [1.0, 0.7, 0.4]], gains: [1.0, 1.5] },
 ];
 
 pub fn run(out: &Path) -> anyhow::Result<()> {
     let steps = 5 + LOOKS.len() as u64;
-    let bar = ProgressBar::new(steps)
-        .with_style(ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")?);
+    let bar = ProgressBar::new(steps).with_style(ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")?);
     let dirs = ["capture", "looks", "truth", "previews"].map(|d| out.join(d));
     for dir in &dirs {
         fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -70,16 +53,9 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     bar.set_message("writing the capture");
     let frame_a = compose(&scene, &[KEY, FILL], true, 1.0);
     let frame_b = compose(&scene, &[FILL, KEY], true, 1.0);
-    let dark = scene
-        .ambient
-        .clone()
-        .context("the demo scene has ambient")?;
+    let dark = scene.ambient.clone().context("the demo scene has ambient")?;
     let space = LinearSpace::Rec709;
-    for (name, image) in [
-        ("A.exr", &frame_a),
-        ("B.exr", &frame_b),
-        ("dark.exr", &dark),
-    ] {
+    for (name, image) in [("A.exr", &frame_a), ("B.exr", &frame_b), ("dark.exr", &dark)] {
         io::write_rgb(&capture_dir.join(name), image, space)?;
     }
     let manifest_path = capture_dir.join("capture.json");
@@ -89,11 +65,8 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
         "frames": [ {"image": "A.exr", "emit": {"key": KEY, "fill": FILL}},
                     {"image": "B.exr", "emit": {"key": FILL, "fill": KEY}} ],
         "ambient": "dark.exr" });
-    fs::write(
-        &manifest_path,
-        serde_json::to_string_pretty(&manifest)? + "\n",
-    )
-    .with_context(|| format!("cannot write {}", manifest_path.display()))?;
+    fs::write(&manifest_path, serde_json::to_string_pretty(&manifest)? + "\n")
+        .with_context(|| format!("cannot write {}", manifest_path.display()))?;
     bar.inc(1);
 
     bar.set_message("solving");
@@ -103,12 +76,7 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     bar.inc(1);
 
     let exposure = preview_exposure(&frame_a);
-    let mut sheet = vec![
-        frame_a.clone(),
-        frame_b.clone(),
-        solved.beta.clone(),
-        solved.reflectance.clone(),
-    ];
+    let mut sheet = vec![frame_a.clone(), frame_b.clone(), solved.beta.clone(), solved.reflectance.clone()];
     let mut report = Vec::new();
     for look in &LOOKS {
         bar.set_message(format!("relighting {}", look.name));
@@ -116,23 +84,14 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
         chosen.colours = look.colours.to_vec();
         chosen.gains = look.gains.to_vec();
         let relit = relight(&solved, &chosen);
-        let colours: Vec<[f32; 3]> = look
-            .colours
-            .iter()
-            .zip(look.gains)
-            .map(|(c, g)| c.map(|v| v * g))
-            .collect();
+        let colours: Vec<[f32; 3]> = look.colours.iter().zip(look.gains).map(|(c, g)| c.map(|v| v * g)).collect();
         let truth = compose(&scene, &colours, true, 1.0);
         let stats = compare(&relit, &truth, space, 1.0)?;
         let exr = looks_dir.join(format!("{}.exr", look.name));
         io::write_rgb(&exr, &relit, space)?;
         io::write_rgb(&truth_dir.join(format!("{}.exr", look.name)), &truth, space)?;
         let look_exposure = preview_exposure(&relit);
-        io::write_preview_png(
-            &looks_dir.join(format!("{}.png", look.name)),
-            &relit,
-            look_exposure,
-        )?;
+        io::write_preview_png(&looks_dir.join(format!("{}.png", look.name)), &relit, look_exposure)?;
         report.push((look.name, stats.mean, stats.max, exr));
         sheet.push(relit.scaled(look_exposure));
         bar.inc(1);
@@ -142,31 +101,10 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     let reflectance_exposure = preview_exposure(&solved.reflectance);
     io::write_preview_png(&previews_dir.join("A.png"), &frame_a, exposure)?;
     io::write_preview_png(&previews_dir.join("B.png"), &frame_b, exposure)?;
-    io::write_preview_png(
-        &previews_dir.join("beta_key.png"),
-        &first_channel(&solved.beta),
-        1.0,
-    )?;
-    io::write_preview_png(
-        &previews_dir.join("reflectance.png"),
-        &solved.reflectance,
-        reflectance_exposure,
-    )?;
-    let exposures = [
-        exposure,
-        exposure,
-        1.0,
-        reflectance_exposure,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-    ];
-    let panels: Vec<Image> = sheet
-        .iter()
-        .zip(exposures)
-        .map(|(i, e)| half_size(&first_three(i)).scaled(e))
-        .collect();
+    io::write_preview_png(&previews_dir.join("beta_key.png"), &first_channel(&solved.beta), 1.0)?;
+    io::write_preview_png(&previews_dir.join("reflectance.png"), &solved.reflectance, reflectance_exposure)?;
+    let exposures = [exposure, exposure, 1.0, reflectance_exposure, 1.0, 1.0, 1.0, 1.0];
+    let panels: Vec<Image> = sheet.iter().zip(exposures).map(|(i, e)| half_size(&first_three(i)).scaled(e)).collect();
     let contact = out.join("contact.png");
     io::write_preview_png(&contact, &tile(&panels, 4), 1.0)?;
     bar.inc(1);
@@ -174,10 +112,7 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
 
     println!("symlight demo: a {WIDTH}x{HEIGHT} two-fixture set, captured as a swapped pair plus a dark frame");
     println!("  capture   {}", manifest_path.display());
-    println!(
-        "  solved    {}  (beta.key, beta.fill, reflectance.RGB, ambient.RGB)",
-        solved_path.display()
-    );
+    println!("  solved    {}  (beta.key, beta.fill, reflectance.RGB, ambient.RGB)", solved_path.display());
     println!("  previews  {}", previews_dir.display());
     println!(
         "  contact   {}  (A, B, beta (magenta key, green fill), reflectance / four relit looks)",
@@ -185,16 +120,10 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     );
     println!("  looks, against ground truth composed from each fixture alone (CIEDE2000):");
     for (name, mean, max, path) in &report {
-        println!(
-            "    {name:<18} mean {mean:.5}  max {max:.4}  {}",
-            path.display()
-        );
+        println!("    {name:<18} mean {mean:.5}  max {max:.4}  {}", path.display());
     }
     for (name, mean, _, _) in &report {
-        ensure!(
-            *mean <= LOOK_TOLERANCE,
-            "look {name}: mean ΔE00 {mean:.4} exceeds {LOOK_TOLERANCE}"
-        );
+        ensure!(*mean <= LOOK_TOLERANCE, "look {name}: mean ΔE00 {mean:.4} exceeds {LOOK_TOLERANCE}");
     }
     Ok(())
 }
@@ -202,11 +131,7 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
 /// An exposure putting the 99th-percentile luminance of `image` at 0.9 for previews.
 fn preview_exposure(image: &Image) -> f32 {
     let mut y: Vec<f32> = (0..image.pixel_count())
-        .map(|p| {
-            0.2126 * image.channels[0][p]
-                + 0.7152 * image.channels[1][p]
-                + 0.0722 * image.channels[2][p]
-        })
+        .map(|p| 0.2126 * image.channels[0][p] + 0.7152 * image.channels[1][p] + 0.0722 * image.channels[2][p])
         .collect();
     y.sort_by(f32::total_cmp);
     let p99 = y[(y.len() * 99 / 100).min(y.len() - 1)];
@@ -218,21 +143,13 @@ fn preview_exposure(image: &Image) -> f32 {
 }
 
 fn first_channel(image: &Image) -> Image {
-    Image {
-        width: image.width,
-        height: image.height,
-        channels: vec![image.channels[0].clone()],
-    }
+    Image { width: image.width, height: image.height, channels: vec![image.channels[0].clone()] }
 }
 
 /// RGB of an image (a one-channel image becomes grey).
 fn first_three(image: &Image) -> Image {
     let channels = image.channels.iter().cycle().take(3).cloned().collect();
-    Image {
-        width: image.width,
-        height: image.height,
-        channels,
-    }
+    Image { width: image.width, height: image.height, channels }
 }
 
 /// Box-filter to half size (for the contact sheet).
@@ -251,11 +168,7 @@ fn half_size(image: &Image) -> Image {
                 .collect()
         })
         .collect();
-    Image {
-        width: w,
-        height: h,
-        channels,
-    }
+    Image { width: w, height: h, channels }
 }
 
 /// Lay equal-size RGB panels out in rows of `columns`.

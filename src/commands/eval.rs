@@ -7,29 +7,16 @@ use symlight_core::colour::LinearSpace;
 use symlight_core::eval::{compare, Stats};
 use symlight_core::io;
 
-pub fn run(
-    relit: &Path,
-    truth: &Path,
-    json: bool,
-    white: f64,
-    colorspace: Option<&str>,
-) -> anyhow::Result<()> {
+pub fn run(relit: &Path, truth: &Path, json: bool, white: f64, colorspace: Option<&str>) -> anyhow::Result<()> {
     let name = match colorspace {
         Some(name) => name.to_string(),
-        None => io::read_colorspace(truth)?
-            .or(io::read_colorspace(relit)?)
-            .unwrap_or_else(|| "lin_rec709".into()),
+        None => io::read_colorspace(truth)?.or(io::read_colorspace(relit)?).unwrap_or_else(|| "lin_rec709".into()),
     };
-    let space = LinearSpace::from_name(&name)
-        .with_context(|| format!("unknown colour space {name:?} (lin_rec709, ACEScg)"))?;
+    let space =
+        LinearSpace::from_name(&name).with_context(|| format!("unknown colour space {name:?} (lin_rec709, ACEScg)"))?;
     let (a, b) = (io::read_rgb(relit)?, io::read_rgb(truth)?);
-    let stats = compare(&a, &b, space, white).with_context(|| {
-        format!(
-            "cannot compare {} with {}",
-            relit.display(),
-            truth.display()
-        )
-    })?;
+    let stats = compare(&a, &b, space, white)
+        .with_context(|| format!("cannot compare {} with {}", relit.display(), truth.display()))?;
     if json {
         println!("{}", serde_json::to_string_pretty(&stats)?);
     } else {
@@ -39,14 +26,8 @@ pub fn run(
 }
 
 pub fn print_table(s: &Stats) {
-    println!(
-        "CIEDE2000 over {} pixels ({}, white Y = {}):",
-        s.pixels, s.colorspace, s.white_y
-    );
-    println!(
-        "  mean {:.4}  p95 {:.4}  p99 {:.4}  max {:.4}",
-        s.mean, s.p95, s.p99, s.max
-    );
+    println!("CIEDE2000 over {} pixels ({}, white Y = {}):", s.pixels, s.colorspace, s.white_y);
+    println!("  mean {:.4}  p95 {:.4}  p99 {:.4}  max {:.4}", s.mean, s.p95, s.p99, s.max);
     println!(
         "  under 1: {:.2}%  under 2.3: {:.2}%  under 5: {:.2}%",
         100.0 * s.under_1,

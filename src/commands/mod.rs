@@ -10,37 +10,13 @@ use crate::cli::Command;
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Solve {
-            manifest,
-            output,
-            allow_non_finite,
-        } => solve::run(&manifest, &output, allow_non_finite),
-        Command::Relight {
-            solved,
-            output,
-            lights,
-            gains,
-            frame,
-            no_ambient,
-            preview,
-            preview_exposure,
-        } => relight::run(&relight::Args {
-            solved,
-            output,
-            lights,
-            gains,
-            frame,
-            no_ambient,
-            preview,
-            preview_exposure,
-        }),
-        Command::Eval {
-            relit,
-            truth,
-            json,
-            white,
-            colorspace,
-        } => eval::run(&relit, &truth, json, white, colorspace.as_deref()),
+        Command::Solve { manifest, output, allow_non_finite } => solve::run(&manifest, &output, allow_non_finite),
+        Command::Relight { solved, output, lights, gains, frame, no_ambient, preview, preview_exposure } => {
+            relight::run(&relight::Args { solved, output, lights, gains, frame, no_ambient, preview, preview_exposure })
+        }
+        Command::Eval { relit, truth, json, white, colorspace } => {
+            eval::run(&relit, &truth, json, white, colorspace.as_deref())
+        }
         Command::Bench { size, runs, json } => bench::run(&size, runs, json),
         Command::Demo { out } => demo::run(&out),
     }

@@ -1,0 +1,58 @@
+//! The files we write, read by other people's tools: OpenEXR's `exrheader` and OpenImageIO's
+//! `oiiotool` (installed by `make test`).
+
+use std::process::Command;
+
+use symlight_core::io;
+use symlight_core::scene::{render, SceneSpec};
+
+use crate::util::*;
+
+fn tool(name: &str, args: &[&std::ffi::OsStr]) -> String {
+    let output = Command::new(name)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{name} is needed for this test (make test installs it): {e}"));
+    assert!(output.status.success(), "{name} failed: {}", String::from_utf8_lossy(&output.stderr));
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+#[test]
+fn solved_exr_is_read_by_exrheader_and_oiiotool() {
+    let dir = temp();
+    let scene = render(&SceneSpec::two_fixtures(64, 40, 2));
+    let solved_path = solve(&write_capture(dir.path(), &scene, &swap_pair(), &Default::default()));
+
+    let header = tool("exrheader", &[solved_path.as_os_str()]);
+    for channel in ["beta.key", "beta.fill", "reflectance.R", "reflectance.G", "reflectance.B"] {
+        assert!(header.contains(&format!("{channel}, 32-bit floating-point")), "{channel} missing:\n{header}");
+    }
+    assert!(header.contains("compression (type compression): zip"), "{header}");
+    assert!(header.contains("symlight:manifest (type string)"), "{header}");
+    assert!(header.contains("symlight:colorspace (type string): \"lin_rec709\""), "{header}");
+    assert!(header.contains("red   (0.64 0.33)"), "chromaticities:\n{header}");
+
+    // OpenImageIO's own statistics of β must agree with ours.
+    let ours = io::read_solved(&solved_path).unwrap();
+    let mean: f64 = ours.beta.channels[0].iter().map(|&v| f64::from(v)).sum::<f64>() / ours.beta.pixel_count() as f64;
+    let stats =
+        tool("oiiotool", &[solved_path.as_os_str(), "--ch".as_ref(), "beta.key".as_ref(), "--printstats".as_ref()]);
+    let avg_line = stats.lines().find(|l| l.trim_start().starts_with("Stats Avg:")).expect("oiiotool printed stats");
+    let theirs: f64 = avg_line.split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert!((theirs - mean).abs() < 1e-5, "oiiotool mean {theirs} vs ours {mean}");
+}
+
+#[test]
+fn relit_exr_is_tagged_rgb() {
+    let dir = temp();
+    let scene = render(&SceneSpec::two_fixtures(32, 20, 2));
+    let solved = solve(&write_capture(dir.path(), &scene, &swap_pair(), &Default::default()));
+    let out = dir.path().join("relit.exr");
+    succeeds(&symlight([std::ffi::OsStr::new("relight"), solved.as_os_str(), "-o".as_ref(), out.as_os_str()]));
+    let info = tool("oiiotool", &["--info".as_ref(), "-v".as_ref(), out.as_os_str()]);
+    assert!(
+        info.contains("32 x   20, 3 channel, float openexr") || info.contains("32 x 20, 3 channel, float openexr"),
+        "{info}"
+    );
+    assert!(info.contains("channel list: R, G, B"), "{info}");
+}

@@ -1,0 +1,9 @@
+//! End-to-end tests: they run the built `symlight` binary on scenes rendered by the project's
+//! generator and check the files it writes against ground truth composed by linearity.
+
+mod util;
+
+mod bad_input;
+mod cli;
+mod interop;
+mod physics;

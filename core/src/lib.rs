@@ -20,6 +20,37 @@
 //! - [`bench`](mod@bench): kernel timings against the memory-bandwidth floor.
 //!
 //! Pixels live in planar [`Image`] buffers; file formats stay at the edges.
+//!
+//! # Example: solve a swapped pair in memory and relight it
+//!
+//! ```
+//! use symlight_core::manifest::Manifest;
+//! use symlight_core::relight::{relight, Look};
+//! use symlight_core::scene::{compose, render, SceneSpec};
+//! use symlight_core::schedule::Schedule;
+//! use symlight_core::{eval, colour::LinearSpace, solve::solve};
+//!
+//! let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+//! let manifest = Manifest::parse(&serde_json::json!({
+//!     "symlight": 1, "name": "doc", "colorspace": "lin_rec709", "fixtures": ["key", "fill"],
+//!     "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}},
+//!                {"image": "B.exr", "emit": {"key": fill, "fill": key}}]
+//! }).to_string(), "doc.json".as_ref())?;
+//!
+//! // Ground truth by linearity: each fixture's image alone, composed under any colours.
+//! let scene = render(&SceneSpec::two_fixtures(64, 40, 1));
+//! let frames = [compose(&scene, &[key, fill], false, 1.0), compose(&scene, &[fill, key], false, 1.0)];
+//!
+//! let solved = solve(&manifest, &Schedule::compile(&manifest)?, &frames, None)?;
+//! let mut look = Look::captured(&manifest);
+//! look.set_colour(&manifest, "fill", [0.2, 0.45, 1.0])?;
+//! let relit = relight(&solved, &look);
+//!
+//! let truth = compose(&scene, &[key, [0.2, 0.45, 1.0]], false, 1.0);
+//! let stats = eval::compare(&relit, &truth, LinearSpace::Rec709, 1.0)?;
+//! assert!(stats.mean < 0.01);
+//! # Ok::<(), symlight_core::Error>(())
+//! ```
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 

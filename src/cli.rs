@@ -30,6 +30,9 @@ pub enum Command {
         /// Treat NaN or infinite pixels as unlit (counted in the log) instead of failing.
         #[arg(long)]
         allow_non_finite: bool,
+        /// The colour space to solve in (default: the config's scene_linear role).
+        #[arg(long, value_name = "NAME")]
+        working_space: Option<String>,
     },
     /// Relight a solved capture with new fixture colours and gains.
     Relight {
@@ -70,7 +73,7 @@ pub enum Command {
         /// Scene-linear luminance taken as diffuse white (L* = 100).
         #[arg(long, default_value_t = 1.0)]
         white: f64,
-        /// Colour space of both images (default: the files' symlight:colorspace, else lin_rec709).
+        /// Colour space of both images (default: the files' symlight:colorspace, else scene_linear).
         #[arg(long)]
         colorspace: Option<String>,
     },

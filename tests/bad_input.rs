@@ -4,7 +4,6 @@ use std::ffi::OsStr;
 use std::fs;
 use std::path::Path;
 
-use symlight_core::colour::LinearSpace;
 use symlight_core::io;
 use symlight_core::scene::{compose, render, SceneSpec};
 
@@ -65,21 +64,21 @@ fn truncated_frame_is_named() {
     let b = dir.path().join("B.exr");
     let bytes = fs::read(&b).unwrap();
     fs::write(&b, &bytes[..bytes.len() / 2]).unwrap();
-    solve_fails(dir.path(), &manifest, &["B.exr", "not a readable EXR"]);
+    solve_fails(dir.path(), &manifest, &["B.exr", "not a readable"]);
 }
 
 #[test]
 fn garbage_frame_is_named() {
     let (dir, manifest) = good_capture();
     fs::write(dir.path().join("A.exr"), b"this is not an image").unwrap();
-    solve_fails(dir.path(), &manifest, &["A.exr", "not a readable EXR"]);
+    solve_fails(dir.path(), &manifest, &["A.exr", "not a readable"]);
 }
 
 #[test]
 fn frames_of_different_sizes_are_refused() {
     let (dir, manifest) = good_capture();
     let other = compose(&render(&SceneSpec::two_fixtures(40, 32, 1)), &[FILL, KEY], false, 1.0);
-    io::write_rgb(&dir.path().join("B.exr"), &other, LinearSpace::Rec709).unwrap();
+    io::write_rgb(&dir.path().join("B.exr"), &other, &tag()).unwrap();
     solve_fails(dir.path(), &manifest, &["B.exr is 40x32 but", "A.exr is 48x32 (frames of one capture must match)"]);
 }
 
@@ -112,7 +111,7 @@ fn non_finite_pixels_are_counted_and_refused_unless_allowed() {
     let mut a = io::read_rgb(&a_path).unwrap();
     a.channels[1][5 * 48 + 7] = f32::NAN;
     a.channels[0][9 * 48 + 2] = f32::INFINITY;
-    io::write_rgb(&a_path, &a, LinearSpace::Rec709).unwrap();
+    io::write_rgb(&a_path, &a, &tag()).unwrap();
     solve_fails(dir.path(), &manifest, &["A.exr", "2 samples are NaN or infinite (first at pixel 7,5)"]);
 
     let out = dir.path().join("solved.exr");

@@ -3,6 +3,7 @@
 use std::ffi::OsStr;
 
 use symlight_core::colour::{invert3, mul_vec, LinearSpace};
+use symlight_core::io::Tag;
 use symlight_core::{io, Image};
 
 use crate::util::*;
@@ -37,15 +38,16 @@ fn eval_reproduces_a_sharma_pair_end_to_end() {
     // Pair 17 of Sharma et al. (2005): (50, 2.5, 0) vs (73, 25, -18), ΔE00 = 27.1492; both in gamut.
     let dir = temp();
     let (a, b) = (dir.path().join("a.exr"), dir.path().join("b.exr"));
-    io::write_rgb(&a, &flat(lab_to_rgb([50.0, 2.5, 0.0])), LinearSpace::Rec709).unwrap();
-    io::write_rgb(&b, &flat(lab_to_rgb([73.0, 25.0, -18.0])), LinearSpace::Rec709).unwrap();
+    io::write_rgb(&a, &flat(lab_to_rgb([50.0, 2.5, 0.0])), &Tag::linear(LinearSpace::Rec709)).unwrap();
+    io::write_rgb(&b, &flat(lab_to_rgb([73.0, 25.0, -18.0])), &Tag::linear(LinearSpace::Rec709)).unwrap();
     let json = succeeds(&symlight([OsStr::new("eval"), a.as_os_str(), b.as_os_str(), "--json".as_ref()]));
     let stats: serde_json::Value = serde_json::from_str(&json).unwrap();
     let mean = stats["mean"].as_f64().unwrap();
     assert!((mean - 27.1492).abs() < 2e-3, "mean {mean}");
     assert_eq!(stats["pixels"], 32);
     assert_eq!(stats["under_5"], 0.0);
-    assert_eq!(stats["colorspace"], "lin_rec709");
+    // The file's tag, resolved in the active config (OpenColorIO's canonical name for lin_rec709).
+    assert_eq!(stats["colorspace"], "Linear Rec.709 (sRGB)");
     for key in ["p95", "p99", "max", "under_1", "under_2_3", "white_y"] {
         assert!(stats[key].is_number(), "{key} missing: {json}");
     }

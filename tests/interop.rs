@@ -29,8 +29,9 @@ fn solved_exr_is_read_by_exrheader_and_oiiotool() {
     }
     assert!(header.contains("compression (type compression): zip"), "{header}");
     assert!(header.contains("symlight:manifest (type string)"), "{header}");
-    assert!(header.contains("symlight:colorspace (type string): \"lin_rec709\""), "{header}");
-    assert!(header.contains("red   (0.64 0.33)"), "chromaticities:\n{header}");
+    assert!(header.contains("symlight:colorspace (type string): \"ACEScg\""), "{header}");
+    assert!(header.contains("symlight:betaColorspace (type string): \"Raw\""), "{header}");
+    assert!(header.contains("red   (0.713 0.293)"), "chromaticities:\n{header}");
 
     // OpenImageIO's own statistics of β must agree with ours.
     let ours = io::read_solved(&solved_path).unwrap();

@@ -170,7 +170,8 @@ fn no_worse_than_the_paper(scene: &Scene, noise: f32, what: &str) {
         let paper = symlight_core::eval::compare(
             &paper_relight(&a, &b, KEY, FILL, *look),
             &truth,
-            symlight_core::colour::LinearSpace::Rec709,
+            &symlight_core::colour::LinearSpaces,
+            "ACEScg",
             1.0,
         )
         .unwrap()

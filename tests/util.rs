@@ -4,7 +4,8 @@ use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use symlight_core::colour::LinearSpace;
+use symlight_core::colour::{LinearSpace, LinearSpaces};
+use symlight_core::io::Tag;
 use symlight_core::eval::compare;
 use symlight_core::scene::{add_noise, compose, Scene};
 use symlight_core::{io, Image};
@@ -85,20 +86,20 @@ pub fn write_capture(dir: &Path, scene: &Scene, frames: &[FrameSpec], options: &
         if options.noise > 0.0 {
             add_noise(&mut image, options.noise, 100 + k as u64);
         }
-        io::write_rgb(&dir.join(frame.name), &image, LinearSpace::Rec709).unwrap();
+        io::write_rgb(&dir.join(frame.name), &image, &tag()).unwrap();
         let emit: serde_json::Map<String, serde_json::Value> =
             (0..n).map(|i| (fixtures[i].to_string(), serde_json::json!(frame.colours[i]))).collect();
         frame_json.push(serde_json::json!({ "image": frame.name, "emit": emit, "exposure": frame.exposure }));
     }
     let mut manifest = serde_json::json!({
-        "symlight": 1, "name": "test_shot", "colorspace": "lin_rec709",
+        "symlight": 1, "name": "test_shot", "colorspace": "ACEScg",
         "fixtures": fixtures[..n], "frames": frame_json });
     if options.ambient {
         let mut dark = scene.ambient.clone().expect("scene has ambient");
         if options.noise > 0.0 {
             add_noise(&mut dark, options.noise, 99);
         }
-        io::write_rgb(&dir.join("dark.exr"), &dark, LinearSpace::Rec709).unwrap();
+        io::write_rgb(&dir.join("dark.exr"), &dark, &tag()).unwrap();
         manifest["ambient"] = "dark.exr".into();
     }
     let path = dir.join("capture.json");
@@ -113,9 +114,15 @@ pub fn solve(manifest: &Path) -> PathBuf {
     out
 }
 
-/// Mean ΔE00 of an image file against an in-memory truth (Rec.709, white Y = 1).
+/// Test captures are ACEScg: the working space of the built-in OpenColorIO config, so the
+/// solve runs in the space the ground truth is composed in.
+pub fn tag() -> Tag {
+    Tag::linear(LinearSpace::AcesCg)
+}
+
+/// Mean ΔE00 of an image file against an in-memory truth (ACEScg, white Y = 1).
 pub fn delta_e(path: &Path, truth: &Image) -> f64 {
-    compare(&io::read_rgb(path).unwrap(), truth, LinearSpace::Rec709, 1.0).unwrap().mean
+    compare(&io::read_rgb(path).unwrap(), truth, &LinearSpaces, "ACEScg", 1.0).unwrap().mean
 }
 
 /// A fresh temporary folder.

@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::colour::{mul_vec, LinearSpace};
+use crate::colour::{mul_vec, ColourSystem};
 use crate::{Error, Image, Result};
 
 /// CIEDE2000 colour difference of two CIELAB colours (Sharma, Wu & Dalal 2005).
@@ -87,10 +87,11 @@ pub struct LabConverter {
 }
 
 impl LabConverter {
-    /// The converter for `space` with diffuse white at luminance `white_y`.
-    pub fn new(space: LinearSpace, white_y: f64) -> Self {
-        let matrix = space.rgb_to_xyz();
-        let white = mul_vec(&matrix, [white_y; 3]);
+    /// The converter for RGB with this RGB→XYZ matrix and diffuse white at luminance
+    /// `white_y`: the white point is the XYZ of RGB (1, 1, 1) scaled to that luminance.
+    pub fn new(matrix: [[f64; 3]; 3], white_y: f64) -> Self {
+        let white = mul_vec(&matrix, [1.0; 3]);
+        let white = white.map(|v| v * white_y / white[1]);
         LabConverter { matrix, white }
     }
 
@@ -149,13 +150,15 @@ pub fn delta_e_image(a: &Image, b: &Image, converter: &LabConverter) -> Result<V
         .collect())
 }
 
-/// Compare two images: ΔE00 statistics in `space` with diffuse white at `white_y`.
-pub fn compare(a: &Image, b: &Image, space: LinearSpace, white_y: f64) -> Result<Stats> {
-    let mut delta = delta_e_image(a, b, &LabConverter::new(space, white_y))?;
-    Ok(summarise(&mut delta, space, white_y))
+/// Compare two images in colour space `space` of `system`, diffuse white at `white_y`.
+pub fn compare(a: &Image, b: &Image, system: &dyn ColourSystem, space: &str, white_y: f64) -> Result<Stats> {
+    let space = system.canonical(space).map_err(Error::Invalid)?;
+    let matrix = system.rgb_to_xyz(&space).map_err(Error::Invalid)?;
+    let mut delta = delta_e_image(a, b, &LabConverter::new(matrix, white_y))?;
+    Ok(summarise(&mut delta, &space, white_y))
 }
 
-fn summarise(delta: &mut [f32], space: LinearSpace, white_y: f64) -> Stats {
+fn summarise(delta: &mut [f32], space: &str, white_y: f64) -> Stats {
     let pixels = delta.len();
     let non_finite = delta.iter().filter(|d| !d.is_finite()).count();
     let finite = pixels - non_finite;
@@ -184,7 +187,7 @@ fn summarise(delta: &mut [f32], space: LinearSpace, white_y: f64) -> Stats {
         under_2_3,
         under_5,
         non_finite,
-        colorspace: space.name().to_string(),
+        colorspace: space.to_string(),
         white_y,
     }
 }
@@ -221,16 +224,17 @@ mod tests {
 
     #[test]
     fn white_maps_to_l_100() {
-        let lab = LabConverter::new(LinearSpace::Rec709, 1.0).lab([1.0; 3]);
+        use crate::colour::LinearSpace;
+        let lab = LabConverter::new(LinearSpace::Rec709.rgb_to_xyz(), 1.0).lab([1.0; 3]);
         assert!((lab[0] - 100.0).abs() < 1e-9 && lab[1].abs() < 1e-9 && lab[2].abs() < 1e-9, "{lab:?}");
-        let lab = LabConverter::new(LinearSpace::AcesCg, 1.0).lab([0.18; 3]);
+        let lab = LabConverter::new(LinearSpace::AcesCg.rgb_to_xyz(), 1.0).lab([0.18; 3]);
         assert!((lab[0] - 49.496).abs() < 1e-2 && lab[1].abs() < 1e-9, "{lab:?}");
     }
 
     #[test]
     fn stats_count_shares_and_ranks() {
         let mut d = vec![0.5f32, 1.5, 3.0, 10.0];
-        let s = summarise(&mut d, LinearSpace::Rec709, 1.0);
+        let s = summarise(&mut d, "lin_rec709", 1.0);
         assert_eq!((s.mean, s.max, s.under_1, s.under_2_3, s.under_5), (3.75, 10.0, 0.25, 0.5, 0.75));
         assert_eq!(s.p95, 10.0);
     }

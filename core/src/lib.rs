@@ -28,11 +28,11 @@
 //! use symlight_core::relight::{relight, Look};
 //! use symlight_core::scene::{compose, render, SceneSpec};
 //! use symlight_core::schedule::Schedule;
-//! use symlight_core::{eval, colour::LinearSpace, solve::solve};
+//! use symlight_core::{eval, colour::LinearSpaces, solve::solve};
 //!
 //! let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
 //! let manifest = Manifest::parse(&serde_json::json!({
-//!     "symlight": 1, "name": "doc", "colorspace": "lin_rec709", "fixtures": ["key", "fill"],
+//!     "symlight": 1, "name": "doc", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
 //!     "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}},
 //!                {"image": "B.exr", "emit": {"key": fill, "fill": key}}]
 //! }).to_string(), "doc.json".as_ref())?;
@@ -47,11 +47,13 @@
 //! let relit = relight(&solved, &look);
 //!
 //! let truth = compose(&scene, &[key, [0.2, 0.45, 1.0]], false, 1.0);
-//! let stats = eval::compare(&relit, &truth, LinearSpace::Rec709, 1.0)?;
+//! let stats = eval::compare(&relit, &truth, &LinearSpaces, "ACEScg", 1.0).unwrap();
 //! assert!(stats.mean < 0.01);
 //! # Ok::<(), symlight_core::Error>(())
 //! ```
-#![forbid(unsafe_code)]
+// Unsafe code is forbidden except in the cxx bridges (`colour::ocio`, `io::oiio`), which allow it.
+#![cfg_attr(not(any(feature = "ocio", feature = "oiio")), forbid(unsafe_code))]
+#![cfg_attr(any(feature = "ocio", feature = "oiio"), deny(unsafe_code))]
 #![warn(missing_docs)]
 
 pub mod bench;

@@ -11,7 +11,7 @@ use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
 
-use crate::colour::LinearSpace;
+use crate::colour::{kelvin_to_xyz, ColourSystem};
 use crate::{Error, Result};
 
 /// The JSON Schema every manifest must satisfy (the file under `schemas/`, compiled in).
@@ -27,8 +27,11 @@ pub struct Manifest {
     pub symlight: u32,
     /// The capture's name (shot and take), used for output names.
     pub name: String,
-    /// The linear colour space of frames and emit colours.
+    /// The colour space of the frames (and of the emit colours unless `emit_colorspace` says).
     pub colorspace: String,
+    /// The colour space of the emit colours, when not `colorspace`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub emit_colorspace: Option<String>,
     /// Fixture names, in the order of the solved β channels.
     pub fixtures: Vec<String>,
     /// The frames of the colour schedule; frame 0 is the reference.
@@ -43,11 +46,37 @@ pub struct Manifest {
 pub struct FrameSpec {
     /// Image path relative to the manifest's folder.
     pub image: String,
-    /// Linear RGB each fixture gave; a fixture left out was off.
-    pub emit: BTreeMap<String, [f32; 3]>,
+    /// The EXR layer (or part) holding the frame's R, G, B; the unnamed layer when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layer: Option<String>,
+    /// The frame's colour space, when not the manifest's `colorspace`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub colorspace: Option<String>,
+    /// The colour each fixture gave; a fixture left out was off.
+    pub emit: BTreeMap<String, Emit>,
     /// Exposure gain of the frame relative to the ambient frame.
     #[serde(default = "unit_exposure", skip_serializing_if = "is_unit")]
     pub exposure: f32,
+}
+
+/// A fixture's colour in one frame: RGB, or a correlated colour temperature.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Emit {
+    /// Linear RGB in the emit colour space.
+    Rgb([f32; 3]),
+    /// A black body at `kelvin`, `tint` Δuv off the Planckian locus (positive = green), with
+    /// luminance `intensity`, converted through D65-adapted CIE XYZ.
+    Temperature {
+        /// Correlated colour temperature, 1667–25000 K.
+        kelvin: f32,
+        /// Δuv from the locus.
+        #[serde(default)]
+        tint: f32,
+        /// Luminance (Y) of the light.
+        #[serde(default = "unit_exposure")]
+        intensity: f32,
+    },
 }
 
 fn unit_exposure() -> f32 {
@@ -70,29 +99,51 @@ impl Manifest {
         Ok(manifest)
     }
 
-    /// The colour space the frames are in.
-    pub fn linear_space(&self) -> Option<LinearSpace> {
-        LinearSpace::from_name(&self.colorspace)
+    /// The RGB fixture `fixture` (an index into `fixtures`) gave in frame `frame`, in the
+    /// manifest's working colours (see [`Manifest::in_working_space`]); off is black.
+    pub fn emit(&self, frame: usize, fixture: usize) -> [f32; 3] {
+        match self.frames[frame].emit.get(&self.fixtures[fixture]) {
+            Some(Emit::Rgb(rgb)) => *rgb,
+            Some(Emit::Temperature { .. }) => panic!("emit colours must be resolved with in_working_space first"),
+            None => [0.0; 3],
+        }
     }
 
-    /// The colour fixture `fixture` (an index into `fixtures`) gave in frame `frame`.
-    pub fn emit(&self, frame: usize, fixture: usize) -> [f32; 3] {
-        self.frames[frame].emit.get(&self.fixtures[fixture]).copied().unwrap_or([0.0; 3])
+    /// Whether every colour is RGB in one space (what [`Manifest::in_working_space`] returns).
+    pub fn is_resolved(&self) -> bool {
+        self.emit_colorspace.is_none()
+            && self.frames.iter().all(|f| f.colorspace.is_none() && f.emit.values().all(|e| matches!(e, Emit::Rgb(_))))
+    }
+
+    /// This manifest with every emit colour converted to RGB in `working` (temperatures through
+    /// D65-adapted XYZ), `colorspace` set to `working`, and no per-frame or emit colour spaces:
+    /// the form the solver and a solved file hold. `path` names the manifest in errors.
+    pub fn in_working_space(&self, system: &dyn ColourSystem, working: &str, path: &Path) -> Result<Manifest> {
+        let emit_space = self.emit_colorspace.as_deref().unwrap_or(&self.colorspace);
+        let pointer = if self.emit_colorspace.is_some() { "/emit_colorspace" } else { "/colorspace" };
+        let emit_space = system.canonical(emit_space).map_err(|e| Error::manifest(path, format!("{pointer}: {e}")))?;
+        let mut resolved = self.clone();
+        for (k, frame) in resolved.frames.iter_mut().enumerate() {
+            frame.colorspace = None;
+            for (name, emit) in frame.emit.iter_mut() {
+                let at = |e: String| Error::manifest(path, format!("/frames/{k}/emit/{name}: {e}"));
+                let rgb = match *emit {
+                    Emit::Rgb(rgb) => system.convert_colour(rgb, &emit_space, working).map_err(at)?,
+                    Emit::Temperature { kelvin, tint, intensity } => {
+                        let xyz = kelvin_to_xyz(f64::from(kelvin), f64::from(tint)).map_err(at)?;
+                        system.xyz_to(xyz.map(|v| v * f64::from(intensity)), working).map_err(at)?
+                    }
+                };
+                *emit = Emit::Rgb(rgb.map(|v| v.max(0.0)));
+            }
+        }
+        resolved.colorspace = working.to_string();
+        resolved.emit_colorspace = None;
+        Ok(resolved)
     }
 
     /// The rules the schema cannot express.
     fn check(&self, path: &Path) -> Result<()> {
-        if self.linear_space().is_none() {
-            let known: Vec<&str> = LinearSpace::NAMES.iter().map(|(n, _)| *n).collect();
-            return Err(Error::manifest(
-                path,
-                format!(
-                    "/colorspace: unknown colour space {:?}; without OpenColorIO the known linear spaces are {}",
-                    self.colorspace,
-                    known.join(", ")
-                ),
-            ));
-        }
         for (k, frame) in self.frames.iter().enumerate() {
             for name in frame.emit.keys() {
                 if !self.fixtures.contains(name) {
@@ -105,8 +156,11 @@ impl Manifest {
                     ));
                 }
             }
-            for (name, rgb) in &frame.emit {
-                if rgb.iter().any(|v| !v.is_finite()) {
+            for (name, emit) in &frame.emit {
+                if let Emit::Rgb(rgb) = emit {
+                    if rgb.iter().all(|v| v.is_finite()) {
+                        continue;
+                    }
                     return Err(Error::manifest(path, format!("/frames/{k}/emit/{name}: colour is not finite")));
                 }
             }
@@ -239,12 +293,6 @@ mod tests {
         let bad = GOOD.replacen("\"fill\": [0.07", "\"rim\": [0.07", 1);
         let err = parse(&bad).unwrap_err().to_string();
         assert!(err.contains("/frames/0/emit: fixture \"rim\" is not in \"fixtures\""), "{err}");
-    }
-
-    #[test]
-    fn unknown_colour_space_lists_the_known_ones() {
-        let err = parse(&GOOD.replace("lin_rec709", "sRGB")).unwrap_err().to_string();
-        assert!(err.contains("unknown colour space \"sRGB\"") && err.contains("ACEScg"), "{err}");
     }
 
     #[test]

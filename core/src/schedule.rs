@@ -35,6 +35,11 @@ pub struct Schedule {
 impl Schedule {
     /// Compile a manifest's schedule; refuses one where no channel tells the fixtures apart.
     pub fn compile(manifest: &Manifest) -> Result<Schedule> {
+        if !manifest.is_resolved() {
+            return Err(Error::Invalid(
+                "the manifest's colours must be converted to one space first (Manifest::in_working_space)".into(),
+            ));
+        }
         let (n, k) = (manifest.fixtures.len(), manifest.frames.len());
         if k < n {
             return Err(Error::Schedule(format!(

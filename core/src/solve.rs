@@ -18,6 +18,7 @@
 use rayon::prelude::*;
 
 use crate::image::{chunk_planes_mut, window};
+use crate::colour::ColourSystem;
 use crate::manifest::{Capture, Manifest};
 use crate::schedule::Schedule;
 use crate::{io, Error, Image, Result};
@@ -53,17 +54,36 @@ impl Solved {
     }
 }
 
-/// What [`solve_capture`] may tolerate.
-#[derive(Debug, Clone, Copy, Default)]
+/// How [`solve_capture`] works.
+#[derive(Debug, Clone, Default)]
 pub struct SolveOptions {
     /// Treat NaN/infinite pixels as unlit (counted and logged) instead of refusing the frame.
     pub allow_non_finite: bool,
+    /// The space to solve in; default: the colour system's working space (scene_linear role).
+    pub working_space: Option<String>,
 }
 
-/// Read a capture's frames from disk and solve it.
-pub fn solve_capture(capture: &Capture, options: SolveOptions) -> Result<Solved> {
-    let schedule = Schedule::compile(&capture.manifest).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
+/// Read a capture's frames from disk, convert them to the working space and solve.
+pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &SolveOptions) -> Result<Solved> {
+    let manifest = &capture.manifest;
+    let at_manifest = |pointer: &str, e: String| Error::manifest(&capture.path, format!("{pointer}: {e}"));
+    let working = match &options.working_space {
+        Some(name) => system.canonical(name).map_err(|e| Error::Invalid(format!("--working-space: {e}")))?,
+        None => system.default_working_space(&manifest.colorspace).map_err(|e| at_manifest("/colorspace", e))?,
+    };
+    let resolved = manifest.in_working_space(system, &working, &capture.path)?;
+    let schedule = Schedule::compile(&resolved).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
     let mut frames = io::read_capture_frames(capture)?;
+    let frame_spaces: Vec<(String, String)> = (0..frames.paths.len())
+        .map(|k| {
+            let (pointer, name) = match manifest.frames.get(k).and_then(|f| f.colorspace.as_deref()) {
+                Some(name) => (format!("/frames/{k}/colorspace"), name),
+                None => ("/colorspace".to_string(), manifest.colorspace.as_str()),
+            };
+            let canonical = system.canonical(name).map_err(|e| at_manifest(&pointer, e))?;
+            Ok((pointer, canonical))
+        })
+        .collect::<Result<_>>()?;
     let mut invalid = 0;
     for (image, path) in frames.images.iter().chain(frames.ambient.as_ref()).zip(&frames.paths) {
         let (count, first) = image.non_finite();
@@ -80,7 +100,16 @@ pub fn solve_capture(capture: &Capture, options: SolveOptions) -> Result<Solved>
         let pixels = zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
         tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
     }
-    solve(&capture.manifest, &schedule, &frames.images, frames.ambient.as_ref())
+    let images = frames.images.iter_mut().chain(frames.ambient.as_mut());
+    for (((image, path), format), (pointer, space)) in images.zip(&frames.paths).zip(&frames.formats).zip(&frame_spaces) {
+        if format == "uint8" && system.is_linear(space) {
+            tracing::warn!(file = %path.display(), colorspace = %space,
+                "an 8-bit frame declared scene-linear ({pointer}): 8-bit files are almost always display-encoded (e.g. srgb_tx), and linear 8-bit bands in the shadows");
+        }
+        system.convert_image(image, space, &working).map_err(|e| Error::image(path, format!("{space} → {working}: {e}")))?;
+    }
+    tracing::info!(working = %working, colour = %system.describe(), "frames in the working space");
+    solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())
 }
 
 /// Set every sample of a pixel to 0 in every image where any image has a non-finite sample

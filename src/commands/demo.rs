@@ -9,8 +9,9 @@ use std::path::Path;
 
 use anyhow::{ensure, Context};
 use indicatif::{ProgressBar, ProgressStyle};
-use symlight_core::colour::LinearSpace;
+use symlight_core::colour::default_system;
 use symlight_core::eval::compare;
+use symlight_core::io::Tag;
 use symlight_core::relight::{relight, Look};
 use symlight_core::scene::{compose, render, SceneSpec};
 use symlight_core::{io, Image};
@@ -54,13 +55,18 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     let frame_a = compose(&scene, &[KEY, FILL], true, 1.0);
     let frame_b = compose(&scene, &[FILL, KEY], true, 1.0);
     let dark = scene.ambient.clone().context("the demo scene has ambient")?;
-    let space = LinearSpace::Rec709;
+    // The generator's numbers are declared ACEScg, the working space of the built-in config, so
+    // the solve runs in the space the ground truth was composed in.
+    let system = default_system()?;
+    let system = system.as_ref();
+    let space = "ACEScg";
+    let tag = Tag::for_space(system, space);
     for (name, image) in [("A.exr", &frame_a), ("B.exr", &frame_b), ("dark.exr", &dark)] {
-        io::write_rgb(&capture_dir.join(name), image, space)?;
+        io::write_rgb(&capture_dir.join(name), image, &tag)?;
     }
     let manifest_path = capture_dir.join("capture.json");
     let manifest = serde_json::json!({
-        "symlight": 1, "name": "demo_shot010_take01", "colorspace": space.name(),
+        "symlight": 1, "name": "demo_shot010_take01", "colorspace": space,
         "fixtures": ["key", "fill"],
         "frames": [ {"image": "A.exr", "emit": {"key": KEY, "fill": FILL}},
                     {"image": "B.exr", "emit": {"key": FILL, "fill": KEY}} ],
@@ -70,9 +76,10 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     bar.inc(1);
 
     bar.set_message("solving");
-    let solved = super::solve::solve_manifest(&manifest_path, false)?;
+    let options = symlight_core::solve::SolveOptions { working_space: Some(space.into()), ..Default::default() };
+    let solved = super::solve::solve_manifest(&manifest_path, system, &options)?;
     let solved_path = out.join("solved.exr");
-    io::write_solved(&solved_path, &solved)?;
+    super::solve::write_solved(&solved_path, &solved, system)?;
     bar.inc(1);
 
     let exposure = preview_exposure(&frame_a);
@@ -86,12 +93,12 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
         let relit = relight(&solved, &chosen);
         let colours: Vec<[f32; 3]> = look.colours.iter().zip(look.gains).map(|(c, g)| c.map(|v| v * g)).collect();
         let truth = compose(&scene, &colours, true, 1.0);
-        let stats = compare(&relit, &truth, space, 1.0)?;
+        let stats = compare(&relit, &truth, system, space, 1.0)?;
         let exr = looks_dir.join(format!("{}.exr", look.name));
-        io::write_rgb(&exr, &relit, space)?;
-        io::write_rgb(&truth_dir.join(format!("{}.exr", look.name)), &truth, space)?;
+        io::write_rgb(&exr, &relit, &tag)?;
+        io::write_rgb(&truth_dir.join(format!("{}.exr", look.name)), &truth, &tag)?;
         let look_exposure = preview_exposure(&relit);
-        io::write_preview_png(&looks_dir.join(format!("{}.png", look.name)), &relit, look_exposure)?;
+        io::write_preview_png(&looks_dir.join(format!("{}.png", look.name)), &relit, look_exposure, system, space)?;
         report.push((look.name, stats.mean, stats.max, exr));
         sheet.push(relit.scaled(look_exposure));
         bar.inc(1);
@@ -99,14 +106,20 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
 
     bar.set_message("previews");
     let reflectance_exposure = preview_exposure(&solved.reflectance);
-    io::write_preview_png(&previews_dir.join("A.png"), &frame_a, exposure)?;
-    io::write_preview_png(&previews_dir.join("B.png"), &frame_b, exposure)?;
-    io::write_preview_png(&previews_dir.join("beta_key.png"), &first_channel(&solved.beta), 1.0)?;
-    io::write_preview_png(&previews_dir.join("reflectance.png"), &solved.reflectance, reflectance_exposure)?;
+    io::write_preview_png(&previews_dir.join("A.png"), &frame_a, exposure, system, space)?;
+    io::write_preview_png(&previews_dir.join("B.png"), &frame_b, exposure, system, space)?;
+    // β is data: shown as is, not through the display transform.
+    io::write_png(&previews_dir.join("beta_key.png"), &first_channel(&solved.beta))?;
+    io::write_preview_png(&previews_dir.join("reflectance.png"), &solved.reflectance, reflectance_exposure, system, space)?;
     let exposures = [exposure, exposure, 1.0, reflectance_exposure, 1.0, 1.0, 1.0, 1.0];
-    let panels: Vec<Image> = sheet.iter().zip(exposures).map(|(i, e)| half_size(&first_three(i)).scaled(e)).collect();
+    let mut panels = Vec::new();
+    for (n, (image, e)) in sheet.iter().zip(exposures).enumerate() {
+        let half = half_size(&first_three(image)).scaled(e);
+        let is_beta = n == 2;
+        panels.push(if is_beta { half } else { system.display(&half, space).map_err(anyhow::Error::msg)? });
+    }
     let contact = out.join("contact.png");
-    io::write_preview_png(&contact, &tile(&panels, 4), 1.0)?;
+    io::write_png(&contact, &tile(&panels, 4))?;
     bar.inc(1);
     bar.finish_and_clear();
 

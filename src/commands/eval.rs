@@ -3,19 +3,21 @@
 use std::path::Path;
 
 use anyhow::Context;
-use symlight_core::colour::LinearSpace;
+use symlight_core::colour::default_system;
 use symlight_core::eval::{compare, Stats};
 use symlight_core::io;
 
 pub fn run(relit: &Path, truth: &Path, json: bool, white: f64, colorspace: Option<&str>) -> anyhow::Result<()> {
+    let system = default_system()?;
     let name = match colorspace {
         Some(name) => name.to_string(),
-        None => io::read_colorspace(truth)?.or(io::read_colorspace(relit)?).unwrap_or_else(|| "lin_rec709".into()),
+        None => match io::read_colorspace(truth)?.or(io::read_colorspace(relit)?) {
+            Some(name) => name,
+            None => system.default_working_space("lin_rec709").map_err(anyhow::Error::msg)?,
+        },
     };
-    let space =
-        LinearSpace::from_name(&name).with_context(|| format!("unknown colour space {name:?} (lin_rec709, ACEScg)"))?;
-    let (a, b) = (io::read_rgb(relit)?, io::read_rgb(truth)?);
-    let stats = compare(&a, &b, space, white)
+    let (a, b) = (io::read_frame(relit, None)?.image, io::read_frame(truth, None)?.image);
+    let stats = compare(&a, &b, system.as_ref(), &name, white)
         .with_context(|| format!("cannot compare {} with {}", relit.display(), truth.display()))?;
     if json {
         println!("{}", serde_json::to_string_pretty(&stats)?);

@@ -6,11 +6,15 @@ mod eval;
 mod relight;
 mod solve;
 
+use symlight_core::solve::SolveOptions;
+
 use crate::cli::Command;
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Solve { manifest, output, allow_non_finite } => solve::run(&manifest, &output, allow_non_finite),
+        Command::Solve { manifest, output, allow_non_finite, working_space } => {
+            solve::run(&manifest, &output, SolveOptions { allow_non_finite, working_space })
+        }
         Command::Relight { solved, output, lights, gains, frame, no_ambient, preview, preview_exposure } => {
             relight::run(&relight::Args { solved, output, lights, gains, frame, no_ambient, preview, preview_exposure })
         }

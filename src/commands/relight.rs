@@ -3,8 +3,10 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
+use symlight_core::colour::default_system;
+use symlight_core::io::{self, Tag};
 use symlight_core::relight::{relight, Look};
-use symlight_core::{io, Solved};
+use symlight_core::Solved;
 
 pub struct Args {
     pub solved: PathBuf,
@@ -21,10 +23,11 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let solved = io::read_solved(&args.solved)?;
     let look = look_from_args(&solved, args)?;
     let image = relight(&solved, &look);
-    let space = solved.manifest.linear_space().context("solved file has an unknown colour space")?;
-    io::write_rgb(&args.output, &image, space)?;
+    let system = default_system()?;
+    let space = &solved.manifest.colorspace;
+    io::write_rgb(&args.output, &image, &Tag::for_space(system.as_ref(), space))?;
     if let Some(preview) = &args.preview {
-        io::write_preview_png(preview, &image, args.preview_exposure)?;
+        io::write_preview_png(preview, &image, args.preview_exposure, system.as_ref(), space)?;
     }
     println!("{}", args.output.display());
     Ok(())

@@ -15,9 +15,20 @@ use std::path::{Path, PathBuf};
 
 use exr::prelude::{self as x, ReadChannels, ReadLayers, ReadSpecificChannel, WritableImage};
 
-use crate::colour::LinearSpace;
+#[cfg(feature = "oiio")]
+pub mod oiio;
+
+use crate::colour::{Chromaticities, ColourSystem, LinearSpace};
 use crate::manifest::{Capture, Manifest};
 use crate::{Error, Image, Result, Solved};
+
+/// Write a preview PNG of a linear image in `space`: scaled by `exposure`, then through the
+/// colour system's display transform (the config's default display and view).
+pub fn write_preview_png(path: &Path, image: &Image, exposure: f32, system: &dyn ColourSystem, space: &str) -> Result<()> {
+    let exposed = image.clone().scaled(exposure);
+    let display = system.display(&exposed, space).map_err(|e| Error::image(path, format!("preview: {e}")))?;
+    write_png(path, &display)
+}
 
 /// Header attribute holding the capture manifest (JSON) in a solved EXR.
 pub const MANIFEST_ATTRIBUTE: &str = "symlight:manifest";
@@ -25,6 +36,8 @@ pub const MANIFEST_ATTRIBUTE: &str = "symlight:manifest";
 pub const COLORSPACE_ATTRIBUTE: &str = "symlight:colorspace";
 /// Header attribute with the solved-file layout version.
 pub const VERSION_ATTRIBUTE: &str = "symlight:version";
+/// Header attribute naming the (data) colour space of the β channels.
+pub const BETA_COLORSPACE_ATTRIBUTE: &str = "symlight:betaColorspace";
 /// Layout version of the solved EXR this build writes.
 pub const SOLVED_VERSION: &str = "1";
 
@@ -49,17 +62,24 @@ fn guarded<T>(path: &Path, decode: impl FnOnce() -> std::result::Result<T, x::Er
 
 /// Read the R, G and B channels of an EXR (half, float or uint; alpha and other channels ignored).
 pub fn read_rgb(path: &Path) -> Result<Image> {
+    read_exr_layer(path, None)
+}
+
+/// Read `layer.R/G/B` of an EXR (the unnamed layer's `R/G/B` when `layer` is `None`).
+pub fn read_exr_layer(path: &Path, layer: Option<&str>) -> Result<Image> {
     if !path.exists() {
         return Err(Error::image(path, "file not found"));
     }
+    let name = |c: &str| layer.map_or_else(|| c.to_string(), |l| format!("{l}.{c}"));
+    let (r, g, b) = (name("R"), name("G"), name("B"));
     let image = guarded(path, || {
         x::read()
             .no_deep_data()
             .largest_resolution_level()
             .specific_channels()
-            .required("R")
-            .required("G")
-            .required("B")
+            .required(r.as_str())
+            .required(g.as_str())
+            .required(b.as_str())
             .collect_pixels(
                 |size: x::Vec2<usize>, _| Image::zeros(size.width(), size.height(), 3),
                 |image: &mut Image, at: x::Vec2<usize>, (r, g, b): (f32, f32, f32)| {
@@ -76,6 +96,36 @@ pub fn read_rgb(path: &Path) -> Result<Image> {
     Ok(image.layer_data.channel_data.pixels)
 }
 
+/// A frame as read: float RGB and the file's sample type.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// The pixels (integer formats scaled to [0, 1]).
+    pub image: Image,
+    /// The file's sample type ("uint8", "uint16", "half", "float").
+    pub format: String,
+}
+
+/// Read one frame: through OpenImageIO when built with `oiio` (any format it reads), else EXR
+/// through the `exr` crate.
+pub fn read_frame(path: &Path, layer: Option<&str>) -> Result<Frame> {
+    if !path.exists() {
+        return Err(Error::image(path, "file not found"));
+    }
+    #[cfg(feature = "oiio")]
+    {
+        let decoded = oiio::read_rgb(path, layer.unwrap_or(""))?;
+        Ok(Frame { image: decoded.image, format: decoded.format })
+    }
+    #[cfg(not(feature = "oiio"))]
+    {
+        let is_exr = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+        if !is_exr {
+            return Err(Error::image(path, "only EXR frames can be read in a build without OpenImageIO (feature oiio)"));
+        }
+        Ok(Frame { image: read_exr_layer(path, layer)?, format: "float".into() })
+    }
+}
+
 /// A capture's frames read from disk, with the files they came from.
 #[derive(Debug)]
 pub struct CaptureFrames {
@@ -85,6 +135,8 @@ pub struct CaptureFrames {
     pub ambient: Option<Image>,
     /// The file of each image: frames first, then the ambient frame.
     pub paths: Vec<PathBuf>,
+    /// The sample type of each file, in the order of `paths`.
+    pub formats: Vec<String>,
 }
 
 /// Read every frame of a capture and check they all have frame 0's size.
@@ -94,8 +146,11 @@ pub fn read_capture_frames(capture: &Capture) -> Result<CaptureFrames> {
     let ambient_path = capture.ambient_path()?;
     paths.extend(ambient_path.clone());
     let mut images = Vec::with_capacity(paths.len());
-    for path in &paths {
-        let image = read_rgb(path)?;
+    let mut formats = Vec::with_capacity(paths.len());
+    for (k, path) in paths.iter().enumerate() {
+        let layer = capture.manifest.frames.get(k).and_then(|f| f.layer.as_deref());
+        let Frame { image, format } = read_frame(path, layer)?;
+        formats.push(format);
         if let Some(first) = images.first() {
             let first: &Image = first;
             if (image.width, image.height) != (first.width, first.height) {
@@ -113,7 +168,7 @@ pub fn read_capture_frames(capture: &Capture) -> Result<CaptureFrames> {
         images.push(image);
     }
     let ambient = if ambient_path.is_some() { images.pop() } else { None };
-    Ok(CaptureFrames { images, ambient, paths })
+    Ok(CaptureFrames { images, ambient, paths, formats })
 }
 
 /// Write `path` atomically: `write` fills a temporary file beside it, which is synced and
@@ -157,8 +212,39 @@ fn text(s: &str) -> x::Text {
     x::Text::from(ascii.as_str())
 }
 
-fn chromaticities(space: LinearSpace) -> x::attribute::Chromaticities {
-    let c = space.chromaticities();
+/// How an output file is tagged: its colour space name and, where known, its chromaticities.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tag {
+    /// The colour space (canonical name in the active colour system).
+    pub colorspace: String,
+    /// Primaries and white, for the standard EXR `chromaticities` attribute.
+    pub chromaticities: Option<Chromaticities>,
+}
+
+impl Tag {
+    /// The tag of `space`: exact chromaticities for the spaces the core knows, else derived from
+    /// the colour system's RGB→XYZ matrix (D65-adapted), else none.
+    pub fn for_space(system: &dyn ColourSystem, space: &str) -> Tag {
+        let chromaticities = LinearSpace::from_name(space).map(LinearSpace::chromaticities).or_else(|| {
+            let m = system.rgb_to_xyz(space).ok()?;
+            let xy = |v: [f64; 3]| {
+                let sum = v[0] + v[1] + v[2];
+                [v[0] / sum, v[1] / sum]
+            };
+            let column = |c: usize| [m[0][c], m[1][c], m[2][c]];
+            let white = [0, 1, 2].map(|r| m[r][0] + m[r][1] + m[r][2]);
+            Some(Chromaticities { red: xy(column(0)), green: xy(column(1)), blue: xy(column(2)), white: xy(white) })
+        });
+        Tag { colorspace: space.to_string(), chromaticities }
+    }
+
+    /// A tag for one of the core's linear spaces.
+    pub fn linear(space: LinearSpace) -> Tag {
+        Tag { colorspace: space.name().to_string(), chromaticities: Some(space.chromaticities()) }
+    }
+}
+
+fn exr_chromaticities(c: &Chromaticities) -> x::attribute::Chromaticities {
     let v = |p: [f64; 2]| x::Vec2(p[0] as f32, p[1] as f32);
     x::attribute::Chromaticities { red: v(c.red), green: v(c.green), blue: v(c.blue), white: v(c.white) }
 }
@@ -168,7 +254,7 @@ fn write_channels(
     width: usize,
     height: usize,
     channels: Vec<(String, &[f32])>,
-    space: LinearSpace,
+    tag: &Tag,
     attributes: &[(&str, String)],
 ) -> Result<()> {
     let list: Vec<x::AnyChannel<x::FlatSamples>> = channels
@@ -186,7 +272,7 @@ fn write_channels(
     }
     let layer = x::Layer::new((width, height), layer_attributes, encoding, x::AnyChannels::sort(list.into()));
     let mut image = x::Image::from_layer(layer);
-    image.attributes.chromaticities = Some(chromaticities(space));
+    image.attributes.chromaticities = tag.chromaticities.as_ref().map(exr_chromaticities);
     write_atomically(path, |out| {
         image.write().to_buffered(&mut *out).map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
         out.flush().map_err(|e| Error::io(path, e))
@@ -194,18 +280,14 @@ fn write_channels(
 }
 
 /// Write an RGB float EXR tagged with its colour space.
-pub fn write_rgb(path: &Path, image: &Image, space: LinearSpace) -> Result<()> {
+pub fn write_rgb(path: &Path, image: &Image, tag: &Tag) -> Result<()> {
     let channels = RGB.iter().zip(&image.channels).map(|(n, p)| (n.to_string(), p.as_slice())).collect();
-    write_channels(path, image.width, image.height, channels, space, &[(COLORSPACE_ATTRIBUTE, space.name().into())])
+    write_channels(path, image.width, image.height, channels, tag, &[(COLORSPACE_ATTRIBUTE, tag.colorspace.clone())])
 }
 
-fn space_of(manifest: &Manifest) -> Result<LinearSpace> {
-    manifest.linear_space().ok_or_else(|| Error::Invalid(format!("unknown colour space {:?}", manifest.colorspace)))
-}
-
-/// Write a solved capture (layout in the module docs).
-pub fn write_solved(path: &Path, solved: &Solved) -> Result<()> {
-    let space = space_of(&solved.manifest)?;
+/// Write a solved capture (layout in the module docs); `tag` is the working space
+/// (`solved.manifest.colorspace`), `beta_space` the data space β is tagged with.
+pub fn write_solved(path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -> Result<()> {
     let mut channels: Vec<(String, &[f32])> = Vec::new();
     for (fixture, plane) in solved.manifest.fixtures.iter().zip(&solved.beta.channels) {
         channels.push((beta_channel(fixture), plane));
@@ -221,10 +303,11 @@ pub fn write_solved(path: &Path, solved: &Solved) -> Result<()> {
     let manifest = serde_json::to_string(&solved.manifest).map_err(|e| Error::Invalid(e.to_string()))?;
     let attributes = [
         (MANIFEST_ATTRIBUTE, manifest),
-        (COLORSPACE_ATTRIBUTE, space.name().to_string()),
+        (COLORSPACE_ATTRIBUTE, tag.colorspace.clone()),
+        (BETA_COLORSPACE_ATTRIBUTE, beta_space.to_string()),
         (VERSION_ATTRIBUTE, SOLVED_VERSION.to_string()),
     ];
-    write_channels(path, solved.width(), solved.height(), channels, space, &attributes)
+    write_channels(path, solved.width(), solved.height(), channels, tag, &attributes)
 }
 
 /// Read a solved capture written by [`write_solved`].
@@ -283,13 +366,15 @@ pub fn read_solved(path: &Path) -> Result<Solved> {
     Ok(Solved { manifest, beta, reflectance, ambient })
 }
 
-/// Write an 8-bit sRGB PNG preview of a linear RGB image, scaled by `exposure` first.
-pub fn write_preview_png(path: &Path, image: &Image, exposure: f32) -> Result<()> {
+/// Write an 8-bit PNG of display-encoded values in [0, 1] (a one-channel image is grey).
+pub fn write_png(path: &Path, display: &Image) -> Result<()> {
+    let image = display;
     let pixels = image.pixel_count();
     let mut bytes = Vec::with_capacity(pixels * 3);
     for p in 0..pixels {
         for plane in image.channels.iter().cycle().take(3) {
-            let v = crate::colour::srgb_encode(plane[p] * exposure);
+            let v = plane[p];
+            let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
             bytes.push((v * 255.0 + 0.5) as u8);
         }
     }
@@ -309,6 +394,9 @@ pub fn write_preview_png(path: &Path, image: &Image, exposure: f32) -> Result<()
 pub fn read_colorspace(path: &Path) -> Result<Option<String>> {
     if !path.exists() {
         return Err(Error::image(path, "file not found"));
+    }
+    if !path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
+        return Ok(None);
     }
     let meta = guarded(path, || exr::meta::MetaData::read_from_file(path, false))?;
     Ok(meta.headers.first().and_then(|h| match h.own_attributes.other.get(&x::Text::from(COLORSPACE_ATTRIBUTE)) {

@@ -31,6 +31,7 @@ impl LinearSpace {
     pub const NAMES: &'static [(&'static str, LinearSpace)] = &[
         ("lin_rec709", LinearSpace::Rec709),
         ("Linear Rec.709", LinearSpace::Rec709),
+        ("Linear Rec.709 (sRGB)", LinearSpace::Rec709),
         ("ACEScg", LinearSpace::AcesCg),
         ("acescg", LinearSpace::AcesCg),
     ];
@@ -87,6 +88,34 @@ pub fn rgb_to_xyz(c: &Chromaticities) -> [[f64; 3]; 3] {
         }
     }
     m
+}
+
+/// Bradford chromatic adaptation from one white (XYZ) to another.
+pub fn bradford(from: [f64; 3], to: [f64; 3]) -> [[f64; 3]; 3] {
+    const B: [[f64; 3]; 3] = [[0.8951, 0.2664, -0.1614], [-0.7502, 1.7135, 0.0367], [0.0389, -0.0685, 1.0296]];
+    let (s, d) = (mul_vec(&B, from), mul_vec(&B, to));
+    let scale = [[d[0] / s[0], 0.0, 0.0], [0.0, d[1] / s[1], 0.0], [0.0, 0.0, d[2] / s[2]]];
+    mul(&invert3(&B), &mul(&scale, &B))
+}
+
+/// The XYZ of the D65 white (Y = 1).
+pub const D65: [f64; 3] = [0.3127 / 0.3290, 1.0, (1.0 - 0.3127 - 0.3290) / 0.3290];
+
+/// RGB in `space` → CIE XYZ adapted to D65 (Bradford), as OpenColorIO's built-ins do.
+pub fn rgb_to_xyz_d65(space: LinearSpace) -> [[f64; 3]; 3] {
+    let m = space.rgb_to_xyz();
+    let white = mul_vec(&m, [1.0; 3]);
+    mul(&bradford(white, D65), &m)
+}
+
+/// The matrix converting linear RGB in `from` to linear RGB in `to`.
+pub fn conversion(from: LinearSpace, to: LinearSpace) -> [[f64; 3]; 3] {
+    mul(&invert3(&rgb_to_xyz_d65(to)), &rgb_to_xyz_d65(from))
+}
+
+/// `a · b` for 3×3 matrices.
+pub fn mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    [0, 1, 2].map(|r| [0, 1, 2].map(|c| (0..3).map(|k| a[r][k] * b[k][c]).sum()))
 }
 
 /// `m · v` for a 3×3 matrix.

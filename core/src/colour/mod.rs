@@ -1,0 +1,173 @@
+//! Colour: the spaces pixels and light colours are in, and how to move between them.
+//!
+//! A [`ColourSystem`] answers every colour question the pipeline asks: which space a name means,
+//! how to convert frames and fixture colours into the working space, how scene-linear RGB maps to
+//! CIE XYZ (for CIEDE2000 and file tags), and how to show an image on a display. Two systems
+//! implement it:
+//!
+//! - [`LinearSpaces`]: always available; knows the linear Rec.709 and ACEScg spaces by their
+//!   chromaticities (what the OpenFX plugin uses: the host does colour management);
+//! - `ocio::Config` (cargo feature `ocio`): an OpenColorIO config, `$OCIO` or the built-in one.
+
+mod kelvin;
+mod linear;
+#[cfg(feature = "ocio")]
+pub mod ocio;
+
+pub use kelvin::kelvin_to_xyz;
+pub use linear::{invert3, mul_vec, rgb_to_xyz, srgb_encode, Chromaticities, LinearSpace};
+
+use crate::Image;
+
+/// The answers the pipeline needs about colour. Errors are plain messages; callers add the file.
+pub trait ColourSystem: Sync {
+    /// What this is, for logs and headers ("OpenColorIO config /path", "built-in linear spaces").
+    fn describe(&self) -> String;
+
+    /// The canonical name of a colour space, alias or role; the error names the closest spaces.
+    fn canonical(&self, name: &str) -> Result<String, String>;
+
+    /// The working space when none is asked for: the scene_linear role, or (without a config)
+    /// the capture's own linear space.
+    fn default_working_space(&self, capture_space: &str) -> Result<String, String>;
+
+    /// Whether a space stores scene-linear values (an 8-bit file in one is suspicious).
+    fn is_linear(&self, space: &str) -> bool;
+
+    /// Convert RGB planes in place from one space to another.
+    fn convert_image(&self, image: &mut Image, from: &str, to: &str) -> Result<(), String>;
+
+    /// Convert one colour.
+    fn convert_colour(&self, rgb: [f32; 3], from: &str, to: &str) -> Result<[f32; 3], String> {
+        let mut image = Image { width: 1, height: 1, channels: rgb.iter().map(|v| vec![*v]).collect() };
+        self.convert_image(&mut image, from, to)?;
+        Ok([image.channels[0][0], image.channels[1][0], image.channels[2][0]])
+    }
+
+    /// D65-adapted CIE XYZ → RGB in `to` (for colours given as a temperature).
+    fn xyz_to(&self, xyz: [f64; 3], to: &str) -> Result<[f32; 3], String>;
+
+    /// The 3×3 matrix taking linear RGB in `space` to D65-adapted CIE XYZ.
+    fn rgb_to_xyz(&self, space: &str) -> Result<[[f64; 3]; 3], String>;
+
+    /// Display-encoded RGB in [0, 1] of a linear image, for previews.
+    fn display(&self, image: &Image, from: &str) -> Result<Image, String>;
+}
+
+/// The colour system of this build: an OpenColorIO config (`$OCIO`, else the built-in one)
+/// with the `ocio` feature, else [`LinearSpaces`].
+pub fn default_system() -> crate::Result<Box<dyn ColourSystem>> {
+    #[cfg(feature = "ocio")]
+    return Ok(Box::new(ocio::Config::from_env()?));
+    #[cfg(not(feature = "ocio"))]
+    Ok(Box::new(LinearSpaces))
+}
+
+/// The name of the data (non-colour) space β is tagged with.
+pub const DATA_SPACE: &str = "Raw";
+
+/// The closest names to `name` among `known` (for "did you mean" in errors), best first.
+pub fn closest<'a>(name: &str, known: impl IntoIterator<Item = &'a str>) -> Vec<&'a str> {
+    let lower = name.to_lowercase();
+    let mut scored: Vec<(usize, &str)> =
+        known.into_iter().map(|k| (edit_distance(&lower, &k.to_lowercase()), k)).collect();
+    scored.sort();
+    scored.into_iter().take(3).map(|(_, k)| k).collect()
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut previous = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let current = row[j + 1];
+            row[j + 1] = (previous + usize::from(ca != *cb)).min(row[j] + 1).min(current + 1);
+            previous = current;
+        }
+    }
+    row[b.len()]
+}
+
+/// The colour spaces known without OpenColorIO: linear Rec.709 and ACEScg, converted by
+/// matrices derived from their chromaticities with Bradford adaptation between white points
+/// (the same construction as OpenColorIO's `_BFD` built-in transforms).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LinearSpaces;
+
+impl LinearSpaces {
+    fn space(&self, name: &str) -> Result<LinearSpace, String> {
+        LinearSpace::from_name(name).ok_or_else(|| {
+            let names: Vec<&str> = LinearSpace::NAMES.iter().map(|(n, _)| *n).collect();
+            format!(
+                "unknown colour space {name:?}; without OpenColorIO the known linear spaces are {}",
+                names.join(", ")
+            )
+        })
+    }
+}
+
+impl ColourSystem for LinearSpaces {
+    fn describe(&self) -> String {
+        "built-in linear spaces (no OpenColorIO)".into()
+    }
+
+    fn canonical(&self, name: &str) -> Result<String, String> {
+        Ok(self.space(name)?.name().to_string())
+    }
+
+    fn default_working_space(&self, capture_space: &str) -> Result<String, String> {
+        self.canonical(capture_space)
+    }
+
+    fn is_linear(&self, _space: &str) -> bool {
+        true
+    }
+
+    fn convert_image(&self, image: &mut Image, from: &str, to: &str) -> Result<(), String> {
+        let (from, to) = (self.space(from)?, self.space(to)?);
+        if from == to {
+            return Ok(());
+        }
+        let m = linear::conversion(from, to);
+        let [r, g, b] = &mut image.channels[..] else { return Err("expected an RGB image".into()) };
+        for ((r, g), b) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()) {
+            let v = mul_vec(&m, [f64::from(*r), f64::from(*g), f64::from(*b)]);
+            (*r, *g, *b) = (v[0] as f32, v[1] as f32, v[2] as f32);
+        }
+        Ok(())
+    }
+
+    fn xyz_to(&self, xyz: [f64; 3], to: &str) -> Result<[f32; 3], String> {
+        Ok(mul_vec(&invert3(&self.rgb_to_xyz(to)?), xyz).map(|v| v as f32))
+    }
+
+    fn rgb_to_xyz(&self, space: &str) -> Result<[[f64; 3]; 3], String> {
+        Ok(linear::rgb_to_xyz_d65(self.space(space)?))
+    }
+
+    fn display(&self, image: &Image, _from: &str) -> Result<Image, String> {
+        let channels = image.channels.iter().map(|p| p.iter().map(|v| srgb_encode(*v)).collect()).collect();
+        Ok(Image { width: image.width, height: image.height, channels })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closest_names_rank_by_edit_distance() {
+        assert_eq!(closest("acescgg", ["ACEScct", "ACEScg", "Raw"])[0], "ACEScg");
+    }
+
+    #[test]
+    fn linear_spaces_convert_rec709_red_to_acescg() {
+        // The published value OpenColorIO's built-in config gives (see DEPENDENCIES.md).
+        let red = LinearSpaces.convert_colour([1.0, 0.0, 0.0], "lin_rec709", "ACEScg").unwrap();
+        for (got, want) in red.iter().zip([0.613097, 0.070194, 0.020616]) {
+            assert!((got - want).abs() < 2e-4, "{red:?}");
+        }
+    }
+}

@@ -1,0 +1,63 @@
+//! OpenImageIO through one small cxx bridge (`cpp/oiio_bridge.{h,cc}`): read any format OIIO
+//! reads (EXR layers and parts, DPX, TIFF, PNG, JPEG, camera raw where built with LibRaw) as
+//! float RGB. OIIO's errors arrive as `Err`, never as an exception crossing into Rust.
+
+use std::path::Path;
+
+use crate::{Error, Image, Result};
+
+#[allow(unsafe_code)]
+#[cxx::bridge(namespace = "symlight")]
+mod ffi {
+    /// One image as read: interleaved float RGB plus what the file says about itself.
+    struct OiioImage {
+        width: usize,
+        height: usize,
+        rgb: Vec<f32>,
+        /// The file's sample type ("uint8", "uint16", "half", "float", ...).
+        format: String,
+        /// The file's `oiio:ColorSpace` metadata, if any.
+        colorspace: String,
+    }
+
+    unsafe extern "C++" {
+        include!("symlight-core/cpp/oiio_bridge.h");
+
+        fn oiio_read_rgb(path: &str, layer: &str) -> Result<OiioImage>;
+        fn oiio_version() -> String;
+    }
+}
+
+/// What a frame file held.
+#[derive(Debug, Clone)]
+pub struct Decoded {
+    /// The pixels as float RGB (8- and 16-bit integers scaled to [0, 1]).
+    pub image: Image,
+    /// The file's sample type.
+    pub format: String,
+    /// The file's own colour-space metadata, if any.
+    pub colorspace: String,
+}
+
+/// The OpenImageIO version this build links.
+pub fn version() -> String {
+    ffi::oiio_version()
+}
+
+/// Read `path` (the R, G, B of `layer`, or of the unnamed layer when `layer` is empty).
+pub fn read_rgb(path: &Path, layer: &str) -> Result<Decoded> {
+    let text = path.to_str().ok_or_else(|| Error::image(path, "path is not UTF-8"))?;
+    let read = ffi::oiio_read_rgb(text, layer).map_err(|e| Error::image(path, format!("not a readable image: {e}")))?;
+    let pixels = read.width * read.height;
+    let mut channels = vec![Vec::with_capacity(pixels); 3];
+    for rgb in read.rgb.chunks_exact(3) {
+        for (plane, v) in channels.iter_mut().zip(rgb) {
+            plane.push(*v);
+        }
+    }
+    Ok(Decoded {
+        image: Image { width: read.width, height: read.height, channels },
+        format: read.format,
+        colorspace: read.colorspace,
+    })
+}

@@ -5,8 +5,9 @@
 
 CARGO ?= cargo
 DEMO_OUT ?= symlight-demo
-# Debian/Ubuntu packages the tests use to check our files with other people's tools.
-APT_PACKAGES := openexr openimageio-tools
+# Debian/Ubuntu packages: the C++ libraries the CLI links (OpenColorIO, OpenImageIO) and the
+# tools the tests check our files with (ociocheck, exrheader, oiiotool).
+APT_PACKAGES := g++ pkg-config libopencolorio-dev libopenimageio-dev opencolorio-tools openexr openimageio-tools
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: demo test bench lint setup
@@ -16,6 +17,13 @@ demo: setup
 
 test: setup
 	$(CARGO) test --release --workspace
+	@echo "== the core alone, without OpenColorIO/OpenImageIO (what the OpenFX plugin links)"
+	$(CARGO) test --release -p symlight-core
+	$(CARGO) build --release --quiet -p symlight-core --example relight_in_memory
+	@if ldd target/release/examples/relight_in_memory | grep -iE 'OpenColorIO|OpenImageIO'; then \
+		echo "error: a core build without the ocio/oiio features links OpenColorIO or OpenImageIO" >&2; exit 1; fi
+	@echo "ok: ldd of a core build without features shows no OpenColorIO/OpenImageIO"
+	target/release/examples/relight_in_memory
 
 bench: setup
 	$(CARGO) run --release --quiet -- bench
@@ -23,6 +31,7 @@ bench: setup
 lint:
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
+	$(CARGO) clippy --release -p symlight-core --all-targets -- -D warnings
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --workspace
 
 setup:

@@ -11,9 +11,17 @@ fn main() {
 #[cfg(any(feature = "ocio", feature = "oiio"))]
 fn bridge(package: &str, rust: &str, cc: &str, header: &str, name: &str) {
     let library = pkg_config::Config::new().probe(package).unwrap_or_else(|e| {
-        panic!("{package} not found by pkg-config ({e}); on Debian/Ubuntu: apt-get install lib{}-dev", package.to_lowercase())
+        panic!(
+            "{package} not found by pkg-config ({e}); on Debian/Ubuntu: apt-get install lib{}-dev",
+            package.to_lowercase()
+        )
     });
-    cxx_build::bridge(rust).file(cc).includes(&library.include_paths).std("c++17").flag_if_supported("-w").compile(name);
+    cxx_build::bridge(rust)
+        .file(cc)
+        .includes(&library.include_paths)
+        .std("c++17")
+        .flag_if_supported("-w")
+        .compile(name);
     for path in [rust, cc, header] {
         println!("cargo:rerun-if-changed={path}");
     }

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use symlight_core::colour::{LinearSpace, LinearSpaces};
-use symlight_core::io::Tag;
 use symlight_core::eval::compare;
+use symlight_core::io::Tag;
 use symlight_core::scene::{add_noise, compose, Scene};
 use symlight_core::{io, Image};
 
@@ -19,10 +19,20 @@ where
     I: IntoIterator<Item = S>,
     S: AsRef<OsStr>,
 {
+    symlight_with_env(args, &[])
+}
+
+/// Run the built binary with a clean environment plus `env`.
+pub fn symlight_with_env<I, S>(args: I, env: &[(&str, &OsStr)]) -> Output
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<OsStr>,
+{
     Command::new(env!("CARGO_BIN_EXE_symlight"))
         .args(args)
         .env_clear()
         .env("PATH", std::env::var_os("PATH").unwrap_or_default())
+        .envs(env.iter().copied())
         .output()
         .expect("the symlight binary runs")
 }

@@ -17,8 +17,8 @@
 
 use rayon::prelude::*;
 
-use crate::image::{chunk_planes_mut, window};
 use crate::colour::ColourSystem;
+use crate::image::{chunk_planes_mut, window};
 use crate::manifest::{Capture, Manifest};
 use crate::schedule::Schedule;
 use crate::{io, Error, Image, Result};
@@ -101,12 +101,15 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
     }
     let images = frames.images.iter_mut().chain(frames.ambient.as_mut());
-    for (((image, path), format), (pointer, space)) in images.zip(&frames.paths).zip(&frames.formats).zip(&frame_spaces) {
+    for (((image, path), format), (pointer, space)) in images.zip(&frames.paths).zip(&frames.formats).zip(&frame_spaces)
+    {
         if format == "uint8" && system.is_linear(space) {
             tracing::warn!(file = %path.display(), colorspace = %space,
                 "an 8-bit frame declared scene-linear ({pointer}): 8-bit files are almost always display-encoded (e.g. srgb_tx), and linear 8-bit bands in the shadows");
         }
-        system.convert_image(image, space, &working).map_err(|e| Error::image(path, format!("{space} → {working}: {e}")))?;
+        system
+            .convert_image(image, space, &working)
+            .map_err(|e| Error::image(path, format!("{space} → {working}: {e}")))?;
     }
     tracing::info!(working = %working, colour = %system.describe(), "frames in the working space");
     solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())

@@ -110,7 +110,13 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     io::write_preview_png(&previews_dir.join("B.png"), &frame_b, exposure, system, space)?;
     // β is data: shown as is, not through the display transform.
     io::write_png(&previews_dir.join("beta_key.png"), &first_channel(&solved.beta))?;
-    io::write_preview_png(&previews_dir.join("reflectance.png"), &solved.reflectance, reflectance_exposure, system, space)?;
+    io::write_preview_png(
+        &previews_dir.join("reflectance.png"),
+        &solved.reflectance,
+        reflectance_exposure,
+        system,
+        space,
+    )?;
     let exposures = [exposure, exposure, 1.0, reflectance_exposure, 1.0, 1.0, 1.0, 1.0];
     let mut panels = Vec::new();
     for (n, (image, e)) in sheet.iter().zip(exposures).enumerate() {

@@ -25,7 +25,12 @@ pub fn solve_manifest(manifest: &Path, system: &dyn ColourSystem, options: &Solv
     let _enter = span.enter();
     let solved =
         solve_capture(&capture, system, options).with_context(|| format!("could not solve {}", manifest.display()))?;
-    tracing::info!(width = solved.width(), height = solved.height(), fixtures = solved.manifest.fixtures.len(), "solved");
+    tracing::info!(
+        width = solved.width(),
+        height = solved.height(),
+        fixtures = solved.manifest.fixtures.len(),
+        "solved"
+    );
     Ok(solved)
 }
 

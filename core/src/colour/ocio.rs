@@ -79,9 +79,7 @@ impl Config {
     pub fn from_env() -> Result<Config> {
         match std::env::var_os("OCIO").filter(|v| !v.is_empty()) {
             Some(path) => Config::from_file(&PathBuf::from(path)).map_err(|e| match e {
-                Error::Image { path, message } => {
-                    Error::Invalid(format!("$OCIO={}: {message}", path.display()))
-                }
+                Error::Image { path, message } => Error::Invalid(format!("$OCIO={}: {message}", path.display())),
                 other => other,
             }),
             None => Config::builtin(),
@@ -177,8 +175,9 @@ impl ColourSystem for Config {
     fn display(&self, image: &Image, from: &str) -> Result<Image, String> {
         let display = ffi::ocio_default_display(&self.inner).map_err(|e| e.to_string())?;
         let view = ffi::ocio_default_view(&self.inner, &display).map_err(|e| e.to_string())?;
-        let processor =
-            ffi::ocio_display_processor(&self.inner, from, &display, &view).map(Processor).map_err(|e| e.to_string())?;
+        let processor = ffi::ocio_display_processor(&self.inner, from, &display, &view)
+            .map(Processor)
+            .map_err(|e| e.to_string())?;
         let mut out = image.clone();
         processor.apply(&mut out)?;
         Ok(out)
@@ -214,7 +213,12 @@ mod tests {
             let ours = super::super::LinearSpaces.rgb_to_xyz(space).unwrap();
             for r in 0..3 {
                 for c in 0..3 {
-                    assert!((ocio[r][c] - ours[r][c]).abs() < 2e-4, "{space} [{r}][{c}]: {} vs {}", ocio[r][c], ours[r][c]);
+                    assert!(
+                        (ocio[r][c] - ours[r][c]).abs() < 2e-4,
+                        "{space} [{r}][{c}]: {} vs {}",
+                        ocio[r][c],
+                        ours[r][c]
+                    );
                 }
             }
         }

@@ -24,7 +24,13 @@ use crate::{Error, Image, Result, Solved};
 
 /// Write a preview PNG of a linear image in `space`: scaled by `exposure`, then through the
 /// colour system's display transform (the config's default display and view).
-pub fn write_preview_png(path: &Path, image: &Image, exposure: f32, system: &dyn ColourSystem, space: &str) -> Result<()> {
+pub fn write_preview_png(
+    path: &Path,
+    image: &Image,
+    exposure: f32,
+    system: &dyn ColourSystem,
+    space: &str,
+) -> Result<()> {
     let exposed = image.clone().scaled(exposure);
     let display = system.display(&exposed, space).map_err(|e| Error::image(path, format!("preview: {e}")))?;
     write_png(path, &display)
@@ -120,7 +126,10 @@ pub fn read_frame(path: &Path, layer: Option<&str>) -> Result<Frame> {
     {
         let is_exr = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("exr"));
         if !is_exr {
-            return Err(Error::image(path, "only EXR frames can be read in a build without OpenImageIO (feature oiio)"));
+            return Err(Error::image(
+                path,
+                "only EXR frames can be read in a build without OpenImageIO (feature oiio)",
+            ));
         }
         Ok(Frame { image: read_exr_layer(path, layer)?, format: "float".into() })
     }

@@ -49,7 +49,7 @@ pub fn read_rgb(path: &Path, layer: &str) -> Result<Decoded> {
     let text = path.to_str().ok_or_else(|| Error::image(path, "path is not UTF-8"))?;
     let read = ffi::oiio_read_rgb(text, layer).map_err(|e| Error::image(path, format!("not a readable image: {e}")))?;
     let pixels = read.width * read.height;
-    let mut channels = vec![Vec::with_capacity(pixels); 3];
+    let mut channels: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(pixels)).collect();
     for rgb in read.rgb.chunks_exact(3) {
         for (plane, v) in channels.iter_mut().zip(rgb) {
             plane.push(*v);

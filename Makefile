@@ -7,16 +7,19 @@ CARGO ?= cargo
 DEMO_OUT ?= symlight-demo
 # Debian/Ubuntu packages: the C++ libraries the CLI links (OpenColorIO, OpenImageIO) and the
 # tools the tests check our files with (ociocheck, exrheader, oiiotool).
-APT_PACKAGES := g++ pkg-config libopencolorio-dev libopenimageio-dev opencolorio-tools openexr openimageio-tools
+APT_PACKAGES := g++ pkg-config libopencolorio-dev libopenimageio-dev opencolorio-tools openexr openimageio-tools python3-venv
+# Python packages of the test venv: Pixar's USD, to validate the rigs we write.
+VENV := .venv
+PYTHON_PACKAGES := usd-core==26.11
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: demo test bench lint setup
+.PHONY: demo test bench lint setup venv
 
 demo: setup
 	$(CARGO) run --release --quiet -- demo --out $(DEMO_OUT)
 
-test: setup
-	$(CARGO) test --release --workspace
+test: setup venv
+	SYMLIGHT_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) test --release --workspace
 	@echo "== the core alone, without OpenColorIO/OpenImageIO (what the OpenFX plugin links)"
 	$(CARGO) test --release -p symlight-core
 	$(CARGO) build --release --quiet -p symlight-core --example relight_in_memory
@@ -41,3 +44,10 @@ setup:
 		echo "installing:$$missing"; \
 		$(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing >/dev/null; \
 	fi
+
+venv: $(VENV)/.ready
+
+$(VENV)/.ready:
+	python3 -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check $(PYTHON_PACKAGES)
+	touch $@

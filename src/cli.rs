@@ -34,6 +34,23 @@ pub enum Command {
         #[arg(long, value_name = "NAME")]
         working_space: Option<String>,
     },
+    /// The whole per-capture job: solve, then the solved EXR, a USD light rig and previews in OUT/<name>/.
+    Ingest {
+        /// The capture manifest.
+        manifest: PathBuf,
+        /// The folder that receives <name>/<name>.exr, <name>.usda and previews.
+        #[arg(long)]
+        out: PathBuf,
+        /// Looks to add as USD variants and previews (schemas/looks.schema.json).
+        #[arg(long, value_name = "LOOKS.json")]
+        looks: Option<PathBuf>,
+        /// The colour space to solve in (default: the config's scene_linear role).
+        #[arg(long, value_name = "NAME")]
+        working_space: Option<String>,
+        /// Treat NaN or infinite pixels as unlit instead of failing.
+        #[arg(long)]
+        allow_non_finite: bool,
+    },
     /// Relight a solved capture with new fixture colours and gains.
     Relight {
         /// A solved EXR from `symlight solve`.
@@ -48,6 +65,13 @@ pub enum Command {
         /// A fixture's intensity gain, NAME=GAIN (repeatable).
         #[arg(long = "gain", value_name = "NAME=GAIN")]
         gains: Vec<String>,
+        /// Start from the looks in this file (schemas/looks.schema.json); without --look, every
+        /// look is written, as OUTPUT's stem + .<look>.exr.
+        #[arg(long, value_name = "LOOKS.json")]
+        looks: Option<PathBuf>,
+        /// With --looks: the one look to write to OUTPUT.
+        #[arg(long, requires = "looks", value_name = "NAME")]
+        look: Option<String>,
         /// Start from frame K's colours instead of frame 0's.
         #[arg(long, value_name = "K", default_value_t = 0)]
         frame: usize,

@@ -8,3 +8,4 @@ mod cli;
 mod colour;
 mod interop;
 mod physics;
+mod usd;

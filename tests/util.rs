@@ -88,7 +88,7 @@ pub struct CaptureOptions {
 /// Write a capture of `scene` into `dir` (frames, optional dark frame, manifest); returns the
 /// manifest path.
 pub fn write_capture(dir: &Path, scene: &Scene, frames: &[FrameSpec], options: &CaptureOptions) -> PathBuf {
-    let fixtures = ["key", "fill", "rim", "back"];
+    let fixtures = ["key", "fill", "rim", "back", "light5", "light6"];
     let n = scene.fixtures.len();
     let mut frame_json = Vec::new();
     for (k, frame) in frames.iter().enumerate() {

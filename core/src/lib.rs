@@ -14,6 +14,7 @@
 //! - [`schedule`]: the manifest's colour schedule compiled once into per-channel matrices;
 //! - [`solve`]: frames → β per fixture and the reflectance `S` (row-parallel, branch-light);
 //! - [`relight`]: β and `S` → a frame under any new colours and gains;
+//! - [`looks`]: named looks files shared by relight and the USD rig;
 //! - [`io`]: EXR in and out (the `exr` crate), PNG previews, atomic writes;
 //! - [`scene`]: the generator of test scenes that returns each fixture's image alone;
 //! - [`eval`]: CIEDE2000 and error statistics;
@@ -62,6 +63,7 @@ mod error;
 pub mod eval;
 mod image;
 pub mod io;
+pub mod looks;
 pub mod manifest;
 pub mod relight;
 pub mod scene;

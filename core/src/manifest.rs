@@ -39,6 +39,55 @@ pub struct Manifest {
     /// Optional dark frame (every fixture off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ambient: Option<String>,
+    /// Per fixture, what kind of light it is (for the USD rig; default rect).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub fixture_type: BTreeMap<String, FixtureType>,
+    /// Per fixture, where it was on set (for the USD rig).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub survey: BTreeMap<String, Survey>,
+}
+
+/// The kind of a fixture, as the USD rig represents it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FixtureType {
+    /// An area light (UsdLux RectLight); the default.
+    #[default]
+    Rect,
+    /// A disk (UsdLux DiskLight).
+    Disk,
+    /// A sphere (UsdLux SphereLight).
+    Sphere,
+    /// A spot: a sphere with a cone (SphereLight + ShapingAPI).
+    Spot,
+    /// The sun or a far-away source (UsdLux DistantLight).
+    Distant,
+}
+
+/// Survey data of one fixture: metres, Y up, degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Survey {
+    /// Position.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub translate: Option<[f64; 3]>,
+    /// Rotation about X, then Y, then Z.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotate: Option<[f64; 3]>,
+    /// Rect width.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width: Option<f64>,
+    /// Rect height.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height: Option<f64>,
+    /// Disk, sphere or spot radius.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    /// Spot cone half-angle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cone_angle: Option<f64>,
+    /// Distant angular diameter.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle: Option<f64>,
 }
 
 /// One frame of the schedule.
@@ -144,6 +193,16 @@ impl Manifest {
 
     /// The rules the schema cannot express.
     fn check(&self, path: &Path) -> Result<()> {
+        for (key, names) in
+            [("fixture_type", self.fixture_type.keys().collect::<Vec<_>>()), ("survey", self.survey.keys().collect())]
+        {
+            if let Some(name) = names.into_iter().find(|n| !self.fixtures.contains(n)) {
+                return Err(Error::manifest(
+                    path,
+                    format!("/{key}: fixture {name:?} is not in \"fixtures\" ({})", self.fixtures.join(", ")),
+                ));
+            }
+        }
         for (k, frame) in self.frames.iter().enumerate() {
             for name in frame.emit.keys() {
                 if !self.fixtures.contains(name) {

@@ -3,6 +3,7 @@
 mod bench;
 mod demo;
 mod eval;
+mod ingest;
 mod relight;
 mod solve;
 
@@ -15,9 +16,32 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Solve { manifest, output, allow_non_finite, working_space } => {
             solve::run(&manifest, &output, SolveOptions { allow_non_finite, working_space })
         }
-        Command::Relight { solved, output, lights, gains, frame, no_ambient, preview, preview_exposure } => {
-            relight::run(&relight::Args { solved, output, lights, gains, frame, no_ambient, preview, preview_exposure })
+        Command::Ingest { manifest, out, looks, working_space, allow_non_finite } => {
+            ingest::run(&manifest, &out, looks.as_deref(), SolveOptions { allow_non_finite, working_space })
         }
+        Command::Relight {
+            solved,
+            output,
+            lights,
+            gains,
+            looks,
+            look,
+            frame,
+            no_ambient,
+            preview,
+            preview_exposure,
+        } => relight::run(&relight::Args {
+            solved,
+            output,
+            lights,
+            gains,
+            looks,
+            look,
+            frame,
+            no_ambient,
+            preview,
+            preview_exposure,
+        }),
         Command::Eval { relit, truth, json, white, colorspace } => {
             eval::run(&relit, &truth, json, white, colorspace.as_deref())
         }

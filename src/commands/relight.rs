@@ -1,10 +1,11 @@
-//! `symlight relight SOLVED.exr --light NAME=R,G,B --gain NAME=G -o OUT.exr`
+//! `symlight relight SOLVED.exr [--looks LOOKS.json [--look NAME]] [--light NAME=R,G,B] [--gain NAME=G] -o OUT.exr`
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use symlight_core::colour::default_system;
+use symlight_core::colour::{default_system, ColourSystem};
 use symlight_core::io::{self, Tag};
+use symlight_core::looks;
 use symlight_core::relight::{relight, Look};
 use symlight_core::Solved;
 
@@ -13,6 +14,8 @@ pub struct Args {
     pub output: PathBuf,
     pub lights: Vec<String>,
     pub gains: Vec<String>,
+    pub looks: Option<PathBuf>,
+    pub look: Option<String>,
     pub frame: usize,
     pub no_ambient: bool,
     pub preview: Option<PathBuf>,
@@ -21,24 +24,69 @@ pub struct Args {
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let solved = io::read_solved(&args.solved)?;
-    let look = look_from_args(&solved, args)?;
-    let image = relight(&solved, &look);
     let system = default_system()?;
-    let space = &solved.manifest.colorspace;
-    io::write_rgb(&args.output, &image, &Tag::for_space(system.as_ref(), space))?;
-    if let Some(preview) = &args.preview {
-        io::write_preview_png(preview, &image, args.preview_exposure, system.as_ref(), space)?;
-    }
-    println!("{}", args.output.display());
-    Ok(())
-}
-
-fn look_from_args(solved: &Solved, args: &Args) -> anyhow::Result<Look> {
     let manifest = &solved.manifest;
     if args.frame >= manifest.frames.len() {
         bail!("--frame {}: the capture has {} frames", args.frame, manifest.frames.len());
     }
-    let mut look = Look::frame(manifest, args.frame);
+    // (output, starting look) pairs: one, or one per look of the file.
+    let mut jobs: Vec<(PathBuf, Look)> = match &args.looks {
+        None => vec![(args.output.clone(), Look::frame(manifest, args.frame))],
+        Some(file) => {
+            let named = looks::load(file, manifest, system.as_ref())?;
+            match &args.look {
+                Some(name) => {
+                    let found = named
+                        .into_iter()
+                        .find(|l| &l.name == name)
+                        .with_context(|| format!("--look {name}: not in {}", file.display()))?;
+                    vec![(args.output.clone(), found.look)]
+                }
+                None => named.into_iter().map(|l| (beside(&args.output, &l.name), l.look)).collect(),
+            }
+        }
+    };
+    for (_, look) in &mut jobs {
+        apply_overrides(&solved, args, look)?;
+    }
+    for (output, look) in &jobs {
+        write_relit(&solved, look, output, system.as_ref(), args)?;
+        println!("{}", output.display());
+    }
+    Ok(())
+}
+
+/// `dir/shot.exr` + `warm` → `dir/shot.warm.exr`.
+fn beside(output: &Path, look: &str) -> PathBuf {
+    let stem = output.file_stem().and_then(|s| s.to_str()).unwrap_or("relit");
+    output.with_file_name(format!("{stem}.{look}.exr"))
+}
+
+fn write_relit(
+    solved: &Solved,
+    look: &Look,
+    output: &Path,
+    system: &dyn ColourSystem,
+    args: &Args,
+) -> anyhow::Result<()> {
+    let image = relight(solved, look);
+    let space = &solved.manifest.colorspace;
+    io::write_rgb(output, &image, &Tag::for_space(system, space))?;
+    if let Some(preview) = &args.preview {
+        let preview =
+            if args.looks.is_some() && args.look.is_none() { beside_png(preview, output) } else { preview.clone() };
+        io::write_preview_png(&preview, &image, args.preview_exposure, system, space)?;
+    }
+    Ok(())
+}
+
+fn beside_png(preview: &Path, output: &Path) -> PathBuf {
+    let stem = output.file_stem().and_then(|s| s.to_str()).unwrap_or("relit");
+    preview.with_file_name(format!("{stem}.png"))
+}
+
+fn apply_overrides(solved: &Solved, args: &Args, look: &mut Look) -> anyhow::Result<()> {
+    let manifest = &solved.manifest;
     look.ambient = !args.no_ambient;
     for spec in &args.lights {
         let (name, value) = split_assignment(spec, "--light", "NAME=R,G,B")?;
@@ -62,7 +110,7 @@ fn look_from_args(solved: &Solved, args: &Args) -> anyhow::Result<Look> {
         }
         look.set_gain(manifest, name, gain).with_context(|| format!("--gain {spec}"))?;
     }
-    Ok(look)
+    Ok(())
 }
 
 fn split_assignment<'a>(spec: &'a str, flag: &str, form: &str) -> anyhow::Result<(&'a str, &'a str)> {

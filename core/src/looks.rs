@@ -1,0 +1,144 @@
+//! Looks files (`schemas/looks.schema.json`): named sets of fixture colours and gains, shared by
+//! `symlight relight --looks` and the USD rig's `look` variants.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::OnceLock;
+
+use serde::Deserialize;
+
+use crate::colour::{kelvin_to_xyz, ColourSystem};
+use crate::manifest::{Emit, Manifest};
+use crate::relight::{fixture_index, Look};
+use crate::{Error, Result};
+
+/// The JSON Schema every looks file must satisfy.
+pub const SCHEMA: &str = include_str!("../../schemas/looks.schema.json");
+
+#[derive(Debug, Clone, Deserialize)]
+struct LooksFile {
+    #[allow(dead_code)]
+    symlight: u32,
+    colorspace: Option<String>,
+    looks: BTreeMap<String, BTreeMap<String, Setting>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct Setting {
+    colour: Option<Emit>,
+    gain: Option<f32>,
+}
+
+/// A named look, resolved against one solved capture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedLook {
+    /// The look's name.
+    pub name: String,
+    /// Colours and gains per fixture, in the capture's working space.
+    pub look: Look,
+}
+
+fn validator() -> &'static jsonschema::Validator {
+    static VALIDATOR: OnceLock<jsonschema::Validator> = OnceLock::new();
+    VALIDATOR.get_or_init(|| {
+        let schema: serde_json::Value = serde_json::from_str(SCHEMA).expect("the bundled schema is valid JSON");
+        jsonschema::validator_for(&schema).expect("the bundled schema compiles")
+    })
+}
+
+/// Read a looks file and resolve it for `manifest` (a solved capture's, in its working space):
+/// colours are converted from the file's `colorspace` to the working space through `system`.
+pub fn load(path: &Path, manifest: &Manifest, system: &dyn ColourSystem) -> Result<Vec<NamedLook>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse(&text, path, manifest, system)
+}
+
+/// [`load`] on text already read; `path` names the file in errors.
+pub fn parse(text: &str, path: &Path, manifest: &Manifest, system: &dyn ColourSystem) -> Result<Vec<NamedLook>> {
+    let fail = |message: String| Error::manifest(path, message);
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| fail(format!("not valid JSON: {e}")))?;
+    let problems: Vec<String> = validator()
+        .iter_errors(&value)
+        .map(|e| {
+            let at = e.instance_path().to_string();
+            format!("at {}: {e}", if at.is_empty() { "/" } else { &at })
+        })
+        .collect();
+    if !problems.is_empty() {
+        return Err(fail(format!("schema violation {}", problems.join("; "))));
+    }
+    let file: LooksFile = serde_json::from_value(value).map_err(|e| fail(format!("not a looks file: {e}")))?;
+    let working = &manifest.colorspace;
+    let space = match &file.colorspace {
+        Some(name) => system.canonical(name).map_err(|e| fail(format!("/colorspace: {e}")))?,
+        None => working.clone(),
+    };
+    let mut looks = Vec::new();
+    for (name, settings) in &file.looks {
+        let mut look = Look::captured(manifest);
+        for (fixture, setting) in settings {
+            let at = |e: String| fail(format!("/looks/{name}/{fixture}: {e}"));
+            let i = fixture_index(manifest, fixture).map_err(|e| at(e.to_string()))?;
+            if let Some(colour) = setting.colour {
+                look.colours[i] = match colour {
+                    Emit::Rgb(rgb) => system.convert_colour(rgb, &space, working).map_err(at)?,
+                    Emit::Temperature { kelvin, tint, intensity } => {
+                        let xyz = kelvin_to_xyz(f64::from(kelvin), f64::from(tint)).map_err(at)?;
+                        system.xyz_to(xyz.map(|v| v * f64::from(intensity)), working).map_err(at)?
+                    }
+                };
+            }
+            if let Some(gain) = setting.gain {
+                look.gains[i] = gain;
+            }
+        }
+        looks.push(NamedLook { name: name.clone(), look });
+    }
+    Ok(looks)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::colour::LinearSpaces;
+
+    fn manifest() -> Manifest {
+        let text = serde_json::json!({
+            "symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "frames": [ {"image": "A.exr", "emit": {"key": [0.7, 0.2, 0.1], "fill": [0.1, 0.2, 0.7]}},
+                        {"image": "B.exr", "emit": {"key": [0.1, 0.2, 0.7], "fill": [0.7, 0.2, 0.1]}} ] });
+        Manifest::parse(&text.to_string(), Path::new("m.json")).unwrap()
+    }
+
+    #[test]
+    fn looks_resolve_against_the_capture() {
+        let text = r#"{"symlight": 1, "looks": {"warm": {"key": {"colour": [1, 0.5, 0.2], "gain": 2}}, "dark": {"fill": {"gain": 0}}}}"#;
+        let looks = parse(text, Path::new("l.json"), &manifest(), &LinearSpaces).unwrap();
+        assert_eq!(looks.len(), 2);
+        let warm = &looks.iter().find(|l| l.name == "warm").unwrap().look;
+        assert_eq!(warm.colours, vec![[1.0, 0.5, 0.2], [0.1, 0.2, 0.7]]);
+        assert_eq!(warm.gains, vec![2.0, 1.0]);
+    }
+
+    #[test]
+    fn unknown_fixture_and_schema_errors_say_where() {
+        let err = parse(
+            r#"{"symlight": 1, "looks": {"x": {"rim": {"gain": 1}}}}"#,
+            Path::new("l.json"),
+            &manifest(),
+            &LinearSpaces,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("l.json: /looks/x/rim: no fixture \"rim\""), "{err}");
+        let err = parse(
+            r#"{"symlight": 1, "looks": {"x": {"key": {"gain": -1}}}}"#,
+            Path::new("l.json"),
+            &manifest(),
+            &LinearSpaces,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("schema violation at /looks/x/key/gain"), "{err}");
+    }
+}

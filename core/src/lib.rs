@@ -68,6 +68,7 @@ pub mod manifest;
 pub mod relight;
 pub mod scene;
 pub mod schedule;
+mod schema;
 pub mod solve;
 
 pub use error::{Error, Result};

@@ -3,13 +3,13 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::OnceLock;
 
 use serde::Deserialize;
 
 use crate::colour::{kelvin_to_xyz, ColourSystem};
 use crate::manifest::{Emit, Manifest};
 use crate::relight::{fixture_index, Look};
+use crate::schema::Schema;
 use crate::{Error, Result};
 
 /// The JSON Schema every looks file must satisfy.
@@ -38,13 +38,7 @@ pub struct NamedLook {
     pub look: Look,
 }
 
-fn validator() -> &'static jsonschema::Validator {
-    static VALIDATOR: OnceLock<jsonschema::Validator> = OnceLock::new();
-    VALIDATOR.get_or_init(|| {
-        let schema: serde_json::Value = serde_json::from_str(SCHEMA).expect("the bundled schema is valid JSON");
-        jsonschema::validator_for(&schema).expect("the bundled schema compiles")
-    })
-}
+static LOOKS_SCHEMA: Schema = Schema::new(SCHEMA);
 
 /// Read a looks file and resolve it for `manifest` (a solved capture's, in its working space):
 /// colours are converted from the file's `colorspace` to the working space through `system`.
@@ -57,16 +51,7 @@ pub fn load(path: &Path, manifest: &Manifest, system: &dyn ColourSystem) -> Resu
 pub fn parse(text: &str, path: &Path, manifest: &Manifest, system: &dyn ColourSystem) -> Result<Vec<NamedLook>> {
     let fail = |message: String| Error::manifest(path, message);
     let value: serde_json::Value = serde_json::from_str(text).map_err(|e| fail(format!("not valid JSON: {e}")))?;
-    let problems: Vec<String> = validator()
-        .iter_errors(&value)
-        .map(|e| {
-            let at = e.instance_path().to_string();
-            format!("at {}: {e}", if at.is_empty() { "/" } else { &at })
-        })
-        .collect();
-    if !problems.is_empty() {
-        return Err(fail(format!("schema violation {}", problems.join("; "))));
-    }
+    LOOKS_SCHEMA.check(&value, path)?;
     let file: LooksFile = serde_json::from_value(value).map_err(|e| fail(format!("not a looks file: {e}")))?;
     let working = &manifest.colorspace;
     let space = match &file.colorspace {

@@ -7,11 +7,11 @@
 
 use std::collections::BTreeMap;
 use std::path::{Component, Path, PathBuf};
-use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
 
 use crate::colour::{kelvin_to_xyz, ColourSystem};
+use crate::schema::Schema;
 use crate::{Error, Result};
 
 /// The JSON Schema every manifest must satisfy (the file under `schemas/`, compiled in).
@@ -141,7 +141,7 @@ impl Manifest {
     pub fn parse(text: &str, path: &Path) -> Result<Manifest> {
         let value: serde_json::Value =
             serde_json::from_str(text).map_err(|e| Error::manifest(path, format!("not valid JSON: {e}")))?;
-        check_schema(&value, path)?;
+        CAPTURE_SCHEMA.check(&value, path)?;
         let manifest: Manifest = serde_json::from_value(value)
             .map_err(|e| Error::manifest(path, format!("does not match the manifest format: {e}")))?;
         manifest.check(path)?;
@@ -228,28 +228,7 @@ impl Manifest {
     }
 }
 
-fn schema_validator() -> &'static jsonschema::Validator {
-    static VALIDATOR: OnceLock<jsonschema::Validator> = OnceLock::new();
-    VALIDATOR.get_or_init(|| {
-        let schema: serde_json::Value = serde_json::from_str(SCHEMA).expect("the bundled schema is valid JSON");
-        jsonschema::validator_for(&schema).expect("the bundled schema compiles")
-    })
-}
-
-fn check_schema(value: &serde_json::Value, path: &Path) -> Result<()> {
-    let problems: Vec<String> = schema_validator()
-        .iter_errors(value)
-        .map(|e| {
-            let at = e.instance_path().to_string();
-            format!("at {}: {e}", if at.is_empty() { "/" } else { &at })
-        })
-        .collect();
-    if problems.is_empty() {
-        Ok(())
-    } else {
-        Err(Error::manifest(path, format!("schema violation {}", problems.join("; "))))
-    }
-}
+static CAPTURE_SCHEMA: Schema = Schema::new(SCHEMA);
 
 /// A manifest loaded from disk, with its folder, so frame paths can be resolved safely.
 #[derive(Debug, Clone)]

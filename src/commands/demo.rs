@@ -16,6 +16,8 @@ use symlight_core::relight::{relight, Look};
 use symlight_core::scene::{compose, render, SceneSpec};
 use symlight_core::{io, Image};
 
+use super::ingest::preview_exposure;
+
 const KEY: [f32; 3] = [0.77, 0.11, 0.19];
 const FILL: [f32; 3] = [0.07, 0.08, 0.23];
 const WIDTH: usize = 480;
@@ -145,20 +147,6 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
         ensure!(*mean <= LOOK_TOLERANCE, "look {name}: mean ΔE00 {mean:.4} exceeds {LOOK_TOLERANCE}");
     }
     Ok(())
-}
-
-/// An exposure putting the 99th-percentile luminance of `image` at 0.9 for previews.
-fn preview_exposure(image: &Image) -> f32 {
-    let mut y: Vec<f32> = (0..image.pixel_count())
-        .map(|p| 0.2126 * image.channels[0][p] + 0.7152 * image.channels[1][p] + 0.0722 * image.channels[2][p])
-        .collect();
-    y.sort_by(f32::total_cmp);
-    let p99 = y[(y.len() * 99 / 100).min(y.len() - 1)];
-    if p99 > 0.0 {
-        0.9 / p99
-    } else {
-        1.0
-    }
 }
 
 fn first_channel(image: &Image) -> Image {

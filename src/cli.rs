@@ -34,11 +34,11 @@ pub enum Command {
         #[arg(long, value_name = "NAME")]
         working_space: Option<String>,
     },
-    /// The whole per-capture job: solve, then the solved EXR, a USD light rig and previews in OUT/<name>/.
+    /// The whole per-capture job: solve, then the solved EXR, a USD light rig and previews in OUT/NAME/.
     Ingest {
         /// The capture manifest.
         manifest: PathBuf,
-        /// The folder that receives <name>/<name>.exr, <name>.usda and previews.
+        /// The folder that receives NAME/NAME.exr, NAME.usda and previews.
         #[arg(long)]
         out: PathBuf,
         /// Looks to add as USD variants and previews (schemas/looks.schema.json).
@@ -66,7 +66,7 @@ pub enum Command {
         #[arg(long = "gain", value_name = "NAME=GAIN")]
         gains: Vec<String>,
         /// Start from the looks in this file (schemas/looks.schema.json); without --look, every
-        /// look is written, as OUTPUT's stem + .<look>.exr.
+        /// look is written, as OUTPUT's stem + .LOOK.exr.
         #[arg(long, value_name = "LOOKS.json")]
         looks: Option<PathBuf>,
         /// With --looks: the one look to write to OUTPUT.

@@ -85,6 +85,27 @@ pub enum Command {
         #[arg(long, default_value_t = 1.0)]
         preview_exposure: f32,
     },
+    /// Edit β in the gradient domain (scale, rotate, translate, diffuse, sharpen, paint) and write a solved EXR.
+    Edit {
+        /// A solved EXR from `symlight solve` (or an earlier edit).
+        solved: PathBuf,
+        /// An edit, e.g. 'scale fixture=key amount=1.5 mask=m.png feather=8' (repeatable, applied in order).
+        #[arg(long = "op", value_name = "EDIT")]
+        ops: Vec<String>,
+        /// A JSON edit list (schemas/edit.schema.json), applied before any --op.
+        #[arg(long, value_name = "EDITS.json")]
+        edits: Option<PathBuf>,
+        /// Replace β with maps edited in another tool first: an EXR with beta.FIXTURE channels, or
+        /// with --fixture any image holding that fixture's β in its first channel.
+        #[arg(long, value_name = "FILE")]
+        import_beta: Option<PathBuf>,
+        /// With --import-beta: the fixture the image holds.
+        #[arg(long, requires = "import_beta")]
+        fixture: Option<String>,
+        /// The edited solved EXR to write (same layout as the input).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// CIEDE2000 statistics of an image against a reference.
     Eval {
         /// The image to judge (RGB EXR).
@@ -112,6 +133,9 @@ pub enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        /// Also time scipy's DCT Poisson solve on the same field with this Python (numpy + scipy).
+        #[arg(long, value_name = "PYTHON")]
+        scipy: Option<PathBuf>,
     },
     /// Run the whole job on a built-in sample scene, checked against its ground truth.
     Demo {

@@ -6,6 +6,7 @@ mod util;
 mod bad_input;
 mod cli;
 mod colour;
+mod edit;
 mod interop;
 mod physics;
 mod usd;

@@ -45,6 +45,42 @@ pub struct Report {
     pub relight: Timing,
     /// Solve of a two-frame swap (6 planes in, 5 out).
     pub solve: Timing,
+    /// Poisson reconstruction (DCT, f64) of a full-size field from its divergence.
+    pub poisson: PoissonTiming,
+}
+
+/// The Poisson solver's median time and accuracy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PoissonTiming {
+    /// Median seconds per solve (planning excluded: a solver is planned once per image size).
+    pub seconds: f64,
+    /// ‖f' − f‖ / ‖f‖ for a known smooth field f reconstructed from div(∇f).
+    pub relative_error: f64,
+}
+
+/// A smooth test field for the Poisson benchmark and tests.
+pub fn smooth_field(width: usize, height: usize) -> Vec<f32> {
+    (0..width * height)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = ((i % width) as f32 / width as f32, (i / width) as f32 / height as f32);
+            0.5 + 0.3 * (6.0 * x).sin() * (4.0 * y).cos() + 0.1 * x * y
+        })
+        .collect()
+}
+
+fn poisson(width: usize, height: usize, runs: usize) -> PoissonTiming {
+    use crate::edit::poisson::{divergence, gradient, Poisson};
+    let f = smooth_field(width, height);
+    let mean = f.iter().map(|v| f64::from(*v)).sum::<f64>() / f.len() as f64;
+    let (gx, gy) = gradient(&f, width, height);
+    let rhs = divergence(&gx, &gy, width, height);
+    let solver = Poisson::new(width, height);
+    let mut out = Vec::new();
+    let seconds = time(runs, || out = solver.solve(&rhs, mean));
+    let num: f64 = out.iter().zip(&f).map(|(a, b)| (a - f64::from(*b)).powi(2)).sum();
+    let den: f64 = f.iter().map(|b| f64::from(*b).powi(2)).sum();
+    PoissonTiming { seconds, relative_error: (num / den).sqrt() }
 }
 
 fn median(mut samples: Vec<f64>) -> f64 {
@@ -119,6 +155,9 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     step("relight floor");
     let relight_floor = floor(relight_bytes / 2, runs);
 
+    step("poisson");
+    let poisson = poisson(width, height, runs.min(7));
+
     let timing = |seconds: f64, floor_seconds: f64, bytes: usize| Timing {
         seconds,
         floor_seconds,
@@ -132,5 +171,6 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
         runs,
         relight: timing(relight_seconds, relight_floor, relight_bytes),
         solve: timing(solve_seconds, solve_floor, solve_bytes),
+        poisson,
     }
 }

@@ -59,6 +59,7 @@
 
 pub mod bench;
 pub mod colour;
+pub mod edit;
 mod error;
 pub mod eval;
 mod image;

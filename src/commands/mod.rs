@@ -2,6 +2,7 @@
 
 mod bench;
 mod demo;
+mod edit;
 mod eval;
 mod ingest;
 mod relight;
@@ -42,10 +43,13 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             preview,
             preview_exposure,
         }),
+        Command::Edit { solved, ops, edits, import_beta, fixture, output } => {
+            edit::run(&solved, &ops, edits.as_deref(), import_beta.as_deref(), fixture.as_deref(), &output)
+        }
         Command::Eval { relit, truth, json, white, colorspace } => {
             eval::run(&relit, &truth, json, white, colorspace.as_deref())
         }
-        Command::Bench { size, runs, json } => bench::run(&size, runs, json),
+        Command::Bench { size, runs, json, scipy } => bench::run(&size, runs, json, scipy.as_deref()),
         Command::Demo { out } => demo::run(&out),
     }
 }

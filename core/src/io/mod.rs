@@ -22,20 +22,6 @@ use crate::colour::{Chromaticities, ColourSystem, LinearSpace};
 use crate::manifest::{Capture, Manifest};
 use crate::{Error, Image, Result, Solved};
 
-/// Write a preview PNG of a linear image in `space`: scaled by `exposure`, then through the
-/// colour system's display transform (the config's default display and view).
-pub fn write_preview_png(
-    path: &Path,
-    image: &Image,
-    exposure: f32,
-    system: &dyn ColourSystem,
-    space: &str,
-) -> Result<()> {
-    let exposed = image.clone().scaled(exposure);
-    let display = system.display(&exposed, space).map_err(|e| Error::image(path, format!("preview: {e}")))?;
-    write_png(path, &display)
-}
-
 /// Header attribute holding the capture manifest (JSON) in a solved EXR.
 pub const MANIFEST_ATTRIBUTE: &str = "symlight:manifest";
 /// Header attribute naming the colour space of the pixels.
@@ -319,8 +305,32 @@ pub fn write_solved(path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -
     write_channels(path, solved.width(), solved.height(), channels, tag, &attributes)
 }
 
-/// Read a solved capture written by [`write_solved`].
-pub fn read_solved(path: &Path) -> Result<Solved> {
+/// Every channel of an EXR's first layer as float planes, with its text attributes.
+pub struct ExrChannels {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// `(name, samples)` in the file's (sorted) order.
+    pub channels: Vec<(String, Vec<f32>)>,
+    /// Text attributes of the layer header.
+    pub text_attributes: Vec<(String, String)>,
+}
+
+impl ExrChannels {
+    /// The channel called `name`.
+    pub fn channel(&self, name: &str) -> Option<&[f32]> {
+        self.channels.iter().find(|(n, _)| n == name).map(|(_, v)| v.as_slice())
+    }
+
+    /// The text attribute called `name`.
+    pub fn attribute(&self, name: &str) -> Option<&str> {
+        self.text_attributes.iter().find(|(n, _)| n == name).map(|(_, v)| v.as_str())
+    }
+}
+
+/// Read every channel of an EXR (any sample type, as f32).
+pub fn read_exr_channels(path: &Path) -> Result<ExrChannels> {
     if !path.exists() {
         return Err(Error::image(path, "file not found"));
     }
@@ -334,45 +344,55 @@ pub fn read_solved(path: &Path) -> Result<Solved> {
             .from_file(path)
     })?;
     let layer = image.layer_data;
-    let attribute = |name: &str| -> Option<String> {
-        match layer.attributes.other.get(&x::Text::from(name)) {
-            Some(x::AttributeValue::Text(t)) => Some(t.to_string()),
+    let text_attributes = layer
+        .attributes
+        .other
+        .iter()
+        .filter_map(|(k, v)| match v {
+            x::AttributeValue::Text(t) => Some((k.to_string(), t.to_string())),
             _ => None,
-        }
-    };
-    let manifest_json = attribute(MANIFEST_ATTRIBUTE).ok_or_else(|| {
+        })
+        .collect();
+    let channels =
+        layer.channel_data.list.iter().map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect())).collect();
+    Ok(ExrChannels { width: layer.size.width(), height: layer.size.height(), channels, text_attributes })
+}
+
+/// Read a solved capture written by [`write_solved`].
+pub fn read_solved(path: &Path) -> Result<Solved> {
+    let exr = read_exr_channels(path)?;
+    let manifest_json = exr.attribute(MANIFEST_ATTRIBUTE).ok_or_else(|| {
         Error::image(path, format!("has no {MANIFEST_ATTRIBUTE} attribute: not a solved capture from `symlight solve`"))
     })?;
-    let manifest = Manifest::parse(&manifest_json, path)?;
-    let (width, height) = (layer.size.width(), layer.size.height());
-    let channel = |name: &str| -> Option<Vec<f32>> {
-        layer
-            .channel_data
-            .list
-            .iter()
-            .find(|c| c.name.to_string() == name)
-            .map(|c| c.sample_data.values_as_f32().collect())
+    let manifest = Manifest::parse(manifest_json, path)?;
+    let (width, height) = (exr.width, exr.height);
+    let require = |name: String| {
+        exr.channel(&name).map(<[f32]>::to_vec).ok_or_else(|| Error::image(path, format!("has no channel {name}")))
     };
-    let require = |name: String| channel(&name).ok_or_else(|| Error::image(path, format!("has no channel {name}")));
-    let beta = Image {
-        width,
-        height,
-        channels: manifest.fixtures.iter().map(|f| require(beta_channel(f))).collect::<Result<_>>()?,
+    let planes = |names: Vec<String>| -> Result<Image> {
+        Ok(Image { width, height, channels: names.into_iter().map(&require).collect::<Result<_>>()? })
     };
-    let reflectance = Image {
-        width,
-        height,
-        channels: RGB.iter().map(|c| require(format!("reflectance.{c}"))).collect::<Result<_>>()?,
-    };
-    let ambient = match channel("ambient.R") {
-        Some(_) => Some(Image {
-            width,
-            height,
-            channels: RGB.iter().map(|c| require(format!("ambient.{c}"))).collect::<Result<_>>()?,
-        }),
+    let beta = planes(manifest.fixtures.iter().map(|f| beta_channel(f)).collect())?;
+    let reflectance = planes(RGB.iter().map(|c| format!("reflectance.{c}")).collect())?;
+    let ambient = match exr.channel("ambient.R") {
+        Some(_) => Some(planes(RGB.iter().map(|c| format!("ambient.{c}")).collect())?),
         None => None,
     };
     Ok(Solved { manifest, beta, reflectance, ambient })
+}
+
+/// Write a preview PNG of a linear image in `space`: scaled by `exposure`, then through the
+/// colour system's display transform (the config's default display and view).
+pub fn write_preview_png(
+    path: &Path,
+    image: &Image,
+    exposure: f32,
+    system: &dyn ColourSystem,
+    space: &str,
+) -> Result<()> {
+    let exposed = image.clone().scaled(exposure);
+    let display = system.display(&exposed, space).map_err(|e| Error::image(path, format!("preview: {e}")))?;
+    write_png(path, &display)
 }
 
 /// Write an 8-bit PNG of display-encoded values in [0, 1] (a one-channel image is grey).

@@ -11,6 +11,8 @@ APT_PACKAGES := g++ pkg-config libopencolorio-dev libopenimageio-dev opencolorio
 # Python packages of the test venv: Pixar's USD, to validate the rigs we write.
 VENV := .venv
 PYTHON_PACKAGES := usd-core==26.11
+# ...and for `make bench`, scipy: the reference Poisson solve timed in the same run.
+BENCH_PACKAGES := numpy scipy
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: demo test bench lint setup venv
@@ -28,8 +30,9 @@ test: setup venv
 	@echo "ok: ldd of a core build without features shows no OpenColorIO/OpenImageIO"
 	target/release/examples/relight_in_memory
 
-bench: setup
-	$(CARGO) run --release --quiet -- bench
+bench: setup venv
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check $(BENCH_PACKAGES)
+	$(CARGO) run --release --quiet -- bench --scipy $(VENV)/bin/python
 
 lint:
 	$(CARGO) fmt --all --check

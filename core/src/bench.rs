@@ -52,7 +52,7 @@ pub struct Report {
 /// The Poisson solver's median time and accuracy.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PoissonTiming {
-    /// Median seconds per solve (planning excluded: a solver is planned once per image size).
+    /// Median seconds per solve (planning and buffers made once per image size, as in an editing session).
     pub seconds: f64,
     /// ‖f' − f‖ / ‖f‖ for a known smooth field f reconstructed from div(∇f).
     pub relative_error: f64,
@@ -76,8 +76,8 @@ fn poisson(width: usize, height: usize, runs: usize) -> PoissonTiming {
     let (gx, gy) = gradient(&f, width, height);
     let rhs = divergence(&gx, &gy, width, height);
     let solver = Poisson::new(width, height);
-    let mut out = Vec::new();
-    let seconds = time(runs, || out = solver.solve(&rhs, mean));
+    let (mut out, mut work) = (Vec::new(), Vec::new());
+    let seconds = time(runs, || solver.solve_into(&rhs, mean, &mut out, &mut work));
     let num: f64 = out.iter().zip(&f).map(|(a, b)| (a - f64::from(*b)).powi(2)).sum();
     let den: f64 = f.iter().map(|b| f64::from(*b).powi(2)).sum();
     PoissonTiming { seconds, relative_error: (num / den).sqrt() }

@@ -8,17 +8,17 @@
 //! transforming rows again and transposing back. Everything is f64: the round trip of
 //! `div(∇f)` returns `f` to ~1e-12.
 
-use std::sync::Arc;
-
 use rayon::prelude::*;
-use rustdct::{DctPlanner, TransformType2And3};
+use realfft::RealFftPlanner;
+
+use super::dct::Dct;
 
 /// A planned solver for one image size (plans are reused across solves).
 pub struct Poisson {
     width: usize,
     height: usize,
-    rows: Arc<dyn TransformType2And3<f64>>,
-    columns: Arc<dyn TransformType2And3<f64>>,
+    rows: Dct,
+    columns: Dct,
     /// `1 / (λx(k) + λy(l))` in transposed layout (`[k * height + l]`), 0 for the constant mode.
     inverse_eigenvalues: Vec<f64>,
 }
@@ -26,15 +26,13 @@ pub struct Poisson {
 impl Poisson {
     /// Plan the transforms for a `width × height` grid.
     pub fn new(width: usize, height: usize) -> Self {
-        let mut planner = DctPlanner::new();
-        let rows = planner.plan_dct2(width);
-        let columns = planner.plan_dct2(height);
+        let mut planner = RealFftPlanner::new();
+        let rows = Dct::new(width, &mut planner);
+        let columns = Dct::new(height, &mut planner);
         let lx: Vec<f64> =
             (0..width).map(|k| 2.0 * (std::f64::consts::PI * k as f64 / width as f64).cos() - 2.0).collect();
         let ly: Vec<f64> =
             (0..height).map(|l| 2.0 * (std::f64::consts::PI * l as f64 / height as f64).cos() - 2.0).collect();
-        // rustdct's DCT-III of a DCT-II multiplies by N/2 per dimension.
-        let scale = 4.0 / (width as f64 * height as f64);
         let inverse_eigenvalues = (0..width * height)
             .into_par_iter()
             .map(|i| {
@@ -42,7 +40,7 @@ impl Poisson {
                 if k == 0 && l == 0 {
                     0.0
                 } else {
-                    scale / (lx[k] + ly[l])
+                    1.0 / (lx[k] + ly[l])
                 }
             })
             .collect();
@@ -52,54 +50,69 @@ impl Poisson {
     /// Solve `∇²f = rhs` (row-major, `width × height`); `f` has mean `mean`.
     /// The right-hand side of a Neumann problem must sum to zero (a divergence does).
     pub fn solve(&self, rhs: &[f64], mean: f64) -> Vec<f64> {
+        let mut out = Vec::new();
+        self.solve_into(rhs, mean, &mut out, &mut Vec::new());
+        out
+    }
+
+    /// [`Poisson::solve`] into `out`, with `work` as the column buffer: both are reused across
+    /// solves (an interactive session re-solves one size many times; fresh 4K buffers cost
+    /// more in page faults than the transforms).
+    pub fn solve_into(&self, rhs: &[f64], mean: f64, out: &mut Vec<f64>, work: &mut Vec<f64>) {
         let (w, h) = (self.width, self.height);
         assert_eq!(rhs.len(), w * h, "right-hand side of the wrong size");
-        let mut rows = rhs.to_vec();
-        transform_rows(&mut rows, w, &self.rows, Direction::Forward);
-        let mut columns = transpose(&rows, w, h);
-        transform_rows(&mut columns, h, &self.columns, Direction::Forward);
-        columns.par_iter_mut().zip(&self.inverse_eigenvalues).for_each(|(v, inv)| *v *= inv);
-        transform_rows(&mut columns, h, &self.columns, Direction::Inverse);
-        let mut out = transpose(&columns, h, w);
-        transform_rows(&mut out, w, &self.rows, Direction::Inverse);
-        out.par_iter_mut().for_each(|v| *v += mean);
-        out
+        out.resize(w * h, 0.0);
+        work.resize(w * h, 0.0);
+        out.par_chunks_mut(w).zip(rhs.par_chunks(w)).for_each_init(
+            || self.rows.scratch(),
+            |scratch, (row, source)| {
+                row.copy_from_slice(source);
+                self.rows.forward(row, scratch);
+            },
+        );
+        // Columns in groups: gather a few columns into contiguous buffers, transform, divide by
+        // the eigenvalues and transform back while they are in cache; then scatter by rows.
+        let data: &[f64] = out;
+        work.par_chunks_mut(GROUP * h).enumerate().for_each_init(
+            || self.columns.scratch(),
+            |scratch, (g, columns)| {
+                let (c0, width) = (g * GROUP, columns.len() / h);
+                for (r, row) in data.chunks_exact(w).enumerate() {
+                    for (j, v) in row[c0..c0 + width].iter().enumerate() {
+                        columns[j * h + r] = *v;
+                    }
+                }
+                for (j, column) in columns.chunks_exact_mut(h).enumerate() {
+                    self.columns.forward(column, scratch);
+                    let inverse = &self.inverse_eigenvalues[(c0 + j) * h..(c0 + j + 1) * h];
+                    for (v, inv) in column.iter_mut().zip(inverse) {
+                        *v *= inv;
+                    }
+                    self.columns.inverse(column, scratch);
+                }
+            },
+        );
+        let groups: &[f64] = work;
+        out.par_chunks_mut(w).enumerate().for_each_init(
+            || self.rows.scratch(),
+            |scratch, (r, row)| {
+                for (g, columns) in groups.chunks(GROUP * h).enumerate() {
+                    let c0 = g * GROUP;
+                    for (j, v) in row[c0..c0 + columns.len() / h].iter_mut().enumerate() {
+                        *v = columns[j * h + r];
+                    }
+                }
+                self.rows.inverse(row, scratch);
+                for v in row.iter_mut() {
+                    *v += mean;
+                }
+            },
+        );
     }
 }
 
-#[derive(Clone, Copy)]
-enum Direction {
-    Forward,
-    Inverse,
-}
-
-fn transform_rows(data: &mut [f64], len: usize, plan: &Arc<dyn TransformType2And3<f64>>, direction: Direction) {
-    data.par_chunks_mut(len).for_each_init(
-        || vec![0.0; plan.get_scratch_len()],
-        |scratch, row| match direction {
-            Direction::Forward => plan.process_dct2_with_scratch(row, scratch),
-            Direction::Inverse => plan.process_dct3_with_scratch(row, scratch),
-        },
-    );
-}
-
-/// `rows × columns` row-major → `columns × rows`, in 32×32 blocks, parallel over block rows.
-fn transpose(data: &[f64], columns: usize, rows: usize) -> Vec<f64> {
-    const BLOCK: usize = 32;
-    let mut out = vec![0.0; data.len()];
-    out.par_chunks_mut(BLOCK * rows).enumerate().for_each(|(band, chunk)| {
-        let c0 = band * BLOCK;
-        let c1 = (c0 + BLOCK).min(columns);
-        for r0 in (0..rows).step_by(BLOCK) {
-            for r in r0..(r0 + BLOCK).min(rows) {
-                for c in c0..c1 {
-                    chunk[(c - c0) * rows + r] = data[r * columns + c];
-                }
-            }
-        }
-    });
-    out
-}
+/// Columns transformed together (one cache line of f64 per row, twice).
+const GROUP: usize = 16;
 
 /// Forward differences with a zero flux at the far edges: `(∂x f, ∂y f)`.
 pub fn gradient(f: &[f32], width: usize, height: usize) -> (Vec<f64>, Vec<f64>) {
@@ -174,13 +187,5 @@ mod tests {
         let back = Poisson::new(120, 80).solve(&divergence(&gx, &gy, 120, 80), mean);
         let error = relative_error(&back, &beta);
         assert!(error <= 1e-5, "relative error {error}");
-    }
-
-    #[test]
-    fn transpose_round_trips() {
-        let data: Vec<f64> = (0..70 * 45).map(|i| i as f64).collect();
-        let t = transpose(&data, 70, 45);
-        assert_eq!(t[3 * 45 + 2], data[2 * 70 + 3]);
-        assert_eq!(transpose(&t, 45, 70), data);
     }
 }

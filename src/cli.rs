@@ -51,6 +51,35 @@ pub enum Command {
         #[arg(long)]
         allow_non_finite: bool,
     },
+    /// Watch set storage and ingest every capture set exactly once per content (into OUT/NAME/).
+    Watch {
+        /// The folder capture sets arrive in.
+        root: PathBuf,
+        /// Where outputs, the journal and the status go.
+        #[arg(long)]
+        out: PathBuf,
+        /// Poll every SECS seconds instead of using file events (default 1 s when given bare;
+        /// automatic on NFS, SMB/CIFS and FUSE).
+        #[arg(long, value_name = "SECS", num_args = 0..=1, default_missing_value = "1")]
+        poll: Option<f64>,
+        /// Concurrent ingest jobs.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+        /// Seconds a set must be unchanged (the quiet period) before it is ingested.
+        #[arg(long, default_value_t = 2.0, value_name = "SECS")]
+        settle: f64,
+        /// Seconds an incomplete set may stay unchanged before it is failed.
+        #[arg(long, default_value_t = 300.0, value_name = "SECS")]
+        give_up: f64,
+    },
+    /// What the watcher did: every set version, its state, attempts and completions.
+    Status {
+        /// The watcher's output folder.
+        out: PathBuf,
+        /// Print JSON: {"sets": [{"name", "hash", "state", "attempts", "completed"}, ...]}.
+        #[arg(long)]
+        json: bool,
+    },
     /// Relight a solved capture with new fixture colours and gains.
     Relight {
         /// A solved EXR from `symlight solve`.

@@ -21,16 +21,30 @@ use symlight_usd::{write_rig, Light, LookColours, Rig, CAPTURED};
 const RENDERING_SPACE: &str = "ACEScg";
 
 pub fn run(manifest: &Path, out: &Path, looks_file: Option<&Path>, options: SolveOptions) -> anyhow::Result<()> {
+    let capture = symlight_core::manifest::Capture::load(manifest)?;
+    let dir = out.join(&capture.manifest.name);
+    ingest_into(manifest, &dir, looks_file, &options)?;
+    println!("{}", dir.display());
+    Ok(())
+}
+
+/// The per-capture job, writing every output into `dir` (the watcher's staging folder, or
+/// `OUT/<name>/`).
+pub fn ingest_into(
+    manifest: &Path,
+    dir: &Path,
+    looks_file: Option<&Path>,
+    options: &SolveOptions,
+) -> anyhow::Result<()> {
     let system = default_system()?;
     let system = system.as_ref();
-    let solved = super::solve::solve_manifest(manifest, system, &options)?;
+    let solved = super::solve::solve_manifest(manifest, system, options)?;
     let name = solved.manifest.name.clone();
     let mut looks = vec![NamedLook { name: CAPTURED.into(), look: Look::captured(&solved.manifest) }];
     if let Some(file) = looks_file {
         looks.extend(looks::load(file, &solved.manifest, system)?);
     }
-    let dir = out.join(&name);
-    fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
 
     super::solve::write_solved(&dir.join(format!("{name}.exr")), &solved, system)?;
     let manifest_copy = dir.join(format!("{name}.capture.json"));
@@ -38,12 +52,11 @@ pub fn run(manifest: &Path, out: &Path, looks_file: Option<&Path>, options: Solv
     io::write_atomically(&manifest_copy, |f| {
         std::io::Write::write_all(f, &text).map_err(|e| symlight_core::Error::Invalid(e.to_string()))
     })?;
-    write_previews(&dir, &name, &solved, &looks, system)?;
+    write_previews(dir, &name, &solved, &looks, system)?;
     let rig = rig(&solved, &looks, system)?;
     let usda = dir.join(format!("{name}.usda"));
     write_rig(&usda, &rig)?;
     tracing::info!(capture = %name, folder = %dir.display(), looks = looks.len(), "ingested");
-    println!("{}", dir.display());
     Ok(())
 }
 

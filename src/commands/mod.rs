@@ -7,6 +7,7 @@ mod eval;
 mod ingest;
 mod relight;
 mod solve;
+mod watch;
 
 use symlight_core::solve::SolveOptions;
 
@@ -46,6 +47,10 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {
             edit::run(&solved, &ops, edits.as_deref(), import_beta.as_deref(), fixture.as_deref(), &output)
         }
+        Command::Watch { root, out, poll, jobs, settle, give_up } => {
+            watch::run(&root, &out, poll, jobs, settle, give_up)
+        }
+        Command::Status { out, json } => watch::status(&out, json),
         Command::Eval { relit, truth, json, white, colorspace } => {
             eval::run(&relit, &truth, json, white, colorspace.as_deref())
         }

@@ -1,0 +1,156 @@
+//! Finding capture sets under the watched root and deciding when each is ready: its manifest and
+//! every frame it names exist and have kept their size and modification time for a quiet period.
+//! (A debounced "created" event arrives while a large file is still being written, so events only
+//! say when to look again; stability says when to act.)
+
+use std::collections::HashMap;
+use std::fs;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant, SystemTime};
+
+use symlight_core::manifest::Capture;
+
+/// What a scan found about one manifest.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Found {
+    /// Stable and complete: ingest this version.
+    Ready { name: String, hash: String, manifest: PathBuf },
+    /// Stable but unusable: fail it with this reason (retried when it changes).
+    Bad { name: String, hash: String, reason: String },
+    /// Still arriving.
+    Waiting,
+}
+
+/// Size and modification time of every file of a set: unchanged means nothing is being written.
+type Signature = Vec<(PathBuf, u64, Option<SystemTime>)>;
+
+/// Remembers each manifest's last signature and since when it has been unchanged.
+#[derive(Default)]
+pub struct Scanner {
+    seen: HashMap<PathBuf, (Signature, Instant)>,
+}
+
+impl Scanner {
+    /// Every manifest under `root` (files `*.json` whose object has `"frames"`, or that do not
+    /// parse yet), skipping hidden folders and `exclude` (the output folder).
+    pub fn manifests(root: &Path, exclude: &Path) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        let mut stack = vec![root.to_path_buf()];
+        let exclude = exclude.canonicalize().ok();
+        while let Some(dir) = stack.pop() {
+            let Ok(read) = fs::read_dir(&dir) else { continue };
+            for entry in read.flatten() {
+                let path = entry.path();
+                let hidden = path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with('.'));
+                let Ok(kind) = entry.file_type() else { continue };
+                if hidden {
+                    continue;
+                }
+                if kind.is_dir() {
+                    if exclude.as_ref().is_none_or(|x| path.canonicalize().ok().as_ref() != Some(x)) {
+                        stack.push(path);
+                    }
+                } else if path.extension().is_some_and(|e| e == "json") && looks_like_manifest(&path) {
+                    found.push(path);
+                }
+            }
+        }
+        found.sort();
+        found
+    }
+
+    /// Look at one manifest; `quiet` is how long it and its frames must be unchanged, `give_up`
+    /// how long an incomplete set may stay unchanged before it is failed.
+    pub fn check(&mut self, root: &Path, manifest: &Path, quiet: Duration, give_up: Duration) -> Found {
+        let fallback_name = manifest.file_stem().and_then(|s| s.to_str()).unwrap_or("capture").to_string();
+        let loaded = Capture::load(manifest);
+        let mut files = vec![manifest.to_path_buf()];
+        let mut missing = Vec::new();
+        if let Ok(capture) = &loaded {
+            for k in 0..capture.manifest.frames.len() {
+                files.extend(capture.frame_path(k).ok());
+            }
+            files.extend(capture.ambient_path().ok().flatten());
+            missing = files.iter().filter(|f| !f.exists()).cloned().collect();
+        }
+        let signature: Signature = files
+            .iter()
+            .map(|f| {
+                let meta = fs::metadata(f).ok();
+                (f.clone(), meta.as_ref().map_or(u64::MAX, |m| m.len()), meta.and_then(|m| m.modified().ok()))
+            })
+            .collect();
+        let now = Instant::now();
+        let since = match self.seen.get(manifest) {
+            Some((old, since)) if *old == signature => *since,
+            _ => {
+                self.seen.insert(manifest.to_path_buf(), (signature.clone(), now));
+                now
+            }
+        };
+        let stable_for = now.duration_since(since);
+        if stable_for < quiet {
+            return Found::Waiting;
+        }
+        let hash = content_hash(&files);
+        let name = loaded.as_ref().map_or(fallback_name, |c| c.manifest.name.clone());
+        if let Err(e) = escapes(root, manifest) {
+            return Found::Bad { name, hash, reason: e };
+        }
+        match loaded {
+            Err(e) => Found::Bad { name, hash, reason: e.to_string() },
+            Ok(_) if !missing.is_empty() => {
+                if stable_for < give_up {
+                    return Found::Waiting;
+                }
+                let list: Vec<String> = missing.iter().map(|m| m.display().to_string()).collect();
+                Found::Bad {
+                    name,
+                    hash,
+                    reason: format!("frames still missing after {give_up:?}: {}", list.join(", ")),
+                }
+            }
+            Ok(_) => Found::Ready { name, hash, manifest: manifest.to_path_buf() },
+        }
+    }
+}
+
+fn looks_like_manifest(path: &Path) -> bool {
+    match fs::read(path).ok().and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok()) {
+        Some(value) => value.get("frames").is_some(),
+        None => true, // still being written, or broken: the scan decides once it is stable
+    }
+}
+
+/// A manifest reached through a symlink that leaves the root is refused.
+fn escapes(root: &Path, manifest: &Path) -> Result<(), String> {
+    let (Ok(root), Ok(real)) = (root.canonicalize(), manifest.canonicalize()) else { return Ok(()) };
+    if real.starts_with(&root) {
+        Ok(())
+    } else {
+        Err(format!("{} resolves to {}, outside the watched folder", manifest.display(), real.display()))
+    }
+}
+
+/// FNV-1a (64-bit) over the bytes of every file, in order: the version of a set.
+fn content_hash(files: &[PathBuf]) -> String {
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut buffer = vec![0u8; 1 << 16];
+    for file in files {
+        let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        for b in name.bytes().chain([0]) {
+            hash = (hash ^ u64::from(b)).wrapping_mul(0x100_0000_01b3);
+        }
+        let Ok(mut f) = fs::File::open(file) else { continue };
+        while let Ok(n) = f.read(&mut buffer) {
+            if n == 0 {
+                break;
+            }
+            for b in &buffer[..n] {
+                hash = (hash ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3);
+            }
+        }
+    }
+    format!("{hash:016x}")
+}

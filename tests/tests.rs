@@ -10,3 +10,4 @@ mod edit;
 mod interop;
 mod physics;
 mod usd;
+mod watch;

@@ -15,7 +15,7 @@ fn repo() -> PathBuf {
 }
 
 /// Run tests/usd/check_rig.py on a rig; `schema` loads schemas/usd through PXR_PLUGINPATH_NAME.
-fn check_rig(rig: &Path, schema: bool) -> serde_json::Value {
+pub(crate) fn check_rig(rig: &Path, schema: bool) -> serde_json::Value {
     let python =
         std::env::var_os("SYMLIGHT_PYTHON").map(PathBuf::from).unwrap_or_else(|| repo().join(".venv/bin/python"));
     let mut command = Command::new(&python);

@@ -63,7 +63,14 @@ impl Scanner {
     /// Look at one manifest; `quiet` is how long it and its frames must be unchanged, `give_up`
     /// how long an incomplete set may stay unchanged before it is failed.
     pub fn check(&mut self, root: &Path, manifest: &Path, quiet: Duration, give_up: Duration) -> Found {
-        let fallback_name = manifest.file_stem().and_then(|s| s.to_str()).unwrap_or("capture").to_string();
+        // A manifest too broken to name its set is reported under its folder's name.
+        let fallback_name = manifest
+            .parent()
+            .and_then(|d| d.file_name())
+            .or_else(|| manifest.file_stem())
+            .and_then(|s| s.to_str())
+            .unwrap_or("capture")
+            .to_string();
         let loaded = Capture::load(manifest);
         let mut files = vec![manifest.to_path_buf()];
         let mut missing = Vec::new();

@@ -81,39 +81,7 @@ pub enum Command {
         json: bool,
     },
     /// Relight a solved capture with new fixture colours and gains.
-    Relight {
-        /// A solved EXR from `symlight solve`.
-        solved: PathBuf,
-        /// The RGB EXR to write.
-        #[arg(short, long)]
-        output: PathBuf,
-        /// A fixture's new linear RGB colour, NAME=R,G,B (repeatable; 0,0,0 removes the light).
-        /// Fixtures not named keep their frame colour.
-        #[arg(long = "light", value_name = "NAME=R,G,B")]
-        lights: Vec<String>,
-        /// A fixture's intensity gain, NAME=GAIN (repeatable).
-        #[arg(long = "gain", value_name = "NAME=GAIN")]
-        gains: Vec<String>,
-        /// Start from the looks in this file (schemas/looks.schema.json); without --look, every
-        /// look is written, as OUTPUT's stem + .LOOK.exr.
-        #[arg(long, value_name = "LOOKS.json")]
-        looks: Option<PathBuf>,
-        /// With --looks: the one look to write to OUTPUT.
-        #[arg(long, requires = "looks", value_name = "NAME")]
-        look: Option<String>,
-        /// Start from frame K's colours instead of frame 0's.
-        #[arg(long, value_name = "K", default_value_t = 0)]
-        frame: usize,
-        /// Leave the ambient (dark) frame out.
-        #[arg(long)]
-        no_ambient: bool,
-        /// Also write an sRGB PNG preview here.
-        #[arg(long, value_name = "PNG")]
-        preview: Option<PathBuf>,
-        /// Exposure gain applied to the preview only.
-        #[arg(long, default_value_t = 1.0)]
-        preview_exposure: f32,
-    },
+    Relight(RelightArgs),
     /// Edit β in the gradient domain (scale, rotate, translate, diffuse, sharpen, paint) and write a solved EXR.
     Edit {
         /// A solved EXR from `symlight solve` (or an earlier edit).
@@ -172,6 +140,42 @@ pub enum Command {
         #[arg(long, default_value = "symlight-demo")]
         out: PathBuf,
     },
+}
+
+/// `symlight relight`'s arguments.
+#[derive(Debug, clap::Args)]
+pub struct RelightArgs {
+    /// A solved EXR from `symlight solve`.
+    pub solved: PathBuf,
+    /// The RGB EXR to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// A fixture's new linear RGB colour, NAME=R,G,B (repeatable; 0,0,0 removes the light).
+    /// Fixtures not named keep their frame colour.
+    #[arg(long = "light", value_name = "NAME=R,G,B")]
+    pub lights: Vec<String>,
+    /// A fixture's intensity gain, NAME=GAIN (repeatable).
+    #[arg(long = "gain", value_name = "NAME=GAIN")]
+    pub gains: Vec<String>,
+    /// Start from the looks in this file (schemas/looks.schema.json); without --look, every
+    /// look is written, as OUTPUT's stem + .LOOK.exr.
+    #[arg(long, value_name = "LOOKS.json")]
+    pub looks: Option<PathBuf>,
+    /// With --looks: the one look to write to OUTPUT.
+    #[arg(long, requires = "looks", value_name = "NAME")]
+    pub look: Option<String>,
+    /// Start from frame K's colours instead of frame 0's.
+    #[arg(long, value_name = "K", default_value_t = 0)]
+    pub frame: usize,
+    /// Leave the ambient (dark) frame out.
+    #[arg(long)]
+    pub no_ambient: bool,
+    /// Also write an sRGB PNG preview here.
+    #[arg(long, value_name = "PNG")]
+    pub preview: Option<PathBuf>,
+    /// Exposure gain applied to the preview only.
+    #[arg(long, default_value_t = 1.0)]
+    pub preview_exposure: f32,
 }
 
 pub fn init_logging(cli: &Cli) {

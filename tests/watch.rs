@@ -9,26 +9,9 @@ use std::process::{Child, Command, Stdio};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use symlight_core::scene::{render, SceneSpec};
+use symlight_core::scene::{render, Rng, SceneSpec};
 
 use crate::util::*;
-
-/// A small deterministic generator for the test's randomness.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-}
 
 /// One capture set's files (name → bytes), with the manifest renamed to `name`.
 fn set_files(template: &Path, name: &str) -> Vec<(String, Vec<u8>)> {

@@ -77,7 +77,7 @@ pub fn compose(scene: &Scene, colours: &[[f32; 3]], include_ambient: bool, expos
 
 /// Add zero-mean Gaussian noise of standard deviation `sigma` (deterministic for a seed).
 pub fn add_noise(image: &mut Image, sigma: f32, seed: u64) {
-    let mut rng = SplitMix(seed ^ 0x5eed_5e75);
+    let mut rng = Rng(seed ^ 0x5eed_5e75);
     for plane in &mut image.channels {
         for v in plane.iter_mut() {
             *v += sigma * rng.gaussian();
@@ -129,7 +129,7 @@ impl Terrain {
         let (w, h) = (spec.width, spec.height);
         let scale = 1.0 / h as f32;
         let aspect = w as f32 / h as f32;
-        let mut rng = SplitMix(spec.seed);
+        let mut rng = Rng(spec.seed);
         let bumps: Vec<[f32; 4]> = (0..7)
             .map(|_| [rng.uniform() * aspect, rng.uniform(), 0.03 + 0.06 * rng.uniform(), 0.02 + 0.07 * rng.uniform()])
             .collect();
@@ -237,7 +237,7 @@ struct ValueNoise {
 }
 
 impl ValueNoise {
-    fn new(rng: &mut SplitMix) -> Self {
+    fn new(rng: &mut Rng) -> Self {
         let mut lattice = [[0.0; 8]; 8];
         for row in &mut lattice {
             for v in row.iter_mut() {
@@ -258,11 +258,19 @@ impl ValueNoise {
     }
 }
 
-/// SplitMix64: a small, well-mixed deterministic generator for test data.
-struct SplitMix(u64);
+/// SplitMix64: a small, well-mixed deterministic generator for test data (public so tests that
+/// need reproducible randomness use the same one).
+#[derive(Debug, Clone)]
+pub struct Rng(pub u64);
 
-impl SplitMix {
-    fn next(&mut self) -> u64 {
+impl Rng {
+    /// Uniform in `0..n`.
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -270,11 +278,13 @@ impl SplitMix {
         z ^ (z >> 31)
     }
 
-    fn uniform(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
     }
 
-    fn gaussian(&mut self) -> f32 {
+    /// Standard normal (Box–Muller).
+    pub fn gaussian(&mut self) -> f32 {
         let u1 = (self.uniform() + 1.0 / (1u64 << 25) as f32).min(1.0);
         let u2 = self.uniform();
         (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()

@@ -21,29 +21,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Ingest { manifest, out, looks, working_space, allow_non_finite } => {
             ingest::run(&manifest, &out, looks.as_deref(), SolveOptions { allow_non_finite, working_space })
         }
-        Command::Relight {
-            solved,
-            output,
-            lights,
-            gains,
-            looks,
-            look,
-            frame,
-            no_ambient,
-            preview,
-            preview_exposure,
-        } => relight::run(&relight::Args {
-            solved,
-            output,
-            lights,
-            gains,
-            looks,
-            look,
-            frame,
-            no_ambient,
-            preview,
-            preview_exposure,
-        }),
+        Command::Relight(args) => relight::run(&args),
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {
             edit::run(&solved, &ops, edits.as_deref(), import_beta.as_deref(), fixture.as_deref(), &output)
         }

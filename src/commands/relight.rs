@@ -9,18 +9,7 @@ use symlight_core::looks;
 use symlight_core::relight::{relight, Look};
 use symlight_core::Solved;
 
-pub struct Args {
-    pub solved: PathBuf,
-    pub output: PathBuf,
-    pub lights: Vec<String>,
-    pub gains: Vec<String>,
-    pub looks: Option<PathBuf>,
-    pub look: Option<String>,
-    pub frame: usize,
-    pub no_ambient: bool,
-    pub preview: Option<PathBuf>,
-    pub preview_exposure: f32,
-}
+pub use crate::cli::RelightArgs as Args;
 
 pub fn run(args: &Args) -> anyhow::Result<()> {
     let solved = io::read_solved(&args.solved)?;

@@ -1,5 +1,6 @@
 //! The edit operations on one fixture's β, and share restoration.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::poisson::{divergence, gradient, Poisson};
@@ -179,8 +180,9 @@ fn transform(
     w: usize,
     h: usize,
 ) -> (Vec<f64>, Vec<f64>, Option<f64>) {
-    let warp = |from: &dyn Fn(f64, f64) -> (f64, f64)| {
+    let warp = |from: &(dyn Fn(f64, f64) -> (f64, f64) + Sync)| {
         let warped: Vec<f32> = (0..w * h)
+            .into_par_iter()
             .map(|p| {
                 let (sx, sy) = from((p % w) as f64, (p / w) as f64);
                 bilinear_reflected(beta, w, h, sx, sy) as f32
@@ -247,8 +249,8 @@ pub fn gaussian_blur(g: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
     let kernel: Vec<f64> = kernel.iter().map(|k| k / total).collect();
     let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
         let mut out = vec![0.0; w * h];
-        for y in 0..h {
-            for x in 0..w {
+        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            for (x, o) in row.iter_mut().enumerate() {
                 let mut acc = 0.0;
                 for (j, k) in kernel.iter().enumerate() {
                     let d = j as isize - reach;
@@ -259,9 +261,9 @@ pub fn gaussian_blur(g: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
                     };
                     acc += k * src[sy * w + sx];
                 }
-                out[y * w + x] = acc;
+                *o = acc;
             }
-        }
+        });
         out
     };
     pass(&pass(g, true), false)
@@ -277,8 +279,8 @@ pub fn feather_mask(mask: &[f32], w: usize, h: usize, feather: f64) -> Vec<f32> 
     let boxed = |src: &[f32], horizontal: bool| -> Vec<f32> {
         let mut out = vec![0.0; w * h];
         let n = (2 * radius + 1) as f32;
-        for y in 0..h {
-            for x in 0..w {
+        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            for (x, o) in row.iter_mut().enumerate() {
                 let mut acc = 0.0;
                 for d in -(radius as isize)..=radius as isize {
                     let (sx, sy) = if horizontal { (x as isize + d, y as isize) } else { (x as isize, y as isize + d) };
@@ -286,9 +288,9 @@ pub fn feather_mask(mask: &[f32], w: usize, h: usize, feather: f64) -> Vec<f32> 
                         acc += src[sy as usize * w + sx as usize];
                     }
                 }
-                out[y * w + x] = acc / n;
+                *o = acc / n;
             }
-        }
+        });
         out
     };
     let once = boxed(&boxed(mask, true), false);

@@ -118,17 +118,18 @@ const GROUP: usize = 16;
 pub fn gradient(f: &[f32], width: usize, height: usize) -> (Vec<f64>, Vec<f64>) {
     let mut gx = vec![0.0; width * height];
     let mut gy = vec![0.0; width * height];
-    for y in 0..height {
-        for x in 0..width {
-            let i = y * width + x;
-            if x + 1 < width {
-                gx[i] = f64::from(f[i + 1]) - f64::from(f[i]);
-            }
-            if y + 1 < height {
-                gy[i] = f64::from(f[i + width]) - f64::from(f[i]);
+    gx.par_chunks_mut(width).zip(gy.par_chunks_mut(width)).enumerate().for_each(|(y, (gx, gy))| {
+        let row = &f[y * width..(y + 1) * width];
+        for x in 0..width - 1 {
+            gx[x] = f64::from(row[x + 1]) - f64::from(row[x]);
+        }
+        if y + 1 < height {
+            let below = &f[(y + 1) * width..(y + 2) * width];
+            for ((g, b), a) in gy.iter_mut().zip(below).zip(row) {
+                *g = f64::from(*b) - f64::from(*a);
             }
         }
-    }
+    });
     (gx, gy)
 }
 
@@ -137,16 +138,16 @@ pub fn gradient(f: &[f32], width: usize, height: usize) -> (Vec<f64>, Vec<f64>) 
 /// is dropped (Neumann), so the result sums to zero.
 pub fn divergence(gx: &[f64], gy: &[f64], width: usize, height: usize) -> Vec<f64> {
     let mut div = vec![0.0; width * height];
-    for y in 0..height {
-        for x in 0..width {
+    div.par_chunks_mut(width).enumerate().for_each(|(y, out)| {
+        for (x, d) in out.iter_mut().enumerate() {
             let i = y * width + x;
             let fx = if x + 1 < width { gx[i] } else { 0.0 };
             let fy = if y + 1 < height { gy[i] } else { 0.0 };
             let bx = if x > 0 { gx[i - 1] } else { 0.0 };
             let by = if y > 0 { gy[i - width] } else { 0.0 };
-            div[i] = fx - bx + fy - by;
+            *d = fx - bx + fy - by;
         }
-    }
+    });
     div
 }
 

@@ -41,7 +41,7 @@ lint:
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --workspace
 
 setup:
-	@command -v $(CARGO) >/dev/null || { echo "error: cargo not found: install Rust 1.85 or newer (https://rustup.rs), then rerun make" >&2; exit 1; }
+	@command -v $(CARGO) >/dev/null || { echo "error: cargo not found: install Rust 1.91 or newer (https://rustup.rs), then rerun make" >&2; exit 1; }
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 		echo "installing:$$missing"; \

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use crate::colour::{kelvin_to_xyz, ColourSystem};
+use crate::colour::ColourSystem;
 use crate::manifest::{Emit, Manifest};
 use crate::relight::{fixture_index, Look};
 use crate::schema::Schema;
@@ -65,13 +65,7 @@ pub fn parse(text: &str, path: &Path, manifest: &Manifest, system: &dyn ColourSy
             let at = |e: String| fail(format!("/looks/{name}/{fixture}: {e}"));
             let i = fixture_index(manifest, fixture).map_err(|e| at(e.to_string()))?;
             if let Some(colour) = setting.colour {
-                look.colours[i] = match colour {
-                    Emit::Rgb(rgb) => system.convert_colour(rgb, &space, working).map_err(at)?,
-                    Emit::Temperature { kelvin, tint, intensity } => {
-                        let xyz = kelvin_to_xyz(f64::from(kelvin), f64::from(tint)).map_err(at)?;
-                        system.xyz_to(xyz.map(|v| v * f64::from(intensity)), working).map_err(at)?
-                    }
-                };
+                look.colours[i] = colour.in_space(system, &space, working).map_err(at)?;
             }
             if let Some(gain) = setting.gain {
                 look.gains[i] = gain;

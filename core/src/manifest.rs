@@ -128,6 +128,20 @@ pub enum Emit {
     },
 }
 
+impl Emit {
+    /// The colour as RGB in `working`: RGB converted from `rgb_space`, a temperature through
+    /// D65-adapted XYZ.
+    pub fn in_space(&self, system: &dyn ColourSystem, rgb_space: &str, working: &str) -> Result<[f32; 3], String> {
+        match *self {
+            Emit::Rgb(rgb) => system.convert_colour(rgb, rgb_space, working),
+            Emit::Temperature { kelvin, tint, intensity } => {
+                let xyz = kelvin_to_xyz(f64::from(kelvin), f64::from(tint))?;
+                system.xyz_to(xyz.map(|v| v * f64::from(intensity)), working)
+            }
+        }
+    }
+}
+
 fn unit_exposure() -> f32 {
     1.0
 }
@@ -176,13 +190,7 @@ impl Manifest {
             frame.colorspace = None;
             for (name, emit) in frame.emit.iter_mut() {
                 let at = |e: String| Error::manifest(path, format!("/frames/{k}/emit/{name}: {e}"));
-                let rgb = match *emit {
-                    Emit::Rgb(rgb) => system.convert_colour(rgb, &emit_space, working).map_err(at)?,
-                    Emit::Temperature { kelvin, tint, intensity } => {
-                        let xyz = kelvin_to_xyz(f64::from(kelvin), f64::from(tint)).map_err(at)?;
-                        system.xyz_to(xyz.map(|v| v * f64::from(intensity)), working).map_err(at)?
-                    }
-                };
+                let rgb = emit.in_space(system, &emit_space, working).map_err(at)?;
                 *emit = Emit::Rgb(rgb.map(|v| v.max(0.0)));
             }
         }

@@ -77,7 +77,13 @@ impl Journal {
         let dir = path.parent().expect("journal has a folder");
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         let entries = Self::replay(&path)?;
-        let file = OpenOptions::new().create(true).append(true).open(&path).map_err(|e| Error::io(&path, e))?;
+        let mut file = OpenOptions::new().create(true).append(true).open(&path).map_err(|e| Error::io(&path, e))?;
+        // A crash mid-append leaves a torn last line: end it, or the next record would be glued
+        // onto it and lost on replay.
+        let torn = last_byte(&path).map_err(|e| Error::io(&path, e))?.is_some_and(|b| b != b'\n');
+        if torn {
+            file.write_all(b"\n").and_then(|()| file.sync_data()).map_err(|e| Error::io(&path, e))?;
+        }
         Ok(Journal { path, file, entries })
     }
 
@@ -122,6 +128,18 @@ impl Journal {
     }
 }
 
+fn last_byte(path: &Path) -> std::io::Result<Option<u8>> {
+    use std::io::{Seek, SeekFrom};
+    let mut file = File::open(path)?;
+    if file.metadata()?.len() == 0 {
+        return Ok(None);
+    }
+    file.seek(SeekFrom::End(-1))?;
+    let mut byte = [0u8];
+    std::io::Read::read_exact(&mut file, &mut byte)?;
+    Ok(Some(byte[0]))
+}
+
 fn apply(entries: &mut BTreeMap<(String, String), Entry>, record: &Record) {
     let entry = entries.entry((record.name.clone(), record.hash.clone())).or_insert_with(|| Entry {
         name: record.name.clone(),
@@ -140,5 +158,43 @@ fn apply(entries: &mut BTreeMap<(String, String), Entry>, record: &Record) {
         }
         State::Failed => entry.error = record.error.clone(),
         State::Queued => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(name: &str, hash: &str, state: State) -> Record {
+        Record { name: name.into(), hash: hash.into(), state, error: None }
+    }
+
+    #[test]
+    fn replay_counts_attempts_and_completions_and_skips_a_torn_line() {
+        let dir = std::env::temp_dir().join(format!("symlight-journal-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        {
+            let mut journal = Journal::open(&dir).unwrap();
+            for state in [State::Queued, State::Running, State::Running, State::Done] {
+                journal.record(record("a", "1", state)).unwrap();
+            }
+            journal.record(Record { error: Some("bad frame".into()), ..record("b", "2", State::Failed) }).unwrap();
+        }
+        // A crash while appending leaves half a line.
+        let path = Journal::path_in(&dir);
+        let mut file = OpenOptions::new().append(true).open(&path).unwrap();
+        file.write_all(br#"{"name":"a","hash":"1","sta"#).unwrap();
+        drop(file);
+        let entries = Journal::read(&dir).unwrap();
+        assert_eq!(entries.len(), 2);
+        let a = entries.iter().find(|e| e.name == "a").unwrap();
+        assert_eq!((a.state, a.attempts, a.completed), (State::Done, 2, 1));
+        let b = entries.iter().find(|e| e.name == "b").unwrap();
+        assert_eq!((b.state, b.error.as_deref()), (State::Failed, Some("bad frame")));
+        // And the journal opens again for appending after the torn line.
+        let mut journal = Journal::open(&dir).unwrap();
+        journal.record(record("c", "3", State::Queued)).unwrap();
+        assert_eq!(Journal::read(&dir).unwrap().len(), 3);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -25,10 +25,19 @@ pub enum Found {
 /// Size and modification time of every file of a set: unchanged means nothing is being written.
 type Signature = Vec<(PathBuf, u64, Option<SystemTime>)>;
 
-/// Remembers each manifest's last signature and since when it has been unchanged.
+/// What the scanner remembers of a manifest: its last signature, since when it has been
+/// unchanged, and the content hash of that signature once computed.
+struct Seen {
+    signature: Signature,
+    since: Instant,
+    hash: Option<String>,
+}
+
+/// Remembers each manifest's last signature and since when it has been unchanged, so each
+/// version's bytes are hashed once, not on every scan.
 #[derive(Default)]
 pub struct Scanner {
-    seen: HashMap<PathBuf, (Signature, Instant)>,
+    seen: HashMap<PathBuf, Seen>,
 }
 
 impl Scanner {
@@ -89,18 +98,19 @@ impl Scanner {
             })
             .collect();
         let now = Instant::now();
-        let since = match self.seen.get(manifest) {
-            Some((old, since)) if *old == signature => *since,
-            _ => {
-                self.seen.insert(manifest.to_path_buf(), (signature.clone(), now));
-                now
-            }
-        };
-        let stable_for = now.duration_since(since);
+        let seen = self.seen.entry(manifest.to_path_buf()).or_insert_with(|| Seen {
+            signature: Vec::new(),
+            since: now,
+            hash: None,
+        });
+        if seen.signature != signature {
+            *seen = Seen { signature, since: now, hash: None };
+        }
+        let stable_for = now.duration_since(seen.since);
         if stable_for < quiet {
             return Found::Waiting;
         }
-        let hash = content_hash(&files);
+        let hash = seen.hash.get_or_insert_with(|| content_hash(&files)).clone();
         let name = loaded.as_ref().map_or(fallback_name, |c| c.manifest.name.clone());
         if let Err(e) = escapes(root, manifest) {
             return Found::Bad { name, hash, reason: e };

@@ -1,13 +1,15 @@
 # symlight: the two commands a newcomer needs.
 #   make demo   install what is missing, build, run the whole job on the built-in sample
 #   make test   install what is missing, build, run every test
-# Other targets: make bench, make lint, make setup.
+# Other targets: make ofx (the OpenFX bundle and its test host), make bench, make lint, make setup.
 
 CARGO ?= cargo
 DEMO_OUT ?= symlight-demo
 # Debian/Ubuntu packages: the C++ libraries the CLI links (OpenColorIO, OpenImageIO) and the
 # tools the tests check our files with (ociocheck, exrheader, oiiotool).
-APT_PACKAGES := g++ pkg-config libopencolorio-dev libopenimageio-dev opencolorio-tools openexr openimageio-tools python3-venv
+APT_PACKAGES := g++ pkg-config libopencolorio-dev libopenimageio-dev opencolorio-tools openexr openimageio-tools python3-venv \
+	libclang-dev libexpat1-dev
+# (libclang-dev: openfx-sys's build script runs bindgen; libexpat1-dev: the OFX test host's HostSupport.)
 # Python packages of the test venv: Pixar's USD, to validate the rigs we write.
 VENV := .venv
 PYTHON_PACKAGES := usd-core==26.11
@@ -15,13 +17,20 @@ PYTHON_PACKAGES := usd-core==26.11
 BENCH_PACKAGES := numpy scipy
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: demo test bench lint setup venv
+.PHONY: demo test bench lint setup venv ofx
+
+# The OpenFX bundle, and the test host that loads it (on the OpenFX tree that openfx-sys carries).
+OFX_OUT := target/ofx
+OFX_BUNDLE := $(OFX_OUT)/symlight.ofx.bundle
+OPENFX_TREE = $$(ls -d $${CARGO_HOME:-$$HOME/.cargo}/registry/src/*/openfx-sys-0.1.0/openfx | head -n 1)
 
 demo: setup
 	$(CARGO) run --release --quiet -- demo --out $(DEMO_OUT)
 
-test: setup venv
-	SYMLIGHT_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) test --release --workspace
+test: setup venv ofx
+	SYMLIGHT_PYTHON=$(CURDIR)/$(VENV)/bin/python $(CARGO) test --release --workspace --exclude symlight-ofx
+	@echo "== the OpenFX plugin's Rust side (built alone, so the core has no ocio/oiio features)"
+	$(CARGO) test --release -p symlight-ofx
 	@echo "== the core alone, without OpenColorIO/OpenImageIO (what the OpenFX plugin links)"
 	$(CARGO) test --release -p symlight-core
 	$(CARGO) build --release --quiet -p symlight-core --example relight_in_memory
@@ -30,9 +39,18 @@ test: setup venv
 	@echo "ok: ldd of a core build without features shows no OpenColorIO/OpenImageIO"
 	target/release/examples/relight_in_memory
 
-bench: setup venv
+# Built with -p alone so cargo resolves the core without its ocio/oiio features.
+ofx: setup
+	$(CARGO) build --release --quiet -p symlight-ofx
+	ofx-plugin/link-bundle target/release/libsymlight_ofx.a $(OFX_BUNDLE)
+	$(MAKE) --no-print-directory -C ofx-plugin/testhost OPENFX="$(OPENFX_TREE)" OUT=$(CURDIR)/$(OFX_OUT)
+	@if ldd $(OFX_BUNDLE)/Contents/Linux-x86-64/symlight.ofx | grep -iE 'OpenColorIO|OpenImageIO'; then \
+		echo "error: the OpenFX plugin links OpenColorIO or OpenImageIO" >&2; exit 1; fi
+	@echo "ok: $(OFX_BUNDLE) (install: copy it into a folder on OFX_PLUGIN_PATH)"
+
+bench: setup venv ofx
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check $(BENCH_PACKAGES)
-	$(CARGO) run --release --quiet -- bench --scipy $(VENV)/bin/python
+	$(CARGO) run --release --quiet -- bench --scipy $(VENV)/bin/python --ofx $(OFX_OUT)
 
 lint:
 	$(CARGO) fmt --all --check

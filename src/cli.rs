@@ -133,6 +133,10 @@ pub enum Command {
         /// Also time scipy's DCT Poisson solve on the same field with this Python (numpy + scipy).
         #[arg(long, value_name = "PYTHON")]
         scipy: Option<PathBuf>,
+        /// Also time both OpenFX effects rendering a frame in the test host, with the folder
+        /// `make ofx` builds (target/ofx: symlight-ofx-host and symlight.ofx.bundle).
+        #[arg(long, value_name = "DIR")]
+        ofx: Option<PathBuf>,
     },
     /// Run the whole job on a built-in sample scene, checked against its ground truth.
     Demo {

@@ -8,6 +8,7 @@ mod cli;
 mod colour;
 mod edit;
 mod interop;
+mod ofx;
 mod physics;
 mod usd;
 mod watch;

@@ -101,8 +101,9 @@ fn time(runs: usize, mut run: impl FnMut()) -> f64 {
     )
 }
 
-/// Median time of a parallel copy of `bytes` bytes (f32 planes).
-fn floor(bytes: usize, runs: usize) -> f64 {
+/// Median time of a parallel copy of `bytes` bytes (f32 planes): the memory-bandwidth floor that
+/// a kernel moving `2 × bytes` (read plus write) is compared with.
+pub fn floor(bytes: usize, runs: usize) -> f64 {
     let len = bytes / 4;
     let source: Vec<f32> = (0..len).map(|i| i as f32).collect();
     let mut target = vec![0.0f32; len];

@@ -92,6 +92,13 @@ impl Coefficients {
     }
 }
 
+impl Coefficients {
+    /// `per_fixture` as fixed-size arrays for `N` fixtures, for [`relight_pixel`].
+    pub fn fixed<const N: usize>(&self) -> [[f32; N]; 3] {
+        std::array::from_fn(|c| std::array::from_fn(|i| self.per_fixture[c][i]))
+    }
+}
+
 /// The kernel on bare planes (`beta[i]`, `reflectance[c]`, `ambient[c]`, `out[c]`).
 pub fn relight_planes(
     coefficients: &Coefficients,
@@ -107,14 +114,25 @@ pub fn relight_planes(
         let reflectance = window(reflectance, start, len);
         let ambient = ambient.map(|a| window(a, start, len));
         let [r, g, b] = &mut out[..] else { unreachable!("three output planes") };
-        let out = [&mut **r, &mut **g, &mut **b];
-        match beta.len() {
-            2 => relight_fixed::<2>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
-            3 => relight_fixed::<3>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
-            4 => relight_fixed::<4>(coefficients, &beta, &reflectance, ambient.as_deref(), out),
-            _ => relight_any(coefficients, &beta, &reflectance, ambient.as_deref(), out),
-        }
+        relight_span(coefficients, &beta, &reflectance, ambient.as_deref(), [&mut **r, &mut **g, &mut **b]);
     });
+}
+
+/// The kernel on one span of pixels, serially (callers parallelise over spans); the OpenFX
+/// plugin calls it on the rows of a render window, so it and the CLI share arithmetic.
+pub fn relight_span(
+    coefficients: &Coefficients,
+    beta: &[&[f32]],
+    reflectance: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    out: [&mut [f32]; 3],
+) {
+    match beta.len() {
+        2 => relight_fixed::<2>(coefficients, beta, reflectance, ambient, out),
+        3 => relight_fixed::<3>(coefficients, beta, reflectance, ambient, out),
+        4 => relight_fixed::<4>(coefficients, beta, reflectance, ambient, out),
+        _ => relight_any(coefficients, beta, reflectance, ambient, out),
+    }
 }
 
 /// One fused pass per pixel for a fixture count known at compile time (the common rigs).
@@ -127,25 +145,34 @@ fn relight_fixed<const N: usize>(
 ) {
     let len = out[0].len();
     let beta: [&[f32]; N] = std::array::from_fn(|i| &beta[i][..len]);
-    let k: [[f32; N]; 3] = std::array::from_fn(|c| std::array::from_fn(|i| coefficients.per_fixture[c][i]));
+    let k = coefficients.fixed::<N>();
     let [out_r, out_g, out_b] = out;
     let (s_r, s_g, s_b) = (&reflectance[0][..len], &reflectance[1][..len], &reflectance[2][..len]);
     let (out_r, out_g, out_b) = (&mut out_r[..len], &mut out_g[..len], &mut out_b[..len]);
     for p in 0..len {
-        let mut light = [0.0f32; 3];
-        for i in 0..N {
-            let b = beta[i][p];
-            light[0] += k[0][i] * b;
-            light[1] += k[1][i] * b;
-            light[2] += k[2][i] * b;
-        }
-        out_r[p] = light[0] * s_r[p];
-        out_g[p] = light[1] * s_g[p];
-        out_b[p] = light[2] * s_b[p];
+        let shares: [f32; N] = std::array::from_fn(|i| beta[i][p]);
+        let [r, g, b] = relight_pixel(&k, &shares, [s_r[p], s_g[p], s_b[p]]);
+        out_r[p] = r;
+        out_g[p] = g;
+        out_b[p] = b;
     }
     if let Some(ambient) = ambient {
         add_ambient(coefficients.ambient, ambient, [out_r, out_g, out_b]);
     }
+}
+
+/// One pixel of the relight, without the ambient term: `S(c) · Σ_i k[c][i] · β_i` with `k` from
+/// [`Coefficients::fixed`]. Kernels on other pixel layouts (the OpenFX plugin's interleaved
+/// rows) call this so that every layout does the same arithmetic in the same order.
+#[inline(always)]
+pub fn relight_pixel<const N: usize>(k: &[[f32; N]; 3], beta: &[f32; N], s: [f32; 3]) -> [f32; 3] {
+    let mut light = [0.0f32; 3];
+    for i in 0..N {
+        light[0] += k[0][i] * beta[i];
+        light[1] += k[1][i] * beta[i];
+        light[2] += k[2][i] * beta[i];
+    }
+    [light[0] * s[0], light[1] * s[1], light[2] * s[2]]
 }
 
 /// Any number of fixtures: plane-at-a-time passes.

@@ -171,25 +171,40 @@ pub fn solve_planes(
 ) {
     let n = schedule.fixtures;
     let outputs = chunk_planes_mut(beta.iter_mut().chain(reflectance.iter_mut()), CHUNK);
-    outputs.into_par_iter().enumerate().for_each_init(
-        || vec![0.0f32; (n + 1) * CHUNK],
-        |scratch, (chunk, mut out)| {
-            let (start, len) = (chunk * CHUNK, out[0].len());
-            let inputs = window(frames, start, len);
-            let ambient = ambient.map(|a| window(a, start, len));
-            let (betas, refl) = out.split_at_mut(n);
-            let ambient = ambient.as_deref();
-            match (n, schedule.frames, ambient.is_some()) {
-                (2, 2, false) => solve_fixed::<2, 2, false>(schedule, &inputs, ambient, betas, refl),
-                (2, 2, true) => solve_fixed::<2, 2, true>(schedule, &inputs, ambient, betas, refl),
-                (2, 3, false) => solve_fixed::<2, 3, false>(schedule, &inputs, ambient, betas, refl),
-                (2, 3, true) => solve_fixed::<2, 3, true>(schedule, &inputs, ambient, betas, refl),
-                (3, 3, false) => solve_fixed::<3, 3, false>(schedule, &inputs, ambient, betas, refl),
-                (3, 3, true) => solve_fixed::<3, 3, true>(schedule, &inputs, ambient, betas, refl),
-                _ => solve_chunk(schedule, &inputs, ambient, betas, refl, &mut scratch[..(n + 1) * len]),
-            }
-        },
-    );
+    outputs.into_par_iter().enumerate().for_each_init(Vec::new, |scratch, (chunk, mut out)| {
+        let (start, len) = (chunk * CHUNK, out[0].len());
+        let inputs = window(frames, start, len);
+        let ambient = ambient.map(|a| window(a, start, len));
+        let (betas, refl) = out.split_at_mut(n);
+        solve_span(schedule, &inputs, ambient.as_deref(), betas, refl, scratch);
+    });
+}
+
+/// The kernel on one span of pixels, serially (callers parallelise over spans): `frames[k * 3 + c]`
+/// is channel `c` of frame `k` over the span, `ambient[c]` the dark frame; writes `beta[i]` and
+/// `reflectance[c]`. `scratch` is grown as needed and can be reused from span to span. The
+/// OpenFX plugin calls this on the rows of a render window, so it and the CLI share arithmetic.
+pub fn solve_span(
+    schedule: &Schedule,
+    frames: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    beta: &mut [&mut [f32]],
+    reflectance: &mut [&mut [f32]],
+    scratch: &mut Vec<f32>,
+) {
+    let (n, len) = (schedule.fixtures, reflectance[0].len());
+    match (n, schedule.frames, ambient.is_some()) {
+        (2, 2, false) => solve_fixed::<2, 2, false>(schedule, frames, ambient, beta, reflectance),
+        (2, 2, true) => solve_fixed::<2, 2, true>(schedule, frames, ambient, beta, reflectance),
+        (2, 3, false) => solve_fixed::<2, 3, false>(schedule, frames, ambient, beta, reflectance),
+        (2, 3, true) => solve_fixed::<2, 3, true>(schedule, frames, ambient, beta, reflectance),
+        (3, 3, false) => solve_fixed::<3, 3, false>(schedule, frames, ambient, beta, reflectance),
+        (3, 3, true) => solve_fixed::<3, 3, true>(schedule, frames, ambient, beta, reflectance),
+        _ => {
+            scratch.resize((n + 1) * len, 0.0);
+            solve_chunk(schedule, frames, ambient, beta, reflectance, &mut scratch[..(n + 1) * len])
+        }
+    }
 }
 
 /// One fused pass per pixel for schedule shapes known at compile time (the common rigs):
@@ -204,10 +219,7 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
     let len = reflectance[0].len();
     let frames: [[&[f32]; 3]; K] = std::array::from_fn(|k| std::array::from_fn(|c| &frames[k * 3 + c][..len]));
     let dark: [&[f32]; 3] = std::array::from_fn(|c| ambient.map_or(&[][..], |a| &a[c][..len]));
-    let unmix: [[[f32; K]; N]; 3] =
-        std::array::from_fn(|c| std::array::from_fn(|i| std::array::from_fn(|k| schedule.unmix[c][i * K + k])));
-    let dark_unmix: [[f32; N]; 3] = std::array::from_fn(|c| std::array::from_fn(|i| schedule.ambient[c][i]));
-    let weight = schedule.weight;
+    let fixed = schedule.fixed::<N, K>();
     let [refl_r, refl_g, refl_b] = reflectance else { unreachable!("three reflectance planes") };
     let refl: [&mut [f32]; 3] = [&mut refl_r[..len], &mut refl_g[..len], &mut refl_b[..len]];
     let mut beta_slices = beta.iter_mut();
@@ -215,27 +227,65 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
         let plane = beta_slices.next().expect("one β plane per fixture");
         &mut plane[..len]
     });
-    let equal = 1.0 / N as f32;
     for p in 0..len {
+        let pixel: [[f32; 3]; K] = std::array::from_fn(|k| std::array::from_fn(|c| frames[k][c][p]));
+        let a = if AMBIENT { [dark[0][p], dark[1][p], dark[2][p]] } else { [0.0; 3] };
+        let (shares, s) = fixed.solve_pixel::<AMBIENT>(&pixel, a);
+        for c in 0..3 {
+            refl[c][p] = s[c];
+        }
+        for i in 0..N {
+            beta[i][p] = shares[i];
+        }
+    }
+}
+
+/// A [`Schedule`] of `N` fixtures and `K` frames as fixed-size arrays, for [`FixedSchedule::solve_pixel`].
+#[derive(Debug, Clone, Copy)]
+pub struct FixedSchedule<const N: usize, const K: usize> {
+    unmix: [[[f32; K]; N]; 3],
+    dark_unmix: [[f32; N]; 3],
+    weight: [f32; 3],
+}
+
+impl Schedule {
+    /// This schedule's matrices as fixed-size arrays; panics unless it has `N` fixtures and `K` frames.
+    pub fn fixed<const N: usize, const K: usize>(&self) -> FixedSchedule<N, K> {
+        assert_eq!((self.fixtures, self.frames), (N, K), "the schedule's shape");
+        FixedSchedule {
+            unmix: std::array::from_fn(|c| std::array::from_fn(|i| std::array::from_fn(|k| self.unmix[c][i * K + k]))),
+            dark_unmix: std::array::from_fn(|c| std::array::from_fn(|i| self.ambient[c][i])),
+            weight: self.weight,
+        }
+    }
+}
+
+impl<const N: usize, const K: usize> FixedSchedule<N, K> {
+    /// One pixel of the solve: its `K` frames (RGB) and, if `AMBIENT`, the dark frame → (β per
+    /// fixture, `S`). The planar kernels and the OpenFX plugin's interleaved rows both call
+    /// this, so every layout does the same arithmetic in the same order.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // index notation mirrors the formulas
+    pub fn solve_pixel<const AMBIENT: bool>(&self, frames: &[[f32; 3]; K], dark: [f32; 3]) -> ([f32; N], [f32; 3]) {
         let mut num = [0.0f32; N];
         let mut den = 0.0f32;
+        let mut refl = [0.0f32; 3];
         for c in 0..3 {
-            let a = if AMBIENT { dark[c][p] } else { 0.0 };
             let mut x = [0.0f32; N];
             let mut s = 0.0f32;
             for i in 0..N {
-                let mut v = if AMBIENT { -dark_unmix[c][i] * a } else { 0.0 };
+                let mut v = if AMBIENT { -self.dark_unmix[c][i] * dark[c] } else { 0.0 };
                 for k in 0..K {
-                    v += unmix[c][i][k] * frames[k][c][p];
+                    v += self.unmix[c][i][k] * frames[k][c];
                 }
                 x[i] = v;
                 s += v;
             }
-            refl[c][p] = s;
+            refl[c] = s;
             for i in 0..N {
-                num[i] += weight[c] * s * x[i];
+                num[i] += self.weight[c] * s * x[i];
             }
-            den += weight[c] * s * s;
+            den += self.weight[c] * s * s;
         }
         let inv = if den > UNLIT { 1.0 / den } else { 0.0 };
         let mut shares = [0.0f32; N];
@@ -245,9 +295,11 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
             total += shares[i];
         }
         let renorm = if total > 0.0 { 1.0 / total } else { 0.0 };
-        for i in 0..N {
-            beta[i][p] = if total > 0.0 { shares[i] * renorm } else { equal };
+        let equal = 1.0 / N as f32;
+        for share in shares.iter_mut() {
+            *share = if total > 0.0 { *share * renorm } else { equal };
         }
+        (shares, refl)
     }
 }
 

@@ -32,7 +32,9 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Eval { relit, truth, json, white, colorspace } => {
             eval::run(&relit, &truth, json, white, colorspace.as_deref())
         }
-        Command::Bench { size, runs, json, scipy } => bench::run(&size, runs, json, scipy.as_deref()),
+        Command::Bench { size, runs, json, scipy, ofx } => {
+            bench::run(&size, runs, json, scipy.as_deref(), ofx.as_deref())
+        }
         Command::Demo { out } => demo::run(&out),
     }
 }

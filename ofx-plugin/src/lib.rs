@@ -1,0 +1,181 @@
+//! # symlight-ofx
+//!
+//! The Rust half of the OpenFX plugin. The C++ shim (`cpp/plugin.cc`, on the official OFX C++
+//! Support library) owns everything OFX: describing the effects, fetching clips, images and
+//! parameters, reporting errors through the host's message suite. For each render it hands this
+//! crate the render window and the host's pixel memory as byte slices plus a description
+//! ([`ffi::ImageDesc`]); [`render`] solves and relights those rows with the core's kernels, so the
+//! plugin and `symlight relight` share every line of arithmetic.
+//!
+//! Nothing here but the cxx-generated bridge is `unsafe`: the shim turns the host's pointers into slices once, and every index
+//! into them is bounds-checked. No panic can reach the host: each entry point runs under
+//! [`std::panic::catch_unwind`] and a panic becomes an error the shim reports as
+//! `kOfxStatFailed` with a message.
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod fused;
+pub mod pixels;
+pub mod render;
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+/// The types and functions shared with the C++ shim.
+#[cxx::bridge(namespace = "symlight::ofx")]
+#[allow(missing_docs, unsafe_code)] // the only unsafe code: what cxx generates for the bridge
+pub mod ffi {
+    /// How the host stores one channel of a pixel.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    #[repr(u32)]
+    enum Depth {
+        Byte,
+        Short,
+        Half,
+        Float,
+    }
+
+    /// One image of the host's, as the shim found it: its pixels are a byte slice passed beside
+    /// this description, starting at the lowest address of the image's memory.
+    #[derive(Debug, Clone, Copy)]
+    struct ImageDesc {
+        /// False when the clip is not connected or gave no image.
+        present: bool,
+        /// Pixel bounds: x1 ≤ x < x2, y1 ≤ y < y2.
+        x1: i32,
+        y1: i32,
+        x2: i32,
+        y2: i32,
+        /// Byte offset of pixel (x1, y1) in the slice.
+        origin: usize,
+        /// Bytes from one row to the next (negative for images stored top-down).
+        row_bytes: i64,
+        /// Channels per pixel: 3 (RGB) or 4 (RGBA); 1 (alpha) is refused.
+        components: u32,
+        depth: Depth,
+    }
+
+    /// The render window in pixel coordinates (x1 ≤ x < x2, y1 ≤ y < y2).
+    #[derive(Debug, Clone, Copy)]
+    struct Window {
+        x1: i32,
+        y1: i32,
+        x2: i32,
+        y2: i32,
+    }
+
+    /// One fixture's new light: colour (RGB in the host's working space), gain and mute.
+    #[derive(Debug, Clone, Copy)]
+    struct Light {
+        colour: [f32; 3],
+        gain: f32,
+        mute: bool,
+    }
+
+    /// The parameters of `org.symlight.Relight`.
+    #[derive(Debug, Clone, Copy)]
+    struct RelightParams {
+        /// The colours fixtures 1 and 2 had in CaptureA (CaptureB has them swapped).
+        captured1: [f32; 3],
+        captured2: [f32; 3],
+        light1: Light,
+        light2: Light,
+        /// 0 relit, 1 beta, 2 reflectance (see [`crate::render::Output`]).
+        output: u32,
+    }
+
+    extern "Rust" {
+        /// Solve the pair and relight the render window of `out` (errors: clip named, then why).
+        #[allow(clippy::too_many_arguments)]
+        fn render_relight(
+            params: &RelightParams,
+            window: &Window,
+            capture_a: &ImageDesc,
+            capture_a_pixels: &[u8],
+            capture_b: &ImageDesc,
+            capture_b_pixels: &[u8],
+            ambient: &ImageDesc,
+            ambient_pixels: &[u8],
+            out: &ImageDesc,
+            out_pixels: &mut [u8],
+        ) -> Result<()>;
+
+        /// Relight a solved source (reflectance in RGB, β of fixture 1 in alpha).
+        #[allow(clippy::too_many_arguments)]
+        fn render_relight_solved(
+            light1: &Light,
+            light2: &Light,
+            window: &Window,
+            source: &ImageDesc,
+            source_pixels: &[u8],
+            out: &ImageDesc,
+            out_pixels: &mut [u8],
+        ) -> Result<()>;
+    }
+}
+
+use ffi::{ImageDesc, Light, RelightParams, Window};
+use pixels::{Pixels, PixelsMut};
+
+#[allow(clippy::too_many_arguments)]
+fn render_relight(
+    params: &RelightParams,
+    window: &Window,
+    capture_a: &ImageDesc,
+    capture_a_pixels: &[u8],
+    capture_b: &ImageDesc,
+    capture_b_pixels: &[u8],
+    ambient: &ImageDesc,
+    ambient_pixels: &[u8],
+    out: &ImageDesc,
+    out_pixels: &mut [u8],
+) -> Result<(), String> {
+    guarded(|| {
+        let a = Pixels::new("CaptureA", capture_a, capture_a_pixels)?.ok_or("the CaptureA clip has no image")?;
+        let b = Pixels::new("CaptureB", capture_b, capture_b_pixels)?.ok_or("the CaptureB clip has no image")?;
+        let ambient = Pixels::new("Ambient", ambient, ambient_pixels)?;
+        let out = PixelsMut::new("Output", out, out_pixels)?;
+        render::relight(params, *window, &a, &b, ambient.as_ref(), out)
+    })
+}
+
+fn render_relight_solved(
+    light1: &Light,
+    light2: &Light,
+    window: &Window,
+    source: &ImageDesc,
+    source_pixels: &[u8],
+    out: &ImageDesc,
+    out_pixels: &mut [u8],
+) -> Result<(), String> {
+    guarded(|| {
+        let source = Pixels::new("Source", source, source_pixels)?.ok_or("the Source clip has no image")?;
+        let out = PixelsMut::new("Output", out, out_pixels)?;
+        render::relight_solved([*light1, *light2], *window, &source, out)
+    })
+}
+
+/// Run an entry point so that neither a panic nor an error escapes as anything but a message.
+fn guarded(body: impl FnOnce() -> Result<(), String>) -> Result<(), String> {
+    match catch_unwind(AssertUnwindSafe(body)) {
+        Ok(result) => result,
+        Err(panic) => {
+            let why = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown cause".into());
+            Err(format!("internal error (a bug in symlight, please report it): {why}"))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_becomes_an_error() {
+        let result = guarded(|| panic!("boom"));
+        assert_eq!(result.unwrap_err(), "internal error (a bug in symlight, please report it): boom");
+    }
+}

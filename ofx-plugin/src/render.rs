@@ -1,0 +1,339 @@
+//! The two effects' renders: rows of a render window → the core's span kernels → output rows.
+//!
+//! Rows are processed in parallel with rayon (the host may call from several threads at once,
+//! each on its own tile; rayon's one pool serves them all without oversubscribing the machine).
+//! Each worker keeps its planar scratch rows between rows, so nothing is allocated per row.
+
+use rayon::prelude::*;
+use symlight_core::manifest::Manifest;
+use symlight_core::relight::{relight_span, Coefficients, Look};
+use symlight_core::schedule::Schedule;
+use symlight_core::solve::{solve_span, FixedSchedule};
+
+use crate::ffi::{Light, RelightParams, Window};
+use crate::fused::{self, AMBIENT_GAIN};
+use crate::pixels::{Pixels, PixelsMut, RowMut};
+
+/// What `org.symlight.Relight` writes (its `output` choice).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// The pair relit under the new colours; alpha 1.
+    Relit,
+    /// R = β of fixture 1, G = β of fixture 2, B = 0; alpha 1.
+    Beta,
+    /// RGB = the reflectance `S`, alpha = β of fixture 1: the layout `org.symlight.RelightSolved`
+    /// reads, so the solve can be cached (or written out) and relit downstream.
+    Reflectance,
+}
+
+impl Output {
+    fn from_choice(choice: u32) -> Result<Output, String> {
+        match choice {
+            0 => Ok(Output::Relit),
+            1 => Ok(Output::Beta),
+            2 => Ok(Output::Reflectance),
+            _ => Err(format!("the output parameter has no option {choice}")),
+        }
+    }
+}
+
+/// `org.symlight.Relight`: solve the swapped pair (minus the ambient frame, if connected) and
+/// write `params.output` over `window`.
+pub fn relight(
+    params: &RelightParams,
+    window: Window,
+    a: &Pixels,
+    b: &Pixels,
+    ambient: Option<&Pixels>,
+    out: PixelsMut,
+) -> Result<(), String> {
+    let output = Output::from_choice(params.output)?;
+    let width = checked_width(window)?;
+    let manifest = pair_manifest(params.captured1, params.captured2)?;
+    let schedule = Schedule::compile(&manifest).map_err(|e| format!("the captured colours: {e}"))?;
+    let mut look = Look::captured(&manifest);
+    look.ambient = ambient.is_some();
+    for (i, light) in [params.light1, params.light2].iter().enumerate() {
+        look.colours[i] = light.colour;
+        look.gains[i] = if light.mute { 0.0 } else { light.gain };
+    }
+    let coefficients = Coefficients::new(&look, AMBIENT_GAIN);
+    let fixed = schedule.fixed::<2, 2>();
+    let k = coefficients.fixed::<2>();
+    let mut rows = out.rows(window)?;
+    in_bands(&mut rows, width, |s, row| {
+        if fused_relight(&fixed, &k, output, a, b, ambient, row) {
+            return Ok(());
+        }
+        let y = row.y;
+        let [a_planes, b_planes] = &mut s.frames;
+        a.read_row(y, row.x1, &mut rows_mut(a_planes), &[0.0; 3])?;
+        b.read_row(y, row.x1, &mut rows_mut(b_planes), &[0.0; 3])?;
+        if let Some(ambient) = ambient {
+            ambient.read_row(y, row.x1, &mut rows_mut(&mut s.ambient), &[0.0; 3])?;
+        }
+        let frames: Vec<&[f32]> = s.frames.iter().flatten().map(Vec::as_slice).collect();
+        let dark: Vec<&[f32]> = s.ambient.iter().map(Vec::as_slice).collect();
+        let dark = ambient.map(|_| &dark[..]);
+        solve_span(
+            &schedule,
+            &frames,
+            dark,
+            &mut rows_mut(&mut s.beta),
+            &mut rows_mut(&mut s.reflectance),
+            &mut s.spare,
+        );
+        match output {
+            Output::Relit => {
+                relight_into(&coefficients, &s.beta, &s.reflectance, dark, &mut s.out);
+                s.out[3].fill(1.0);
+            }
+            Output::Beta => {
+                s.out[0].copy_from_slice(&s.beta[0]);
+                s.out[1].copy_from_slice(&s.beta[1]);
+                s.out[2].fill(0.0);
+                s.out[3].fill(1.0);
+            }
+            Output::Reflectance => {
+                for c in 0..3 {
+                    s.out[c].copy_from_slice(&s.reflectance[c]);
+                }
+                s.out[3].copy_from_slice(&s.beta[0]);
+            }
+        }
+        write(row, &s.out);
+        Ok(())
+    })
+}
+
+/// `org.symlight.RelightSolved`: reflectance in the source's RGB, β of fixture 1 in its alpha
+/// (fixture 2 has the rest), relit under `lights` over `window`.
+pub fn relight_solved(lights: [Light; 2], window: Window, source: &Pixels, out: PixelsMut) -> Result<(), String> {
+    let width = checked_width(window)?;
+    if source.components() != 4 {
+        return Err("the Source clip must be RGBA: reflectance in RGB and fixture 1's β in alpha".into());
+    }
+    let look = Look {
+        colours: lights.iter().map(|l| l.colour).collect(),
+        gains: lights.iter().map(|l| if l.mute { 0.0 } else { l.gain }).collect(),
+        ambient: false,
+    };
+    let coefficients = Coefficients::new(&look, AMBIENT_GAIN);
+    let k = coefficients.fixed::<2>();
+    let mut rows = out.rows(window)?;
+    in_bands(&mut rows, width, |s, row| {
+        let source_row = source.float_row(row.y, row.x1, row.pixels());
+        if let (Some(src), Some(out)) = (source_row, row.float_samples()) {
+            let clean = match row_channels(out, src.len() / 4) {
+                3 => fused::relight_solved_row::<3>(&k, src, out),
+                _ => fused::relight_solved_row::<4>(&k, src, out),
+            };
+            if clean {
+                return Ok(());
+            }
+        }
+        let [r, g, b] = &mut s.reflectance;
+        let [beta1, beta2] = &mut s.beta;
+        source.read_row(row.y, row.x1, &mut [&mut r[..], &mut g[..], &mut b[..], &mut beta1[..]], &[0.0; 4])?;
+        for (b1, b2) in beta1.iter_mut().zip(beta2.iter_mut()) {
+            *b1 = b1.clamp(0.0, 1.0);
+            *b2 = 1.0 - *b1;
+        }
+        relight_into(&coefficients, &s.beta, &s.reflectance, None, &mut s.out);
+        s.out[3].fill(1.0);
+        write(row, &s.out);
+        Ok(())
+    })
+}
+
+/// Channels per pixel of an output row of `pixels` pixels.
+fn row_channels(out: &[f32], pixels: usize) -> usize {
+    out.len() / pixels.max(1)
+}
+
+/// The fast path of `org.symlight.Relight` for one row (see [`fused`]); false sends the row to
+/// the general path.
+#[allow(clippy::too_many_arguments)]
+fn fused_relight(
+    fixed: &FixedSchedule<2, 2>,
+    k: &[[f32; 2]; 3],
+    output: Output,
+    a: &Pixels,
+    b: &Pixels,
+    ambient: Option<&Pixels>,
+    row: &mut RowMut,
+) -> bool {
+    let (y, x1, pixels, c) = (row.y, row.x1, row.pixels(), a.components());
+    if b.components() != c || ambient.is_some_and(|d| d.components() != c) {
+        return false;
+    }
+    let (Some(a), Some(b)) = (a.float_row(y, x1, pixels), b.float_row(y, x1, pixels)) else { return false };
+    let dark = match ambient.map(|d| d.float_row(y, x1, pixels)) {
+        Some(None) => return false,
+        Some(Some(d)) => Some(d),
+        None => None,
+    };
+    let Some(out) = row.float_samples() else { return false };
+    macro_rules! go {
+        ($c:literal, $o:literal) => {
+            match dark {
+                Some(d) => fused::relight_row::<$c, $o, true>(fixed, k, output, a, b, d, out),
+                None => fused::relight_row::<$c, $o, false>(fixed, k, output, a, b, &[], out),
+            }
+        };
+    }
+    match (c, row_channels(out, pixels)) {
+        (3, 3) => go!(3, 3),
+        (3, _) => go!(3, 4),
+        (_, 3) => go!(4, 3),
+        _ => go!(4, 4),
+    }
+}
+
+/// Run `body` on every row, in parallel bands of rows that each reuse one [`Scratch`].
+fn in_bands(
+    rows: &mut [RowMut],
+    width: usize,
+    body: impl Fn(&mut Scratch, &mut RowMut) -> Result<(), String> + Sync,
+) -> Result<(), String> {
+    let band = rows.len().div_ceil(8 * rayon::current_num_threads()).max(1);
+    rows.par_chunks_mut(band).try_for_each(|band| {
+        let mut scratch = Scratch::new(width);
+        band.iter_mut().try_for_each(|row| body(&mut scratch, row))
+    })
+}
+
+/// The two-frame swap as a manifest: frame A has the captured colours, frame B has them swapped.
+fn pair_manifest(captured1: [f32; 3], captured2: [f32; 3]) -> Result<Manifest, String> {
+    let text = format!(
+        r#"{{"symlight": 1, "name": "ofx", "colorspace": "host", "fixtures": ["1", "2"],
+            "frames": [{{"image": "CaptureA", "emit": {{"1": {captured1:?}, "2": {captured2:?}}}}},
+                       {{"image": "CaptureB", "emit": {{"1": {captured2:?}, "2": {captured1:?}}}}}]}}"#
+    );
+    Manifest::parse(&text, "captured colours".as_ref()).map_err(|e| e.to_string())
+}
+
+fn checked_width(window: Window) -> Result<usize, String> {
+    if window.x2 <= window.x1 || window.y2 <= window.y1 {
+        return Err(format!(
+            "the render window ({}, {})–({}, {}) is empty",
+            window.x1, window.y1, window.x2, window.y2
+        ));
+    }
+    Ok((window.x2 - window.x1) as usize)
+}
+
+/// One worker's planar rows.
+struct Scratch {
+    frames: [[Vec<f32>; 3]; 2],
+    ambient: [Vec<f32>; 3],
+    beta: [Vec<f32>; 2],
+    reflectance: [Vec<f32>; 3],
+    out: [Vec<f32>; 4],
+    spare: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(width: usize) -> Self {
+        let row = || vec![0.0f32; width];
+        Scratch {
+            frames: std::array::from_fn(|_| std::array::from_fn(|_| row())),
+            ambient: std::array::from_fn(|_| row()),
+            beta: std::array::from_fn(|_| row()),
+            reflectance: std::array::from_fn(|_| row()),
+            out: std::array::from_fn(|_| row()),
+            spare: Vec::new(),
+        }
+    }
+}
+
+fn rows_mut(planes: &mut [Vec<f32>]) -> Vec<&mut [f32]> {
+    planes.iter_mut().map(Vec::as_mut_slice).collect()
+}
+
+fn relight_into(
+    coefficients: &Coefficients,
+    beta: &[Vec<f32>],
+    reflectance: &[Vec<f32>],
+    ambient: Option<&[&[f32]]>,
+    out: &mut [Vec<f32>; 4],
+) {
+    let beta: Vec<&[f32]> = beta.iter().map(Vec::as_slice).collect();
+    let reflectance: Vec<&[f32]> = reflectance.iter().map(Vec::as_slice).collect();
+    let [r, g, b, _] = out;
+    relight_span(coefficients, &beta, &reflectance, ambient, [&mut r[..], &mut g[..], &mut b[..]]);
+}
+
+fn write(row: &mut RowMut, out: &[Vec<f32>; 4]) {
+    let planes: Vec<&[f32]> = out.iter().map(Vec::as_slice).collect();
+    row.write(&planes);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ffi::{Depth, ImageDesc};
+
+    fn desc(w: usize, h: usize, x2: usize) -> ImageDesc {
+        ImageDesc {
+            present: true,
+            x1: 0,
+            y1: 0,
+            x2: x2 as i32,
+            y2: h as i32,
+            origin: 0,
+            row_bytes: (w * 16) as i64,
+            components: 4,
+            depth: Depth::Float,
+        }
+    }
+
+    fn floats(len: usize, seed: usize) -> Vec<f32> {
+        (0..len).map(|i| 0.05 + ((i * 31 + seed * 17) % 97) as f32 / 90.0).collect()
+    }
+
+    /// The fused fast path and the general planar path give the same bits: an input one column
+    /// narrower than the window sends every row down the general path.
+    #[test]
+    fn fused_and_general_paths_agree() {
+        let (w, h) = (23usize, 5usize);
+        let (a, b) = (floats(w * h * 4, 1), floats(w * h * 4, 2));
+        let (a, b): (&[u8], &[u8]) = (bytemuck::cast_slice(&a), bytemuck::cast_slice(&b));
+        let window = Window { x1: 0, y1: 0, x2: w as i32, y2: h as i32 };
+        let light = |colour, gain| Light { colour, gain, mute: false };
+        for output in 0..3 {
+            let params = RelightParams {
+                captured1: [0.77, 0.11, 0.19],
+                captured2: [0.07, 0.08, 0.23],
+                light1: light([1.0, 0.6, 0.3], 1.0),
+                light2: light([0.2, 0.45, 1.0], 1.5),
+                output,
+            };
+            let render = |input_width: usize| {
+                let mut out = vec![0u8; w * h * 16];
+                let d = desc(w, h, input_width);
+                let (pa, pb) = (Pixels::new("A", &d, a).unwrap().unwrap(), Pixels::new("B", &d, b).unwrap().unwrap());
+                relight(&params, window, &pa, &pb, None, PixelsMut::new("Output", &desc(w, h, w), &mut out).unwrap())
+                    .unwrap();
+                bytemuck::cast_slice::<u8, f32>(&out).to_vec()
+            };
+            let (fused, general) = (render(w), render(w - 1));
+            for p in (0..w * h).filter(|p| p % w < w - 1) {
+                assert_eq!(fused[4 * p..4 * p + 4], general[4 * p..4 * p + 4], "output {output}, pixel {p}");
+            }
+        }
+        let source = floats(w * h * 4, 3);
+        let source: &[u8] = bytemuck::cast_slice(&source);
+        let lights = [light([1.0, 0.5, 0.2], 1.0), light([0.1, 0.5, 0.9], 2.0)];
+        let render = |input_width: usize| {
+            let mut out = vec![0u8; w * h * 16];
+            let s = Pixels::new("Source", &desc(w, h, input_width), source).unwrap().unwrap();
+            relight_solved(lights, window, &s, PixelsMut::new("Output", &desc(w, h, w), &mut out).unwrap()).unwrap();
+            bytemuck::cast_slice::<u8, f32>(&out).to_vec()
+        };
+        let (fused, general) = (render(w), render(w - 1));
+        for p in (0..w * h).filter(|p| p % w < w - 1) {
+            assert_eq!(fused[4 * p..4 * p + 4], general[4 * p..4 * p + 4], "RelightSolved, pixel {p}");
+        }
+    }
+}

@@ -1,0 +1,298 @@
+//! The OpenFX bundle, loaded through the C ABI by the test host (`ofx-plugin/testhost/`, on the
+//! official HostSupport library), against `symlight solve` / `symlight relight` on the same
+//! capture. Both are built by `make ofx` (which `make test` runs first).
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use symlight_core::scene::{render, SceneSpec};
+use symlight_core::{io, Image};
+
+use crate::util::{solve, succeeds, swap_pair, symlight, temp, write_capture, CaptureOptions, FILL, KEY};
+
+const NEW_KEY: [f32; 3] = [1.0, 0.6, 0.3];
+const NEW_FILL: [f32; 3] = [0.2, 0.45, 1.0];
+/// Odd sizes, so tiles of 32 leave ragged edges.
+const SIZE: (usize, usize) = (97, 61);
+
+fn ofx_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("target/ofx")
+}
+
+/// Run the test host on the built bundle.
+fn host<I, S>(args: I) -> Output
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<OsStr>,
+{
+    let binary = ofx_dir().join("symlight-ofx-host");
+    assert!(binary.is_file(), "{} is missing: build the bundle and the test host with `make ofx`", binary.display());
+    Command::new(binary)
+        .arg("--plugin-path")
+        .arg(ofx_dir())
+        .args(args)
+        .env_remove("OFX_PLUGIN_PATH")
+        .output()
+        .expect("the test host runs")
+}
+
+fn host_succeeds(output: &Output) {
+    assert!(
+        output.status.success(),
+        "test host failed ({}):\nstdout: {}\nstderr: {}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// The host failed the render with a message from the plugin (not a crash); returns stderr.
+fn host_fails(output: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert_eq!(output.status.code(), Some(2), "expected a failed render, got {}; stderr: {stderr}", output.status);
+    assert!(stderr.contains("kOfxStatFailed"), "no kOfxStatFailed: {stderr}");
+    stderr
+}
+
+/// Planar RGB (+ an optional alpha plane) → the host's raw RGBA float file.
+fn write_raw(path: &Path, rgb: &Image, alpha: Option<&[f32]>) {
+    let mut bytes = Vec::with_capacity(rgb.pixel_count() * 16);
+    for p in 0..rgb.pixel_count() {
+        for c in 0..3 {
+            bytes.extend_from_slice(&rgb.channels[c][p].to_le_bytes());
+        }
+        bytes.extend_from_slice(&alpha.map_or(1.0, |a| a[p]).to_le_bytes());
+    }
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// The host's raw RGBA output as four planes.
+fn read_raw(path: &Path) -> [Vec<f32>; 4] {
+    let bytes = std::fs::read(path).unwrap();
+    let values: Vec<f32> = bytes.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+    std::array::from_fn(|c| values.iter().skip(c).step_by(4).copied().collect())
+}
+
+fn rgb(colour: [f32; 3]) -> String {
+    format!("{},{},{}", colour[0], colour[1], colour[2])
+}
+
+fn max_difference(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs() / y.abs().max(1.0)).fold(0.0, f32::max)
+}
+
+/// A capture solved and relit by the CLI, and its frames as raw files for the host.
+struct Fixture {
+    dir: tempfile::TempDir,
+    solved: symlight_core::Solved,
+    relit: Image,
+}
+
+impl Fixture {
+    fn new() -> Fixture {
+        let dir = temp();
+        let scene = render(&SceneSpec::two_fixtures(SIZE.0, SIZE.1, 5));
+        let manifest = write_capture(dir.path(), &scene, &swap_pair(), &CaptureOptions::default());
+        let solved_path = solve(&manifest);
+        let relit_path = dir.path().join("relit.exr");
+        succeeds(&symlight([
+            OsStr::new("relight"),
+            solved_path.as_os_str(),
+            OsStr::new("-o"),
+            relit_path.as_os_str(),
+            OsStr::new("--light"),
+            OsStr::new(&format!("key={}", rgb(NEW_KEY))),
+            OsStr::new("--light"),
+            OsStr::new(&format!("fill={}", rgb(NEW_FILL))),
+            OsStr::new("--gain"),
+            OsStr::new("fill=1.5"),
+        ]));
+        for frame in ["A", "B"] {
+            let image = io::read_rgb(&dir.path().join(format!("{frame}.exr"))).unwrap();
+            write_raw(&dir.path().join(format!("{frame}.raw")), &image, None);
+        }
+        let solved = io::read_solved(&solved_path).unwrap();
+        write_raw(&dir.path().join("solved.raw"), &solved.reflectance, Some(&solved.beta.channels[0]));
+        Fixture { dir, solved, relit: io::read_rgb(&relit_path).unwrap() }
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+
+    fn size_args(&self) -> Vec<String> {
+        vec!["--size".into(), SIZE.0.to_string(), SIZE.1.to_string()]
+    }
+
+    /// Arguments for `org.symlight.Relight` on the pair with the CLI's look.
+    fn relight_args(&self, output: u32) -> Vec<String> {
+        let mut args = vec!["--effect".into(), "org.symlight.Relight".into()];
+        args.extend(self.size_args());
+        for (flag, value) in [
+            ("--input", format!("CaptureA={}", self.path("A.raw").display())),
+            ("--input", format!("CaptureB={}", self.path("B.raw").display())),
+            ("--param", format!("capturedColour1={}", rgb(KEY))),
+            ("--param", format!("capturedColour2={}", rgb(FILL))),
+            ("--param", format!("colour1={}", rgb(NEW_KEY))),
+            ("--param", format!("colour2={}", rgb(NEW_FILL))),
+            ("--param", "gain2=1.5".into()),
+            ("--param", format!("output={output}")),
+        ] {
+            args.extend([flag.to_string(), value]);
+        }
+        args
+    }
+}
+
+#[test]
+fn relight_renders_tiles_on_four_threads_and_matches_the_cli() {
+    let f = Fixture::new();
+    let out = f.path("out.raw");
+    let mut args = f.relight_args(0);
+    args.extend(["--threads", "4", "--tile", "32", "--out"].map(String::from));
+    args.push(out.display().to_string());
+    host_succeeds(&host(&args));
+    let planes = read_raw(&out);
+    for (c, (plane, cli)) in planes.iter().zip(&f.relit.channels).enumerate() {
+        let d = max_difference(plane, cli);
+        assert!(d <= 1e-5, "channel {c}: the plugin differs from `symlight relight` by {d}");
+    }
+    assert!(planes[3].iter().all(|&a| a == 1.0), "relit alpha is 1");
+}
+
+#[test]
+fn relight_outputs_beta_and_reflectance_as_the_solve_writes_them() {
+    let f = Fixture::new();
+    for output in [1, 2] {
+        let out = f.path(&format!("out{output}.raw"));
+        let mut args = f.relight_args(output);
+        args.extend(["--threads", "3", "--tile", "16", "--negative-row-bytes", "--out"].map(String::from));
+        args.push(out.display().to_string());
+        host_succeeds(&host(&args));
+        let planes = read_raw(&out);
+        let expected: [&[f32]; 4] = if output == 1 {
+            let zeros: &'static [f32] = Vec::leak(vec![0.0; planes[2].len()]);
+            let ones: &'static [f32] = Vec::leak(vec![1.0; planes[2].len()]);
+            [&f.solved.beta.channels[0], &f.solved.beta.channels[1], zeros, ones]
+        } else {
+            let r = &f.solved.reflectance.channels;
+            [&r[0], &r[1], &r[2], &f.solved.beta.channels[0]]
+        };
+        for c in 0..4 {
+            let d = max_difference(&planes[c], expected[c]);
+            assert!(d <= 1e-5, "output {output}, channel {c}: differs from `symlight solve` by {d}");
+        }
+    }
+}
+
+#[test]
+fn relight_solved_from_a_shuffled_solve_matches_the_cli() {
+    let f = Fixture::new();
+    let out = f.path("solved_out.raw");
+    let mut args: Vec<String> =
+        ["--effect", "org.symlight.RelightSolved", "--context", "filter"].map(String::from).into();
+    args.extend(f.size_args());
+    for (flag, value) in [
+        ("--input", format!("Source={}", f.path("solved.raw").display())),
+        ("--param", format!("colour1={}", rgb(NEW_KEY))),
+        ("--param", format!("colour2={}", rgb(NEW_FILL))),
+        ("--param", "gain2=1.5".into()),
+        ("--threads", "4".into()),
+        ("--tile", "24".into()),
+        ("--out", out.display().to_string()),
+    ] {
+        args.extend([flag.to_string(), value]);
+    }
+    host_succeeds(&host(&args));
+    let planes = read_raw(&out);
+    for (c, (plane, cli)) in planes.iter().zip(&f.relit.channels).enumerate() {
+        let d = max_difference(plane, cli);
+        assert!(d <= 1e-5, "channel {c}: RelightSolved differs from `symlight relight` by {d}");
+    }
+}
+
+#[test]
+fn a_render_window_writes_only_its_pixels() {
+    let f = Fixture::new();
+    let (full, part) = (f.path("full.raw"), f.path("part.raw"));
+    let mut args = f.relight_args(0);
+    args.extend(["--out".to_string(), full.display().to_string()]);
+    host_succeeds(&host(&args));
+    let mut args = f.relight_args(0);
+    args.extend(["--window", "10", "7", "50", "33", "--tile", "8", "--threads", "4", "--out"].map(String::from));
+    args.push(part.display().to_string());
+    host_succeeds(&host(&args));
+    let (full, part) = (read_raw(&full), read_raw(&part));
+    for p in 0..SIZE.0 * SIZE.1 {
+        let (x, y) = (p % SIZE.0, p / SIZE.0);
+        let inside = (10..50).contains(&x) && (7..33).contains(&y);
+        for c in 0..4 {
+            let expected = if inside { full[c][p] } else { 0.0 };
+            assert_eq!(part[c][p], expected, "pixel ({x}, {y}) channel {c}, inside the window: {inside}");
+        }
+    }
+}
+
+#[test]
+fn muting_a_fixture_leaves_the_other_alone() {
+    let f = Fixture::new();
+    let out = f.path("muted.raw");
+    let mut args = f.relight_args(0);
+    args.extend(["--param", "mute2=1", "--out"].map(String::from));
+    args.push(out.display().to_string());
+    host_succeeds(&host(&args));
+    let planes = read_raw(&out);
+    let (s, beta) = (&f.solved.reflectance.channels, &f.solved.beta.channels[0]);
+    for c in 0..3 {
+        let expected: Vec<f32> = s[c].iter().zip(beta).map(|(s, b)| s * b * NEW_KEY[c]).collect();
+        let d = max_difference(&planes[c], &expected);
+        assert!(d <= 1e-5, "channel {c}: with fill muted, the key alone differs by {d}");
+    }
+}
+
+#[test]
+fn a_missing_clip_an_empty_window_and_nan_pixels_fail_with_messages() {
+    let f = Fixture::new();
+    // CaptureB not connected.
+    let mut args = f.relight_args(0);
+    let b = args.iter().position(|a| a.starts_with("CaptureB=")).unwrap();
+    args.drain(b - 1..=b);
+    let stderr = host_fails(&host(&args));
+    assert!(stderr.contains("the CaptureB clip is not connected"), "{stderr}");
+
+    // A zero-size render window.
+    let mut args = f.relight_args(0);
+    args.extend(["--window", "10", "10", "10", "20"].map(String::from));
+    let stderr = host_fails(&host(&args));
+    assert!(stderr.contains("render window (10, 10)–(10, 20) is empty"), "{stderr}");
+
+    // A NaN in CaptureA.
+    let mut image = io::read_rgb(&f.path("A.exr")).unwrap();
+    image.channels[1][3 * SIZE.0 + 5] = f32::NAN;
+    write_raw(&f.path("A.raw"), &image, None);
+    let stderr = host_fails(&host(f.relight_args(0)));
+    assert!(stderr.contains("the CaptureA clip has a NaN or infinite sample in channel 1 at pixel (5, 3)"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn the_bundle_exports_only_the_ofx_entry_points_and_links_no_colour_libraries() {
+    let binary = ofx_dir().join("symlight.ofx.bundle/Contents/Linux-x86-64/symlight.ofx");
+    let plist = std::fs::read_to_string(ofx_dir().join("symlight.ofx.bundle/Contents/Info.plist")).unwrap();
+    assert!(plist.contains("<key>CFBundleExecutable</key>\n  <string>symlight.ofx</string>"), "{plist}");
+    let nm = Command::new("nm").args(["-D", "--defined-only"]).arg(&binary).output().expect("nm runs");
+    let symbols: Vec<String> = String::from_utf8_lossy(&nm.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(2).map(String::from))
+        .filter(|s| s != "OFX_1.0")
+        .collect();
+    assert_eq!(symbols, ["OfxGetNumberOfPlugins@@OFX_1.0", "OfxGetPlugin@@OFX_1.0"]);
+    let ldd = Command::new("ldd").arg(&binary).output().expect("ldd runs");
+    let libraries = String::from_utf8_lossy(&ldd.stdout);
+    assert!(ldd.status.success() && libraries.contains("libc.so"), "{libraries}");
+    for forbidden in ["OpenColorIO", "OpenImageIO", "libstdc++"] {
+        assert!(!libraries.contains(forbidden), "the bundle links {forbidden}:\n{libraries}");
+    }
+}

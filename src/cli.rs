@@ -52,31 +52,12 @@ pub enum Command {
         allow_non_finite: bool,
     },
     /// Watch set storage and ingest every capture set exactly once per content (into OUT/NAME/).
-    Watch {
-        /// The folder capture sets arrive in.
-        root: PathBuf,
-        /// Where outputs, the journal and the status go.
-        #[arg(long)]
-        out: PathBuf,
-        /// Poll every SECS seconds instead of using file events (default 1 s when given bare;
-        /// automatic on NFS, SMB/CIFS and FUSE).
-        #[arg(long, value_name = "SECS", num_args = 0..=1, default_missing_value = "1")]
-        poll: Option<f64>,
-        /// Concurrent ingest jobs.
-        #[arg(long, default_value_t = 2)]
-        jobs: usize,
-        /// Seconds a set must be unchanged (the quiet period) before it is ingested.
-        #[arg(long, default_value_t = 2.0, value_name = "SECS")]
-        settle: f64,
-        /// Seconds an incomplete set may stay unchanged before it is failed.
-        #[arg(long, default_value_t = 300.0, value_name = "SECS")]
-        give_up: f64,
-    },
+    Watch(WatchArgs),
     /// What the watcher did: every set version, its state, attempts and completions.
     Status {
         /// The watcher's output folder.
         out: PathBuf,
-        /// Print JSON: {"sets": [{"name", "hash", "state", "attempts", "completed"}, ...]}.
+        /// Print JSON: {"sets": [{"name", "hash", "state", "attempts", "completed", "job", "job_state"}, ...]}.
         #[arg(long)]
         json: bool,
     },
@@ -144,6 +125,82 @@ pub enum Command {
         #[arg(long, default_value = "symlight-demo")]
         out: PathBuf,
     },
+}
+
+/// `symlight watch`'s arguments.
+#[derive(Debug, clap::Args)]
+pub struct WatchArgs {
+    /// The folder capture sets arrive in.
+    pub root: PathBuf,
+    /// Where outputs, the journal and the status go.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Poll every SECS seconds instead of using file events (default 1 s when given bare;
+    /// automatic on NFS, SMB/CIFS and FUSE).
+    #[arg(long, value_name = "SECS", num_args = 0..=1, default_missing_value = "1")]
+    pub poll: Option<f64>,
+    /// Jobs in flight at once: local ingests, or farm jobs submitted and not yet finished.
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// Seconds a set must be unchanged (the quiet period) before it is ingested.
+    #[arg(long, default_value_t = 2.0, value_name = "SECS")]
+    pub settle: f64,
+    /// Seconds an incomplete set may stay unchanged before it is failed.
+    #[arg(long, default_value_t = 300.0, value_name = "SECS")]
+    pub give_up: f64,
+    /// Where ingests run: in this process, or as jobs on a Slurm or OpenCue farm (which must
+    /// see ROOT and OUT at the same paths).
+    #[arg(long, value_enum, default_value_t = ExecutorKind::Local)]
+    pub executor: ExecutorKind,
+    /// Farm executors: resubmissions of a failed or cancelled job before its set is failed.
+    #[arg(long, default_value_t = 3)]
+    pub retries: u32,
+    /// Farm executors: seconds before the first resubmission (doubling for each further one).
+    #[arg(long, default_value_t = 10.0, value_name = "SECS")]
+    pub retry_backoff: f64,
+    /// Farm executors: the command a job runs, before `MANIFEST --out STAGING` (default: this
+    /// binary's path and `ingest`; give a wrapper if the farm needs one, e.g. to load modules).
+    #[arg(long, value_name = "COMMAND", num_args = 1.., allow_hyphen_values = true)]
+    pub farm_command: Option<Vec<String>>,
+    /// Slurm: the partition (sbatch --partition).
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Slurm: the account (sbatch --account).
+    #[arg(long)]
+    pub account: Option<String>,
+    /// Farm executors: CPUs per job (Slurm --cpus-per-task, OpenCue cores).
+    #[arg(long, value_name = "N")]
+    pub cpus_per_job: Option<u32>,
+    /// Farm executors: memory per job, e.g. 4G (Slurm --mem, OpenCue memory).
+    #[arg(long, value_name = "SIZE")]
+    pub mem_per_job: Option<String>,
+    /// Slurm: an extra sbatch argument, as one word (repeatable), e.g. --sbatch-arg=--qos=high.
+    #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
+    pub sbatch_args: Vec<String>,
+    /// OpenCue: a Python with opencue-pyoutline and opencue-pycue 1.37 (Cuebot from
+    /// OPENCUE_HOSTS or opencue.yaml).
+    #[arg(long, value_name = "PYTHON", default_value = "python3")]
+    pub opencue_python: PathBuf,
+    /// OpenCue: the show jobs are launched in.
+    #[arg(long, value_name = "SHOW", default_value = "symlight")]
+    pub opencue_show: String,
+    /// OpenCue: the service (default: pyoutline's shell service).
+    #[arg(long, value_name = "SERVICE")]
+    pub opencue_service: Option<String>,
+    /// OpenCue: write each job's spec to OUT/.symlight/jobs/ and launch nothing.
+    #[arg(long)]
+    pub opencue_dry_run: bool,
+}
+
+/// Where `symlight watch` runs ingests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExecutorKind {
+    /// Threads of the watcher process.
+    Local,
+    /// Slurm batch jobs (sbatch; states from squeue and the jobs' exit records).
+    Slurm,
+    /// OpenCue jobs built with its Python client libraries.
+    Opencue,
 }
 
 /// `symlight relight`'s arguments.

@@ -25,9 +25,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {
             edit::run(&solved, &ops, edits.as_deref(), import_beta.as_deref(), fixture.as_deref(), &output)
         }
-        Command::Watch { root, out, poll, jobs, settle, give_up } => {
-            watch::run(&root, &out, poll, jobs, settle, give_up)
-        }
+        Command::Watch(args) => watch::run(&args),
         Command::Status { out, json } => watch::status(&out, json),
         Command::Eval { relit, truth, json, white, colorspace } => {
             eval::run(&relit, &truth, json, white, colorspace.as_deref())

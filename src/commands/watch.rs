@@ -4,9 +4,15 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
+use anyhow::Context;
 use symlight_core::solve::SolveOptions;
+use symlight_watcher::executor::{Executor, Local};
 use symlight_watcher::journal::Journal;
+use symlight_watcher::opencue::{OpenCue, OpenCueOptions};
+use symlight_watcher::slurm::{Slurm, SlurmOptions};
 use symlight_watcher::{stop_on_signals, watch, Config, Job};
+
+use crate::cli::{ExecutorKind, WatchArgs};
 
 /// The watcher's job: `symlight ingest` into the staging folder.
 struct Ingest;
@@ -17,21 +23,64 @@ impl Job for Ingest {
     }
 }
 
-pub fn run(root: &Path, out: &Path, poll: Option<f64>, jobs: usize, quiet: f64, give_up: f64) -> anyhow::Result<()> {
-    anyhow::ensure!(root.is_dir(), "{}: not a folder", root.display());
+pub fn run(args: &WatchArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.root.is_dir(), "{}: not a folder", args.root.display());
     let seconds = |s: f64, flag: &str| {
         anyhow::ensure!(s.is_finite() && s >= 0.0, "{flag}: seconds must be a non-negative number");
         Ok(Duration::from_secs_f64(s))
     };
     let config = Config {
-        root: root.to_path_buf(),
-        out: out.to_path_buf(),
-        poll: poll.map(|s| seconds(s, "--poll")).transpose()?,
-        jobs: jobs.max(1),
-        quiet: seconds(quiet, "--settle")?,
-        give_up: seconds(give_up, "--give-up")?,
+        root: args.root.clone(),
+        out: args.out.clone(),
+        poll: args.poll.map(|s| seconds(s, "--poll")).transpose()?,
+        jobs: args.jobs.max(1),
+        quiet: seconds(args.settle, "--settle")?,
+        give_up: seconds(args.give_up, "--give-up")?,
+        retries: args.retries,
+        retry_backoff: seconds(args.retry_backoff, "--retry-backoff")?,
     };
-    watch(&config, Arc::new(Ingest), stop_on_signals()?)?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let out = args.out.canonicalize().with_context(|| format!("{}", args.out.display()))?;
+    let jobs = out.join(".symlight").join("jobs");
+    let command = match &args.farm_command {
+        Some(command) => command.clone(),
+        None => {
+            let exe = std::env::current_exe().context("cannot find this binary's path for the farm command")?;
+            vec![exe.to_string_lossy().into_owned(), "ingest".into()]
+        }
+    };
+    let executor: Arc<dyn Executor> = match args.executor {
+        ExecutorKind::Local => Arc::new(Local::new(Arc::new(Ingest))),
+        ExecutorKind::Slurm => Arc::new(
+            Slurm::new(SlurmOptions {
+                command,
+                jobs,
+                partition: args.partition.clone(),
+                account: args.account.clone(),
+                cpus: args.cpus_per_job,
+                memory: args.mem_per_job.clone(),
+                extra: args.sbatch_args.clone(),
+            })
+            .map_err(|e| anyhow::anyhow!("--executor slurm: {e}"))?,
+        ),
+        ExecutorKind::Opencue => Arc::new(
+            OpenCue::new(OpenCueOptions {
+                command,
+                jobs,
+                python: args.opencue_python.clone(),
+                show: args.opencue_show.clone(),
+                cores: args.cpus_per_job.unwrap_or(2) as f32,
+                memory: args.mem_per_job.as_ref().map(|m| m.to_lowercase()),
+                service: args.opencue_service.clone(),
+                dry_run: args.opencue_dry_run,
+            })
+            .map_err(|e| anyhow::anyhow!("--executor opencue: {e}"))?,
+        ),
+    };
+    // Farm jobs read the manifests by path: give them absolute ones.
+    let config =
+        Config { root: args.root.canonicalize().with_context(|| format!("{}", args.root.display()))?, out, ..config };
+    watch(&config, executor, stop_on_signals()?)?;
     Ok(())
 }
 
@@ -46,16 +95,29 @@ pub fn status(out: &Path, json: bool) -> anyhow::Result<()> {
                 if let Some(error) = &e.error {
                     v["error"] = error.clone().into();
                 }
+                if let Some(job) = &e.job {
+                    v["job"] = job.clone().into();
+                }
+                if let Some(job_state) = &e.job_state {
+                    v["job_state"] = job_state.clone().into();
+                }
                 v
             })
             .collect();
         println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "sets": sets }))?);
         return Ok(());
     }
-    println!("{:<32} {:<16} {:<8} {:>8} {:>9}", "set", "hash", "state", "attempts", "completed");
+    println!(
+        "{:<32} {:<16} {:<8} {:>8} {:>9}  {:<18} job state",
+        "set", "hash", "state", "attempts", "completed", "job"
+    );
     for e in &entries {
         let state = serde_json::to_value(e.state)?.as_str().unwrap_or("?").to_string();
-        println!("{:<32} {:<16} {:<8} {:>8} {:>9}", e.name, e.hash, state, e.attempts, e.completed);
+        let (job, job_state) = (e.job.as_deref().unwrap_or("-"), e.job_state.as_deref().unwrap_or("-"));
+        println!(
+            "{:<32} {:<16} {:<8} {:>8} {:>9}  {job:<18} {job_state}",
+            e.name, e.hash, state, e.attempts, e.completed
+        );
     }
     Ok(())
 }

@@ -37,6 +37,19 @@ pub struct Record {
     /// The failure, for `Failed`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// The executor's job: `<executor>:<id>` (e.g. `slurm:4711`), once submitted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub job: Option<String>,
+    /// The executor's word for the job's state (`submitted`, `pending`, `running`, `retrying`, ...).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub job_state: Option<String>,
+}
+
+impl Record {
+    /// A record with no job details.
+    pub fn new(name: &str, hash: &str, state: State) -> Self {
+        Record { name: name.into(), hash: hash.into(), state, error: None, job: None, job_state: None }
+    }
 }
 
 /// A set version as the journal knows it.
@@ -52,9 +65,15 @@ pub struct Entry {
     pub attempts: u32,
     /// How many times it completed (1 for a healthy journal).
     pub completed: u32,
-    /// The latest failure.
+    /// The latest failure (of the set, or of a job attempt that will be retried).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// The executor's latest job for it: `<executor>:<id>`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub job: Option<String>,
+    /// That job's latest state, in the executor's words.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub job_state: Option<String>,
 }
 
 /// The journal of one output folder.
@@ -148,16 +167,31 @@ fn apply(entries: &mut BTreeMap<(String, String), Entry>, record: &Record) {
         attempts: 0,
         completed: 0,
         error: None,
+        job: None,
+        job_state: None,
     });
     entry.state = record.state;
+    // A start is a Running record for a new job (local runs before job ids: every Running).
+    let new_job = record.job.is_none() || record.job != entry.job;
+    if record.job.is_some() {
+        entry.job = record.job.clone();
+    }
+    if record.job_state.is_some() {
+        entry.job_state = record.job_state.clone();
+    }
     match record.state {
-        State::Running => entry.attempts += 1,
+        State::Running if new_job => entry.attempts += 1,
+        State::Running => {}
         State::Done => {
             entry.completed += 1;
             entry.error = None;
         }
         State::Failed => entry.error = record.error.clone(),
-        State::Queued => {}
+        State::Queued => {
+            if record.error.is_some() {
+                entry.error = record.error.clone();
+            }
+        }
     }
 }
 
@@ -166,7 +200,7 @@ mod tests {
     use super::*;
 
     fn record(name: &str, hash: &str, state: State) -> Record {
-        Record { name: name.into(), hash: hash.into(), state, error: None }
+        Record::new(name, hash, state)
     }
 
     #[test]

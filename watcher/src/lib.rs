@@ -21,8 +21,11 @@
 //! - **Failures** write `OUT/<name>/ERROR.txt` and are retried when the set changes (new hash).
 //! - **Stop**: SIGINT/SIGTERM stop new work; jobs in flight finish and commit.
 
+pub mod executor;
 pub mod journal;
+pub mod opencue;
 pub mod scan;
+pub mod slurm;
 
 use std::collections::{HashSet, VecDeque};
 use std::fs;
@@ -31,7 +34,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::thread;
-use std::time::Duration;
+use std::time::{Duration, Instant};
+
+use executor::{Executor, JobState, Submission};
 
 use journal::{Journal, Record, State};
 use scan::{Found, Scanner};
@@ -67,7 +72,7 @@ impl Error {
 /// This crate's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
-/// The work done per ready set version.
+/// The work done per ready set version, by the [`executor::Local`] executor.
 pub trait Job: Send + Sync {
     /// Ingest `manifest`, writing every output into `staging` (an empty folder).
     fn run(&self, manifest: &Path, staging: &Path) -> Result<(), String>;
@@ -83,22 +88,21 @@ pub struct Config {
     /// Poll every this often instead of using events (`None`: events, unless the filesystem is a
     /// network or FUSE one).
     pub poll: Option<Duration>,
-    /// Concurrent jobs.
+    /// Jobs in flight at once (running locally, or submitted to the farm and not finished).
     pub jobs: usize,
     /// How long a set must be unchanged before it is ready.
     pub quiet: Duration,
     /// How long an incomplete set may stay unchanged before it is failed.
     pub give_up: Duration,
+    /// Farm executors: how many times a failed or cancelled job is resubmitted before its set
+    /// is failed. (A local ingest that fails is failed at once: it would fail again.)
+    pub retries: u32,
+    /// The wait before the first resubmission; it doubles for each further one.
+    pub retry_backoff: Duration,
 }
 
 /// The file in an output folder that names the version it holds.
 pub const HASH_FILE: &str = ".symlight-hash";
-
-struct Done {
-    name: String,
-    hash: String,
-    error: Option<String>,
-}
 
 /// A flag that SIGINT and SIGTERM set, for [`watch`]'s `stop`.
 pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
@@ -110,26 +114,47 @@ pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-/// Watch until `stop` is set; returns when in-flight work has committed.
-pub fn watch(config: &Config, job: Arc<dyn Job>, stop: Arc<AtomicBool>) -> Result<()> {
+/// A set version waiting to be submitted.
+struct Ready {
+    name: String,
+    hash: String,
+    manifest: PathBuf,
+    /// Not before (a retry's backoff).
+    after: Option<Instant>,
+}
+
+/// A submitted job the watcher follows.
+struct InFlight {
+    hash: String,
+    id: String,
+    submission: Submission,
+    /// The last state journaled.
+    state: String,
+}
+
+/// Watch until `stop` is set. A local executor's jobs in flight finish and commit first; farm
+/// jobs keep running and are picked up again by the next start.
+pub fn watch(config: &Config, executor: Arc<dyn Executor>, stop: Arc<AtomicBool>) -> Result<()> {
     fs::create_dir_all(&config.out).map_err(|e| Error::io(&config.out, e))?;
     let mut journal = Journal::open(&config.out)?;
     let staging_root = config.out.join(".symlight").join("staging");
-    let _ = fs::remove_dir_all(&staging_root);
-    fs::create_dir_all(&staging_root).map_err(|e| Error::io(&staging_root, e))?;
     recover(&mut journal, &config.out)?;
+    clean_staging(&journal, &staging_root, executor.as_ref())?;
 
     let (events_tx, events) = mpsc::channel::<()>();
     let poll = config.poll.or_else(|| network_filesystem(&config.root).then_some(Duration::from_millis(500)));
     let _watcher = start_watching(&config.root, poll, events_tx)?;
-    tracing::info!(root = %config.root.display(), out = %config.out.display(), mode = if poll.is_some() { "poll" } else { "events" }, "watching");
+    tracing::info!(root = %config.root.display(), out = %config.out.display(), executor = executor.name(),
+        mode = if poll.is_some() { "poll" } else { "events" }, "watching");
 
-    let (done_tx, done_rx) = mpsc::channel::<Done>();
     let mut scanner = Scanner::default();
-    let mut queue: VecDeque<(String, String, PathBuf)> = VecDeque::new();
+    let mut queue: VecDeque<Ready> = VecDeque::new();
+    let mut in_flight: Vec<InFlight> = Vec::new();
+    // Every version queued, waiting to retry, or in flight.
     let mut active: HashSet<(String, String)> = HashSet::new();
     let tick = (config.quiet / 2).clamp(Duration::from_millis(20), Duration::from_millis(250));
     let interactive = std::io::stderr().is_terminal();
+    let farm = executor.jobs_survive_restarts();
     loop {
         let stopping = stop.load(Ordering::SeqCst);
         if !stopping {
@@ -138,16 +163,32 @@ pub fn watch(config: &Config, job: Arc<dyn Job>, stop: Arc<AtomicBool>) -> Resul
                     Found::Waiting => {}
                     Found::Ready { name, hash, manifest } => {
                         let key = (name.clone(), hash.clone());
-                        let known = journal.get(&name, &hash).map(|e| e.state);
-                        if !active.contains(&key) && !matches!(known, Some(State::Done | State::Failed)) {
-                            journal.record(Record {
-                                name: name.clone(),
-                                hash: hash.clone(),
-                                state: State::Queued,
-                                error: None,
-                            })?;
-                            active.insert(key);
-                            queue.push_back((name, hash, manifest));
+                        if active.contains(&key) {
+                            continue;
+                        }
+                        let entry = journal.get(&name, &hash).cloned();
+                        match entry.as_ref().map(|e| e.state) {
+                            Some(State::Done | State::Failed) => {}
+                            // Submitted to the farm by an earlier run of the watcher: follow it.
+                            Some(State::Running) if farm => {
+                                let entry = entry.expect("an entry");
+                                let id =
+                                    entry.job.as_deref().and_then(|j| j.strip_prefix(&format!("{}:", executor.name())));
+                                if let Some(id) = id {
+                                    tracing::info!(set = %name, job = %id, "following a job submitted before a restart");
+                                    let submission = submission(&staging_root, &name, &hash, &manifest, entry.attempts);
+                                    let state = entry.job_state.clone().unwrap_or_default();
+                                    in_flight.push(InFlight { hash, id: id.to_string(), submission, state });
+                                } else {
+                                    queue.push_back(Ready { name, hash, manifest, after: None });
+                                }
+                                active.insert(key);
+                            }
+                            _ => {
+                                journal.record(Record::new(&name, &hash, State::Queued))?;
+                                active.insert(key);
+                                queue.push_back(Ready { name, hash, manifest, after: None });
+                            }
                         }
                     }
                     Found::Bad { name, hash, reason } => {
@@ -161,41 +202,92 @@ pub fn watch(config: &Config, job: Arc<dyn Job>, stop: Arc<AtomicBool>) -> Resul
                 }
             }
         }
-        // Dispatch within the job limit (backpressure: the rest waits in the queue).
-        let running = active.len() - queue.len();
-        for _ in running..config.jobs {
-            if stopping {
-                break;
+        // Submit within the job limit (backpressure: the rest waits in the queue).
+        let now = Instant::now();
+        while !stopping && in_flight.len() < config.jobs {
+            let Some(at) = queue.iter().position(|r| r.after.is_none_or(|t| t <= now)) else { break };
+            let ready = queue.remove(at).expect("a queued set");
+            let attempt = journal.get(&ready.name, &ready.hash).map_or(0, |e| e.attempts) + 1;
+            let job = submission(&staging_root, &ready.name, &ready.hash, &ready.manifest, attempt);
+            // A job submitted under this tag just before a crash is followed, not submitted twice.
+            let found = if farm { executor.find(&job.tag) } else { None };
+            let submitted = match found {
+                Some(id) => Ok(id),
+                None => prepare_staging(&job.staging).and_then(|()| executor.submit(&job)),
+            };
+            match submitted {
+                Ok(id) => {
+                    journal.record(Record {
+                        job: Some(format!("{}:{id}", executor.name())),
+                        job_state: Some("submitted".into()),
+                        ..Record::new(&ready.name, &ready.hash, State::Running)
+                    })?;
+                    tracing::info!(set = %ready.name, hash = %ready.hash, job = %id, executor = executor.name(), "submitted");
+                    in_flight.push(InFlight { hash: ready.hash, id, submission: job, state: "submitted".into() });
+                }
+                Err(reason) => {
+                    let reason = format!("could not submit the job: {reason}");
+                    retry_or_fail(config, &mut journal, &mut queue, &mut active, farm, ready, attempt, reason)?;
+                }
             }
-            let Some((name, hash, manifest)) = queue.pop_front() else { break };
-            journal.record(Record { name: name.clone(), hash: hash.clone(), state: State::Running, error: None })?;
-            let (job, done_tx, out, staging) =
-                (job.clone(), done_tx.clone(), config.out.clone(), staging_root.join(format!("{name}-{hash}")));
-            thread::spawn(move || {
-                let error = run_and_commit(job.as_ref(), &manifest, &staging, &out, &name, &hash).err();
-                let _ = done_tx.send(Done { name, hash, error });
-            });
         }
-        let in_flight = active.len() - queue.len();
-        if stopping && in_flight == 0 {
+        // Follow the jobs in flight.
+        if !in_flight.is_empty() {
+            let ids: Vec<(&str, &Submission)> = in_flight.iter().map(|j| (j.id.as_str(), &j.submission)).collect();
+            let states = executor.poll(&ids);
+            let mut still = Vec::new();
+            for (job, state) in in_flight.drain(..).zip(states) {
+                let name = job.submission.name.clone();
+                match state {
+                    JobState::Pending | JobState::Running => {
+                        let mut job = job;
+                        if job.state != state.label() {
+                            journal.record(Record {
+                                job: Some(format!("{}:{}", executor.name(), job.id)),
+                                job_state: Some(state.label().into()),
+                                ..Record::new(&name, &job.hash, State::Running)
+                            })?;
+                            job.state = state.label().into();
+                        }
+                        still.push(job);
+                    }
+                    JobState::Succeeded => {
+                        active.remove(&(name.clone(), job.hash.clone()));
+                        match commit(&job.submission.staging, &config.out, &name, &job.hash) {
+                            Ok(()) => {
+                                tracing::info!(set = %name, hash = %job.hash, "ingested");
+                                journal.record(Record {
+                                    job_state: Some("succeeded".into()),
+                                    ..Record::new(&name, &job.hash, State::Done)
+                                })?;
+                            }
+                            Err(reason) => fail(&mut journal, &config.out, &name, &job.hash, &reason)?,
+                        }
+                    }
+                    JobState::Failed(reason) => {
+                        let attempt = journal.get(&name, &job.hash).map_or(1, |e| e.attempts);
+                        let ready = Ready { name, hash: job.hash, manifest: job.submission.manifest, after: None };
+                        retry_or_fail(config, &mut journal, &mut queue, &mut active, farm, ready, attempt, reason)?;
+                    }
+                }
+            }
+            in_flight = still;
+        }
+        // Farm jobs outlive the watcher: stop at once. Local ones finish and commit first.
+        if stopping && (farm || in_flight.is_empty()) {
             break;
         }
-        // Wait for a result, an event or the tick.
-        match done_rx.recv_timeout(tick) {
-            Ok(done) => finish(&mut journal, &config.out, &mut active, done)?,
-            Err(mpsc::RecvTimeoutError::Timeout) => {}
-            Err(mpsc::RecvTimeoutError::Disconnected) => unreachable!("the loop holds a sender"),
-        }
-        while let Ok(done) = done_rx.try_recv() {
-            finish(&mut journal, &config.out, &mut active, done)?;
+        match events.recv_timeout(tick) {
+            Ok(()) | Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => thread::sleep(tick),
         }
         while events.try_recv().is_ok() {}
         if interactive {
             let count = |s: State| journal.entries().filter(|e| e.state == s).count();
             eprint!(
-                "\r{} done, {} running, {} queued, {} failed   ",
+                "\r{} done, {} in flight, {} queued, {} failed   ",
                 count(State::Done),
-                count(State::Running),
+                in_flight.len(),
                 queue.len(),
                 count(State::Failed)
             );
@@ -205,19 +297,59 @@ pub fn watch(config: &Config, job: Arc<dyn Job>, stop: Arc<AtomicBool>) -> Resul
     if interactive {
         eprintln!();
     }
-    tracing::info!("stopped");
+    tracing::info!(in_flight = in_flight.len(), "stopped");
     Ok(())
 }
 
-fn finish(journal: &mut Journal, out: &Path, active: &mut HashSet<(String, String)>, done: Done) -> Result<()> {
-    active.remove(&(done.name.clone(), done.hash.clone()));
-    match done.error {
-        None => {
-            tracing::info!(set = %done.name, hash = %done.hash, "ingested");
-            journal.record(Record { name: done.name, hash: done.hash, state: State::Done, error: None })
-        }
-        Some(reason) => fail(journal, out, &done.name, &done.hash, &reason),
+/// The job for attempt `attempt` of a set version: its tag and staging folder.
+fn submission(staging_root: &Path, name: &str, hash: &str, manifest: &Path, attempt: u32) -> Submission {
+    let tag: String = format!("symlight-{name}-{hash}-{attempt}")
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || "._-".contains(c) { c } else { '_' })
+        .collect();
+    Submission {
+        tag,
+        name: name.to_string(),
+        manifest: manifest.to_path_buf(),
+        staging: staging_root.join(format!("{name}-{hash}")).join(name),
     }
+}
+
+/// An empty staging folder (its parent is the `--out` of a farm job's `symlight ingest`).
+fn prepare_staging(staging: &Path) -> Result<(), String> {
+    let parent = staging.parent().expect("staging has a parent");
+    let _ = fs::remove_dir_all(parent);
+    fs::create_dir_all(staging).map_err(|e| format!("{}: {e}", staging.display()))
+}
+
+/// After a failed job: resubmit after a backoff if the executor is a farm and attempts remain,
+/// else fail the set with the job's reason.
+#[allow(clippy::too_many_arguments)]
+fn retry_or_fail(
+    config: &Config,
+    journal: &mut Journal,
+    queue: &mut VecDeque<Ready>,
+    active: &mut HashSet<(String, String)>,
+    farm: bool,
+    mut ready: Ready,
+    attempt: u32,
+    reason: String,
+) -> Result<()> {
+    if farm && attempt <= config.retries {
+        let wait = config.retry_backoff * 2u32.saturating_pow(attempt.saturating_sub(1)).min(1 << 10);
+        tracing::warn!(set = %ready.name, attempt, retry_in = ?wait, reason = %reason, "job failed; retrying");
+        journal.record(Record {
+            error: Some(reason),
+            job_state: Some("retrying".into()),
+            ..Record::new(&ready.name, &ready.hash, State::Queued)
+        })?;
+        ready.after = Some(Instant::now() + wait);
+        queue.push_back(ready);
+        return Ok(());
+    }
+    active.remove(&(ready.name.clone(), ready.hash.clone()));
+    let reason = if farm { format!("{reason}\n(failed {attempt} time(s); no retries left)") } else { reason };
+    fail(journal, &config.out, &ready.name, &ready.hash, &reason)
 }
 
 fn fail(journal: &mut Journal, out: &Path, name: &str, hash: &str, reason: &str) -> Result<()> {
@@ -230,21 +362,16 @@ fn fail(journal: &mut Journal, out: &Path, name: &str, hash: &str, reason: &str)
             .map_err(|e| symlight_core::Error::Invalid(e.to_string()))
     })
     .map_err(|e| Error::io(&error_file, std::io::Error::other(e.to_string())))?;
-    journal.record(Record { name: name.into(), hash: hash.into(), state: State::Failed, error: Some(reason.into()) })
+    journal.record(Record { error: Some(reason.into()), ..Record::new(name, hash, State::Failed) })
 }
 
-/// Run a job in a clean staging folder and move its outputs into place.
-fn run_and_commit(
-    job: &dyn Job,
-    manifest: &Path,
-    staging: &Path,
-    out: &Path,
-    name: &str,
-    hash: &str,
-) -> Result<(), String> {
-    let _ = fs::remove_dir_all(staging);
-    fs::create_dir_all(staging).map_err(|e| format!("{}: {e}", staging.display()))?;
-    job.run(manifest, staging)?;
+/// Move a finished job's outputs (`staging`) into place as `OUT/<name>/`, keeping any previous
+/// version under `OUT/.symlight/versions/<name>/<hash>/`. The hash file is written first, so a
+/// crash after the rename is recognised as committed.
+fn commit(staging: &Path, out: &Path, name: &str, hash: &str) -> Result<(), String> {
+    if !staging.is_dir() {
+        return Err(format!("the job reported success but left no outputs in {}", staging.display()));
+    }
     let hash_file = staging.join(HASH_FILE);
     fs::write(&hash_file, hash).map_err(|e| format!("{}: {e}", hash_file.display()))?;
     sync_dir(staging);
@@ -259,6 +386,9 @@ fn run_and_commit(
     }
     fs::rename(staging, &target).map_err(|e| format!("{}: {e}", target.display()))?;
     sync_dir(out);
+    if let Some(parent) = staging.parent() {
+        let _ = fs::remove_dir_all(parent);
+    }
     Ok(())
 }
 
@@ -269,7 +399,7 @@ fn sync_dir(dir: &Path) {
 }
 
 /// After a crash: a version journaled running whose output folder carries its hash committed
-/// before the crash; journal it done. Anything else runs again.
+/// before the crash; journal it done. Anything else runs again (or, on a farm, is followed).
 fn recover(journal: &mut Journal, out: &Path) -> Result<()> {
     let interrupted: Vec<(String, String)> = journal
         .entries()
@@ -280,7 +410,23 @@ fn recover(journal: &mut Journal, out: &Path) -> Result<()> {
         let committed = fs::read_to_string(out.join(&name).join(HASH_FILE)).is_ok_and(|h| h.trim() == hash);
         if committed {
             tracing::info!(set = %name, hash = %hash, "committed before a crash");
-            journal.record(Record { name, hash, state: State::Done, error: None })?;
+            journal.record(Record::new(&name, &hash, State::Done))?;
+        }
+    }
+    Ok(())
+}
+
+/// Remove staging folders left by an earlier run, except those of farm jobs still to follow.
+fn clean_staging(journal: &Journal, staging_root: &Path, executor: &dyn Executor) -> Result<()> {
+    fs::create_dir_all(staging_root).map_err(|e| Error::io(staging_root, e))?;
+    let keep: HashSet<String> = journal
+        .entries()
+        .filter(|e| executor.jobs_survive_restarts() && e.state == State::Running)
+        .map(|e| format!("{}-{}", e.name, e.hash))
+        .collect();
+    for entry in fs::read_dir(staging_root).map_err(|e| Error::io(staging_root, e))?.flatten() {
+        if !keep.contains(entry.file_name().to_string_lossy().as_ref()) {
+            let _ = fs::remove_dir_all(entry.path());
         }
     }
     Ok(())

@@ -1,0 +1,199 @@
+//! Where an ingest runs: in this process ([`Local`]) or on a render farm ([`crate::slurm`],
+//! [`crate::opencue`]).
+//!
+//! The watcher stays the single source of truth: it decides what runs, journals each job's id
+//! and state, and commits outputs itself. An executor only starts jobs and reports their state.
+//! Every job writes its outputs into `staging/<name>/` (for a farm job, that is the contract
+//! command `symlight ingest MANIFEST --out staging`); the watcher then renames them into place.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+use crate::Job;
+
+/// What an executor knows of one job.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum JobState {
+    /// Submitted, waiting for resources.
+    Pending,
+    /// Running.
+    Running,
+    /// Finished and its outputs are in the staging folder.
+    Succeeded,
+    /// Finished without outputs (failed, cancelled, timed out): why, with the job's stderr.
+    Failed(String),
+}
+
+impl JobState {
+    /// The name journaled for this state.
+    pub fn label(&self) -> &'static str {
+        match self {
+            JobState::Pending => "pending",
+            JobState::Running => "running",
+            JobState::Succeeded => "succeeded",
+            JobState::Failed(_) => "failed",
+        }
+    }
+}
+
+/// One job the watcher asks for.
+#[derive(Debug, Clone)]
+pub struct Submission {
+    /// Unique per set, version and attempt, and the same after a restart: farm executors name
+    /// the job with it, so a job submitted just before a crash is found again, not resubmitted.
+    pub tag: String,
+    /// The set's name (outputs go to `staging/<name>/`).
+    pub name: String,
+    /// The capture manifest.
+    pub manifest: PathBuf,
+    /// An empty folder for the outputs (`staging/<name>/`), on storage the executor's hosts see.
+    pub staging: PathBuf,
+}
+
+/// Starts ingests and reports their states.
+pub trait Executor: Send + Sync {
+    /// The executor's name, the prefix of its job ids in the journal (`local`, `slurm`, `opencue`).
+    fn name(&self) -> &'static str;
+    /// Start a job; returns its id.
+    fn submit(&self, job: &Submission) -> Result<String, String>;
+    /// The states of jobs by id (same order), each with its submission.
+    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<JobState>;
+    /// The id of a job submitted under `tag` that this executor still knows (after a restart).
+    fn find(&self, tag: &str) -> Option<String>;
+    /// Whether jobs outlive the watcher (farm jobs do; local jobs die with it).
+    fn jobs_survive_restarts(&self) -> bool;
+}
+
+/// Runs the [`Job`] in threads of this process.
+pub struct Local {
+    job: Arc<dyn Job>,
+    states: Arc<Mutex<HashMap<String, JobState>>>,
+    next: AtomicU64,
+}
+
+impl Local {
+    /// An executor running `job` locally.
+    pub fn new(job: Arc<dyn Job>) -> Self {
+        Local { job, states: Arc::default(), next: AtomicU64::new(1) }
+    }
+}
+
+impl Executor for Local {
+    fn name(&self) -> &'static str {
+        "local"
+    }
+
+    fn submit(&self, job: &Submission) -> Result<String, String> {
+        let id = format!("{}-{}", std::process::id(), self.next.fetch_add(1, Ordering::Relaxed));
+        self.states.lock().expect("job states").insert(id.clone(), JobState::Running);
+        let (runner, states, submission, key) = (self.job.clone(), self.states.clone(), job.clone(), id.clone());
+        std::thread::spawn(move || {
+            let state = match runner.run(&submission.manifest, &submission.staging) {
+                Ok(()) => JobState::Succeeded,
+                Err(e) => JobState::Failed(e),
+            };
+            states.lock().expect("job states").insert(key, state);
+        });
+        Ok(id)
+    }
+
+    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<JobState> {
+        let mut states = self.states.lock().expect("job states");
+        jobs.iter()
+            .map(|(id, _)| {
+                let state = states
+                    .get(*id)
+                    .cloned()
+                    .unwrap_or_else(|| JobState::Failed("the job ran in a watcher process that has stopped".into()));
+                if matches!(state, JobState::Succeeded | JobState::Failed(_)) {
+                    states.remove(*id);
+                }
+                state
+            })
+            .collect()
+    }
+
+    fn find(&self, _tag: &str) -> Option<String> {
+        None
+    }
+
+    fn jobs_survive_restarts(&self) -> bool {
+        false
+    }
+}
+
+/// The files a farm job leaves beside the journal, under `OUT/.symlight/jobs/`: its batch
+/// script, stdout, stderr, and the exit record the script writes last (atomically), which tells
+/// the watcher the outcome even after the workload manager has forgotten the job.
+#[derive(Debug, Clone)]
+pub struct FarmFiles {
+    /// The batch script.
+    pub script: PathBuf,
+    /// The job's standard output.
+    pub stdout: PathBuf,
+    /// The job's standard error.
+    pub stderr: PathBuf,
+    /// The exit status, written when the ingest finished.
+    pub exit: PathBuf,
+}
+
+impl FarmFiles {
+    /// The files of the job tagged `tag` under `jobs`.
+    pub fn new(jobs: &Path, tag: &str) -> Self {
+        FarmFiles {
+            script: jobs.join(format!("{tag}.sh")),
+            stdout: jobs.join(format!("{tag}.out")),
+            stderr: jobs.join(format!("{tag}.err")),
+            exit: jobs.join(format!("{tag}.exit")),
+        }
+    }
+
+    /// Write the batch script: the ingest command, then its exit status to the exit record.
+    pub fn write_script(&self, command: &[String], header: &[String]) -> Result<(), String> {
+        let mut text = String::from("#!/bin/sh\n");
+        for line in header {
+            text.push_str(line);
+            text.push('\n');
+        }
+        text.push_str("# symlight: one capture set's ingest; the watcher reads the exit record.\n");
+        let quoted: Vec<String> = command.iter().map(|a| shell_quote(a)).collect();
+        text.push_str(&quoted.join(" "));
+        text.push('\n');
+        let (exit, partial) =
+            (shell_quote(&self.exit.to_string_lossy()), shell_quote(&format!("{}.partial", self.exit.display())));
+        text.push_str(&format!("code=$?\necho $code > {partial} && mv {partial} {exit}\nexit $code\n"));
+        std::fs::write(&self.script, text).map_err(|e| format!("{}: {e}", self.script.display()))
+    }
+
+    /// The outcome from the exit record, if the job wrote it.
+    pub fn outcome(&self) -> Option<JobState> {
+        let code = std::fs::read_to_string(&self.exit).ok()?;
+        Some(match code.trim() {
+            "0" => JobState::Succeeded,
+            code => JobState::Failed(format!("the ingest exited with status {code}{}", self.stderr_tail())),
+        })
+    }
+
+    /// The last lines of the job's stderr, for `ERROR.txt`.
+    pub fn stderr_tail(&self) -> String {
+        let text = std::fs::read_to_string(&self.stderr).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+        let tail = &lines[lines.len().saturating_sub(20)..];
+        if tail.is_empty() {
+            String::new()
+        } else {
+            format!("; its stderr ({}):\n{}", self.stderr.display(), tail.join("\n"))
+        }
+    }
+}
+
+/// Quote for a POSIX shell.
+pub fn shell_quote(s: &str) -> String {
+    if !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-=:,+@".contains(c)) {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}

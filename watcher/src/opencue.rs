@@ -1,0 +1,164 @@
+//! The OpenCue executor: each ingest is one OpenCue job (one layer, one frame), built by
+//! OpenCue's own client libraries (`opencue-pyoutline`, `opencue-pycue` 1.37) through the small
+//! helper `opencue/symlight_opencue.py`, which this crate embeds and writes beside the journal.
+//!
+//! The job runs the same batch script as a Slurm job (the contract `symlight ingest` command,
+//! then its exit record), so outcomes are read from the exit record; Cuebot is asked
+//! (`findJob`) only whether a job without one is still active. Where Cuebot is comes from the
+//! helper's environment, as for any pycue tool: `OPENCUE_HOSTS=cuebot.studio:8443` or
+//! `opencue.yaml`. With `dry_run`, specs are written and not launched (for checking a farm
+//! set-up; such jobs stay pending).
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use crate::executor::{Executor, FarmFiles, JobState, Submission};
+
+/// The helper, embedded.
+const HELPER: &str = include_str!("../opencue/symlight_opencue.py");
+
+/// How jobs are built and launched.
+#[derive(Debug, Clone, Default)]
+pub struct OpenCueOptions {
+    /// The command that ingests, before `MANIFEST --out STAGING`.
+    pub command: Vec<String>,
+    /// `OUT/.symlight/jobs`: scripts, specs, logs and exit records.
+    pub jobs: PathBuf,
+    /// A Python with opencue-pyoutline and opencue-pycue installed.
+    pub python: PathBuf,
+    /// The OpenCue show (must exist on the Cuebot).
+    pub show: String,
+    /// Cores per job.
+    pub cores: f32,
+    /// Memory per job, OpenCue syntax (`4g`).
+    pub memory: Option<String>,
+    /// The OpenCue service (default: pyoutline's `shell`).
+    pub service: Option<String>,
+    /// Write specs only; launch nothing.
+    pub dry_run: bool,
+}
+
+/// Submits ingests to OpenCue.
+#[derive(Debug)]
+pub struct OpenCue {
+    options: OpenCueOptions,
+    helper: PathBuf,
+}
+
+impl OpenCue {
+    /// An OpenCue executor; writes the helper and checks that the Python imports pyoutline.
+    pub fn new(options: OpenCueOptions) -> Result<Self, String> {
+        std::fs::create_dir_all(&options.jobs).map_err(|e| format!("{}: {e}", options.jobs.display()))?;
+        if options.jobs.to_string_lossy().contains(char::is_whitespace) {
+            // pyoutline joins a layer's command with spaces, unquoted.
+            return Err(format!("{}: OpenCue job commands cannot hold paths with spaces", options.jobs.display()));
+        }
+        let helper = options.jobs.join("symlight_opencue.py");
+        std::fs::write(&helper, HELPER).map_err(|e| format!("{}: {e}", helper.display()))?;
+        let check = Command::new(&options.python)
+            .args(["-c", "import outline, opencue"])
+            .output()
+            .map_err(|e| format!("cannot run {}: {e}", options.python.display()))?;
+        if !check.status.success() {
+            return Err(format!(
+                "{} cannot import OpenCue's client libraries (pip install opencue-pyoutline==1.37 opencue-pycue==1.37): {}",
+                options.python.display(),
+                String::from_utf8_lossy(&check.stderr).trim()
+            ));
+        }
+        Ok(OpenCue { options, helper })
+    }
+
+    fn files(&self, tag: &str) -> FarmFiles {
+        FarmFiles::new(&self.options.jobs, tag)
+    }
+
+    /// The spec written for a job.
+    pub fn spec_path(&self, tag: &str) -> PathBuf {
+        self.options.jobs.join(format!("{tag}.xml"))
+    }
+}
+
+impl Executor for OpenCue {
+    fn name(&self) -> &'static str {
+        "opencue"
+    }
+
+    fn submit(&self, job: &Submission) -> Result<String, String> {
+        let files = self.files(&job.tag);
+        for stale in [&files.exit, &files.stdout, &files.stderr] {
+            let _ = std::fs::remove_file(stale);
+        }
+        let staging_parent = job.staging.parent().ok_or("the staging folder has no parent")?;
+        let mut command = self.options.command.clone();
+        command.extend([
+            job.manifest.to_string_lossy().into_owned(),
+            "--out".into(),
+            staging_parent.to_string_lossy().into_owned(),
+        ]);
+        // OpenCue keeps a frame's log itself; the script also keeps stdout/stderr beside the exit record.
+        let redirect = vec![format!(
+            "exec >{} 2>{}",
+            crate::executor::shell_quote(&files.stdout.to_string_lossy()),
+            crate::executor::shell_quote(&files.stderr.to_string_lossy())
+        )];
+        files.write_script(&command, &redirect)?;
+        let mut helper = Command::new(&self.options.python);
+        helper.arg(&self.helper).arg("submit").arg("--tag").arg(&job.tag).arg("--script").arg(&files.script);
+        helper.arg("--spec").arg(self.spec_path(&job.tag)).arg("--show").arg(&self.options.show);
+        helper.arg("--shot").arg(&job.name).arg("--cores").arg(self.options.cores.to_string());
+        if let Some(m) = &self.options.memory {
+            helper.arg("--memory").arg(m);
+        }
+        if let Some(s) = &self.options.service {
+            helper.arg("--service").arg(s);
+        }
+        if self.options.dry_run {
+            helper.arg("--dry-run");
+        }
+        let output = helper.output().map_err(|e| format!("cannot run {}: {e}", self.options.python.display()))?;
+        if !output.status.success() {
+            return Err(format!("OpenCue refused the job: {}", String::from_utf8_lossy(&output.stderr).trim()));
+        }
+        Ok(job.tag.clone())
+    }
+
+    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<JobState> {
+        jobs.iter()
+            .map(|(id, submission)| {
+                let files = self.files(&submission.tag);
+                if let Some(outcome) = files.outcome() {
+                    return outcome;
+                }
+                if self.options.dry_run {
+                    return JobState::Pending;
+                }
+                let state = Command::new(&self.options.python)
+                    .arg(&self.helper)
+                    .args(["state", "--tag", id])
+                    .output()
+                    .ok()
+                    .filter(|o| o.status.success())
+                    .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+                match state.as_deref() {
+                    Some("PENDING") => JobState::Running,
+                    // Finished, killed, or not found: without an exit record the ingest did not finish.
+                    Some("GONE" | "FINISHED") => files.outcome().unwrap_or_else(|| {
+                        let tail = files.stderr_tail();
+                        JobState::Failed(format!("OpenCue job {id} ended without finishing the ingest{tail}"))
+                    }),
+                    _ => JobState::Running, // Cuebot unreachable: ask again
+                }
+            })
+            .collect()
+    }
+
+    fn find(&self, tag: &str) -> Option<String> {
+        // Our job ids are the tags; a spec on disk means the helper ran (launch may not have).
+        self.spec_path(tag).exists().then(|| tag.to_string())
+    }
+
+    fn jobs_survive_restarts(&self) -> bool {
+        true
+    }
+}

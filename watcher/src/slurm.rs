@@ -1,0 +1,195 @@
+//! The Slurm executor: each ingest is one batch job (`sbatch`).
+//!
+//! The job runs a small script (`OUT/.symlight/jobs/<tag>.sh`): the contract command
+//! `symlight ingest MANIFEST --out STAGING`, then its exit status written atomically to
+//! `<tag>.exit`. States come from that exit record first (it outlives the controller's memory of
+//! the job), then from `squeue --states=all` (pending, running, or cancelled / failed / timed out
+//! without an exit record). Jobs are named with the submission's tag, so after a watcher restart a
+//! job submitted just before the crash is found by name (`squeue --name`), not submitted twice.
+//! `OUT` (and the set storage) must be mounted at the same paths on the farm's nodes.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::Command;
+
+use crate::executor::{Executor, FarmFiles, JobState, Submission};
+
+/// How jobs are submitted.
+#[derive(Debug, Clone, Default)]
+pub struct SlurmOptions {
+    /// The command that ingests, before `MANIFEST --out STAGING` (e.g. `[/opt/symlight/bin/symlight, ingest]`).
+    pub command: Vec<String>,
+    /// `OUT/.symlight/jobs`: scripts, logs and exit records.
+    pub jobs: PathBuf,
+    /// `--partition`.
+    pub partition: Option<String>,
+    /// `--account`.
+    pub account: Option<String>,
+    /// `--cpus-per-task`.
+    pub cpus: Option<u32>,
+    /// `--mem` (Slurm syntax: `4G`, `8000M`).
+    pub memory: Option<String>,
+    /// Anything else for sbatch, passed as given (e.g. `--qos=high`, `--time=00:30:00`).
+    pub extra: Vec<String>,
+}
+
+/// Submits ingests to Slurm.
+#[derive(Debug)]
+pub struct Slurm {
+    options: SlurmOptions,
+}
+
+impl Slurm {
+    /// A Slurm executor; checks that `sbatch` and `squeue` run (the cluster is reachable).
+    pub fn new(options: SlurmOptions) -> Result<Self, String> {
+        std::fs::create_dir_all(&options.jobs).map_err(|e| format!("{}: {e}", options.jobs.display()))?;
+        let output = Command::new("squeue")
+            .args(["-h", "-o", "%i", "--me"])
+            .output()
+            .map_err(|e| format!("cannot run squeue (is Slurm installed and on PATH?): {e}"))?;
+        if !output.status.success() {
+            return Err(format!(
+                "squeue failed (is the cluster reachable?): {}",
+                String::from_utf8_lossy(&output.stderr).trim()
+            ));
+        }
+        Ok(Slurm { options })
+    }
+
+    fn files(&self, tag: &str) -> FarmFiles {
+        FarmFiles::new(&self.options.jobs, tag)
+    }
+
+    /// What the controller says of each job id: its state, or `PURGED` for an id it no longer
+    /// knows; ids it could not be asked about (controller unreachable) are left out (`UNKNOWN`).
+    fn queue_states(&self, ids: &[&str]) -> HashMap<String, String> {
+        let mut states = HashMap::new();
+        if ids.is_empty() {
+            return states;
+        }
+        let run =
+            |ids: &str| Command::new("squeue").args(["-h", "--states=all", "-o", "%i %T", "-j", ids]).output().ok();
+        // A successful query that does not list an id means the controller has purged it.
+        let mut record = |asked: &[&str], stdout: &[u8]| {
+            for line in String::from_utf8_lossy(stdout).lines() {
+                if let Some((id, state)) = line.trim().split_once(' ') {
+                    states.insert(id.to_string(), state.trim().to_string());
+                }
+            }
+            for id in asked {
+                states.entry(id.to_string()).or_insert_with(|| PURGED.into());
+            }
+        };
+        match run(&ids.join(",")) {
+            Some(out) if out.status.success() => record(ids, &out.stdout),
+            // An id the controller has purged makes the whole query fail: ask one by one.
+            _ => {
+                for id in ids {
+                    match run(id) {
+                        Some(out) if out.status.success() => record(&[id], &out.stdout),
+                        Some(out) if String::from_utf8_lossy(&out.stderr).contains("Invalid job id") => {
+                            record(&[id], b"")
+                        }
+                        _ => {} // controller unreachable: UNKNOWN
+                    }
+                }
+            }
+        }
+        states
+    }
+}
+
+/// Pseudo-states of [`Slurm::queue_states`].
+const PURGED: &str = "PURGED";
+const UNKNOWN: &str = "UNKNOWN";
+
+impl Executor for Slurm {
+    fn name(&self) -> &'static str {
+        "slurm"
+    }
+
+    fn submit(&self, job: &Submission) -> Result<String, String> {
+        let files = self.files(&job.tag);
+        for stale in [&files.exit, &files.stdout, &files.stderr] {
+            let _ = std::fs::remove_file(stale);
+        }
+        let staging_parent = job.staging.parent().ok_or("the staging folder has no parent")?;
+        let mut command = self.options.command.clone();
+        command.extend([
+            job.manifest.to_string_lossy().into_owned(),
+            "--out".into(),
+            staging_parent.to_string_lossy().into_owned(),
+        ]);
+        files.write_script(&command, &[])?;
+        let mut sbatch = Command::new("sbatch");
+        sbatch
+            .arg("--parsable")
+            .arg(format!("--job-name={}", job.tag))
+            .arg(format!("--output={}", files.stdout.display()))
+            .arg(format!("--error={}", files.stderr.display()));
+        if let Some(p) = &self.options.partition {
+            sbatch.arg(format!("--partition={p}"));
+        }
+        if let Some(a) = &self.options.account {
+            sbatch.arg(format!("--account={a}"));
+        }
+        if let Some(c) = self.options.cpus {
+            sbatch.arg(format!("--cpus-per-task={c}"));
+        }
+        if let Some(m) = &self.options.memory {
+            sbatch.arg(format!("--mem={m}"));
+        }
+        sbatch.args(&self.options.extra).arg(&files.script);
+        let output = sbatch.output().map_err(|e| format!("cannot run sbatch: {e}"))?;
+        if !output.status.success() {
+            return Err(format!("sbatch refused the job: {}", String::from_utf8_lossy(&output.stderr).trim()));
+        }
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        let id = stdout.trim().split(';').next().unwrap_or("").to_string();
+        if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit() || c == '_') {
+            return Err(format!("sbatch printed no job id: {stdout:?}"));
+        }
+        Ok(id)
+    }
+
+    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<JobState> {
+        let outcomes: Vec<Option<JobState>> = jobs.iter().map(|(_, s)| self.files(&s.tag).outcome()).collect();
+        let unknown: Vec<&str> =
+            jobs.iter().zip(&outcomes).filter(|(_, o)| o.is_none()).map(|((id, _), _)| *id).collect();
+        let states = self.queue_states(&unknown);
+        jobs.iter()
+            .zip(outcomes)
+            .map(|((id, submission), outcome)| {
+                if let Some(outcome) = outcome {
+                    return outcome;
+                }
+                let files = self.files(&submission.tag);
+                match states.get(*id).map(String::as_str).unwrap_or(UNKNOWN) {
+                    "PENDING" | "CONFIGURING" | "REQUEUED" | "RESIZING" | "SUSPENDED" => JobState::Pending,
+                    // Not reachable now: ask again next tick.
+                    "RUNNING" | "COMPLETING" | "STAGE_OUT" | "SIGNALING" | UNKNOWN => JobState::Running,
+                    // Finished: the exit record may have landed since we looked.
+                    PURGED => files.outcome().unwrap_or_else(|| {
+                        let tail = files.stderr_tail();
+                        JobState::Failed(format!("Slurm job {id} is gone and left no exit record{tail}"))
+                    }),
+                    state => files.outcome().unwrap_or_else(|| {
+                        let tail = files.stderr_tail();
+                        JobState::Failed(format!("Slurm job {id} ended {state} without finishing the ingest{tail}"))
+                    }),
+                }
+            })
+            .collect()
+    }
+
+    fn find(&self, tag: &str) -> Option<String> {
+        let output = Command::new("squeue").args(["-h", "--states=all", "-o", "%i", "--name", tag]).output().ok()?;
+        let text = String::from_utf8_lossy(&output.stdout);
+        // The newest job of that name, if several.
+        text.lines().filter_map(|l| l.trim().parse::<u64>().ok()).max().map(|id| id.to_string())
+    }
+
+    fn jobs_survive_restarts(&self) -> bool {
+        true
+    }
+}

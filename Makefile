@@ -8,11 +8,13 @@ DEMO_OUT ?= symlight-demo
 # Debian/Ubuntu packages: the C++ libraries the CLI links (OpenColorIO, OpenImageIO) and the
 # tools the tests check our files with (ociocheck, exrheader, oiiotool).
 APT_PACKAGES := g++ pkg-config libopencolorio-dev libopenimageio-dev opencolorio-tools openexr openimageio-tools python3-venv \
-	libclang-dev libexpat1-dev
-# (libclang-dev: openfx-sys's build script runs bindgen; libexpat1-dev: the OFX test host's HostSupport.)
-# Python packages of the test venv: Pixar's USD, to validate the rigs we write.
+	libclang-dev libexpat1-dev slurm-wlm munge
+# (libclang-dev: openfx-sys's build script runs bindgen; libexpat1-dev: the OFX test host's HostSupport;
+# slurm-wlm, munge: the single-node Slurm cluster the farm tests start on loopback.)
+# Python packages of the test venv: Pixar's USD, to validate the rigs we write; OpenCue's client
+# libraries, which build the OpenCue executor's job specs.
 VENV := .venv
-PYTHON_PACKAGES := usd-core==26.11
+PYTHON_PACKAGES := usd-core==26.11 opencue-pyoutline==1.37 opencue-pycue==1.37 packaging
 # ...and for `make bench`, scipy: the reference Poisson solve timed in the same run.
 BENCH_PACKAGES := numpy scipy
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
@@ -68,7 +70,7 @@ setup:
 
 venv: $(VENV)/.ready
 
-$(VENV)/.ready:
+$(VENV)/.ready: Makefile
 	python3 -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check $(PYTHON_PACKAGES)
 	touch $@

@@ -7,6 +7,7 @@ mod bad_input;
 mod cli;
 mod colour;
 mod edit;
+mod farm;
 mod interop;
 mod ofx;
 mod physics;

@@ -14,10 +14,14 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The test venv's Python (usd-core, OpenCue's client libraries): `$SYMLIGHT_PYTHON`, else `.venv`.
+pub(crate) fn python() -> PathBuf {
+    std::env::var_os("SYMLIGHT_PYTHON").map(PathBuf::from).unwrap_or_else(|| repo().join(".venv/bin/python"))
+}
+
 /// Run tests/usd/check_rig.py on a rig; `schema` loads schemas/usd through PXR_PLUGINPATH_NAME.
 pub(crate) fn check_rig(rig: &Path, schema: bool) -> serde_json::Value {
-    let python =
-        std::env::var_os("SYMLIGHT_PYTHON").map(PathBuf::from).unwrap_or_else(|| repo().join(".venv/bin/python"));
+    let python = python();
     let mut command = Command::new(&python);
     command.arg(repo().join("tests/usd/check_rig.py")).arg(rig).env_remove("PXR_PLUGINPATH_NAME");
     if schema {

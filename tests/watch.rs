@@ -14,7 +14,7 @@ use symlight_core::scene::{render, Rng, SceneSpec};
 use crate::util::*;
 
 /// One capture set's files (name → bytes), with the manifest renamed to `name`.
-fn set_files(template: &Path, name: &str) -> Vec<(String, Vec<u8>)> {
+pub(crate) fn set_files(template: &Path, name: &str) -> Vec<(String, Vec<u8>)> {
     let mut files = Vec::new();
     for entry in fs::read_dir(template).unwrap() {
         let path = entry.unwrap().path();
@@ -86,7 +86,7 @@ fn start(root: &Path, out: &Path, poll: bool) -> Child {
         .unwrap()
 }
 
-fn status(out: &Path) -> Vec<serde_json::Value> {
+pub(crate) fn status(out: &Path) -> Vec<serde_json::Value> {
     let output = symlight([OsStr::new("status"), out.as_os_str(), "--json".as_ref()]);
     if !output.status.success() {
         return Vec::new();
@@ -95,7 +95,7 @@ fn status(out: &Path) -> Vec<serde_json::Value> {
     value["sets"].as_array().unwrap().clone()
 }
 
-fn terminate(mut child: Child) {
+pub(crate) fn terminate(mut child: Child) {
     let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
     let deadline = Instant::now() + Duration::from_secs(30);
     while Instant::now() < deadline {
@@ -108,7 +108,7 @@ fn terminate(mut child: Child) {
     panic!("the watcher did not stop on SIGTERM");
 }
 
-fn template() -> tempfile::TempDir {
+pub(crate) fn template() -> tempfile::TempDir {
     let dir = temp();
     let scene = render(&SceneSpec::two_fixtures(40, 24, 5));
     write_capture(dir.path(), &scene, &swap_pair(), &Default::default());

@@ -150,8 +150,21 @@ impl FarmFiles {
         }
     }
 
-    /// Write the batch script: the ingest command, then its exit status to the exit record.
-    pub fn write_script(&self, command: &[String], header: &[String]) -> Result<(), String> {
+    /// Write the batch script for `job` (removing any exit record and logs of an earlier run of
+    /// the tag): `header` lines, then `command MANIFEST --out STAGING-PARENT` (the contract
+    /// `symlight ingest`, which writes `STAGING-PARENT/<name>/`), then its exit status to the
+    /// exit record.
+    pub fn write_script(&self, command: &[String], job: &Submission, header: &[String]) -> Result<(), String> {
+        for stale in [&self.exit, &self.stdout, &self.stderr] {
+            let _ = std::fs::remove_file(stale);
+        }
+        let staging_parent = job.staging.parent().ok_or("the staging folder has no parent")?;
+        let mut command = command.to_vec();
+        command.extend([
+            job.manifest.to_string_lossy().into_owned(),
+            "--out".into(),
+            staging_parent.to_string_lossy().into_owned(),
+        ]);
         let mut text = String::from("#!/bin/sh\n");
         for line in header {
             text.push_str(line);

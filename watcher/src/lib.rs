@@ -18,8 +18,14 @@
 //!   then journals `done`. After a crash at any point, a restart finds `running` entries: one whose
 //!   output folder already carries its hash is journaled done (no second run), any other is run
 //!   again from a clean staging folder.
+//! - **Executors** ([`executor`]): a job runs in a thread here ([`executor::Local`], the caller's
+//!   [`Job`]), or as a farm job ([`slurm`], [`opencue`]) running `symlight ingest` into the same
+//!   staging folder; the journal records each job's id and state, farm jobs are followed across
+//!   watcher restarts (never submitted twice) and a failed or cancelled one is resubmitted with
+//!   backoff up to a limit.
 //! - **Failures** write `OUT/<name>/ERROR.txt` and are retried when the set changes (new hash).
-//! - **Stop**: SIGINT/SIGTERM stop new work; jobs in flight finish and commit.
+//! - **Stop**: SIGINT/SIGTERM stop new work; local jobs in flight finish and commit, farm jobs keep
+//!   running for the next start to follow.
 
 pub mod executor;
 pub mod journal;

@@ -9,8 +9,11 @@
 //! `opencue.yaml`. With `dry_run`, specs are written and not launched (for checking a farm
 //! set-up; such jobs stay pending).
 
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::Command;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 use crate::executor::{Executor, FarmFiles, JobState, Submission};
 
@@ -38,11 +41,16 @@ pub struct OpenCueOptions {
     pub dry_run: bool,
 }
 
+/// How often Cuebot is asked about one job that has not written its exit record (each ask is a
+/// Python process and a gRPC call; the exit record is checked every tick regardless).
+const CUEBOT_INTERVAL: Duration = Duration::from_secs(15);
+
 /// Submits ingests to OpenCue.
 #[derive(Debug)]
 pub struct OpenCue {
     options: OpenCueOptions,
     helper: PathBuf,
+    asked: Mutex<HashMap<String, Instant>>,
 }
 
 impl OpenCue {
@@ -66,7 +74,7 @@ impl OpenCue {
                 String::from_utf8_lossy(&check.stderr).trim()
             ));
         }
-        Ok(OpenCue { options, helper })
+        Ok(OpenCue { options, helper, asked: Mutex::default() })
     }
 
     fn files(&self, tag: &str) -> FarmFiles {
@@ -86,23 +94,13 @@ impl Executor for OpenCue {
 
     fn submit(&self, job: &Submission) -> Result<String, String> {
         let files = self.files(&job.tag);
-        for stale in [&files.exit, &files.stdout, &files.stderr] {
-            let _ = std::fs::remove_file(stale);
-        }
-        let staging_parent = job.staging.parent().ok_or("the staging folder has no parent")?;
-        let mut command = self.options.command.clone();
-        command.extend([
-            job.manifest.to_string_lossy().into_owned(),
-            "--out".into(),
-            staging_parent.to_string_lossy().into_owned(),
-        ]);
         // OpenCue keeps a frame's log itself; the script also keeps stdout/stderr beside the exit record.
         let redirect = vec![format!(
             "exec >{} 2>{}",
             crate::executor::shell_quote(&files.stdout.to_string_lossy()),
             crate::executor::shell_quote(&files.stderr.to_string_lossy())
         )];
-        files.write_script(&command, &redirect)?;
+        files.write_script(&self.options.command, job, &redirect)?;
         let mut helper = Command::new(&self.options.python);
         helper.arg(&self.helper).arg("submit").arg("--tag").arg(&job.tag).arg("--script").arg(&files.script);
         helper.arg("--spec").arg(self.spec_path(&job.tag)).arg("--show").arg(&self.options.show);
@@ -132,6 +130,14 @@ impl Executor for OpenCue {
                 }
                 if self.options.dry_run {
                     return JobState::Pending;
+                }
+                let now = Instant::now();
+                {
+                    let mut asked = self.asked.lock().expect("cuebot queries");
+                    if asked.get(*id).is_some_and(|t| now.duration_since(*t) < CUEBOT_INTERVAL) {
+                        return JobState::Running;
+                    }
+                    asked.insert(id.to_string(), now);
                 }
                 let state = Command::new(&self.options.python)
                     .arg(&self.helper)

@@ -110,17 +110,7 @@ impl Executor for Slurm {
 
     fn submit(&self, job: &Submission) -> Result<String, String> {
         let files = self.files(&job.tag);
-        for stale in [&files.exit, &files.stdout, &files.stderr] {
-            let _ = std::fs::remove_file(stale);
-        }
-        let staging_parent = job.staging.parent().ok_or("the staging folder has no parent")?;
-        let mut command = self.options.command.clone();
-        command.extend([
-            job.manifest.to_string_lossy().into_owned(),
-            "--out".into(),
-            staging_parent.to_string_lossy().into_owned(),
-        ]);
-        files.write_script(&command, &[])?;
+        files.write_script(&self.options.command, job, &[])?;
         let mut sbatch = Command::new("sbatch");
         sbatch
             .arg("--parsable")

@@ -30,6 +30,10 @@ pub enum Command {
         /// Treat NaN or infinite pixels as unlit (counted in the log) instead of failing.
         #[arg(long)]
         allow_non_finite: bool,
+        /// Write each fixture's separated image (light.FIXTURE.R/G/B) even where it adds nothing
+        /// to β and the reflectance.
+        #[arg(long)]
+        lights: bool,
         /// The colour space to solve in (default: the config's scene_linear role).
         #[arg(long, value_name = "NAME")]
         working_space: Option<String>,

@@ -8,6 +8,7 @@ mod cli;
 mod colour;
 mod edit;
 mod farm;
+mod fidelity;
 mod interop;
 mod ofx;
 mod physics;

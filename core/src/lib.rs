@@ -13,6 +13,8 @@
 //! - [`manifest`]: the capture manifest (serde types, schema check, path safety);
 //! - [`schedule`]: the manifest's colour schedule compiled once into per-channel matrices;
 //! - [`solve`]: frames → β per fixture and the reflectance `S` (row-parallel, branch-light);
+//! - [`separate`]: per-channel separation of each fixture's image, blended with the β model by
+//!   the sensor noise model;
 //! - [`relight`]: β and `S` → a frame under any new colours and gains;
 //! - [`looks`]: named looks files shared by relight and the USD rig;
 //! - [`io`]: EXR in and out (the `exr` crate), PNG previews, atomic writes;
@@ -70,6 +72,7 @@ pub mod relight;
 pub mod scene;
 pub mod schedule;
 mod schema;
+pub mod separate;
 pub mod solve;
 
 pub use error::{Error, Result};

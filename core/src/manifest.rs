@@ -45,6 +45,9 @@ pub struct Manifest {
     /// Per fixture, where it was on set (for the USD rig).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub survey: BTreeMap<String, Survey>,
+    /// The sensor's noise, in the working space's units (estimated from the frames if absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<crate::separate::NoiseModel>,
 }
 
 /// The kind of a fixture, as the USD rig represents it.

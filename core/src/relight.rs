@@ -61,7 +61,8 @@ pub fn fixture_index(manifest: &Manifest, fixture: &str) -> Result<usize> {
     })
 }
 
-/// Relight a solved capture.
+/// Relight a solved capture: from its separated lights when it has them (the best estimate of
+/// each fixture's image), else from β and `S`.
 pub fn relight(solved: &Solved, look: &Look) -> Image {
     let mut out = Image::zeros(solved.width(), solved.height(), 3);
     let beta: Vec<&[f32]> = solved.beta.channels.iter().map(Vec::as_slice).collect();
@@ -70,6 +71,10 @@ pub fn relight(solved: &Solved, look: &Look) -> Image {
         solved.ambient.as_ref().filter(|_| look.ambient).map(|a| a.channels.iter().map(Vec::as_slice).collect());
     let exposure = solved.manifest.frames[0].exposure;
     let coefficients = Coefficients::new(look, exposure);
+    if let Some(lights) = &solved.lights {
+        let ambient = solved.ambient.as_ref().filter(|_| look.ambient);
+        return crate::separate::relight_lights(lights, &coefficients.per_fixture, coefficients.ambient, ambient);
+    }
     relight_planes(&coefficients, &beta, &reflectance, ambient.as_deref(), &mut out.channels);
     out
 }

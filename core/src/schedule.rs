@@ -30,6 +30,10 @@ pub struct Schedule {
     pub ambient: [Vec<f32>; 3],
     /// Per channel, the weight of that channel in pooling β (largest = 1).
     pub weight: [f32; 3],
+    /// Per channel, whether the frames tell every fixture apart there (the design has full
+    /// column rank), so that `unmix` gives each fixture's own light exactly: per-channel
+    /// separation is possible in that channel.
+    pub separable: [bool; 3],
 }
 
 impl Schedule {
@@ -79,7 +83,8 @@ impl Schedule {
         }
         let strongest = weight.iter().cloned().fold(0.0, f64::max);
         let weight = weight.map(|w| (w / strongest) as f32);
-        Ok(Schedule { fixtures: n, frames: k, unmix, ambient, weight })
+        let separable = independence.map(|v| v >= INDEPENDENCE_FLOOR);
+        Ok(Schedule { fixtures: n, frames: k, unmix, ambient, weight, separable })
     }
 }
 

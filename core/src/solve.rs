@@ -40,6 +40,12 @@ pub struct Solved {
     pub reflectance: Image,
     /// The ambient (dark) frame, if the capture had one, at exposure 1.
     pub ambient: Option<Image>,
+    /// Per fixture `i`, channel `c` (plane `3i + c`): its own light, separated per channel and
+    /// blended with the β model by the noise model ([`crate::separate`]); present when it adds to
+    /// β and `S` (or was asked for). Relight uses it when present.
+    pub lights: Option<Image>,
+    /// Per pixel, the predicted standard deviation of β under the noise model (1 where unlit).
+    pub confidence: Option<Image>,
 }
 
 impl Solved {
@@ -61,6 +67,8 @@ pub struct SolveOptions {
     pub allow_non_finite: bool,
     /// The space to solve in; default: the colour system's working space (scene_linear role).
     pub working_space: Option<String>,
+    /// Keep the separated lights even where they add nothing to β and `S`.
+    pub lights: bool,
 }
 
 /// Read a capture's frames from disk, convert them to the working space and solve.
@@ -112,8 +120,33 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
             .map_err(|e| Error::image(path, format!("{space} → {working}: {e}")))?;
     }
     tracing::info!(working = %working, colour = %system.describe(), "frames in the working space");
-    solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())
+    let mut solved = solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())?;
+    let separation = crate::separate::separate(
+        &schedule,
+        &frames.images,
+        frames.ambient.as_ref(),
+        &solved.beta,
+        &solved.reflectance,
+        manifest.noise,
+    );
+    let used = separation.deviation > LIGHTS_MATTER;
+    tracing::info!(
+        read_noise = separation.noise.read,
+        shot_noise = separation.noise.shot,
+        deviation = separation.deviation,
+        lights = used || options.lights,
+        "per-channel separation"
+    );
+    solved.confidence = Some(separation.confidence);
+    if used || options.lights {
+        solved.lights = Some(separation.lights);
+    }
+    Ok(solved)
 }
+
+/// Separated lights that deviate from the β model by less than this (relative to the brightest
+/// `S`) add nothing a relight could show, and are not kept.
+const LIGHTS_MATTER: f32 = 1e-4;
 
 /// Set every sample of a pixel to 0 in every image where any image has a non-finite sample
 /// there; returns how many pixels that was.
@@ -157,7 +190,14 @@ pub fn solve(manifest: &Manifest, schedule: &Schedule, frames: &[Image], ambient
     let inputs: Vec<&[f32]> = frames.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect();
     let ambient_planes: Option<Vec<&[f32]>> = ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
     solve_planes(schedule, &inputs, ambient_planes.as_deref(), &mut beta.channels, &mut reflectance.channels);
-    Ok(Solved { manifest: manifest.clone(), beta, reflectance, ambient: ambient.cloned() })
+    Ok(Solved {
+        manifest: manifest.clone(),
+        beta,
+        reflectance,
+        ambient: ambient.cloned(),
+        lights: None,
+        confidence: None,
+    })
 }
 
 /// The kernel on bare planes: `frames[k * 3 + c]` is channel `c` of frame `k`, `ambient[c]`

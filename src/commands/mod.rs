@@ -15,12 +15,15 @@ use crate::cli::Command;
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Solve { manifest, output, allow_non_finite, working_space } => {
-            solve::run(&manifest, &output, SolveOptions { allow_non_finite, working_space })
+        Command::Solve { manifest, output, allow_non_finite, working_space, lights } => {
+            solve::run(&manifest, &output, SolveOptions { allow_non_finite, working_space, lights })
         }
-        Command::Ingest { manifest, out, looks, working_space, allow_non_finite } => {
-            ingest::run(&manifest, &out, looks.as_deref(), SolveOptions { allow_non_finite, working_space })
-        }
+        Command::Ingest { manifest, out, looks, working_space, allow_non_finite } => ingest::run(
+            &manifest,
+            &out,
+            looks.as_deref(),
+            SolveOptions { allow_non_finite, working_space, lights: false },
+        ),
         Command::Relight(args) => relight::run(&args),
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {
             edit::run(&solved, &ops, edits.as_deref(), import_beta.as_deref(), fixture.as_deref(), &output)

@@ -295,6 +295,16 @@ pub fn write_solved(path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -
             channels.push((format!("ambient.{n}"), plane));
         }
     }
+    if let Some(lights) = &solved.lights {
+        for (i, fixture) in solved.manifest.fixtures.iter().enumerate() {
+            for (c, n) in RGB.iter().enumerate() {
+                channels.push((format!("light.{fixture}.{n}"), &lights.channels[3 * i + c]));
+            }
+        }
+    }
+    if let Some(confidence) = &solved.confidence {
+        channels.push(("confidence".into(), &confidence.channels[0]));
+    }
     let manifest = serde_json::to_string(&solved.manifest).map_err(|e| Error::Invalid(e.to_string()))?;
     let attributes = [
         (MANIFEST_ATTRIBUTE, manifest),
@@ -378,7 +388,17 @@ pub fn read_solved(path: &Path) -> Result<Solved> {
         Some(_) => Some(planes(RGB.iter().map(|c| format!("ambient.{c}")).collect())?),
         None => None,
     };
-    Ok(Solved { manifest, beta, reflectance, ambient })
+    let light_names: Vec<String> =
+        manifest.fixtures.iter().flat_map(|f| RGB.iter().map(move |c| format!("light.{f}.{c}"))).collect();
+    let lights = match exr.channel(&light_names[0]) {
+        Some(_) => Some(planes(light_names)?),
+        None => None,
+    };
+    let confidence = match exr.channel("confidence") {
+        Some(_) => Some(planes(vec!["confidence".into()])?),
+        None => None,
+    };
+    Ok(Solved { manifest, beta, reflectance, ambient, lights, confidence })
 }
 
 /// Write a preview PNG of a linear image in `space`: scaled by `exposure`, then through the

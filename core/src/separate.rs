@@ -1,0 +1,309 @@
+//! Per-channel separation and the noise-aware estimate of each fixture's own image.
+//!
+//! The β model (one `S`, shares β shared by the three channels) is exact only while each
+//! fixture's light has the same spectral shape at a pixel; a white specular highlight on a
+//! coloured surface, inter-reflections, or a capture solved outside the space it was lit in break
+//! it. Where the schedule tells the fixtures apart in a channel ([`Schedule::separable`]), the
+//! unmixed `X_i(c) = Σ_k P_c[i][k] I_k(c)` is each fixture's own light, exactly, whatever the
+//! model: that is per-channel separation. But `P_c` amplifies sensor noise, by a lot when two
+//! fixtures' colours are close in a channel.
+//!
+//! The estimate combines the two by the noise model (`var I = read² + shot·I`, from the manifest
+//! or estimated from the frames): with the separated deviation from the β model
+//! `d = X_sep − β·S` and its standard deviation `σ_d` (propagated through `P_c`), it keeps
+//! `X = β·S + soft(d, 3σ_d)`: the deviation only where it stands out of the noise, shrunk by the
+//! threshold. Noise-free, `X` is the exact separation; where noise dominates it is the β model (the
+//! paper's formula for the swap). Deviations are kept summing to zero over fixtures, so `Σ_i X_i`
+//! stays `S`, and each `X_i` non-negative.
+//!
+//! Without a noise model in the manifest, `read` is estimated from the frames themselves: where
+//! the β model holds (most of a set) `d` is pure noise, so the median of `|d|` over the lit pixels
+//! of each separable channel, against the median response of `d` to a known noise added to the
+//! same pixels, is the frames' noise; the pixels that break the model are the minority the median
+//! ignores. (Where the β model fails almost everywhere, the estimate is high and the estimate
+//! leans to the β model: safe, not exact. A manifest `noise` gives exactness there.)
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::schedule::Schedule;
+use crate::Image;
+
+/// Pixels per work item.
+const CHUNK: usize = 4096;
+
+/// Deviations smaller than this many standard deviations are taken for noise.
+const THRESHOLD: f32 = 3.0;
+
+/// Every `SAMPLE`-th pixel feeds the noise estimate.
+const SAMPLE: usize = 7;
+
+/// A sensor noise model, in the units of the frames as stored: `var(I) = read² + shot · max(I, 0)`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseModel {
+    /// Read (signal-independent) noise standard deviation.
+    pub read: f32,
+    /// Shot-noise gain: variance per unit of signal.
+    #[serde(default)]
+    pub shot: f32,
+}
+
+/// The estimate of each fixture's image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Separation {
+    /// Per fixture `i` and channel `c`, plane `3i + c`: the fixture's light under unit white.
+    pub lights: Image,
+    /// Per pixel, the predicted standard deviation of β (the largest over fixtures) under the
+    /// noise model; 1 where no light reaches.
+    pub confidence: Image,
+    /// The noise model used.
+    pub noise: NoiseModel,
+    /// The largest kept deviation from the β model, relative to the largest `S`: 0 means the
+    /// separated lights add nothing to β and `S`.
+    pub deviation: f32,
+}
+
+/// Separate the fixtures of solved frames (`frames` in schedule order, RGB, with `beta` and
+/// `reflectance` from [`crate::solve::solve`]); `noise` from the manifest, or estimated.
+pub fn separate(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    beta: &Image,
+    reflectance: &Image,
+    noise: Option<NoiseModel>,
+) -> Separation {
+    let (width, height) = (reflectance.width, reflectance.height);
+    let n = schedule.fixtures;
+    let inputs: Vec<&[f32]> = frames.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect();
+    let dark: Option<Vec<&[f32]>> = ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
+    let view = View { schedule, frames: &inputs, dark: dark.as_deref(), beta, reflectance };
+    let noise = noise.unwrap_or_else(|| NoiseModel { read: view.estimate_read_noise(), shot: 0.0 });
+    let mut lights = Image::zeros(width, height, 3 * n);
+    let mut confidence = Image::zeros(width, height, 1);
+    let pixels = width * height;
+    let deviation = {
+        let light_chunks = crate::image::chunk_planes_mut(lights.channels.iter_mut(), CHUNK);
+        let confidence_chunks = confidence.channels[0].chunks_mut(CHUNK);
+        light_chunks
+            .into_par_iter()
+            .zip(confidence_chunks.collect::<Vec<_>>())
+            .enumerate()
+            .map(|(j, (mut out, conf))| {
+                let start = j * CHUNK;
+                let mut largest = 0.0f32;
+                for (q, p) in (start..(start + CHUNK).min(pixels)).enumerate() {
+                    largest = largest.max(view.pixel(p, &noise, &mut out, q, &mut conf[q]));
+                }
+                largest
+            })
+            .reduce(|| 0.0, f32::max)
+    };
+    let brightest = reflectance.channels.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+    Separation { lights, confidence, noise, deviation: if brightest > 0.0 { deviation / brightest } else { 0.0 } }
+}
+
+/// Relight from separated lights: `out(c) = g₀ · (Σ_i gain_i · colour_i(c) · X_i(c) + A(c))`.
+pub fn relight_lights(
+    lights: &Image,
+    per_fixture: &[Vec<f32>; 3],
+    ambient_gain: f32,
+    ambient: Option<&Image>,
+) -> Image {
+    let (width, height) = (lights.width, lights.height);
+    let mut out = Image::zeros(width, height, 3);
+    for (c, plane) in out.channels.iter_mut().enumerate() {
+        let k = &per_fixture[c];
+        plane.par_chunks_mut(CHUNK).enumerate().for_each(|(j, chunk)| {
+            let start = j * CHUNK;
+            for (i, coefficient) in k.iter().enumerate() {
+                let light = &lights.channels[3 * i + c][start..start + chunk.len()];
+                for (o, x) in chunk.iter_mut().zip(light) {
+                    *o += coefficient * x;
+                }
+            }
+            if let Some(ambient) = ambient {
+                for (o, a) in chunk.iter_mut().zip(&ambient.channels[c][start..]) {
+                    *o += ambient_gain * a;
+                }
+            }
+        });
+    }
+    out
+}
+
+/// The median of some values (reordering them), if any.
+fn median(values: &mut [f32]) -> Option<f32> {
+    if values.is_empty() {
+        return None;
+    }
+    let middle = values.len() / 2;
+    let (_, m, _) = values.select_nth_unstable_by(middle, f32::total_cmp);
+    Some(*m)
+}
+
+/// The frames, dark frame and β-model solution, seen one pixel at a time.
+struct View<'a> {
+    schedule: &'a Schedule,
+    frames: &'a [&'a [f32]],
+    dark: Option<&'a [&'a [f32]]>,
+    beta: &'a Image,
+    reflectance: &'a Image,
+}
+
+impl View<'_> {
+    /// `X_sep,i(c)` at pixel `p` (ambient taken off).
+    fn separated(&self, p: usize, c: usize, i: usize) -> f32 {
+        let k = self.schedule.frames;
+        let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
+        let mut v: f32 = unmix.iter().enumerate().map(|(f, u)| u * self.frames[f * 3 + c][p]).sum();
+        if let Some(dark) = self.dark {
+            v -= self.schedule.ambient[c][i] * dark[c][p];
+        }
+        v
+    }
+
+    /// The variance of `X_sep,i(c)` at pixel `p` under `noise`.
+    fn variance(&self, p: usize, c: usize, i: usize, noise: &NoiseModel) -> f32 {
+        let k = self.schedule.frames;
+        let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
+        let read = noise.read * noise.read;
+        let mut v: f32 = unmix
+            .iter()
+            .enumerate()
+            .map(|(f, u)| u * u * (read + noise.shot * self.frames[f * 3 + c][p].max(0.0)))
+            .sum();
+        if let Some(dark) = self.dark {
+            let a = self.schedule.ambient[c][i];
+            v += a * a * (read + noise.shot * dark[c][p].max(0.0));
+        }
+        v
+    }
+
+    /// The read noise that explains the deviations from the β model (see the module docs). How
+    /// much of the frames' noise shows in `d` depends on the schedule, β and S (the β fit absorbs
+    /// part of it), so the scale is calibrated on the same pixels: known noise is added to the
+    /// sampled frames, the sample re-solved, and `median |d| / median |Δd|` per channel and fixture
+    /// gives the frames' noise in units of the added noise.
+    fn estimate_read_noise(&self) -> f32 {
+        let (schedule, pixels) = (self.schedule, self.reflectance.pixel_count());
+        let lit = self.lit_floor();
+        let samples: Vec<usize> =
+            (0..pixels).step_by(SAMPLE).filter(|&p| (0..3).any(|c| self.reflectance.channels[c][p] > lit)).collect();
+        if samples.is_empty() {
+            return 0.0;
+        }
+        // The added noise: a thousandth of the brightest S (small against the light, large against rounding).
+        let probe = lit.max(f32::MIN_POSITIVE);
+        let mut rng = crate::scene::Rng(0x5eed_0001);
+        let mut jitter = |planes: &[&[f32]]| -> Vec<Vec<f32>> {
+            planes.iter().map(|plane| samples.iter().map(|&p| plane[p] + probe * rng.gaussian()).collect()).collect()
+        };
+        let frames = jitter(self.frames);
+        let dark = self.dark.map(&mut jitter);
+        let frame_refs: Vec<&[f32]> = frames.iter().map(Vec::as_slice).collect();
+        let dark_refs: Option<Vec<&[f32]>> = dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect());
+        let (n, m) = (schedule.fixtures, samples.len());
+        let (mut beta, mut reflectance) = (vec![vec![0.0f32; m]; n], vec![vec![0.0f32; m]; 3]);
+        {
+            let mut beta: Vec<&mut [f32]> = beta.iter_mut().map(Vec::as_mut_slice).collect();
+            let mut reflectance: Vec<&mut [f32]> = reflectance.iter_mut().map(Vec::as_mut_slice).collect();
+            crate::solve::solve_span(
+                schedule,
+                &frame_refs,
+                dark_refs.as_deref(),
+                &mut beta,
+                &mut reflectance,
+                &mut Vec::new(),
+            );
+        }
+        let perturbed = View {
+            schedule,
+            frames: &frame_refs,
+            dark: dark_refs.as_deref(),
+            beta: &Image { width: m, height: 1, channels: beta },
+            reflectance: &Image { width: m, height: 1, channels: reflectance },
+        };
+        let mut scales = Vec::new();
+        for c in (0..3).filter(|&c| schedule.separable[c]) {
+            for i in 0..n {
+                let (mut deviation, mut response) = (Vec::with_capacity(m), Vec::with_capacity(m));
+                for (j, &p) in samples.iter().enumerate() {
+                    if self.reflectance.channels[c][p] <= lit {
+                        continue;
+                    }
+                    let d = self.separated(p, c, i) - self.beta.channels[i][p] * self.reflectance.channels[c][p];
+                    let d2 = perturbed.separated(j, c, i)
+                        - perturbed.beta.channels[i][j] * perturbed.reflectance.channels[c][j];
+                    deviation.push(d.abs());
+                    response.push((d2 - d).abs());
+                }
+                if let (Some(d), Some(r)) = (median(&mut deviation), median(&mut response)) {
+                    if r > 0.0 {
+                        scales.push(d / r * probe);
+                    }
+                }
+            }
+        }
+        median(&mut scales).unwrap_or(0.0)
+    }
+
+    /// `S` below this (a thousandth of the brightest) counts as unlit for the noise estimate.
+    fn lit_floor(&self) -> f32 {
+        self.reflectance.channels.iter().flatten().fold(0.0f32, |m, v| m.max(*v)) * 1e-3
+    }
+
+    /// Estimate pixel `p` into `out[3i + c][q]` and its β deviation into `confidence`; returns
+    /// the largest kept deviation.
+    fn pixel(&self, p: usize, noise: &NoiseModel, out: &mut [&mut [f32]], q: usize, confidence: &mut f32) -> f32 {
+        let n = self.schedule.fixtures;
+        let mut largest = 0.0f32;
+        let mut beta_variance = [0.0f32; 16];
+        let weight = self.schedule.weight;
+        let s: [f32; 3] = std::array::from_fn(|c| self.reflectance.channels[c][p]);
+        let den: f32 = (0..3).map(|c| weight[c] * s[c] * s[c]).sum();
+        for c in 0..3 {
+            let mut kept = [0.0f32; 16];
+            let mut sum = 0.0f32;
+            for i in 0..n {
+                let model = self.beta.channels[i][p] * s[c];
+                out[3 * i + c][q] = model;
+                let variance = self.variance(p, c, i, noise);
+                if i < 16 && den > 0.0 {
+                    let w = weight[c] * s[c] / den;
+                    beta_variance[i] += w * w * variance;
+                }
+                if !self.schedule.separable[c] || i >= 16 {
+                    continue;
+                }
+                let d = self.separated(p, c, i) - model;
+                let tau = THRESHOLD * variance.sqrt();
+                kept[i] = d.signum() * (d.abs() - tau).max(0.0);
+                sum += kept[i];
+            }
+            if !self.schedule.separable[c] {
+                continue;
+            }
+            // Keep Σ_i X_i = S: the kept deviations sum to zero over fixtures; each light stays ≥ 0
+            // (rescaled to S where that moved it).
+            let mean = sum / n as f32;
+            let mut total = 0.0f32;
+            for i in 0..n.min(16) {
+                let x = (out[3 * i + c][q] + kept[i] - mean).max(0.0);
+                largest = largest.max((kept[i] - mean).abs());
+                out[3 * i + c][q] = x;
+                total += x;
+            }
+            if total > 0.0 && s[c] > 0.0 {
+                let scale = s[c] / total;
+                for i in 0..n.min(16) {
+                    out[3 * i + c][q] *= scale;
+                }
+            }
+        }
+        *confidence =
+            if den > 0.0 { beta_variance[..n.min(16)].iter().fold(0.0f32, |m, v| m.max(*v)).sqrt() } else { 1.0 };
+        largest
+    }
+}

@@ -1,0 +1,229 @@
+//! Fidelity: any schedule (cyclic, one-light-at-a-time, Hadamard), per-channel separation where
+//! the β model breaks (specular highlights), and the noise-aware estimate against the paper's
+//! formula over a noise sweep. Ground truth by linearity from the generator's per-fixture images.
+
+use std::ffi::OsStr;
+
+use symlight_core::colour::LinearSpaces;
+use symlight_core::eval::compare;
+use symlight_core::manifest::Manifest;
+use symlight_core::relight::{relight, Look};
+use symlight_core::scene::{add_noise, compose, render, PointLight, Scene, SceneSpec};
+use symlight_core::schedule::Schedule;
+use symlight_core::separate::{separate, NoiseModel};
+use symlight_core::solve::solve;
+use symlight_core::{io, Image, Solved};
+
+use crate::util::{solve as cli_solve, succeeds, symlight, temp, write_capture, CaptureOptions, FrameSpec};
+
+const NAMES: [&str; 4] = ["key", "fill", "rim", "back"];
+
+/// A set lit by `n` fixtures, with a white highlight of strength `specular` (0: the β model is exact).
+fn scene(n: usize, specular: f32) -> Scene {
+    let mut spec = SceneSpec::two_fixtures(96, 64, 11);
+    let aspect = 96.0 / 64.0;
+    spec.lights =
+        [([0.22, 0.25, 0.55], 0.45), ([0.8, 0.72, 0.42], 0.3), ([0.5, 0.1, 0.6], 0.35), ([0.1, 0.9, 0.5], 0.25)][..n]
+            .iter()
+            .map(|&([x, y, z], intensity)| PointLight { position: [x * aspect, y, z], intensity })
+            .collect();
+    spec.specular = specular;
+    render(&spec)
+}
+
+fn manifest(schedule: &[Vec<[f32; 3]>]) -> Manifest {
+    let n = schedule[0].len();
+    let frames: Vec<serde_json::Value> = schedule
+        .iter()
+        .enumerate()
+        .map(|(k, colours)| {
+            let emit: serde_json::Map<String, serde_json::Value> =
+                (0..n).map(|i| (NAMES[i].to_string(), serde_json::json!(colours[i]))).collect();
+            serde_json::json!({"image": format!("{k}.exr"), "emit": emit})
+        })
+        .collect();
+    let text = serde_json::json!({"symlight": 1, "name": "fidelity", "colorspace": "ACEScg",
+        "fixtures": NAMES[..n], "frames": frames});
+    Manifest::parse(&text.to_string(), "fidelity.json".as_ref()).unwrap()
+}
+
+/// Solve `scene` captured under `schedule` with noise `sigma`; returns the solved capture with
+/// the separated lights, and the same without them (the β model: the paper's formula for a swap).
+fn solve_both(scene: &Scene, schedule: &[Vec<[f32; 3]>], sigma: f32, noise: Option<NoiseModel>) -> (Solved, Solved) {
+    let manifest = manifest(schedule);
+    let frames = frames(scene, schedule, sigma);
+    let compiled = Schedule::compile(&manifest).unwrap();
+    let beta_model = solve(&manifest, &compiled, &frames, None).unwrap();
+    let separation = separate(&compiled, &frames, None, &beta_model.beta, &beta_model.reflectance, noise);
+    let mut estimate = beta_model.clone();
+    estimate.lights = Some(separation.lights);
+    (estimate, beta_model)
+}
+
+/// The frames of a schedule, with Gaussian noise `sigma` (0: none).
+fn frames(scene: &Scene, schedule: &[Vec<[f32; 3]>], sigma: f32) -> Vec<Image> {
+    schedule
+        .iter()
+        .enumerate()
+        .map(|(k, colours)| {
+            let mut frame = compose(scene, colours, false, 1.0);
+            if sigma > 0.0 {
+                add_noise(&mut frame, sigma, 7 + k as u64);
+            }
+            frame
+        })
+        .collect()
+}
+
+/// Mean ΔE00 of a relit look against the truth composed from the fixtures alone.
+fn error(solved: &Solved, scene: &Scene, colours: &[[f32; 3]]) -> f64 {
+    let mut look = Look::captured(&solved.manifest);
+    look.colours = colours.to_vec();
+    let truth = compose(scene, colours, false, 1.0);
+    compare(&relight(solved, &look), &truth, &LinearSpaces, "ACEScg", 1.0).unwrap().mean
+}
+
+const RED: [f32; 3] = [0.9, 0.15, 0.1];
+const GREEN: [f32; 3] = [0.15, 0.8, 0.2];
+const BLUE: [f32; 3] = [0.1, 0.2, 0.9];
+const WHITE: [f32; 3] = [1.0, 1.0, 1.0];
+const OFF: [f32; 3] = [0.0, 0.0, 0.0];
+
+/// New looks for three fixtures: warm / cool / one removed.
+fn looks3() -> [[[f32; 3]; 3]; 3] {
+    [
+        [[1.0, 0.6, 0.3], [0.2, 0.45, 1.0], [0.5, 0.5, 0.5]],
+        [[0.3, 0.9, 0.4], [0.9, 0.3, 0.6], [0.1, 0.1, 0.8]],
+        [[1.0, 1.0, 1.0], OFF, [0.8, 0.4, 0.1]],
+    ]
+}
+
+#[test]
+fn three_fixture_cyclic_olat_and_hadamard_schedules_relight_exactly_noise_free() {
+    let scene = scene(3, 0.35);
+    let palette = [RED, GREEN, BLUE];
+    let cyclic: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| palette[(i + k) % 3]).collect()).collect();
+    let olat: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| if i == k { WHITE } else { OFF }).collect()).collect();
+    // The S-matrix of order 3: each frame lights two of the three fixtures (white).
+    let s3 = [[1, 0, 1], [0, 1, 1], [1, 1, 0]];
+    let hadamard: Vec<Vec<[f32; 3]>> =
+        s3.iter().map(|row| row.iter().map(|&on| if on == 1 { WHITE } else { OFF }).collect()).collect();
+    for (name, schedule) in [("cyclic", cyclic), ("OLAT", olat), ("Hadamard S3", hadamard)] {
+        let (estimate, beta_model) = solve_both(&scene, &schedule, 0.0, Some(NoiseModel::default()));
+        for colours in looks3() {
+            let (ours, paper) = (error(&estimate, &scene, &colours), error(&beta_model, &scene, &colours));
+            assert!(ours <= 0.01, "{name}, look {colours:?}: mean ΔE00 {ours} (β model {paper})");
+            assert!(ours <= paper, "{name}: separation {ours} is worse than the β model {paper}");
+        }
+    }
+}
+
+#[test]
+fn olat_with_strong_specular_needs_separation() {
+    let scene = scene(3, 0.8);
+    let olat: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| if i == k { WHITE } else { OFF }).collect()).collect();
+    let (estimate, beta_model) = solve_both(&scene, &olat, 0.0, Some(NoiseModel::default()));
+    let colours = [RED, GREEN, BLUE];
+    let (ours, paper) = (error(&estimate, &scene, &colours), error(&beta_model, &scene, &colours));
+    assert!(ours <= 0.01, "separation: mean ΔE00 {ours}");
+    assert!(paper > 10.0 * ours.max(0.001), "the highlight should break the β model: {paper} vs {ours}");
+}
+
+#[test]
+fn the_noise_aware_estimate_is_never_worse_than_the_papers_formula_over_a_noise_sweep() {
+    // The paper's two-fixture swap, on a set whose highlights break its model.
+    let scene = scene(2, 0.35);
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let swap = vec![vec![key, fill], vec![fill, key]];
+    let looks = [[[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]], [[0.5, 0.9, 0.2], [0.9, 0.2, 0.5]], [[1.0, 1.0, 1.0], OFF]];
+    let mut table = String::from(
+        "| σ | paper's formula | symlight, noise given | ratio | symlight, noise estimated (σ̂) | ratio |\n|---|---|---|---|---|---|\n",
+    );
+    for sigma in [0.0f32, 0.0005, 0.001, 0.002, 0.005, 0.01] {
+        let given = Some(NoiseModel { read: sigma, shot: 0.0 });
+        let (with_given, beta_model) = solve_both(&scene, &swap, sigma, given);
+        let (with_estimate, _) = solve_both(&scene, &swap, sigma, None);
+        let (mut paper, mut ours, mut estimated) = (0.0, 0.0, 0.0);
+        for colours in looks {
+            let p = error(&beta_model, &scene, &colours);
+            let (g, e) = (error(&with_given, &scene, &colours), error(&with_estimate, &scene, &colours));
+            // Within 1% of the paper's formula in every look (measured: 0.99–1.005; see the README).
+            for (what, o) in [("given", g), ("estimated", e)] {
+                assert!(o <= p * 1.01, "σ = {sigma}, noise {what}, look {colours:?}: {o} against the paper's {p}");
+            }
+            paper += p / looks.len() as f64;
+            ours += g / looks.len() as f64;
+            estimated += e / looks.len() as f64;
+        }
+        if sigma == 0.0 {
+            assert!(ours <= 0.01 && estimated <= 0.05, "noise-free: {ours} (given), {estimated} (estimated)");
+        }
+        let read = {
+            let compiled = Schedule::compile(&manifest(&swap)).unwrap();
+            let frames = frames(&scene, &swap, sigma);
+            separate(&compiled, &frames, None, &beta_model.beta, &beta_model.reflectance, None).noise.read
+        };
+        let ratio = |x: f64| x / paper.max(1e-9);
+        table.push_str(&format!(
+            "| {sigma} | {paper:.3} | {ours:.3} | {:.2} | {estimated:.3} ({read:.5}) | {:.2} |\n",
+            ratio(ours),
+            ratio(estimated)
+        ));
+    }
+    eprintln!("{table}");
+}
+
+#[test]
+fn the_read_noise_is_estimated_from_the_frames() {
+    let scene = scene(2, 0.0);
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let swap = vec![vec![key, fill], vec![fill, key]];
+    let manifest = manifest(&swap);
+    let compiled = Schedule::compile(&manifest).unwrap();
+    for sigma in [0.001f32, 0.004] {
+        let frames = frames(&scene, &swap, sigma);
+        let solved = solve(&manifest, &compiled, &frames, None).unwrap();
+        let read = separate(&compiled, &frames, None, &solved.beta, &solved.reflectance, None).noise.read;
+        assert!((read / sigma - 1.0).abs() < 0.35, "σ = {sigma}: estimated {read}");
+    }
+}
+
+#[test]
+fn solve_writes_the_separated_lights_and_relight_uses_them() {
+    let dir = temp();
+    let scene = scene(2, 0.5);
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let frames = vec![FrameSpec::new("A.exr", &[key, fill]), FrameSpec::new("B.exr", &[fill, key])];
+    let solved = cli_solve(&write_capture(dir.path(), &scene, &frames, &CaptureOptions::default()));
+    let exr = io::read_exr_channels(&solved).unwrap();
+    for channel in ["light.key.R", "light.key.G", "light.key.B", "light.fill.R", "light.fill.B", "confidence"] {
+        assert!(exr.channel(channel).is_some(), "no {channel} in the solved EXR");
+    }
+    let out = dir.path().join("relit.exr");
+    let new = [[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]];
+    succeeds(&symlight([
+        OsStr::new("relight"),
+        solved.as_os_str(),
+        OsStr::new("-o"),
+        out.as_os_str(),
+        OsStr::new("--light"),
+        OsStr::new("key=1,0.6,0.3"),
+        OsStr::new("--light"),
+        OsStr::new("fill=0.2,0.45,1"),
+    ]));
+    let truth = compose(&scene, &new, false, 1.0);
+    let mean = compare(&io::read_rgb(&out).unwrap(), &truth, &LinearSpaces, "ACEScg", 1.0).unwrap().mean;
+    // The noise estimated from noise-free frames is not quite 0 (the highlights leak into it).
+    assert!(mean <= 0.05, "relit from the separated lights: mean ΔE00 {mean}");
+    // And an edit drops them: the edited β is what relights.
+    let edited = dir.path().join("edited.exr");
+    succeeds(&symlight([
+        OsStr::new("edit"),
+        solved.as_os_str(),
+        OsStr::new("-o"),
+        edited.as_os_str(),
+        OsStr::new("--op"),
+        OsStr::new("scale fixture=key amount=1.2"),
+    ]));
+    assert!(io::read_solved(&edited).unwrap().lights.is_none());
+}

@@ -103,6 +103,12 @@ pub enum Command {
         /// Colour space of both images (default: the files' symlight:colorspace, else scene_linear).
         #[arg(long)]
         colorspace: Option<String>,
+        /// Also write a ΔE00 heat map here (PNG: black 0, blue 0.5, green 1, yellow 2.3, red ≥ 5).
+        #[arg(long, value_name = "PNG")]
+        heatmap: Option<PathBuf>,
+        /// Also write the statistics and histogram here as JSON.
+        #[arg(long, value_name = "JSON")]
+        report: Option<PathBuf>,
     },
     /// Time the solve and relight kernels against the memory-bandwidth floor.
     Bench {

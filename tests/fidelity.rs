@@ -227,3 +227,46 @@ fn solve_writes_the_separated_lights_and_relight_uses_them() {
     ]));
     assert!(io::read_solved(&edited).unwrap().lights.is_none());
 }
+
+#[test]
+fn eval_writes_a_heat_map_and_a_json_report_with_a_histogram() {
+    let dir = temp();
+    let scene = scene(2, 0.0);
+    let truth = compose(&scene, &[[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]], false, 1.0);
+    let mut relit = truth.clone();
+    // A red patch, far off: the top-left 10×10 pixels.
+    for y in 0..10 {
+        for x in 0..10 {
+            relit.channels[0][y * relit.width + x] += 0.5;
+        }
+    }
+    let (a, b) = (dir.path().join("relit.exr"), dir.path().join("truth.exr"));
+    io::write_rgb(&a, &relit, &crate::util::tag()).unwrap();
+    io::write_rgb(&b, &truth, &crate::util::tag()).unwrap();
+    let (png, report) = (dir.path().join("heat.png"), dir.path().join("report.json"));
+    let table = succeeds(&symlight([
+        OsStr::new("eval"),
+        a.as_os_str(),
+        b.as_os_str(),
+        OsStr::new("--heatmap"),
+        png.as_os_str(),
+        OsStr::new("--report"),
+        report.as_os_str(),
+    ]));
+    assert!(table.contains("histogram: [0, 0.1): 6044"), "{table}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let bins = report["histogram"].as_array().unwrap();
+    let total: u64 = bins.iter().map(|b| b["count"].as_u64().unwrap()).sum();
+    assert_eq!(total, (96 * 64) as u64);
+    let far: u64 =
+        bins.iter().filter(|b| b["from"].as_f64().unwrap() >= 5.0).map(|b| b["count"].as_u64().unwrap()).sum();
+    assert_eq!(far, 100, "the patch is ≥ 5 ΔE00 off: {report}");
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut pixels).unwrap();
+    assert_eq!((info.width, info.height), (96, 64));
+    let rgb = |x: usize, y: usize| &pixels[(y * 96 + x) * 3..(y * 96 + x) * 3 + 3];
+    assert_eq!(rgb(5, 5), [255, 0, 0], "far off is red");
+    assert_eq!(rgb(50, 40), [0, 0, 0], "identical is black");
+}

@@ -45,6 +45,8 @@ pub struct Report {
     pub relight: Timing,
     /// Solve of a two-frame swap (6 planes in, 5 out).
     pub solve: Timing,
+    /// Solve of three fixtures under a three-frame cyclic schedule (9 planes in, 6 out).
+    pub solve3: Timing,
     /// Poisson reconstruction (DCT, f64) of a full-size field from its divergence.
     pub poisson: PoissonTiming,
 }
@@ -112,6 +114,20 @@ pub fn floor(bytes: usize, runs: usize) -> f64 {
     })
 }
 
+fn cyclic_manifest() -> Manifest {
+    let palette = [[0.9, 0.15, 0.1], [0.15, 0.8, 0.2], [0.1, 0.2, 0.9]];
+    let fixtures = ["key", "fill", "rim"];
+    let frames: Vec<serde_json::Value> = (0..3)
+        .map(|k| {
+            let emit: serde_json::Map<String, serde_json::Value> =
+                (0..3).map(|i| (fixtures[i].to_string(), serde_json::json!(palette[(i + k) % 3]))).collect();
+            serde_json::json!({"image": format!("{k}.exr"), "emit": emit})
+        })
+        .collect();
+    let text = serde_json::json!({"symlight": 1, "name": "bench3", "colorspace": "lin_rec709", "fixtures": fixtures, "frames": frames});
+    Manifest::parse(&text.to_string(), std::path::Path::new("bench3")).expect("the bench manifest is valid")
+}
+
 fn swap_manifest() -> Manifest {
     let text = serde_json::json!({
         "symlight": 1, "name": "bench", "colorspace": "lin_rec709", "fixtures": ["key", "fill"],
@@ -143,6 +159,18 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     step("solve floor");
     let solve_floor = floor(solve_bytes / 2, runs);
 
+    step("solve, 3 fixtures");
+    let cyclic = Schedule::compile(&cyclic_manifest()).expect("the cyclic schedule solves");
+    let frames3: Vec<Vec<f32>> = (0..9).map(|p| plane(len, |i| 0.1 + ((i * 7 + p * 13) % 97) as f32 / 120.0)).collect();
+    let frame3_refs: Vec<&[f32]> = frames3.iter().map(Vec::as_slice).collect();
+    let (mut beta3, mut reflectance3) = (Image::zeros(width, height, 3), Image::zeros(width, height, 3));
+    let solve3_seconds =
+        time(runs, || solve_planes(&cyclic, &frame3_refs, None, &mut beta3.channels, &mut reflectance3.channels));
+    let solve3_bytes = (9 + 6) * plane_bytes;
+    step("solve, 3 fixtures, floor");
+    let solve3_floor = floor(solve3_bytes / 2, runs);
+    drop((frames3, beta3, reflectance3));
+
     step("relight");
     let mut look = Look::captured(&manifest);
     look.colours[1] = [0.2, 0.5, 0.9];
@@ -172,6 +200,7 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
         runs,
         relight: timing(relight_seconds, relight_floor, relight_bytes),
         solve: timing(solve_seconds, solve_floor, solve_bytes),
+        solve3: timing(solve3_seconds, solve3_floor, solve3_bytes),
         poisson,
     }
 }

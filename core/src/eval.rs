@@ -126,6 +126,67 @@ pub struct Stats {
     pub colorspace: String,
     /// Luminance taken as diffuse white.
     pub white_y: f64,
+    /// How many pixels fall in each ΔE00 bin ([`HISTOGRAM_EDGES`]; the last bin is open-ended and
+    /// holds the non-finite pixels too).
+    pub histogram: Vec<Bin>,
+}
+
+/// One histogram bin: pixels with `from ≤ ΔE00 < to`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Bin {
+    /// Lower edge.
+    pub from: f64,
+    /// Upper edge (∞ for the last bin, serialised as null).
+    pub to: Option<f64>,
+    /// Pixels in the bin.
+    pub count: usize,
+}
+
+/// The histogram's bin edges: fine below the just-noticeable difference (2.3), coarse above.
+pub const HISTOGRAM_EDGES: [f64; 11] = [0.0, 0.1, 0.25, 0.5, 1.0, 1.5, 2.3, 3.5, 5.0, 10.0, 20.0];
+
+/// Compare two images like [`compare`], also returning the per-pixel ΔE00 (for a heat map).
+pub fn compare_map(
+    a: &Image,
+    b: &Image,
+    system: &dyn ColourSystem,
+    space: &str,
+    white_y: f64,
+) -> Result<(Stats, Vec<f32>)> {
+    let space = system.canonical(space).map_err(Error::Invalid)?;
+    let matrix = system.rgb_to_xyz(&space).map_err(Error::Invalid)?;
+    let delta = delta_e_image(a, b, &LabConverter::new(matrix, white_y))?;
+    let stats = summarise(&mut delta.clone(), &space, white_y);
+    Ok((stats, delta))
+}
+
+/// A ΔE00 map as a display image: black at 0, blue at 0.5, green at 1, yellow at 2.3 (one
+/// just-noticeable difference), red at 5 and above; magenta where not finite.
+pub fn heat_map(delta: &[f32], width: usize, height: usize) -> Image {
+    const STOPS: [(f32, [f32; 3]); 5] = [
+        (0.0, [0.0, 0.0, 0.0]),
+        (0.5, [0.0, 0.2, 1.0]),
+        (1.0, [0.0, 0.8, 0.2]),
+        (2.3, [1.0, 0.9, 0.0]),
+        (5.0, [1.0, 0.0, 0.0]),
+    ];
+    let mut out = Image::zeros(width, height, 3);
+    for (p, &d) in delta.iter().enumerate() {
+        let colour = if !d.is_finite() {
+            [1.0, 0.0, 1.0]
+        } else if d >= STOPS[4].0 {
+            STOPS[4].1
+        } else {
+            let j = STOPS.iter().rposition(|(at, _)| d >= *at).unwrap_or(0);
+            let ((a, ca), (b, cb)) = (STOPS[j], STOPS[j + 1]);
+            let t = (d - a) / (b - a);
+            std::array::from_fn(|c| ca[c] + t * (cb[c] - ca[c]))
+        };
+        for c in 0..3 {
+            out.channels[c][p] = colour[c];
+        }
+    }
+    out
 }
 
 /// Per-pixel ΔE00 between two RGB images of one size (∞ where a sample is not finite).
@@ -169,6 +230,20 @@ fn summarise(delta: &mut [f32], space: &str, white_y: f64) -> Stats {
     } else {
         delta.iter().map(|&d| f64::from(d)).sum::<f64>() / finite.max(1) as f64
     };
+    let mut histogram: Vec<Bin> = HISTOGRAM_EDGES
+        .iter()
+        .enumerate()
+        .map(|(j, &from)| Bin { from, to: HISTOGRAM_EDGES.get(j + 1).copied(), count: 0 })
+        .collect();
+    for &d in delta.iter() {
+        let d = f64::from(d);
+        let j = if d.is_finite() {
+            HISTOGRAM_EDGES.iter().rposition(|&e| d >= e).unwrap_or(0)
+        } else {
+            histogram.len() - 1
+        };
+        histogram[j].count += 1;
+    }
     delta.sort_unstable_by(f32::total_cmp);
     let rank = |q: f64| -> f64 {
         if pixels == 0 {
@@ -189,6 +264,7 @@ fn summarise(delta: &mut [f32], space: &str, white_y: f64) -> Stats {
         non_finite,
         colorspace: space.to_string(),
         white_y,
+        histogram,
     }
 }
 

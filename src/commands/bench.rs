@@ -48,10 +48,10 @@ pub fn run(size: &str, runs: usize, json: bool, scipy: Option<&Path>, ofx: Optio
         return Ok(());
     }
     println!("{}x{}, {} threads, median of {} runs", report.width, report.height, report.threads, report.runs);
-    println!("{:<8} {:>10} {:>12} {:>8} {:>10}", "kernel", "ms", "floor ms", "ratio", "fps");
-    for (name, t) in [("relight", report.relight), ("solve", report.solve)] {
+    println!("{:<10} {:>8} {:>12} {:>8} {:>10}", "kernel", "ms", "floor ms", "ratio", "fps");
+    for (name, t) in [("relight", report.relight), ("solve", report.solve), ("solve N=3", report.solve3)] {
         let (ms, floor_ms) = (t.seconds * 1e3, t.floor_seconds * 1e3);
-        println!("{name:<8} {ms:>10.2} {floor_ms:>12.2} {:>8.2} {:>10.1}", t.ratio, 1.0 / t.seconds);
+        println!("{name:<10} {ms:>8.2} {floor_ms:>12.2} {:>8.2} {:>10.1}", t.ratio, 1.0 / t.seconds);
     }
     let p = report.poisson;
     print!("poisson  {:>10.2} ms  (f64 DCT, relative error {:.1e})", p.seconds * 1e3, p.relative_error);

@@ -1,13 +1,21 @@
-//! `symlight eval RELIT.exr TRUTH.exr [--json]`
+//! `symlight eval RELIT.exr TRUTH.exr [--json] [--heatmap PNG] [--report JSON]`
 
 use std::path::Path;
 
 use anyhow::Context;
 use symlight_core::colour::default_system;
-use symlight_core::eval::{compare, Stats};
+use symlight_core::eval::{compare_map, heat_map, Stats};
 use symlight_core::io;
 
-pub fn run(relit: &Path, truth: &Path, json: bool, white: f64, colorspace: Option<&str>) -> anyhow::Result<()> {
+pub fn run(
+    relit: &Path,
+    truth: &Path,
+    json: bool,
+    white: f64,
+    colorspace: Option<&str>,
+    heatmap: Option<&Path>,
+    report: Option<&Path>,
+) -> anyhow::Result<()> {
     let system = default_system()?;
     let name = match colorspace {
         Some(name) => name.to_string(),
@@ -17,8 +25,17 @@ pub fn run(relit: &Path, truth: &Path, json: bool, white: f64, colorspace: Optio
         },
     };
     let (a, b) = (io::read_frame(relit, None)?.image, io::read_frame(truth, None)?.image);
-    let stats = compare(&a, &b, system.as_ref(), &name, white)
+    let (stats, delta) = compare_map(&a, &b, system.as_ref(), &name, white)
         .with_context(|| format!("cannot compare {} with {}", relit.display(), truth.display()))?;
+    if let Some(png) = heatmap {
+        io::write_png(png, &heat_map(&delta, a.width, a.height))?;
+    }
+    if let Some(file) = report {
+        let text = serde_json::to_string_pretty(&stats)?;
+        io::write_atomically(file, |f| {
+            std::io::Write::write_all(f, text.as_bytes()).map_err(|e| symlight_core::Error::Invalid(e.to_string()))
+        })?;
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&stats)?);
     } else {
@@ -39,4 +56,14 @@ pub fn print_table(s: &Stats) {
     if s.non_finite > 0 {
         println!("  {} pixels are NaN or infinite", s.non_finite);
     }
+    let bins: Vec<String> = s
+        .histogram
+        .iter()
+        .filter(|b| b.count > 0)
+        .map(|b| match b.to {
+            Some(to) => format!("[{}, {}): {}", b.from, to, b.count),
+            None => format!("≥ {}: {}", b.from, b.count),
+        })
+        .collect();
+    println!("  histogram: {}", bins.join("  "));
 }

@@ -30,8 +30,8 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         }
         Command::Watch(args) => watch::run(&args),
         Command::Status { out, json } => watch::status(&out, json),
-        Command::Eval { relit, truth, json, white, colorspace } => {
-            eval::run(&relit, &truth, json, white, colorspace.as_deref())
+        Command::Eval { relit, truth, json, white, colorspace, heatmap, report } => {
+            eval::run(&relit, &truth, json, white, colorspace.as_deref(), heatmap.as_deref(), report.as_deref())
         }
         Command::Bench { size, runs, json, scipy, ofx } => {
             bench::run(&size, runs, json, scipy.as_deref(), ofx.as_deref())

@@ -182,8 +182,8 @@ pub fn heat_map(delta: &[f32], width: usize, height: usize) -> Image {
             let t = (d - a) / (b - a);
             std::array::from_fn(|c| ca[c] + t * (cb[c] - ca[c]))
         };
-        for c in 0..3 {
-            out.channels[c][p] = colour[c];
+        for (plane, v) in out.channels.iter_mut().zip(colour) {
+            plane[p] = v;
         }
     }
     out

@@ -129,12 +129,43 @@ pub enum Command {
         #[arg(long, value_name = "DIR")]
         ofx: Option<PathBuf>,
     },
+    /// Measure the fixtures' colours from calibration frames (each fixture alone on a grey card,
+    /// or an OLAT set) and write them into a manifest as emit values.
+    Calibrate {
+        /// The capture manifest whose emit values to calibrate.
+        manifest: PathBuf,
+        /// A calibration frame: fixture FIXTURE alone, in its colour of schedule frame K, on the
+        /// grey card (repeatable).
+        #[arg(long = "frame", value_name = "K:FIXTURE=FILE", value_parser = crate::commands::calibrate::parse_measurement, required = true)]
+        frames: Vec<crate::commands::calibrate::Measurement>,
+        /// A dark frame (every fixture off) to take off each calibration frame.
+        #[arg(long, value_name = "FILE")]
+        dark: Option<PathBuf>,
+        /// The grey card's pixels, X,Y,W,H from the top left (default: the whole frame).
+        #[arg(long, value_name = "X,Y,W,H", value_parser = parse_region)]
+        region: Option<[usize; 4]>,
+        /// The card's reflectance (18% grey by default).
+        #[arg(long, default_value_t = 0.18)]
+        card_reflectance: f32,
+        /// The calibrated manifest to write.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Run the whole job on a built-in sample scene, checked against its ground truth.
     Demo {
         /// Where to write the sample capture and the results.
         #[arg(long, default_value = "symlight-demo")]
         out: PathBuf,
     },
+}
+
+/// `X,Y,W,H` of non-negative integers.
+fn parse_region(text: &str) -> Result<[usize; 4], String> {
+    let values: Vec<usize> = text
+        .split(',')
+        .map(|v| v.trim().parse().map_err(|_| format!("{v:?} is not a pixel count")))
+        .collect::<Result<_, _>>()?;
+    values.try_into().map_err(|_| "expected X,Y,W,H".to_string())
 }
 
 /// `symlight watch`'s arguments.

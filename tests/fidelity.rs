@@ -270,3 +270,79 @@ fn eval_writes_a_heat_map_and_a_json_report_with_a_histogram() {
     assert_eq!(rgb(5, 5), [255, 0, 0], "far off is red");
     assert_eq!(rgb(50, 40), [0, 0, 0], "identical is black");
 }
+
+#[test]
+fn calibrate_recovers_the_fixture_colours_from_grey_card_frames_to_one_percent() {
+    let dir = temp();
+    let (w, h) = (64usize, 48usize);
+    let truth = [[[0.77f32, 0.11, 0.19], [0.07, 0.08, 0.23]], [[0.07, 0.08, 0.23], [0.77, 0.11, 0.19]]];
+    // The manifest's colours are the gels' catalogue values, 10-25% off the real ones.
+    let nominal = [[[0.7f32, 0.13, 0.2], [0.08, 0.07, 0.25]], [[0.08, 0.07, 0.25], [0.7, 0.13, 0.2]]];
+    let frames: Vec<serde_json::Value> = (0..2)
+        .map(
+            |k| serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": nominal[k][0], "fill": nominal[k][1]}}),
+        )
+        .collect();
+    let manifest = dir.path().join("capture.json");
+    let text = serde_json::json!({"symlight": 1, "name": "cal", "colorspace": "ACEScg", "fixtures": ["key", "fill"], "frames": frames});
+    std::fs::write(&manifest, text.to_string()).unwrap();
+    // Each fixture alone on an 18% card, with its own distance falloff, sensor noise and a dark level.
+    let geometry = [0.8f32, 1.3];
+    let dark_level = [0.01f32, 0.012, 0.015];
+    let card = |colour: [f32; 3], g: f32, seed: u64| {
+        let mut image = Image::zeros(w, h, 3);
+        for y in 0..h {
+            for x in 0..w {
+                let (u, v) = (x as f32 / w as f32 - 0.5, y as f32 / h as f32 - 0.5);
+                let falloff = 1.0 - 0.4 * (u * u + v * v);
+                for c in 0..3 {
+                    image.channels[c][y * w + x] = 0.18 * g * falloff * colour[c] + dark_level[c];
+                }
+            }
+        }
+        add_noise(&mut image, 0.002, seed);
+        image
+    };
+    let mut args: Vec<std::ffi::OsString> = vec!["calibrate".into(), manifest.clone().into()];
+    for k in 0..2 {
+        for (i, name) in ["key", "fill"].iter().enumerate() {
+            let file = dir.path().join(format!("cal_{k}_{name}.exr"));
+            io::write_rgb(&file, &card(truth[k][i], geometry[i], (10 * k + i) as u64), &crate::util::tag()).unwrap();
+            args.extend(["--frame".into(), format!("{k}:{name}={}", file.display()).into()]);
+        }
+    }
+    let mut dark = Image::zeros(w, h, 3);
+    for c in 0..3 {
+        dark.channels[c].fill(dark_level[c]);
+    }
+    add_noise(&mut dark, 0.002, 99);
+    let dark_file = dir.path().join("dark.exr");
+    io::write_rgb(&dark_file, &dark, &crate::util::tag()).unwrap();
+    let out = dir.path().join("calibrated.json");
+    args.extend([
+        "--dark".into(),
+        dark_file.into(),
+        "--region".into(),
+        "8,6,48,36".into(),
+        "-o".into(),
+        out.clone().into(),
+    ]);
+    succeeds(&symlight(&args));
+    let calibrated = Manifest::parse(&std::fs::read_to_string(&out).unwrap(), &out).unwrap();
+    // Up to one scale per fixture (its distance to the card, which the solve absorbs), every
+    // measured colour matches the real one to 1% in every channel, in both frames.
+    for (i, name) in ["key", "fill"].iter().enumerate() {
+        let scale = calibrated.emit(0, i)[0] / truth[0][i][0];
+        for k in 0..2 {
+            let measured = calibrated.emit(k, i);
+            for c in 0..3 {
+                let error = (measured[c] / scale / truth[k][i][c] - 1.0).abs();
+                assert!(
+                    error < 0.01,
+                    "{name}, frame {k}, channel {c}: {measured:?} against {:?} (scale {scale})",
+                    truth[k][i]
+                );
+            }
+        }
+    }
+}

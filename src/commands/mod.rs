@@ -1,6 +1,7 @@
 //! One module per command; each parses its arguments into library calls and prints the result.
 
 mod bench;
+pub mod calibrate;
 mod demo;
 mod edit;
 mod eval;
@@ -35,6 +36,9 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         }
         Command::Bench { size, runs, json, scipy, ofx } => {
             bench::run(&size, runs, json, scipy.as_deref(), ofx.as_deref())
+        }
+        Command::Calibrate { manifest, frames, dark, region, card_reflectance, output } => {
+            calibrate::run(&manifest, &frames, dark.as_deref(), region, card_reflectance, &output)
         }
         Command::Demo { out } => demo::run(&out),
     }

@@ -102,11 +102,9 @@ fn read_card(path: &Path, region: Option<[usize; 4]>) -> anyhow::Result<[f32; 3]
     }
     let mut sum = [0.0f64; 3];
     for row in y..y + h {
-        for c in 0..3 {
-            sum[c] += image.channels[c][row * image.width + x..row * image.width + x + w]
-                .iter()
-                .map(|&v| f64::from(v))
-                .sum::<f64>();
+        let span = row * image.width + x..row * image.width + x + w;
+        for (total, plane) in sum.iter_mut().zip(&image.channels) {
+            *total += plane[span.clone()].iter().map(|&v| f64::from(v)).sum::<f64>();
         }
     }
     let mean = sum.map(|s| (s / (w * h) as f64) as f32);

@@ -2,6 +2,8 @@
 //! the β model breaks (specular highlights), and the noise-aware estimate against the paper's
 //! formula over a noise sweep. Ground truth by linearity from the generator's per-fixture images.
 
+#![allow(clippy::needless_range_loop)] // frame × fixture × channel tables read best indexed
+
 use std::ffi::OsStr;
 
 use symlight_core::colour::LinearSpaces;

@@ -97,11 +97,25 @@ fn identical_colours_leave_nothing_to_solve() {
             m["frames"][k]["emit"] = serde_json::json!({"key": KEY, "fill": KEY});
         }
     });
-    solve_fails(
-        dir.path(),
-        &manifest,
-        &["capture.json", "fixtures key and fill have the same colours in every channel"],
-    );
+    solve_fails(dir.path(), &manifest, &["capture.json", "fixtures key and fill cannot be told apart"]);
+}
+
+#[test]
+fn a_schedule_that_cannot_separate_two_of_three_fixtures_names_them() {
+    let (dir, manifest) = good_capture();
+    let rim = [0.2, 0.6, 0.1];
+    edit_manifest(&manifest, |m| {
+        m["fixtures"] = serde_json::json!(["key", "fill", "rim"]);
+        // key and fill always wear the same gel; a third frame does not help them.
+        m["frames"][0]["emit"] = serde_json::json!({"key": KEY, "fill": KEY, "rim": rim});
+        m["frames"][1]["emit"] = serde_json::json!({"key": rim, "fill": rim, "rim": KEY});
+        m["frames"]
+            .as_array_mut()
+            .unwrap()
+            .push(serde_json::json!({"image": "A.exr", "emit": {"key": FILL, "fill": FILL, "rim": FILL}}));
+    });
+    let stderr = solve_fails(dir.path(), &manifest, &["capture.json", "fixtures key and fill cannot be told apart"]);
+    assert!(!stderr.contains("rim cannot"), "{stderr}");
 }
 
 #[test]

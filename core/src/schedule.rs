@@ -54,6 +54,7 @@ impl Schedule {
         let mut ambient: [Vec<f32>; 3] = Default::default();
         let mut weight = [0.0f64; 3];
         let mut independence = [0.0f64; 3];
+        let mut confused: Vec<Vec<usize>> = Vec::new();
         for c in 0..3 {
             let design: Vec<Vec<f64>> =
                 (0..k).map(|f| (0..n).map(|i| f64::from(manifest.emit(f, i)[c])).collect()).collect();
@@ -68,12 +69,22 @@ impl Schedule {
             ambient[c] = compiled.pinv.iter().map(|row| row.iter().sum::<f64>() as f32).collect();
             weight[c] = compiled.det;
             independence[c] = compiled.independence;
+            confused.push(compiled.confused);
         }
         if independence.iter().all(|&v| v < INDEPENDENCE_FLOOR) {
+            // Name the fixtures no channel tells apart (in every channel's near-null space).
+            let mut names: Vec<&str> = (0..n)
+                .filter(|i| confused.iter().all(|c: &Vec<usize>| c.contains(i)))
+                .map(|i| manifest.fixtures[i].as_str())
+                .collect();
+            if names.len() < 2 {
+                names = manifest.fixtures.iter().map(String::as_str).collect();
+            }
             return Err(Error::Schedule(format!(
-                "fixtures {} have the same colours in every channel of every frame, so nothing tells them apart; \
-                 give them different colours in at least one channel",
-                manifest.fixtures.join(" and ")
+                "fixtures {} cannot be told apart: in every channel their colours across the frames are \
+                 proportional (the same light up to a factor), so nothing separates them; give them \
+                 different colours in at least one channel, or add a frame where they differ",
+                names.join(" and ")
             )));
         }
         for c in 0..3 {
@@ -95,6 +106,8 @@ struct CompiledChannel {
     det: f64,
     /// det(EᵀE) / ‖E‖_F^(2N): scale-free measure of how independent the fixtures are here.
     independence: f64,
+    /// The fixtures this channel cannot tell apart (those in the design's near-null space).
+    confused: Vec<usize>,
 }
 
 fn compile_channel(design: &[Vec<f64>]) -> std::result::Result<CompiledChannel, String> {
@@ -135,7 +148,11 @@ fn compile_channel(design: &[Vec<f64>]) -> std::result::Result<CompiledChannel, 
         return Err("the frames do not determine the total light (some fixture is never lit in it)".into());
     }
     let det: f64 = values.iter().product();
-    Ok(CompiledChannel { pinv, det, independence: (det / norm2.powi(n as i32)).max(0.0) })
+    let largest = values.iter().cloned().fold(0.0, f64::max);
+    let mut confused: Vec<usize> =
+        (0..n).filter(|&i| (0..n).any(|j| values[j] < largest * 1e-6 && vectors[i][j].abs() > 0.1)).collect();
+    confused.dedup();
+    Ok(CompiledChannel { pinv, det, independence: (det / norm2.powi(n as i32)).max(0.0), confused })
 }
 
 /// Eigen-decomposition of a small symmetric matrix by cyclic Jacobi rotations:

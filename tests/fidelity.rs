@@ -348,3 +348,86 @@ fn calibrate_recovers_the_fixture_colours_from_grey_card_frames_to_one_percent()
         }
     }
 }
+
+#[test]
+fn clipped_highlights_are_masked_filled_and_flagged_without_smearing() {
+    let dir = temp();
+    let scene = scene(2, 0.6);
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let frames = [[key, fill], [fill, key]];
+    let composed: Vec<Image> = frames.iter().map(|c| compose(&scene, c, false, 1.0)).collect();
+    // A white level that clips the brightest ~3% of the pixels of frame A.
+    let mut peaks: Vec<f32> = (0..composed[0].pixel_count())
+        .map(|p| (0..3).map(|c| composed[0].channels[c][p]).fold(0.0, f32::max))
+        .collect();
+    peaks.sort_by(f32::total_cmp);
+    let level = peaks[peaks.len() * 97 / 100];
+    let write = |dir: &std::path::Path, clip: bool| {
+        for (k, image) in composed.iter().enumerate() {
+            let mut image = image.clone();
+            if clip {
+                for v in image.channels.iter_mut().flatten() {
+                    *v = v.min(level);
+                }
+            }
+            io::write_rgb(&dir.join(format!("{k}.exr")), &image, &crate::util::tag()).unwrap();
+        }
+        let frames_json: Vec<serde_json::Value> = (0..2)
+            .map(|k| serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": frames[k][0], "fill": frames[k][1]}}))
+            .collect();
+        let mut manifest = serde_json::json!({"symlight": 1, "name": "clip", "colorspace": "ACEScg",
+            "fixtures": ["key", "fill"], "frames": frames_json});
+        if clip {
+            manifest["white_level"] = level.into();
+        }
+        let path = dir.join("capture.json");
+        std::fs::write(&path, manifest.to_string()).unwrap();
+        cli_solve(&path)
+    };
+    let (clean_dir, clipped_dir) = (temp(), dir);
+    let (clean, clipped) = (
+        io::read_solved(&write(clean_dir.path(), false)).unwrap(),
+        io::read_solved(&write(clipped_dir.path(), true)).unwrap(),
+    );
+    let mask: Vec<bool> = (0..composed[0].pixel_count())
+        .map(|p| composed.iter().any(|f| (0..3).any(|c| f.channels[c][p] >= level)))
+        .collect();
+    let masked = mask.iter().filter(|m| **m).count();
+    assert!(masked > 50, "the white level should clip some pixels ({masked})");
+    // Flagged; shares valid; filled, not garbage.
+    let confidence = &clipped.confidence.as_ref().unwrap().channels[0];
+    for p in (0..mask.len()).filter(|&p| mask[p]) {
+        assert_eq!(confidence[p], 1.0, "pixel {p} is clipped but not flagged");
+        let (b0, b1) = (clipped.beta.channels[0][p], clipped.beta.channels[1][p]);
+        assert!((0.0..=1.0).contains(&b0) && (b0 + b1 - 1.0).abs() < 1e-5);
+    }
+    // The unclipped pixels, and those right next to the highlights, relight as well as without clipping.
+    let near = |p: usize| {
+        let (w, x, y) = (composed[0].width as i64, (p % composed[0].width) as i64, (p / composed[0].width) as i64);
+        !mask[p]
+            && (-2..=2).any(|dy| {
+                (-2..=2).any(|dx| {
+                    let (u, v) = (x + dx, y + dy);
+                    u >= 0 && v >= 0 && u < w && v < composed[0].height as i64 && mask[(v * w + u) as usize]
+                })
+            })
+    };
+    let colours = [[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]];
+    let truth = compose(&scene, &colours, false, 1.0);
+    let score = |solved: &Solved, keep: &dyn Fn(usize) -> bool| {
+        let mut look = Look::captured(&solved.manifest);
+        look.colours = colours.to_vec();
+        let relit = relight(solved, &look);
+        let matrix = symlight_core::colour::ColourSystem::rgb_to_xyz(&LinearSpaces, "ACEScg").unwrap();
+        let converter = symlight_core::eval::LabConverter::new(matrix, 1.0);
+        let delta = symlight_core::eval::delta_e_image(&relit, &truth, &converter).unwrap();
+        let kept: Vec<f32> = (0..delta.len()).filter(|&p| keep(p)).map(|p| delta[p]).collect();
+        kept.iter().map(|&d| f64::from(d)).sum::<f64>() / kept.len() as f64
+    };
+    for (what, keep) in
+        [("unclipped", &(|p: usize| !mask[p]) as &dyn Fn(usize) -> bool), ("next to the highlights", &near)]
+    {
+        let (with, without) = (score(&clipped, keep), score(&clean, keep));
+        assert!(with <= without * 1.1 + 0.005, "{what} pixels: {with} with clipping, {without} without");
+    }
+}

@@ -60,6 +60,7 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod clip;
 pub mod colour;
 pub mod edit;
 mod error;

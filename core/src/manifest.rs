@@ -45,6 +45,10 @@ pub struct Manifest {
     /// Per fixture, where it was on set (for the USD rig).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub survey: BTreeMap<String, Survey>,
+    /// The sensor's white level, in the frames' stored values: samples at or above it are
+    /// clipped (detected from a plateau at a channel's maximum if absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub white_level: Option<f32>,
     /// The sensor's noise, in the working space's units (estimated from the frames if absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise: Option<crate::separate::NoiseModel>,

@@ -9,7 +9,8 @@
 //! For the paper's two-frame swap, `S = (I1+I2)/(L1+L2)`, `w_c = (L2²−L1²)²`, and this is exactly
 //! the paper's pooled solution of `β·(I1+I2)(L2−L1) = I2·L2 − I1·L1`; it extends unchanged to more
 //! frames and fixtures. β is clamped to the physical range and renormalised (`Σ β_i = 1`); a pixel
-//! no light reaches gets equal shares and `S = 0`.
+//! no light reaches gets equal shares and `S = 0` from the kernel; [`solve_capture`] then fills β
+//! in from the surroundings there and where a frame is clipped ([`crate::clip`]).
 //!
 //! The kernel runs over chunks of pixels in parallel (rayon), each chunk a handful of
 //! straight-line loops over slices that the compiler vectorises; nothing is allocated per pixel
@@ -108,6 +109,15 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         let pixels = zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
         tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
     }
+    // Clipping is judged on the values as stored, before any colour conversion.
+    let stored: Vec<&Image> = frames.images.iter().collect();
+    let level = crate::clip::white_level(&stored, manifest.white_level);
+    let clipped = level.map(|l| crate::clip::clipped(&stored, l));
+    if let (Some(level), Some(mask)) = (level, &clipped) {
+        let count = mask.iter().filter(|m| **m).count();
+        let source = if manifest.white_level.is_some() { "the manifest's" } else { "detected" };
+        tracing::info!(white_level = level, source, clipped = count, "clipped pixels are masked");
+    }
     let images = frames.images.iter_mut().chain(frames.ambient.as_mut());
     for (((image, path), format), (pointer, space)) in images.zip(&frames.paths).zip(&frames.formats).zip(&frame_spaces)
     {
@@ -137,9 +147,27 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         lights = used || options.lights,
         "per-channel separation"
     );
-    solved.confidence = Some(separation.confidence);
+    // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
+    let dark = crate::clip::too_dark(&solved.reflectance, 3.0 * separation.noise.read);
+    let mask: Vec<bool> = match &clipped {
+        Some(clipped) => clipped.iter().zip(&dark).map(|(c, d)| *c || *d).collect(),
+        None => dark,
+    };
+    let (mut lights, mut confidence) = (separation.lights, separation.confidence);
+    if mask.iter().any(|m| *m) {
+        crate::clip::fill_beta(&mut solved.beta, &mask);
+        for (p, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
+            confidence.channels[0][p] = 1.0;
+            for (i, beta) in solved.beta.channels.iter().enumerate() {
+                for c in 0..3 {
+                    lights.channels[3 * i + c][p] = beta[p] * solved.reflectance.channels[c][p];
+                }
+            }
+        }
+    }
+    solved.confidence = Some(confidence);
     if used || options.lights {
-        solved.lights = Some(separation.lights);
+        solved.lights = Some(lights);
     }
     Ok(solved)
 }

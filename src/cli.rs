@@ -34,6 +34,9 @@ pub enum Command {
         /// to β and the reflectance.
         #[arg(long)]
         lights: bool,
+        /// Do not estimate and undo the camera's movement between frames.
+        #[arg(long)]
+        no_align: bool,
         /// The colour space to solve in (default: the config's scene_linear role).
         #[arg(long, value_name = "NAME")]
         working_space: Option<String>,
@@ -54,6 +57,9 @@ pub enum Command {
         /// Treat NaN or infinite pixels as unlit instead of failing.
         #[arg(long)]
         allow_non_finite: bool,
+        /// Do not estimate and undo the camera's movement between frames.
+        #[arg(long)]
+        no_align: bool,
     },
     /// Watch set storage and ingest every capture set exactly once per content (into OUT/NAME/).
     Watch(WatchArgs),

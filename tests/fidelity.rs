@@ -431,3 +431,63 @@ fn clipped_highlights_are_masked_filled_and_flagged_without_smearing() {
         assert!(with <= without * 1.1 + 0.005, "{what} pixels: {with} with clipping, {without} without");
     }
 }
+
+/// Box-downsample a 2× render by 2, starting at hi-res pixel `(ox, oy)`, to `w × h`.
+fn downsample(hi: &Image, ox: usize, oy: usize, w: usize, h: usize) -> Image {
+    let mut out = Image::zeros(w, h, 3);
+    for c in 0..3 {
+        for y in 0..h {
+            for x in 0..w {
+                let at = |dx: usize, dy: usize| hi.channels[c][(oy + 2 * y + dy) * hi.width + ox + 2 * x + dx];
+                out.channels[c][y * w + x] = 0.25 * (at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_pair_shifted_by_one_and_a_half_pixels_is_aligned_and_scores_within_ten_percent() {
+    let (w, h) = (96usize, 64usize);
+    // The camera moved by 1.5 px between the frames: rendered at twice the size and sampled 3
+    // hi-res pixels apart, so the shift owes nothing to our resampling.
+    let hi = render(&SceneSpec::two_fixtures(2 * w + 8, 2 * h + 8, 5));
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let new = [[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]];
+    let truth = downsample(&compose(&hi, &new, false, 1.0), 4, 4, w, h);
+    let score = |b_offset: usize, align: bool| {
+        let dir = temp();
+        for (k, (colours, ox)) in [([key, fill], 4), ([fill, key], b_offset)].iter().enumerate() {
+            let mut frame = downsample(&compose(&hi, colours, false, 1.0), *ox, 4, w, h);
+            add_noise(&mut frame, 0.002, 40 + k as u64);
+            io::write_rgb(&dir.path().join(format!("{k}.exr")), &frame, &crate::util::tag()).unwrap();
+        }
+        let manifest = dir.path().join("capture.json");
+        let frames = serde_json::json!([{"image": "0.exr", "emit": {"key": key, "fill": fill}}, {"image": "1.exr", "emit": {"key": fill, "fill": key}}]);
+        let text = serde_json::json!({"symlight": 1, "name": "shift", "colorspace": "ACEScg", "fixtures": ["key", "fill"], "frames": frames});
+        std::fs::write(&manifest, text.to_string()).unwrap();
+        let solved = dir.path().join("solved.exr");
+        let mut args = vec![OsStr::new("solve"), manifest.as_os_str(), OsStr::new("-o"), solved.as_os_str()];
+        if !align {
+            args.push(OsStr::new("--no-align"));
+        }
+        succeeds(&symlight(args));
+        let solved = io::read_solved(&solved).unwrap();
+        let mut look = Look::captured(&solved.manifest);
+        look.colours = new.to_vec();
+        let relit = relight(&solved, &look);
+        let matrix = symlight_core::colour::ColourSystem::rgb_to_xyz(&LinearSpaces, "ACEScg").unwrap();
+        let delta =
+            symlight_core::eval::delta_e_image(&relit, &truth, &symlight_core::eval::LabConverter::new(matrix, 1.0))
+                .unwrap();
+        let interior: Vec<f64> = (0..w * h)
+            .filter(|p| (4..w - 4).contains(&(p % w)) && (4..h - 4).contains(&(p / w)))
+            .map(|p| f64::from(delta[p]))
+            .collect();
+        interior.iter().sum::<f64>() / interior.len() as f64
+    };
+    let (unshifted, shifted, unaligned) = (score(4, true), score(7, true), score(7, false));
+    assert!(shifted <= 1.1 * unshifted, "aligned: {shifted} against {unshifted} unshifted");
+    assert!(unaligned > 1.5 * unshifted, "without alignment the shift should cost: {unaligned} against {unshifted}");
+    eprintln!("1.5 px shift: unshifted {unshifted:.4}, aligned {shifted:.4}, not aligned {unaligned:.4}");
+}

@@ -59,6 +59,7 @@
 #![cfg_attr(any(feature = "ocio", feature = "oiio"), deny(unsafe_code))]
 #![warn(missing_docs)]
 
+pub mod align;
 pub mod bench;
 pub mod clip;
 pub mod colour;

@@ -240,7 +240,7 @@ mod tests {
     #[test]
     fn identical_colours_are_refused_naming_the_fixtures() {
         let err = Schedule::compile(&swap_manifest([0.5, 0.2, 0.1], [0.5, 0.2, 0.1])).unwrap_err().to_string();
-        assert!(err.contains("fixtures key and fill have the same colours"), "{err}");
+        assert!(err.contains("fixtures key and fill cannot be told apart"), "{err}");
     }
 
     #[test]

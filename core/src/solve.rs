@@ -70,6 +70,8 @@ pub struct SolveOptions {
     pub working_space: Option<String>,
     /// Keep the separated lights even where they add nothing to β and `S`.
     pub lights: bool,
+    /// Do not estimate and undo the frames' translation against frame 0.
+    pub no_align: bool,
 }
 
 /// Read a capture's frames from disk, convert them to the working space and solve.
@@ -109,15 +111,12 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         let pixels = zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
         tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
     }
-    // Clipping is judged on the values as stored, before any colour conversion.
+    // Clipping is judged on the values as stored, before any colour conversion (per frame, so
+    // each frame's mask can follow its alignment).
     let stored: Vec<&Image> = frames.images.iter().collect();
     let level = crate::clip::white_level(&stored, manifest.white_level);
-    let clipped = level.map(|l| crate::clip::clipped(&stored, l));
-    if let (Some(level), Some(mask)) = (level, &clipped) {
-        let count = mask.iter().filter(|m| **m).count();
-        let source = if manifest.white_level.is_some() { "the manifest's" } else { "detected" };
-        tracing::info!(white_level = level, source, clipped = count, "clipped pixels are masked");
-    }
+    let frame_masks: Option<Vec<Vec<bool>>> =
+        level.map(|l| stored.iter().map(|f| crate::clip::clipped(&[f], l)).collect());
     let images = frames.images.iter_mut().chain(frames.ambient.as_mut());
     for (((image, path), format), (pointer, space)) in images.zip(&frames.paths).zip(&frames.formats).zip(&frame_spaces)
     {
@@ -130,6 +129,33 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
             .map_err(|e| Error::image(path, format!("{space} → {working}: {e}")))?;
     }
     tracing::info!(working = %working, colour = %system.describe(), "frames in the working space");
+    let shifts = if options.no_align || frames.images.len() < 2 {
+        vec![crate::align::Shift::default(); frames.images.len()]
+    } else {
+        crate::align::estimate(&schedule, &frames.images, frames.ambient.as_ref())
+    };
+    for (k, shift) in shifts.iter().enumerate().filter(|(_, s)| s.matters()) {
+        tracing::warn!(frame = k, dx = shift.dx, dy = shift.dy, file = %frames.paths[k].display(),
+            "the camera moved between frames: frame {k} is {:.2}, {:.2} px off frame 0; aligned (--no-align to keep it)", shift.dx, shift.dy);
+        crate::align::undo(&mut frames.images[k], *shift);
+    }
+    let (width, height) = (frames.images[0].width, frames.images[0].height);
+    let clipped: Option<Vec<bool>> = frame_masks.map(|masks| {
+        let mut all = vec![false; width * height];
+        for (mask, shift) in masks.iter().zip(&shifts) {
+            let mask =
+                if shift.matters() { crate::align::undo_mask(mask, width, height, *shift) } else { mask.clone() };
+            for (a, m) in all.iter_mut().zip(mask) {
+                *a |= m;
+            }
+        }
+        all
+    });
+    if let (Some(level), Some(mask)) = (level, &clipped) {
+        let count = mask.iter().filter(|m| **m).count();
+        let source = if manifest.white_level.is_some() { "the manifest's" } else { "detected" };
+        tracing::info!(white_level = level, source, clipped = count, "clipped pixels are masked");
+    }
     let mut solved = solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())?;
     let separation = crate::separate::separate(
         &schedule,

@@ -16,14 +16,14 @@ use crate::cli::Command;
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Solve { manifest, output, allow_non_finite, working_space, lights } => {
-            solve::run(&manifest, &output, SolveOptions { allow_non_finite, working_space, lights })
+        Command::Solve { manifest, output, allow_non_finite, working_space, lights, no_align } => {
+            solve::run(&manifest, &output, SolveOptions { allow_non_finite, working_space, lights, no_align })
         }
-        Command::Ingest { manifest, out, looks, working_space, allow_non_finite } => ingest::run(
+        Command::Ingest { manifest, out, looks, working_space, allow_non_finite, no_align } => ingest::run(
             &manifest,
             &out,
             looks.as_deref(),
-            SolveOptions { allow_non_finite, working_space, lights: false },
+            SolveOptions { allow_non_finite, working_space, lights: false, no_align },
         ),
         Command::Relight(args) => relight::run(&args),
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {

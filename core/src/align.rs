@@ -1,0 +1,225 @@
+//! Sub-pixel alignment of a capture's frames: a camera that shook by a pixel between frames puts
+//! the light at every edge into the wrong fixture.
+//!
+//! The frames are lit differently by design, and on a textured, bumpy set the shading moves with
+//! the light, so image-matching methods (phase correlation of high-passed log luminance was tried:
+//! it was biased by a quarter pixel, the shift of the shading between the two lights) do not
+//! apply. The schedule says what must match instead: aligned frames are explained by the model,
+//! misaligned ones are not. So each frame's translation against frame 0 is the one that minimises
+//! the β model's residual `Σ (X_sep − β·S)²` over a central window (a pattern search: whole pixels
+//! within ±`REACH`, then halving steps to an eighth of a pixel), and is undone by bicubic
+//! (Catmull–Rom) resampling with clamped edges.
+
+use serde::Serialize;
+
+use crate::schedule::Schedule;
+use crate::solve::solve_span;
+use crate::Image;
+
+/// The largest shift searched, in pixels.
+pub const REACH: i32 = 3;
+
+/// Shifts smaller than this (pixels) are left alone: resampling would only blur.
+pub const NEGLIGIBLE: f32 = 0.1;
+
+/// A shift is taken only if it leaves less than this share of the unshifted residual.
+const SIGNIFICANT: f64 = 0.8;
+
+/// The side of the central window the residual is measured on.
+const WINDOW: usize = 384;
+
+/// A frame's translation against frame 0, in pixels: the frame shows at `(x, y)` what frame 0
+/// shows at `(x − dx, y − dy)`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Shift {
+    /// Right.
+    pub dx: f32,
+    /// Down.
+    pub dy: f32,
+}
+
+impl Shift {
+    /// Whether undoing it is worth a resampling.
+    pub fn matters(&self) -> bool {
+        self.dx.abs().max(self.dy.abs()) >= NEGLIGIBLE
+    }
+}
+
+/// Estimate every frame's shift against frame 0 (`frames` in schedule order, in the working
+/// space; the first entry is frame 0's, always zero).
+pub fn estimate(schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) -> Vec<Shift> {
+    let (w, h) = (frames[0].width, frames[0].height);
+    let margin = REACH as usize + 2;
+    if w <= 2 * margin + 8 || h <= 2 * margin + 8 {
+        return vec![Shift::default(); frames.len()];
+    }
+    let (cw, ch) = ((w - 2 * margin).min(WINDOW), (h - 2 * margin).min(WINDOW));
+    let (x0, y0) = ((w - cw) / 2, (h - ch) / 2);
+    let crop = |image: &Image, shift: Shift| -> Vec<Vec<f32>> {
+        image.channels.iter().map(|plane| resample_window(plane, w, h, shift, x0, y0, cw, ch)).collect()
+    };
+    let dark = ambient.map(|a| crop(a, Shift::default()));
+    let mut shifts = vec![Shift::default(); frames.len()];
+    let mut windows: Vec<Vec<Vec<f32>>> = frames.iter().map(|f| crop(f, Shift::default())).collect();
+    for k in 1..frames.len() {
+        let mut cost = |s: Shift| {
+            windows[k] = crop(&frames[k], s);
+            residual(schedule, &windows, dark.as_ref(), cw * ch)
+        };
+        let mut best = (cost(Shift::default()), Shift::default());
+        for dy in -REACH..=REACH {
+            for dx in -REACH..=REACH {
+                let s = Shift { dx: dx as f32, dy: dy as f32 };
+                let c = cost(s);
+                if c < best.0 {
+                    best = (c, s);
+                }
+            }
+        }
+        let mut step = 0.5f32;
+        while step >= 0.125 {
+            let mut improved = true;
+            while improved {
+                improved = false;
+                let centre = best.1;
+                for (ddx, ddy) in [(step, 0.0), (-step, 0.0), (0.0, step), (0.0, -step)] {
+                    let s = Shift { dx: centre.dx + ddx, dy: centre.dy + ddy };
+                    let c = cost(s);
+                    if c < best.0 {
+                        best = (c, s);
+                        improved = true;
+                    }
+                }
+            }
+            step /= 2.0;
+        }
+        // A shift must explain the frames clearly better than none: where the β model does not
+        // hold everywhere (highlights), the residual's floor is not zero and flat around it.
+        let unshifted = cost(Shift::default());
+        let shift = if best.0 < SIGNIFICANT * unshifted { best.1 } else { Shift::default() };
+        shifts[k] = shift;
+        windows[k] = crop(&frames[k], shift);
+    }
+    shifts
+}
+
+/// The β model's residual over the windows (`windows[k][c]`), summed over pixels, channels and fixtures.
+#[allow(clippy::needless_range_loop)] // channel × fixture × pixel, as the formula reads
+fn residual(schedule: &Schedule, windows: &[Vec<Vec<f32>>], dark: Option<&Vec<Vec<f32>>>, len: usize) -> f64 {
+    let frames: Vec<&[f32]> = windows.iter().flat_map(|f| f.iter().map(Vec::as_slice)).collect();
+    let dark: Option<Vec<&[f32]>> = dark.map(|d| d.iter().map(Vec::as_slice).collect());
+    let n = schedule.fixtures;
+    let (mut beta, mut reflectance) = (vec![vec![0.0f32; len]; n], vec![vec![0.0f32; len]; 3]);
+    {
+        let mut b: Vec<&mut [f32]> = beta.iter_mut().map(Vec::as_mut_slice).collect();
+        let mut r: Vec<&mut [f32]> = reflectance.iter_mut().map(Vec::as_mut_slice).collect();
+        solve_span(schedule, &frames, dark.as_deref(), &mut b, &mut r, &mut Vec::new());
+    }
+    let k = schedule.frames;
+    let mut total = 0.0f64;
+    for c in 0..3 {
+        for i in 0..n {
+            let unmix = &schedule.unmix[c][i * k..(i + 1) * k];
+            for p in 0..len {
+                let mut x: f32 = unmix.iter().enumerate().map(|(f, u)| u * frames[f * 3 + c][p]).sum();
+                if let Some(dark) = &dark {
+                    x -= schedule.ambient[c][i] * dark[c][p];
+                }
+                let d = x - beta[i][p] * reflectance[c][p];
+                total += f64::from(d * d);
+            }
+        }
+    }
+    total
+}
+
+/// Undo `shift` in place: the image afterwards shows frame 0's geometry.
+pub fn undo(image: &mut Image, shift: Shift) {
+    let (w, h) = (image.width, image.height);
+    for plane in &mut image.channels {
+        *plane = resample_window(plane, w, h, shift, 0, 0, w, h);
+    }
+}
+
+/// The window `(x0, y0, cw, ch)` of `plane` with `shift` undone (bicubic, edges clamped).
+#[allow(clippy::too_many_arguments)]
+fn resample_window(
+    plane: &[f32],
+    w: usize,
+    h: usize,
+    shift: Shift,
+    x0: usize,
+    y0: usize,
+    cw: usize,
+    ch: usize,
+) -> Vec<f32> {
+    let sample =
+        |x: isize, y: isize| plane[(y.clamp(0, h as isize - 1) as usize) * w + x.clamp(0, w as isize - 1) as usize];
+    let (fx, fy) = (shift.dx.floor(), shift.dy.floor());
+    let (wx, wy) = (cubic_weights(shift.dx - fx), cubic_weights(shift.dy - fy));
+    let mut out = Vec::with_capacity(cw * ch);
+    for y in y0..y0 + ch {
+        for x in x0..x0 + cw {
+            let (bx, by) = (x as isize + fx as isize - 1, y as isize + fy as isize - 1);
+            let mut v = 0.0f32;
+            for (j, wyj) in wy.iter().enumerate() {
+                for (i, wxi) in wx.iter().enumerate() {
+                    v += wyj * wxi * sample(bx + i as isize, by + j as isize);
+                }
+            }
+            out.push(v);
+        }
+    }
+    out
+}
+
+/// Move a frame's mask by `shift` (nearest pixel) and grow it by one pixel, into frame 0's geometry.
+pub fn undo_mask(mask: &[bool], w: usize, h: usize, shift: Shift) -> Vec<bool> {
+    let mut out = vec![false; mask.len()];
+    for y in 0..h as isize {
+        for x in 0..w as isize {
+            let (sx, sy) = ((x as f32 + shift.dx).round() as isize, (y as f32 + shift.dy).round() as isize);
+            out[y as usize * w + x as usize] = (-1..=1).any(|dy| {
+                (-1..=1).any(|dx| {
+                    let (u, v) = (sx + dx, sy + dy);
+                    u >= 0 && v >= 0 && u < w as isize && v < h as isize && mask[v as usize * w + u as usize]
+                })
+            });
+        }
+    }
+    out
+}
+
+/// Catmull–Rom weights of the four samples around a fraction `t` ∈ [0, 1).
+fn cubic_weights(t: f32) -> [f32; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    [-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0, -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::manifest::Manifest;
+    use crate::scene::{compose, render, SceneSpec};
+
+    #[test]
+    fn a_sub_pixel_shift_between_the_swapped_frames_is_found() {
+        let scene = render(&SceneSpec::two_fixtures(128, 96, 3));
+        let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+        let text = serde_json::json!({"symlight": 1, "name": "a", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}}, {"image": "B.exr", "emit": {"key": fill, "fill": key}}]});
+        let schedule = Schedule::compile(&Manifest::parse(&text.to_string(), "a.json".as_ref()).unwrap()).unwrap();
+        let a = compose(&scene, &[key, fill], false, 1.0);
+        let b0 = compose(&scene, &[fill, key], false, 1.0);
+        for shift in [Shift { dx: 1.5, dy: -0.75 }, Shift { dx: -2.25, dy: 0.5 }] {
+            let mut b = b0.clone();
+            undo(&mut b, Shift { dx: -shift.dx, dy: -shift.dy }); // B as a camera moved by `shift` sees it
+            let found = estimate(&schedule, &[a.clone(), b], None)[1];
+            assert!(
+                (found.dx - shift.dx).abs() <= 0.13 && (found.dy - shift.dy).abs() <= 0.13,
+                "found {found:?} for {shift:?}"
+            );
+        }
+        assert!(!estimate(&schedule, &[a, b0], None)[1].matters(), "no shift where there is none");
+    }
+}

@@ -491,3 +491,39 @@ fn a_pair_shifted_by_one_and_a_half_pixels_is_aligned_and_scores_within_ten_perc
     assert!(unaligned > 1.5 * unshifted, "without alignment the shift should cost: {unaligned} against {unshifted}");
     eprintln!("1.5 px shift: unshifted {unshifted:.4}, aligned {shifted:.4}, not aligned {unaligned:.4}");
 }
+
+#[test]
+fn a_flickering_frame_is_measured_and_corrected() {
+    let scene = scene(2, 0.0);
+    let (key, fill, white) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23], [0.5, 0.5, 0.5]);
+    let colours = [[key, fill], [fill, key], [white, white]];
+    let new = [[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]];
+    let truth = compose(&scene, &new, false, 1.0);
+    let score = |flicker: f32, align: bool| {
+        let dir = temp();
+        let mut frames = Vec::new();
+        for (k, c) in colours.iter().enumerate() {
+            let gain = if k == 1 { flicker } else { 1.0 };
+            let image = compose(&scene, c, false, 1.0).scaled(gain);
+            io::write_rgb(&dir.path().join(format!("{k}.exr")), &image, &crate::util::tag()).unwrap();
+            frames.push(serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": c[0], "fill": c[1]}}));
+        }
+        let manifest = dir.path().join("capture.json");
+        let text = serde_json::json!({"symlight": 1, "name": "flicker", "colorspace": "ACEScg", "fixtures": ["key", "fill"], "frames": frames});
+        std::fs::write(&manifest, text.to_string()).unwrap();
+        let solved = dir.path().join("solved.exr");
+        let mut args = vec![OsStr::new("solve"), manifest.as_os_str(), OsStr::new("-o"), solved.as_os_str()];
+        if !align {
+            args.push(OsStr::new("--no-align"));
+        }
+        succeeds(&symlight(args));
+        let solved = io::read_solved(&solved).unwrap();
+        let mut look = Look::captured(&solved.manifest);
+        look.colours = new.to_vec();
+        compare(&relight(&solved, &look), &truth, &LinearSpaces, "ACEScg", 1.0).unwrap().mean
+    };
+    let (steady, corrected, uncorrected) = (score(1.0, true), score(1.06, true), score(1.06, false));
+    assert!(corrected <= steady + 0.01, "a 6% flicker, corrected: {corrected} against {steady}");
+    assert!(uncorrected > corrected + 0.05, "uncorrected the flicker should cost: {uncorrected}");
+    eprintln!("6% flicker: steady {steady:.4}, corrected {corrected:.4}, uncorrected {uncorrected:.4}");
+}

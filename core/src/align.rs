@@ -196,11 +196,127 @@ fn cubic_weights(t: f32) -> [f32; 4] {
     [-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0, -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2]
 }
 
+/// Per-frame exposure (flicker) gains against frame 0, for a schedule with more frames than
+/// fixtures (K > N; with K = N any gain is absorbed into the fixtures' images and cannot be told).
+/// Frames that follow the schedule lie, per channel, in the column space of its design `E_c`; so
+/// with `M_c = I − E_c·P_c` (the projector onto what no fixture explains), the true gains `g`
+/// satisfy `Σ_k M_c[j][k] · (I_k / g_k − e_k·A) = 0` at every pixel: linear in `1/g_k`, solved by
+/// least squares over well-lit samples with `g_0 = 1`. `emit(k, i)` is fixture `i`'s colour in
+/// frame `k` in the working space and `exposure[k]` the frame's exposure.
+pub fn flicker(
+    schedule: &Schedule,
+    emit: impl Fn(usize, usize) -> [f32; 3],
+    exposure: &[f32],
+    frames: &[Image],
+    ambient: Option<&Image>,
+) -> Vec<f32> {
+    let (k, n) = (schedule.frames, schedule.fixtures);
+    if k <= n || frames.len() != k {
+        return vec![1.0; k];
+    }
+    let m = k - 1; // unknowns: 1/g_1 … 1/g_{K−1}
+    let (mut normal, mut rhs) = (vec![vec![0.0f64; m]; m], vec![0.0f64; m]);
+    let pixels = frames[0].pixel_count();
+    let brightest = frames.iter().flat_map(|f| f.channels.iter().flatten()).fold(0.0f32, |a, v| a.max(*v));
+    for c in 0..3 {
+        // M = I − E P, with E[j][i] = exposure_j · emit(j, i)[c] and P = unmix (exposure folded in).
+        let projector: Vec<Vec<f64>> = (0..k)
+            .map(|j| {
+                (0..k)
+                    .map(|f| {
+                        let ep: f64 = (0..n)
+                            .map(|i| f64::from(exposure[j] * emit(j, i)[c]) * f64::from(schedule.unmix[c][i * k + f]))
+                            .sum();
+                        if j == f {
+                            1.0 - ep
+                        } else {
+                            -ep
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        for p in (0..pixels).step_by(3) {
+            if (0..k).any(|f| frames[f].channels[c][p] < 0.02 * brightest) {
+                continue;
+            }
+            let dark = ambient.map_or(0.0, |a| f64::from(a.channels[c][p]));
+            for row in &projector {
+                let a: Vec<f64> = (1..k).map(|f| row[f] * f64::from(frames[f].channels[c][p])).collect();
+                let b = (0..k).map(|f| row[f] * f64::from(exposure[f]) * dark).sum::<f64>()
+                    - row[0] * f64::from(frames[0].channels[c][p]);
+                for r in 0..m {
+                    rhs[r] += a[r] * b;
+                    for q in 0..m {
+                        normal[r][q] += a[r] * a[q];
+                    }
+                }
+            }
+        }
+    }
+    match solve_small(normal, rhs) {
+        Some(h) if h.iter().all(|v| *v > 0.0 && v.is_finite()) => {
+            std::iter::once(1.0).chain(h.iter().map(|v| (1.0 / v) as f32)).collect()
+        }
+        _ => vec![1.0; k],
+    }
+}
+
+/// Gaussian elimination with partial pivoting; `None` if singular.
+#[allow(clippy::needless_range_loop)] // row operations read best indexed
+fn solve_small(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    for col in 0..n {
+        let pivot = (col..n).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
+        if a[pivot][col].abs() <= scale * 1e-12 {
+            return None;
+        }
+        a.swap(col, pivot);
+        b.swap(col, pivot);
+        for row in col + 1..n {
+            let f = a[row][col] / a[col][col];
+            for j in col..n {
+                a[row][j] -= f * a[col][j];
+            }
+            b[row] -= f * b[col];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for row in (0..n).rev() {
+        let sum: f64 = (row + 1..n).map(|j| a[row][j] * x[j]).sum();
+        x[row] = (b[row] - sum) / a[row][row];
+    }
+    Some(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::manifest::Manifest;
     use crate::scene::{compose, render, SceneSpec};
+
+    #[test]
+    fn a_flickering_frame_of_a_three_frame_schedule_is_measured() {
+        let scene = render(&SceneSpec::two_fixtures(96, 64, 3));
+        let (key, fill, white) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23], [0.5, 0.5, 0.5]);
+        let colours = [[key, fill], [fill, key], [white, white]];
+        let frames_json: Vec<serde_json::Value> = colours
+            .iter()
+            .enumerate()
+            .map(|(k, c)| serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": c[0], "fill": c[1]}}))
+            .collect();
+        let text = serde_json::json!({"symlight": 1, "name": "f", "colorspace": "ACEScg", "fixtures": ["key", "fill"], "frames": frames_json});
+        let manifest = Manifest::parse(&text.to_string(), "f.json".as_ref()).unwrap();
+        let schedule = Schedule::compile(&manifest).unwrap();
+        let flickers = [1.0f32, 1.06, 0.93];
+        let frames: Vec<Image> =
+            colours.iter().zip(flickers).map(|(c, g)| compose(&scene, c, false, 1.0).scaled(g)).collect();
+        let gains = flicker(&schedule, |k, i| manifest.emit(k, i), &[1.0; 3], &frames, None);
+        for (g, truth) in gains.iter().zip(flickers) {
+            assert!((g / truth - 1.0).abs() < 0.005, "gains {gains:?}, flicker {flickers:?}");
+        }
+    }
 
     #[test]
     fn a_sub_pixel_shift_between_the_swapped_frames_is_found() {

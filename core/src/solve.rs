@@ -70,7 +70,7 @@ pub struct SolveOptions {
     pub working_space: Option<String>,
     /// Keep the separated lights even where they add nothing to β and `S`.
     pub lights: bool,
-    /// Do not estimate and undo the frames' translation against frame 0.
+    /// Do not estimate and undo the frames' translation and flicker gain against frame 0.
     pub no_align: bool,
 }
 
@@ -139,6 +139,22 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
             "the camera moved between frames: frame {k} is {:.2}, {:.2} px off frame 0; aligned (--no-align to keep it)", shift.dx, shift.dy);
         crate::align::undo(&mut frames.images[k], *shift);
     }
+    if !options.no_align {
+        let exposure: Vec<f32> = resolved.frames.iter().map(|f| f.exposure).collect();
+        let gains = crate::align::flicker(
+            &schedule,
+            |k, i| resolved.emit(k, i),
+            &exposure,
+            &frames.images,
+            frames.ambient.as_ref(),
+        );
+        for (k, gain) in gains.iter().enumerate().filter(|(_, g)| (**g - 1.0).abs() > FLICKER) {
+            tracing::warn!(frame = k, gain, file = %frames.paths[k].display(),
+                "frame {k} is {gain:.4}× as bright as the schedule says (flicker or exposure drift); corrected (--no-align to keep it)");
+            let image = std::mem::replace(&mut frames.images[k], Image::zeros(0, 0, 0));
+            frames.images[k] = image.scaled(1.0 / gain);
+        }
+    }
     let (width, height) = (frames.images[0].width, frames.images[0].height);
     let clipped: Option<Vec<bool>> = frame_masks.map(|masks| {
         let mut all = vec![false; width * height];
@@ -197,6 +213,9 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
     }
     Ok(solved)
 }
+
+/// Flicker gains closer to 1 than this are left alone.
+const FLICKER: f32 = 2e-3;
 
 /// Separated lights that deviate from the β model by less than this (relative to the brightest
 /// `S`) add nothing a relight could show, and are not kept.

@@ -13,15 +13,8 @@
 use symlight_core::relight::relight_pixel;
 use symlight_core::solve::FixedSchedule;
 
+use crate::pixels::all_finite;
 use crate::render::Output;
-
-/// Bit 31 set if any sample is NaN or ±∞: its exponent bits plus one exponent step carry into
-/// the sign bit only when they are all ones. Integer and/add/or, so it vectorises and costs
-/// little beside the arithmetic (a bool test per sample cost a fifth of the render).
-#[inline(always)]
-fn exponent_overflow(samples: &[f32]) -> u32 {
-    samples.iter().fold(0, |acc, v| acc | (v.to_bits() & 0x7f80_0000).wrapping_add(0x0080_0000))
-}
 
 /// Pixels per block.
 const LANES: usize = 4;
@@ -49,7 +42,8 @@ pub fn relight_solved_row<const O: usize>(k: &[[f32; 2]; 3], source: &[f32], out
                 }
             }
         },
-    )
+    );
+    all_finite(&source[..out.len() / O * 4])
 }
 
 /// `org.symlight.Relight` on one row: frames `a`, `b` (and the dark frame `dark` if `AMBIENT`)
@@ -64,9 +58,11 @@ pub fn relight_row<const C: usize, const O: usize, const AMBIENT: bool>(
     dark: &[f32],
     out: &mut [f32],
 ) -> bool {
-    let dark = if AMBIENT { dark } else { a };
+    let pixels = out.len() / O;
+    // Without a dark frame, `a` stands in for it (never read) so that the blocks have one shape.
+    let dark_or_a = if AMBIENT { dark } else { a };
     by_blocks::<3, C, O>(
-        [a, b, dark],
+        [a, b, dark_or_a],
         out,
         #[inline(always)]
         |[a, b, d], o| {
@@ -94,19 +90,20 @@ pub fn relight_row<const C: usize, const O: usize, const AMBIENT: bool>(
                 }
             }
         },
-    )
+    );
+    let n = pixels * C;
+    all_finite(&a[..n]) && all_finite(&b[..n]) && (!AMBIENT || all_finite(&dark[..n]))
 }
 
 /// Run `block` over the row in blocks of [`LANES`] pixels: `M` inputs of `C` samples per pixel,
-/// output of `O`; the last, partial block is padded with zeros. Then check the inputs for NaN
-/// and infinities in a pass of their own (the row is still in cache, and the tight loop
-/// vectorises; a test inside the block cost a fifth of the render). False if one was found.
+/// output of `O`; the last, partial block is padded with zeros. (The callers check the inputs for
+/// NaN and infinities afterwards, in a pass of their own over the row, still in cache.)
 #[inline(always)]
 fn by_blocks<const M: usize, const C: usize, const O: usize>(
     inputs: [&[f32]; M],
     out: &mut [f32],
     block: impl Fn([&[f32]; M], &mut [f32]),
-) -> bool {
+) {
     let pixels = out.len() / O;
     let full = pixels / LANES;
     for (j, o) in out.chunks_exact_mut(O * LANES).enumerate() {
@@ -124,5 +121,4 @@ fn by_blocks<const M: usize, const C: usize, const O: usize>(
         block(std::array::from_fn(|m| &padded[m][..C * LANES]), &mut o[..O * LANES]);
         out[full * O * LANES..pixels * O].copy_from_slice(&o[..rest * O]);
     }
-    inputs.iter().all(|i| exponent_overflow(&i[..pixels * C]) & 0x8000_0000 == 0)
 }

@@ -58,8 +58,8 @@ impl<'a> Pixels<'a> {
         decode(d.depth, span, self.components(), channels, planes, offset);
         for (c, plane) in planes.iter().enumerate().take(channels) {
             let samples = &plane[offset..offset + (to - from) as usize];
-            // A branch-free scan first (it vectorises); the position only when something is bad.
-            if !samples.iter().fold(false, |bad, &v| bad | non_finite(v)) {
+            // A branch-free scan first; the position only when something is bad.
+            if all_finite(samples) {
                 continue;
             }
             if let Some(x) = samples.iter().position(|&v| non_finite(v)) {
@@ -91,6 +91,15 @@ impl<'a> Pixels<'a> {
 /// Whether a float sample is NaN or infinite (all exponent bits set), as a branch-free test.
 pub fn non_finite(v: f32) -> bool {
     v.to_bits() & 0x7f80_0000 == 0x7f80_0000
+}
+
+/// Whether every sample is finite, in one branch-free pass: an exponent plus one exponent step
+/// carries into the sign bit only when its bits are all ones (NaN, ±∞). Integer and/add/or, so
+/// it vectorises and costs little beside the arithmetic (a test per sample inside the fast path's
+/// blocks cost a fifth of the render).
+pub fn all_finite(samples: &[f32]) -> bool {
+    let carries = samples.iter().fold(0u32, |acc, v| acc | (v.to_bits() & 0x7f80_0000).wrapping_add(0x0080_0000));
+    carries & 0x8000_0000 == 0
 }
 
 /// The output image, cut into the rows of a render window for parallel writing.

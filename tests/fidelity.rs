@@ -432,6 +432,28 @@ fn clipped_highlights_are_masked_filled_and_flagged_without_smearing() {
     }
 }
 
+/// Write `frames` (each with the key's and the fill's colour) as a capture, solve it with the
+/// binary (`--no-align` unless `align`), and read the solved capture back.
+fn solve_with_cli(frames: &[(Image, [[f32; 3]; 2])], align: bool) -> Solved {
+    let dir = temp();
+    let mut specs = Vec::new();
+    for (k, (image, colours)) in frames.iter().enumerate() {
+        io::write_rgb(&dir.path().join(format!("{k}.exr")), image, &crate::util::tag()).unwrap();
+        specs.push(serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": colours[0], "fill": colours[1]}}));
+    }
+    let manifest = dir.path().join("capture.json");
+    let text = serde_json::json!({"symlight": 1, "name": "capture", "colorspace": "ACEScg",
+        "fixtures": ["key", "fill"], "frames": specs});
+    std::fs::write(&manifest, text.to_string()).unwrap();
+    let solved = dir.path().join("solved.exr");
+    let mut args = vec![OsStr::new("solve"), manifest.as_os_str(), OsStr::new("-o"), solved.as_os_str()];
+    if !align {
+        args.push(OsStr::new("--no-align"));
+    }
+    succeeds(&symlight(args));
+    io::read_solved(&solved).unwrap()
+}
+
 /// Box-downsample a 2× render by 2, starting at hi-res pixel `(ox, oy)`, to `w × h`.
 fn downsample(hi: &Image, ox: usize, oy: usize, w: usize, h: usize) -> Image {
     let mut out = Image::zeros(w, h, 3);
@@ -456,23 +478,16 @@ fn a_pair_shifted_by_one_and_a_half_pixels_is_aligned_and_scores_within_ten_perc
     let new = [[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]];
     let truth = downsample(&compose(&hi, &new, false, 1.0), 4, 4, w, h);
     let score = |b_offset: usize, align: bool| {
-        let dir = temp();
-        for (k, (colours, ox)) in [([key, fill], 4), ([fill, key], b_offset)].iter().enumerate() {
-            let mut frame = downsample(&compose(&hi, colours, false, 1.0), *ox, 4, w, h);
-            add_noise(&mut frame, 0.002, 40 + k as u64);
-            io::write_rgb(&dir.path().join(format!("{k}.exr")), &frame, &crate::util::tag()).unwrap();
-        }
-        let manifest = dir.path().join("capture.json");
-        let frames = serde_json::json!([{"image": "0.exr", "emit": {"key": key, "fill": fill}}, {"image": "1.exr", "emit": {"key": fill, "fill": key}}]);
-        let text = serde_json::json!({"symlight": 1, "name": "shift", "colorspace": "ACEScg", "fixtures": ["key", "fill"], "frames": frames});
-        std::fs::write(&manifest, text.to_string()).unwrap();
-        let solved = dir.path().join("solved.exr");
-        let mut args = vec![OsStr::new("solve"), manifest.as_os_str(), OsStr::new("-o"), solved.as_os_str()];
-        if !align {
-            args.push(OsStr::new("--no-align"));
-        }
-        succeeds(&symlight(args));
-        let solved = io::read_solved(&solved).unwrap();
+        let frames: Vec<(Image, [[f32; 3]; 2])> = [([key, fill], 4), ([fill, key], b_offset)]
+            .iter()
+            .enumerate()
+            .map(|(k, (colours, ox))| {
+                let mut frame = downsample(&compose(&hi, colours, false, 1.0), *ox, 4, w, h);
+                add_noise(&mut frame, 0.002, 40 + k as u64);
+                (frame, *colours)
+            })
+            .collect();
+        let solved = solve_with_cli(&frames, align);
         let mut look = Look::captured(&solved.manifest);
         look.colours = new.to_vec();
         let relit = relight(&solved, &look);
@@ -498,29 +513,13 @@ fn a_flickering_frame_is_measured_and_corrected() {
     let (key, fill, white) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23], [0.5, 0.5, 0.5]);
     let colours = [[key, fill], [fill, key], [white, white]];
     let new = [[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]];
-    let truth = compose(&scene, &new, false, 1.0);
     let score = |flicker: f32, align: bool| {
-        let dir = temp();
-        let mut frames = Vec::new();
-        for (k, c) in colours.iter().enumerate() {
-            let gain = if k == 1 { flicker } else { 1.0 };
-            let image = compose(&scene, c, false, 1.0).scaled(gain);
-            io::write_rgb(&dir.path().join(format!("{k}.exr")), &image, &crate::util::tag()).unwrap();
-            frames.push(serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": c[0], "fill": c[1]}}));
-        }
-        let manifest = dir.path().join("capture.json");
-        let text = serde_json::json!({"symlight": 1, "name": "flicker", "colorspace": "ACEScg", "fixtures": ["key", "fill"], "frames": frames});
-        std::fs::write(&manifest, text.to_string()).unwrap();
-        let solved = dir.path().join("solved.exr");
-        let mut args = vec![OsStr::new("solve"), manifest.as_os_str(), OsStr::new("-o"), solved.as_os_str()];
-        if !align {
-            args.push(OsStr::new("--no-align"));
-        }
-        succeeds(&symlight(args));
-        let solved = io::read_solved(&solved).unwrap();
-        let mut look = Look::captured(&solved.manifest);
-        look.colours = new.to_vec();
-        compare(&relight(&solved, &look), &truth, &LinearSpaces, "ACEScg", 1.0).unwrap().mean
+        let frames: Vec<(Image, [[f32; 3]; 2])> = colours
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (compose(&scene, c, false, 1.0).scaled(if k == 1 { flicker } else { 1.0 }), *c))
+            .collect();
+        error(&solve_with_cli(&frames, align), &scene, &new)
     };
     let (steady, corrected, uncorrected) = (score(1.0, true), score(1.06, true), score(1.06, false));
     assert!(corrected <= steady + 0.01, "a 6% flicker, corrected: {corrected} against {steady}");

@@ -37,6 +37,10 @@ pub enum Command {
         /// Do not estimate and undo the camera's movement between frames.
         #[arg(long)]
         no_align: bool,
+        /// Keep the reflectance as each pixel's solve gives it, instead of filtering it by the
+        /// noise model (which takes out the noise the light colours amplify).
+        #[arg(long)]
+        no_denoise: bool,
         /// The colour space to solve in (default: the config's scene_linear role).
         #[arg(long, value_name = "NAME")]
         working_space: Option<String>,
@@ -60,6 +64,10 @@ pub enum Command {
         /// Do not estimate and undo the camera's movement between frames.
         #[arg(long)]
         no_align: bool,
+        /// Keep the reflectance as each pixel's solve gives it, instead of filtering it by the
+        /// noise model (which takes out the noise the light colours amplify).
+        #[arg(long)]
+        no_denoise: bool,
     },
     /// Watch set storage and ingest every capture set exactly once per content (into OUT/NAME/).
     Watch(WatchArgs),

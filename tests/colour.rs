@@ -149,7 +149,8 @@ fn ocio_env_chooses_the_working_space() {
     let config = dir.path().join("studio.ocio");
     fs::write(&config, BUILTIN_CONFIG.replace("scene_linear: ACEScg", "scene_linear: Linear Rec.709 (sRGB)")).unwrap();
     let out = dir.path().join("solved.exr");
-    let args = [OsStr::new("solve"), manifest.as_os_str(), "-o".as_ref(), out.as_os_str()];
+    // --no-denoise: S exactly as each pixel's solve gives it, to compare with the formula below.
+    let args = [OsStr::new("solve"), manifest.as_os_str(), "-o".as_ref(), out.as_os_str(), "--no-denoise".as_ref()];
     succeeds(&symlight_with_env(args, &[("OCIO", config.as_os_str())]));
     let solved = io::read_solved(&out).unwrap();
     assert_eq!(solved.manifest.colorspace, "Linear Rec.709 (sRGB)");

@@ -12,7 +12,7 @@ use symlight_core::manifest::Manifest;
 use symlight_core::relight::{relight, Look};
 use symlight_core::scene::{add_noise, compose, render, PointLight, Scene, SceneSpec};
 use symlight_core::schedule::Schedule;
-use symlight_core::separate::{separate, NoiseModel};
+use symlight_core::separate::{estimate, estimate_noise, EstimateOptions, NoiseModel};
 use symlight_core::solve::solve;
 use symlight_core::{io, Image, Solved};
 
@@ -56,10 +56,11 @@ fn solve_both(scene: &Scene, schedule: &[Vec<[f32; 3]>], sigma: f32, noise: Opti
     let frames = frames(scene, schedule, sigma);
     let compiled = Schedule::compile(&manifest).unwrap();
     let beta_model = solve(&manifest, &compiled, &frames, None).unwrap();
-    let separation = separate(&compiled, &frames, None, &beta_model.beta, &beta_model.reflectance, noise);
-    let mut estimate = beta_model.clone();
-    estimate.lights = Some(separation.lights);
-    (estimate, beta_model)
+    let mut ours = beta_model.clone();
+    let options = EstimateOptions { noise, filter_reflectance: true, ..Default::default() };
+    let separation = estimate(&compiled, &frames, None, &ours.beta, &mut ours.reflectance, &options);
+    ours.lights = Some(separation.lights);
+    (ours, beta_model)
 }
 
 /// The frames of a schedule, with Gaussian noise `sigma` (0: none).
@@ -141,6 +142,7 @@ fn the_noise_aware_estimate_is_never_worse_than_the_papers_formula_over_a_noise_
     let mut table = String::from(
         "| σ | paper's formula | symlight, noise given | ratio | symlight, noise estimated (σ̂) | ratio |\n|---|---|---|---|---|---|\n",
     );
+    let mut worst = 0.0f64;
     for sigma in [0.0f32, 0.0005, 0.001, 0.002, 0.005, 0.01] {
         let given = Some(NoiseModel { read: sigma, shot: 0.0 });
         let (with_given, beta_model) = solve_both(&scene, &swap, sigma, given);
@@ -149,9 +151,13 @@ fn the_noise_aware_estimate_is_never_worse_than_the_papers_formula_over_a_noise_
         for colours in looks {
             let p = error(&beta_model, &scene, &colours);
             let (g, e) = (error(&with_given, &scene, &colours), error(&with_estimate, &scene, &colours));
-            // Within 1% of the paper's formula in every look (measured: 0.99–1.005; see the README).
+            // Under noise, at most 0.95× the paper's formula in every look (see the README).
             for (what, o) in [("given", g), ("estimated", e)] {
-                assert!(o <= p * 1.01, "σ = {sigma}, noise {what}, look {colours:?}: {o} against the paper's {p}");
+                let bound = if sigma > 0.0 { 0.95 * p } else { p };
+                assert!(o <= bound, "σ = {sigma}, noise {what}, look {colours:?}: {o} against the paper's {p}");
+                if sigma > 0.0 {
+                    worst = worst.max(o / p);
+                }
             }
             paper += p / looks.len() as f64;
             ours += g / looks.len() as f64;
@@ -163,7 +169,7 @@ fn the_noise_aware_estimate_is_never_worse_than_the_papers_formula_over_a_noise_
         let read = {
             let compiled = Schedule::compile(&manifest(&swap)).unwrap();
             let frames = frames(&scene, &swap, sigma);
-            separate(&compiled, &frames, None, &beta_model.beta, &beta_model.reflectance, None).noise.read
+            estimate_noise(&compiled, &frames, None, &beta_model.beta, &beta_model.reflectance).read
         };
         let ratio = |x: f64| x / paper.max(1e-9);
         table.push_str(&format!(
@@ -172,7 +178,7 @@ fn the_noise_aware_estimate_is_never_worse_than_the_papers_formula_over_a_noise_
             ratio(estimated)
         ));
     }
-    eprintln!("{table}");
+    eprintln!("{table}\nworst look under noise: {worst:.3}× the paper's formula");
 }
 
 #[test]
@@ -185,7 +191,7 @@ fn the_read_noise_is_estimated_from_the_frames() {
     for sigma in [0.001f32, 0.004] {
         let frames = frames(&scene, &swap, sigma);
         let solved = solve(&manifest, &compiled, &frames, None).unwrap();
-        let read = separate(&compiled, &frames, None, &solved.beta, &solved.reflectance, None).noise.read;
+        let read = estimate_noise(&compiled, &frames, None, &solved.beta, &solved.reflectance).read;
         assert!((read / sigma - 1.0).abs() < 0.35, "σ = {sigma}: estimated {read}");
     }
 }

@@ -43,6 +43,16 @@ impl Shift {
     pub fn matters(&self) -> bool {
         self.dx.abs().max(self.dy.abs()) >= NEGLIGIBLE
     }
+
+    /// How undoing it ([`undo`]) scales a frame's white noise variance: resampling averages
+    /// neighbouring samples, by `Σ w²` of the cubic weights along each axis (0.64 at half a pixel).
+    pub fn noise_variance(&self) -> f32 {
+        if !self.matters() {
+            return 1.0;
+        }
+        let axis = |d: f32| cubic_weights(d - d.floor()).iter().map(|w| w * w).sum::<f32>();
+        axis(self.dx) * axis(self.dy)
+    }
 }
 
 /// Estimate every frame's shift against frame 0 (`frames` in schedule order, in the working
@@ -141,6 +151,24 @@ pub fn undo(image: &mut Image, shift: Shift) {
     }
 }
 
+/// Undo `shift` in place, and return how uncertain each resampled sample is: the squared
+/// difference between the bicubic and the bilinear interpolation. A fractional shift has to
+/// invent the samples between the camera's, and where the texture has detail near the pixel
+/// pitch no interpolator knows them; the two disagree by about as much as either errs, so the
+/// separation can take this for noise instead of for light that breaks the β model.
+pub fn undo_with_uncertainty(image: &mut Image, shift: Shift) -> Image {
+    let (w, h) = (image.width, image.height);
+    let mut uncertainty = Image::zeros(w, h, image.channels.len());
+    for (plane, out) in image.channels.iter_mut().zip(&mut uncertainty.channels) {
+        let linear = resample_window_with(plane, w, h, shift, (0, 0, w, h), linear_weights);
+        *plane = resample_window(plane, w, h, shift, 0, 0, w, h);
+        for ((u, cubic), linear) in out.iter_mut().zip(plane.iter()).zip(linear) {
+            *u = (cubic - linear) * (cubic - linear);
+        }
+    }
+    uncertainty
+}
+
 /// The window `(x0, y0, cw, ch)` of `plane` with `shift` undone (bicubic, edges clamped).
 #[allow(clippy::too_many_arguments)]
 fn resample_window(
@@ -153,10 +181,22 @@ fn resample_window(
     cw: usize,
     ch: usize,
 ) -> Vec<f32> {
+    resample_window_with(plane, w, h, shift, (x0, y0, cw, ch), cubic_weights)
+}
+
+/// [`resample_window`] with the kernel `weights` (four taps around a fraction).
+fn resample_window_with(
+    plane: &[f32],
+    w: usize,
+    h: usize,
+    shift: Shift,
+    (x0, y0, cw, ch): (usize, usize, usize, usize),
+    weights: fn(f32) -> [f32; 4],
+) -> Vec<f32> {
     let sample =
         |x: isize, y: isize| plane[(y.clamp(0, h as isize - 1) as usize) * w + x.clamp(0, w as isize - 1) as usize];
     let (fx, fy) = (shift.dx.floor(), shift.dy.floor());
-    let (wx, wy) = (cubic_weights(shift.dx - fx), cubic_weights(shift.dy - fy));
+    let (wx, wy) = (weights(shift.dx - fx), weights(shift.dy - fy));
     let mut out = Vec::with_capacity(cw * ch);
     for y in y0..y0 + ch {
         for x in x0..x0 + cw {
@@ -188,6 +228,11 @@ pub fn undo_mask(mask: &[bool], w: usize, h: usize, shift: Shift) -> Vec<bool> {
         }
     }
     out
+}
+
+/// Bilinear weights, laid out like [`cubic_weights`].
+fn linear_weights(t: f32) -> [f32; 4] {
+    [0.0, 1.0 - t, t, 0.0]
 }
 
 /// Catmull–Rom weights of the four samples around a fraction `t` ∈ [0, 1).

@@ -13,6 +13,7 @@
 //! - [`manifest`]: the capture manifest (serde types, schema check, path safety);
 //! - [`schedule`]: the manifest's colour schedule compiled once into per-channel matrices;
 //! - [`solve`]: frames → β per fixture and the reflectance `S` (row-parallel, branch-light);
+//! - [`denoise`]: the noise-aware estimate of `S` (a local Wiener filter across channels);
 //! - [`separate`]: per-channel separation of each fixture's image, blended with the β model by
 //!   the sensor noise model;
 //! - [`relight`]: β and `S` → a frame under any new colours and gains;
@@ -63,6 +64,7 @@ pub mod align;
 pub mod bench;
 pub mod clip;
 pub mod colour;
+pub mod denoise;
 pub mod edit;
 mod error;
 pub mod eval;

@@ -62,6 +62,125 @@ pub struct Separation {
     /// The largest kept deviation from the β model, relative to the largest `S`: 0 means the
     /// separated lights add nothing to β and `S`.
     pub deviation: f32,
+    /// Pixels without a usable measurement (clipped, or no light above the noise), from
+    /// [`estimate`]; empty from [`separate`].
+    pub unusable: Vec<bool>,
+}
+
+/// How [`estimate`] works.
+#[derive(Debug, Clone, Default)]
+pub struct EstimateOptions {
+    /// The sensor's noise (the manifest's); `None`: measured from the frames.
+    pub noise: Option<NoiseModel>,
+    /// Filter `S` by the noise model ([`crate::denoise`]).
+    pub filter_reflectance: bool,
+    /// Per frame, how its noise variance compares to the sensor's (1 as captured; less after
+    /// alignment resampled it, `1/g²` after a flicker gain `g` was taken off); empty: all 1.
+    pub frame_variance: Vec<f32>,
+    /// Pixels clipped in some frame ([`crate::clip`]).
+    pub clipped: Option<Vec<bool>>,
+    /// Per frame, the variance its alignment's resampling may have added, per pixel and channel
+    /// ([`crate::align::undo_with_uncertainty`]); `None` (or missing) for a frame not resampled.
+    pub resampling: Vec<Option<Image>>,
+}
+
+/// The noise-aware estimate of a solved capture, in order: the noise model (given, or measured
+/// from the frames on the β model's residual, before anything is filtered), then `S` filtered by
+/// it in place (see [`crate::denoise`]), then each fixture's light separated around the
+/// filtered β model.
+pub fn estimate(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    beta: &Image,
+    reflectance: &mut Image,
+    options: &EstimateOptions,
+) -> Separation {
+    let scale = frame_variance(&options.frame_variance, frames.len());
+    let noise = options.noise.unwrap_or_else(|| {
+        let inputs = planes(frames);
+        let dark = ambient.map(|a| planes(std::slice::from_ref(a)));
+        let resampling = vec![None; frames.len()];
+        let noise = FrameNoise { scale: &scale, resampling: &resampling };
+        View { schedule, frames: &inputs, dark: dark.as_deref(), noise, beta, reflectance, coherent: None }
+            .estimate_noise()
+    });
+    // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
+    let dark = crate::clip::too_dark(reflectance, 3.0 * noise.read);
+    let unusable: Vec<bool> = match &options.clipped {
+        Some(clipped) => clipped.iter().zip(&dark).map(|(c, d)| *c || *d).collect(),
+        None => dark,
+    };
+    let resampling: Vec<Option<&Image>> =
+        (0..frames.len()).map(|k| options.resampling.get(k).and_then(Option::as_ref)).collect();
+    let frame_noise = FrameNoise { scale: &scale, resampling: &resampling };
+    if options.filter_reflectance {
+        let variance = reflectance_variance(schedule, frames, ambient, &noise, &frame_noise);
+        crate::denoise::wiener_rgb(reflectance, &variance, Some(&unusable));
+    }
+    let mut separation =
+        separate_scaled(schedule, frames, ambient, &frame_noise, beta, reflectance, noise, Some(&unusable));
+    separation.unusable = unusable;
+    separation
+}
+
+/// The frames' noise, measured on the β model's residual (see the module docs): read noise only.
+pub fn estimate_noise(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    beta: &Image,
+    reflectance: &Image,
+) -> NoiseModel {
+    let inputs = planes(frames);
+    let dark = ambient.map(|a| planes(std::slice::from_ref(a)));
+    let scale = vec![1.0; frames.len()];
+    let resampling = vec![None; frames.len()];
+    let noise = FrameNoise { scale: &scale, resampling: &resampling };
+    View { schedule, frames: &inputs, dark: dark.as_deref(), noise, beta, reflectance, coherent: None }.estimate_noise()
+}
+
+/// Per pixel and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` (frame `k`'s
+/// scaled by `scale[k]`): the frames' variances through the schedule's unmixing, summed over fixtures.
+fn reflectance_variance(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    noise: &NoiseModel,
+    frame_noise: &FrameNoise,
+) -> Image {
+    let (width, height) = (frames[0].width, frames[0].height);
+    let (n, k) = (schedule.fixtures, schedule.frames);
+    let read = noise.read * noise.read;
+    let mut variance = Image::zeros(width, height, 3);
+    for (c, plane) in variance.channels.iter_mut().enumerate() {
+        let weight: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
+        let dark_weight: f32 = schedule.ambient[c][..n].iter().sum();
+        plane.par_chunks_mut(CHUNK).enumerate().for_each(|(j, chunk)| {
+            let start = j * CHUNK;
+            for (q, v) in chunk.iter_mut().enumerate() {
+                let p = start + q;
+                let var = |w: f32, value: f32| w * w * (read + noise.shot * value.max(0.0));
+                let frame = |(f, frame): (usize, &Image)| {
+                    let resampling = frame_noise.resampling[f].map_or(0.0, |r| r.channels[c][p]);
+                    frame_noise.scale[f] * var(weight[f], frame.channels[c][p]) + weight[f] * weight[f] * resampling
+                };
+                *v = frames.iter().enumerate().map(frame).sum::<f32>()
+                    + ambient.map_or(0.0, |a| var(dark_weight, a.channels[c][p]));
+            }
+        });
+    }
+    variance
+}
+
+/// The per-frame variance scales, defaulted to 1.
+fn frame_variance(given: &[f32], frames: usize) -> Vec<f32> {
+    (0..frames).map(|k| given.get(k).copied().unwrap_or(1.0)).collect()
+}
+
+/// The planes of some RGB images, frame-major (`k * 3 + c`).
+fn planes(images: &[Image]) -> Vec<&[f32]> {
+    images.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect()
 }
 
 /// Separate the fixtures of solved frames (`frames` in schedule order, RGB, with `beta` and
@@ -74,12 +193,57 @@ pub fn separate(
     reflectance: &Image,
     noise: Option<NoiseModel>,
 ) -> Separation {
+    let noise = noise.unwrap_or_else(|| estimate_noise(schedule, frames, ambient, beta, reflectance));
+    let (scale, resampling) = (vec![1.0; frames.len()], vec![None; frames.len()]);
+    separate_scaled(
+        schedule,
+        frames,
+        ambient,
+        &FrameNoise { scale: &scale, resampling: &resampling },
+        beta,
+        reflectance,
+        noise,
+        None,
+    )
+}
+
+/// How each frame's noise differs from the sensor's.
+#[derive(Clone, Copy)]
+struct FrameNoise<'a> {
+    /// Per frame, its noise variance against the sensor's.
+    scale: &'a [f32],
+    /// Per frame, the variance its resampling added (per pixel and channel), if resampled.
+    resampling: &'a [Option<&'a Image>],
+}
+
+/// [`separate`] with each frame's noise as `frame_noise` says, the `unusable` pixels left out
+/// of the windows.
+#[allow(clippy::too_many_arguments)]
+fn separate_scaled(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    frame_noise: &FrameNoise,
+    beta: &Image,
+    reflectance: &Image,
+    noise: NoiseModel,
+    unusable: Option<&[bool]>,
+) -> Separation {
     let (width, height) = (reflectance.width, reflectance.height);
     let n = schedule.fixtures;
-    let inputs: Vec<&[f32]> = frames.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect();
-    let dark: Option<Vec<&[f32]>> = ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
-    let view = View { schedule, frames: &inputs, dark: dark.as_deref(), beta, reflectance };
-    let noise = noise.unwrap_or_else(|| NoiseModel { read: view.estimate_read_noise(), shot: 0.0 });
+    let inputs = planes(frames);
+    let dark = ambient.map(|a| planes(std::slice::from_ref(a)));
+    let mut view = View {
+        schedule,
+        frames: &inputs,
+        dark: dark.as_deref(),
+        noise: *frame_noise,
+        beta,
+        reflectance,
+        coherent: None,
+    };
+    let coherent = (noise.read > 0.0 || noise.shot > 0.0).then(|| view.coherent_deviations(&noise, unusable));
+    view.coherent = coherent.as_ref().map(|(mean, variance)| (mean, variance));
     let mut lights = Image::zeros(width, height, 3 * n);
     let mut confidence = Image::zeros(width, height, 1);
     let pixels = width * height;
@@ -101,7 +265,13 @@ pub fn separate(
             .reduce(|| 0.0, f32::max)
     };
     let brightest = reflectance.channels.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
-    Separation { lights, confidence, noise, deviation: if brightest > 0.0 { deviation / brightest } else { 0.0 } }
+    Separation {
+        lights,
+        confidence,
+        noise,
+        deviation: if brightest > 0.0 { deviation / brightest } else { 0.0 },
+        unusable: Vec::new(),
+    }
 }
 
 /// Relight from separated lights: `out(c) = g₀ · (Σ_i gain_i · colour_i(c) · X_i(c) + A(c))`.
@@ -133,6 +303,11 @@ pub fn relight_lights(
     out
 }
 
+/// `v` shrunk towards 0 by `tau` (soft thresholding).
+fn soft(v: f32, tau: f32) -> f32 {
+    v.signum() * (v.abs() - tau).max(0.0)
+}
+
 /// The median of some values (reordering them), if any.
 fn median(values: &mut [f32]) -> Option<f32> {
     if values.is_empty() {
@@ -148,8 +323,13 @@ struct View<'a> {
     schedule: &'a Schedule,
     frames: &'a [&'a [f32]],
     dark: Option<&'a [&'a [f32]]>,
+    /// How each frame's noise differs from the sensor's.
+    noise: FrameNoise<'a>,
     beta: &'a Image,
     reflectance: &'a Image,
+    /// Per fixture and channel (plane `3i + c`), the window mean of the deviation `d` and that
+    /// mean's variance (see [`View::coherent_deviations`]); `None` noise-free.
+    coherent: Option<(&'a Image, &'a Image)>,
 }
 
 impl View<'_> {
@@ -172,7 +352,10 @@ impl View<'_> {
         let mut v: f32 = unmix
             .iter()
             .enumerate()
-            .map(|(f, u)| u * u * (read + noise.shot * self.frames[f * 3 + c][p].max(0.0)))
+            .map(|(f, u)| {
+                let resampling = self.noise.resampling[f].map_or(0.0, |r| r.channels[c][p]);
+                u * u * (self.noise.scale[f] * (read + noise.shot * self.frames[f * 3 + c][p].max(0.0)) + resampling)
+            })
             .sum();
         if let Some(dark) = self.dark {
             let a = self.schedule.ambient[c][i];
@@ -186,6 +369,10 @@ impl View<'_> {
     /// part of it), so the scale is calibrated on the same pixels: known noise is added to the
     /// sampled frames, the sample re-solved, and `median |d| / median |Δd|` per channel and fixture
     /// gives the frames' noise in units of the added noise.
+    fn estimate_noise(&self) -> NoiseModel {
+        NoiseModel { read: self.estimate_read_noise(), shot: 0.0 }
+    }
+
     fn estimate_read_noise(&self) -> f32 {
         let (schedule, pixels) = (self.schedule, self.reflectance.pixel_count());
         let lit = self.lit_floor();
@@ -197,11 +384,18 @@ impl View<'_> {
         // The added noise: a thousandth of the brightest S (small against the light, large against rounding).
         let probe = lit.max(f32::MIN_POSITIVE);
         let mut rng = crate::scene::Rng(0x5eed_0001);
-        let mut jitter = |planes: &[&[f32]]| -> Vec<Vec<f32>> {
-            planes.iter().map(|plane| samples.iter().map(|&p| plane[p] + probe * rng.gaussian()).collect()).collect()
+        // Each frame's probe is scaled like its noise, so the ratio measures the sensor's.
+        let mut jitter = |planes: &[&[f32]], scale: &dyn Fn(usize) -> f32| -> Vec<Vec<f32>> {
+            let planes = planes.iter().enumerate();
+            planes
+                .map(|(j, plane)| {
+                    let std = probe * scale(j / 3).sqrt();
+                    samples.iter().map(|&p| plane[p] + std * rng.gaussian()).collect()
+                })
+                .collect()
         };
-        let frames = jitter(self.frames);
-        let dark = self.dark.map(&mut jitter);
+        let frames = jitter(self.frames, &|k| self.noise.scale[k]);
+        let dark = self.dark.map(|d| jitter(d, &|_| 1.0));
         let frame_refs: Vec<&[f32]> = frames.iter().map(Vec::as_slice).collect();
         let dark_refs: Option<Vec<&[f32]>> = dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect());
         let (n, m) = (schedule.fixtures, samples.len());
@@ -218,10 +412,14 @@ impl View<'_> {
                 &mut Vec::new(),
             );
         }
+        // The probe measures the sensor's noise alone: the resampling's share is not in it.
+        let no_resampling = vec![None; self.noise.scale.len()];
         let perturbed = View {
             schedule,
             frames: &frame_refs,
             dark: dark_refs.as_deref(),
+            noise: FrameNoise { scale: self.noise.scale, resampling: &no_resampling },
+            coherent: None,
             beta: &Image { width: m, height: 1, channels: beta },
             reflectance: &Image { width: m, height: 1, channels: reflectance },
         };
@@ -254,6 +452,32 @@ impl View<'_> {
         self.reflectance.channels.iter().flatten().fold(0.0f32, |m, v| m.max(*v)) * 1e-3
     }
 
+    /// The deviations from the β model that are coherent over a window: a highlight or an
+    /// inter-reflection spans pixels, the noise does not, so over the window of
+    /// [`crate::denoise`] the mean of `d` has `1/count` of its variance and shows deviations
+    /// that a single pixel's noise hides (in the channels the schedule separates poorly).
+    /// Returns the window means of `d` and their variances, planes `3i + c`.
+    fn coherent_deviations(&self, noise: &NoiseModel, unusable: Option<&[bool]>) -> (Image, Image) {
+        let (width, height, n) = (self.reflectance.width, self.reflectance.height, self.schedule.fixtures);
+        let mut deviation = Image::zeros(width, height, 3 * n);
+        let mut variance = Image::zeros(width, height, 3 * n);
+        for i in 0..n {
+            for c in (0..3).filter(|&c| self.schedule.separable[c]) {
+                let (d, v) = (&mut deviation.channels[3 * i + c], &mut variance.channels[3 * i + c]);
+                d.par_iter_mut().zip(v.par_iter_mut()).enumerate().for_each(|(p, (d, v))| {
+                    *d = self.separated(p, c, i) - self.beta.channels[i][p] * self.reflectance.channels[c][p];
+                    *v = self.variance(p, c, i, noise);
+                });
+            }
+        }
+        let (mean, _) = crate::denoise::window_means(&deviation, unusable);
+        let (mut mean_variance, counts) = crate::denoise::window_means(&variance, unusable);
+        for plane in &mut mean_variance.channels {
+            plane.par_iter_mut().zip(&counts).for_each(|(v, count)| *v /= count.max(1.0));
+        }
+        (mean, mean_variance)
+    }
+
     /// Estimate pixel `p` into `out[3i + c][q]` and its β deviation into `confidence`; returns
     /// the largest kept deviation.
     fn pixel(&self, p: usize, noise: &NoiseModel, out: &mut [&mut [f32]], q: usize, confidence: &mut f32) -> f32 {
@@ -278,8 +502,14 @@ impl View<'_> {
                     continue;
                 }
                 let d = self.separated(p, c, i) - model;
-                let tau = THRESHOLD * variance.sqrt();
-                kept[i] = d.signum() * (d.abs() - tau).max(0.0);
+                // The coherent part (the window mean) against its own noise, and the rest
+                // against the pixel's: noise-free the two add up to `d`.
+                let (coherent, coherent_variance) = match self.coherent {
+                    Some((mean, variance)) => (mean.channels[3 * i + c][p], variance.channels[3 * i + c][p]),
+                    None => (0.0, 0.0),
+                };
+                kept[i] = soft(coherent, THRESHOLD * coherent_variance.sqrt())
+                    + soft(d - coherent, THRESHOLD * variance.sqrt());
                 sum += kept[i];
             }
             if !self.schedule.separable[c] {

@@ -72,6 +72,9 @@ pub struct SolveOptions {
     pub lights: bool,
     /// Do not estimate and undo the frames' translation and flicker gain against frame 0.
     pub no_align: bool,
+    /// Keep `S` as each pixel's solve gives it, instead of filtering it by the noise model
+    /// ([`crate::denoise`]).
+    pub no_denoise: bool,
 }
 
 /// Read a capture's frames from disk, convert them to the working space and solve.
@@ -134,25 +137,29 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
     } else {
         crate::align::estimate(&schedule, &frames.images, frames.ambient.as_ref())
     };
+    let mut uncertainty: Vec<Option<Image>> = vec![None; frames.images.len()];
     for (k, shift) in shifts.iter().enumerate().filter(|(_, s)| s.matters()) {
         tracing::warn!(frame = k, dx = shift.dx, dy = shift.dy, file = %frames.paths[k].display(),
             "the camera moved between frames: frame {k} is {:.2}, {:.2} px off frame 0; aligned (--no-align to keep it)", shift.dx, shift.dy);
-        crate::align::undo(&mut frames.images[k], *shift);
+        uncertainty[k] = Some(crate::align::undo_with_uncertainty(&mut frames.images[k], *shift));
     }
+    let mut gains = vec![1.0f32; frames.images.len()];
     if !options.no_align {
         let exposure: Vec<f32> = resolved.frames.iter().map(|f| f.exposure).collect();
-        let gains = crate::align::flicker(
+        let measured = crate::align::flicker(
             &schedule,
             |k, i| resolved.emit(k, i),
             &exposure,
             &frames.images,
             frames.ambient.as_ref(),
         );
-        for (k, gain) in gains.iter().enumerate().filter(|(_, g)| (**g - 1.0).abs() > FLICKER) {
+        for (k, gain) in measured.iter().enumerate().filter(|(_, g)| (**g - 1.0).abs() > FLICKER) {
             tracing::warn!(frame = k, gain, file = %frames.paths[k].display(),
                 "frame {k} is {gain:.4}× as bright as the schedule says (flicker or exposure drift); corrected (--no-align to keep it)");
             let image = std::mem::replace(&mut frames.images[k], Image::zeros(0, 0, 0));
             frames.images[k] = image.scaled(1.0 / gain);
+            uncertainty[k] = uncertainty[k].take().map(|u| u.scaled(1.0 / (gain * gain)));
+            gains[k] = *gain;
         }
     }
     let (width, height) = (frames.images[0].width, frames.images[0].height);
@@ -173,13 +180,20 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         tracing::info!(white_level = level, source, clipped = count, "clipped pixels are masked");
     }
     let mut solved = solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())?;
-    let separation = crate::separate::separate(
+    let estimate = crate::separate::EstimateOptions {
+        noise: manifest.noise,
+        filter_reflectance: !options.no_denoise,
+        frame_variance: shifts.iter().zip(&gains).map(|(shift, gain)| shift.noise_variance() / (gain * gain)).collect(),
+        clipped,
+        resampling: uncertainty,
+    };
+    let separation = crate::separate::estimate(
         &schedule,
         &frames.images,
         frames.ambient.as_ref(),
         &solved.beta,
-        &solved.reflectance,
-        manifest.noise,
+        &mut solved.reflectance,
+        &estimate,
     );
     let used = separation.deviation > LIGHTS_MATTER;
     tracing::info!(
@@ -189,12 +203,7 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         lights = used || options.lights,
         "per-channel separation"
     );
-    // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
-    let dark = crate::clip::too_dark(&solved.reflectance, 3.0 * separation.noise.read);
-    let mask: Vec<bool> = match &clipped {
-        Some(clipped) => clipped.iter().zip(&dark).map(|(c, d)| *c || *d).collect(),
-        None => dark,
-    };
+    let mask = separation.unusable;
     let (mut lights, mut confidence) = (separation.lights, separation.confidence);
     if mask.iter().any(|m| *m) {
         crate::clip::fill_beta(&mut solved.beta, &mask);

@@ -16,14 +16,18 @@ use crate::cli::Command;
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Solve { manifest, output, allow_non_finite, working_space, lights, no_align } => {
-            solve::run(&manifest, &output, SolveOptions { allow_non_finite, working_space, lights, no_align })
+        Command::Solve { manifest, output, allow_non_finite, working_space, lights, no_align, no_denoise } => {
+            solve::run(
+                &manifest,
+                &output,
+                SolveOptions { allow_non_finite, working_space, lights, no_align, no_denoise },
+            )
         }
-        Command::Ingest { manifest, out, looks, working_space, allow_non_finite, no_align } => ingest::run(
+        Command::Ingest { manifest, out, looks, working_space, allow_non_finite, no_align, no_denoise } => ingest::run(
             &manifest,
             &out,
             looks.as_deref(),
-            SolveOptions { allow_non_finite, working_space, lights: false, no_align },
+            SolveOptions { allow_non_finite, working_space, lights: false, no_align, no_denoise },
         ),
         Command::Relight(args) => relight::run(&args),
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {

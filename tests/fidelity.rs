@@ -407,6 +407,25 @@ fn clipped_highlights_are_masked_filled_and_flagged_without_smearing() {
         let (b0, b1) = (clipped.beta.channels[0][p], clipped.beta.channels[1][p]);
         assert!((0.0..=1.0).contains(&b0) && (b0 + b1 - 1.0).abs() < 1e-5);
     }
+    // Where only some channels clipped, β is measured from the rest: as the unclipped solve has it.
+    let bits =
+        |p: usize| (0..3).filter(|&c| composed.iter().any(|f| f.channels[c][p] >= level)).fold(0u8, |b, c| b | 1 << c);
+    let (partial, full): (Vec<usize>, Vec<usize>) =
+        (0..mask.len()).filter(|&p| mask[p]).partition(|&p| bits(p) != 0b111);
+    let beta_error = |pixels: &[usize]| {
+        let sum: f64 =
+            pixels.iter().map(|&p| f64::from((clipped.beta.channels[0][p] - clean.beta.channels[0][p]).abs())).sum();
+        sum / pixels.len().max(1) as f64
+    };
+    let (partial_error, full_error) = (beta_error(&partial), beta_error(&full));
+    eprintln!(
+        "clipped: {} pixels with a channel left, mean |Δβ| {partial_error:.4}; {} with none, filled, {full_error:.4}",
+        partial.len(),
+        full.len()
+    );
+    // Measured: 0.0063 (the β model itself is broken in these highlights); the harmonic fill
+    // from the surroundings gave 0.0095.
+    assert!(!partial.is_empty() && partial_error <= 0.008, "β from the surviving channels: mean |Δβ| {partial_error}");
     // The unclipped pixels, and those right next to the highlights, relight as well as without clipping.
     let near = |p: usize| {
         let (w, x, y) = (composed[0].width as i64, (p % composed[0].width) as i64, (p / composed[0].width) as i64);

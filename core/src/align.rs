@@ -213,18 +213,21 @@ fn resample_window_with(
     out
 }
 
-/// Move a frame's mask by `shift` (nearest pixel) and grow it by one pixel, into frame 0's geometry.
-pub fn undo_mask(mask: &[bool], w: usize, h: usize, shift: Shift) -> Vec<bool> {
-    let mut out = vec![false; mask.len()];
+/// Move a frame's mask (bits per channel, [`crate::clip::clipped_channels`]) by `shift`
+/// (nearest pixel) and grow it by one pixel, into frame 0's geometry.
+pub fn undo_mask(mask: &[u8], w: usize, h: usize, shift: Shift) -> Vec<u8> {
+    let mut out = vec![0u8; mask.len()];
     for y in 0..h as isize {
         for x in 0..w as isize {
             let (sx, sy) = ((x as f32 + shift.dx).round() as isize, (y as f32 + shift.dy).round() as isize);
-            out[y as usize * w + x as usize] = (-1..=1).any(|dy| {
-                (-1..=1).any(|dx| {
-                    let (u, v) = (sx + dx, sy + dy);
-                    u >= 0 && v >= 0 && u < w as isize && v < h as isize && mask[v as usize * w + u as usize]
-                })
-            });
+            let mut bits = 0u8;
+            for (dx, dy) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))) {
+                let (u, v) = (sx + dx, sy + dy);
+                if u >= 0 && v >= 0 && u < w as isize && v < h as isize {
+                    bits |= mask[v as usize * w + u as usize];
+                }
+            }
+            out[y as usize * w + x as usize] = bits;
         }
     }
     out

@@ -4,6 +4,7 @@
 //! `confidence`; good pixels are never changed, so a clipped highlight cannot smear its colour
 //! into its surroundings.
 
+use crate::schedule::Schedule;
 use crate::Image;
 
 /// A plateau at a frame channel's maximum holding more than this share of the pixels is taken
@@ -45,6 +46,72 @@ pub fn clipped(frames: &[&Image], level: f32) -> Vec<bool> {
         }
     }
     mask
+}
+
+/// Per pixel, bit `1 << c` set where channel `c` of any frame is at or above `level` (in the
+/// frames' stored values, before any colour conversion).
+pub fn clipped_channels(frames: &[&Image], level: f32) -> Vec<u8> {
+    let pixels = frames.first().map_or(0, |f| f.pixel_count());
+    let mut bits = vec![0u8; pixels];
+    for image in frames {
+        for (c, plane) in image.channels.iter().enumerate().take(8) {
+            for (b, v) in bits.iter_mut().zip(plane) {
+                if *v >= level {
+                    *b |= 1 << c;
+                }
+            }
+        }
+    }
+    bits
+}
+
+/// β where only some channels clipped, from the channels that did not: the β model's fit
+/// (`β_i = Σ_c w_c S(c) X_i(c) / Σ_c w_c S(c)²`, as the solve pools it) over the surviving
+/// channels the schedule can tell the fixtures apart in. A white highlight on a coloured surface
+/// clips the surface's strongest channel first, so its rim keeps a measurement; filling it from
+/// the surroundings would guess what the remaining channels still say. `frames` are in the
+/// working space (aligned), `reflectance` is unfiltered at these pixels. Returns which of the
+/// `clipped` pixels were solved.
+pub fn solve_surviving_channels(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    clipped: &[u8],
+    reflectance: &Image,
+    beta: &mut Image,
+) -> Vec<bool> {
+    let (n, k) = (schedule.fixtures, schedule.frames);
+    let all = 0b111u8;
+    let mut solved = vec![false; clipped.len()];
+    for (p, bits) in clipped.iter().enumerate() {
+        let surviving: Vec<usize> = (0..3).filter(|c| bits & (1 << c) == 0 && schedule.weight[*c] > 0.0).collect();
+        if bits & all == 0 || bits & all == all || surviving.is_empty() {
+            continue;
+        }
+        let s = |c: usize| reflectance.channels[c][p];
+        let den: f32 = surviving.iter().map(|&c| schedule.weight[c] * s(c) * s(c)).sum();
+        if den <= 1e-24 {
+            continue;
+        }
+        let light = |i: usize, c: usize| {
+            let unmix = &schedule.unmix[c][i * k..(i + 1) * k];
+            let x: f32 = unmix.iter().zip(frames).map(|(u, f)| u * f.channels[c][p]).sum();
+            x - ambient.map_or(0.0, |a| schedule.ambient[c][i] * a.channels[c][p])
+        };
+        let shares: Vec<f32> = (0..n)
+            .map(|i| surviving.iter().map(|&c| schedule.weight[c] * s(c) * light(i, c)).sum::<f32>() / den)
+            .map(|b| b.clamp(0.0, 1.0))
+            .collect();
+        let total: f32 = shares.iter().sum();
+        if total <= 0.0 {
+            continue;
+        }
+        for (plane, share) in beta.channels.iter_mut().zip(&shares) {
+            plane[p] = share / total;
+        }
+        solved[p] = true;
+    }
+    solved
 }
 
 /// Pixels too dark to carry information: every channel of `S` at or below `floor`.

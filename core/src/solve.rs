@@ -118,8 +118,10 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
     // each frame's mask can follow its alignment).
     let stored: Vec<&Image> = frames.images.iter().collect();
     let level = crate::clip::white_level(&stored, manifest.white_level);
-    let frame_masks: Option<Vec<Vec<bool>>> =
-        level.map(|l| stored.iter().map(|f| crate::clip::clipped(&[f], l)).collect());
+    let frame_masks: Option<Vec<Vec<u8>>> =
+        level.map(|l| stored.iter().map(|f| crate::clip::clipped_channels(&[f], l)).collect());
+    // A conversion into the working space mixes the channels: one clipped channel taints all.
+    let mixes_channels = frame_spaces.iter().any(|(_, space)| space != &working);
     let images = frames.images.iter_mut().chain(frames.ambient.as_mut());
     for (((image, path), format), (pointer, space)) in images.zip(&frames.paths).zip(&frames.formats).zip(&frame_spaces)
     {
@@ -163,17 +165,18 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         }
     }
     let (width, height) = (frames.images[0].width, frames.images[0].height);
-    let clipped: Option<Vec<bool>> = frame_masks.map(|masks| {
-        let mut all = vec![false; width * height];
+    let clipped_channels: Option<Vec<u8>> = frame_masks.map(|masks| {
+        let mut all = vec![0u8; width * height];
         for (mask, shift) in masks.iter().zip(&shifts) {
             let mask =
                 if shift.matters() { crate::align::undo_mask(mask, width, height, *shift) } else { mask.clone() };
             for (a, m) in all.iter_mut().zip(mask) {
-                *a |= m;
+                *a |= if mixes_channels && m != 0 { 0b111 } else { m };
             }
         }
         all
     });
+    let clipped: Option<Vec<bool>> = clipped_channels.as_ref().map(|bits| bits.iter().map(|b| *b != 0).collect());
     if let (Some(level), Some(mask)) = (level, &clipped) {
         let count = mask.iter().filter(|m| **m).count();
         let source = if manifest.white_level.is_some() { "the manifest's" } else { "detected" };
@@ -206,7 +209,26 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
     let mask = separation.unusable;
     let (mut lights, mut confidence) = (separation.lights, separation.confidence);
     if mask.iter().any(|m| *m) {
-        crate::clip::fill_beta(&mut solved.beta, &mask);
+        // Measured from the surviving channels where some survive; filled from the
+        // surroundings (which now include those) where none does.
+        let measured = match &clipped_channels {
+            Some(bits) => crate::clip::solve_surviving_channels(
+                &schedule,
+                &frames.images,
+                frames.ambient.as_ref(),
+                bits,
+                &solved.reflectance,
+                &mut solved.beta,
+            ),
+            None => vec![false; mask.len()],
+        };
+        let unmeasured: Vec<bool> = mask.iter().zip(&measured).map(|(m, s)| *m && !*s).collect();
+        tracing::info!(
+            from_surviving_channels = measured.iter().filter(|m| **m).count(),
+            filled = unmeasured.iter().filter(|m| **m).count(),
+            "β where frames clipped or no light reaches"
+        );
+        crate::clip::fill_beta(&mut solved.beta, &unmeasured);
         for (p, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
             confidence.channels[0][p] = 1.0;
             for (i, beta) in solved.beta.channels.iter().enumerate() {

@@ -60,7 +60,7 @@ fn eval_reproduces_a_sharma_pair_end_to_end() {
 fn bench_prints_its_json_contract() {
     let json = succeeds(&symlight(["bench", "--size", "256x128", "--runs", "3", "--json"]));
     let report: serde_json::Value = serde_json::from_str(&json).unwrap();
-    for kernel in ["relight", "solve", "solve3"] {
+    for kernel in ["relight", "solve", "solve3", "estimate"] {
         for key in ["seconds", "floor_seconds", "ratio"] {
             let v = report[kernel][key].as_f64().unwrap_or_else(|| panic!("{kernel}.{key} missing: {json}"));
             assert!(v > 0.0 && v.is_finite(), "{kernel}.{key} = {v}");

@@ -47,6 +47,11 @@ pub struct Report {
     pub solve: Timing,
     /// Solve of three fixtures under a three-frame cyclic schedule (9 planes in, 6 out).
     pub solve3: Timing,
+    /// The noise-aware estimate of the swap with a given noise model: the `S` filter (two
+    /// window passes) and the separation (one window pass), 11 planes in, 10 out. Compute-bound
+    /// (per pixel two 3 × 3 inverses and three windows of sums), so its ratio says how far
+    /// from streaming speed the windows are.
+    pub estimate: Timing,
     /// Poisson reconstruction (DCT, f64) of a full-size field from its divergence.
     pub poisson: PoissonTiming,
 }
@@ -184,6 +189,24 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     step("relight floor");
     let relight_floor = floor(relight_bytes / 2, runs);
 
+    step("noise-aware estimate");
+    let images: Vec<Image> =
+        frames.chunks(3).map(|planes| Image { width, height, channels: planes.to_vec() }).collect();
+    let options = crate::separate::EstimateOptions {
+        noise: Some(crate::separate::NoiseModel { read: 1e-3, shot: 0.0 }),
+        filter_reflectance: true,
+        ..Default::default()
+    };
+    let mut filtered = reflectance.clone();
+    let estimate_seconds = time(runs.min(5), || {
+        filtered.channels.clone_from(&reflectance.channels);
+        crate::separate::estimate(&schedule, &images, None, &beta, &mut filtered, &options);
+    });
+    drop((images, filtered));
+    let estimate_bytes = (11 + 10) * plane_bytes;
+    step("noise-aware estimate floor");
+    let estimate_floor = floor(estimate_bytes / 2, runs);
+
     step("poisson");
     let poisson = poisson(width, height, runs.min(7));
 
@@ -201,6 +224,7 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
         relight: timing(relight_seconds, relight_floor, relight_bytes),
         solve: timing(solve_seconds, solve_floor, solve_bytes),
         solve3: timing(solve3_seconds, solve3_floor, solve3_bytes),
+        estimate: timing(estimate_seconds, estimate_floor, estimate_bytes),
         poisson,
     }
 }

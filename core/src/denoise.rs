@@ -48,19 +48,21 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
 /// the noise (first step, `pilot` = `None`).
 fn pass(noisy: &Image, variance: &Image, unusable: Option<&[bool]>, pilot: Option<&Image>) -> Image {
     let (width, height) = (noisy.width, noisy.height);
-    let mut out = Image::zeros(width, height, 3);
-    let [r, g, b] = &mut out.channels[..] else { unreachable!("three planes") };
-    let rows = r.par_chunks_mut(width).zip(g.par_chunks_mut(width)).zip(b.par_chunks_mut(width));
     let usable = |p: usize| unusable.is_none_or(|u| !u[p]);
-    rows.enumerate().for_each(|(y, ((r, g), b))| {
-        let sums = window_sums(width, height, y, |p| moments(noisy, variance, pilot, p, usable(p)));
-        for (x, window) in sums.into_iter().enumerate() {
+    let mut estimates = vec![[0.0f32; 3]; width * height];
+    let sample = |p: usize| moments(noisy, variance, pilot, p, usable(p));
+    windowed_rows(width, height, sample, &mut estimates, |y, sums, row| {
+        for (x, (window, out)) in sums.iter().zip(row).enumerate() {
             let p = y * width + x;
             let value: [f64; 3] = std::array::from_fn(|c| noisy.channels[c][p] as f64);
-            let [er, eg, eb] = if usable(p) { estimate(value, &window, pilot.is_some()) } else { value };
-            (r[x], g[x], b[x]) = (er as f32, eg as f32, eb as f32);
+            let estimate = if usable(p) { estimate(value, window, pilot.is_some()) } else { value };
+            *out = estimate.map(|v| v as f32);
         }
     });
+    let mut out = Image::zeros(width, height, 3);
+    for (c, plane) in out.channels.iter_mut().enumerate() {
+        plane.par_iter_mut().zip(&estimates).for_each(|(v, e)| *v = e[c]);
+    }
     out
 }
 
@@ -137,22 +139,52 @@ fn estimate(value: [f64; 3], window: &[f64; MOMENTS], second_step: bool) -> [f64
     }
 }
 
-/// For every pixel of row `y`: the sums of `sample` over its window (clipped to the image).
-fn window_sums<const Q: usize>(
+/// Rows per work item of [`windowed_rows`]: each strip slides its column sums down its rows, so
+/// a sample is summed in about twice (in and out) rather than once per row of the window.
+const STRIP: usize = 32;
+
+/// For every row `y` (in parallel strips): `write(y, sums, row)` with, for each pixel of the row,
+/// the sums of `sample` over its window (clipped to the image), and that row of `out`.
+fn windowed_rows<const Q: usize, T: Send>(
     width: usize,
     height: usize,
-    y: usize,
-    sample: impl Fn(usize) -> [f64; Q],
-) -> Vec<[f64; Q]> {
-    let rows = y.saturating_sub(RADIUS)..(y + RADIUS + 1).min(height);
-    let mut columns = vec![[0.0f64; Q]; width];
-    for row in rows {
+    sample: impl Fn(usize) -> [f64; Q] + Sync,
+    out: &mut [T],
+    write: impl Fn(usize, &[[f64; Q]], &mut [T]) + Sync,
+) {
+    let add_row = |columns: &mut [[f64; Q]], row: usize, sign: f64| {
         for (x, column) in columns.iter_mut().enumerate() {
             for (c, v) in column.iter_mut().zip(sample(row * width + x)) {
-                *c += v;
+                *c += sign * v;
             }
         }
-    }
+    };
+    out.par_chunks_mut(width * STRIP).enumerate().for_each(|(strip, rows)| {
+        let first = strip * STRIP;
+        let mut columns = vec![[0.0f64; Q]; width];
+        let mut sums = vec![[0.0f64; Q]; width];
+        for row in first.saturating_sub(RADIUS)..(first + RADIUS + 1).min(height) {
+            add_row(&mut columns, row, 1.0);
+        }
+        for (dy, row_out) in rows.chunks_mut(width).enumerate() {
+            let y = first + dy;
+            if dy > 0 {
+                if y + RADIUS < height {
+                    add_row(&mut columns, y + RADIUS, 1.0);
+                }
+                if y > RADIUS {
+                    add_row(&mut columns, y - RADIUS - 1, -1.0);
+                }
+            }
+            slide(&columns, &mut sums);
+            write(y, &sums, row_out);
+        }
+    });
+}
+
+/// `sums[x]`: the sum of `columns` over `x ± RADIUS` (clipped to the row).
+fn slide<const Q: usize>(columns: &[[f64; Q]], sums: &mut [[f64; Q]]) {
+    let width = columns.len();
     let mut running = [0.0f64; Q];
     let add = |running: &mut [f64; Q], column: &[f64; Q], sign: f64| {
         for (r, c) in running.iter_mut().zip(column) {
@@ -162,17 +194,15 @@ fn window_sums<const Q: usize>(
     for column in columns.iter().take(RADIUS.min(width)) {
         add(&mut running, column, 1.0);
     }
-    (0..width)
-        .map(|x| {
-            if x + RADIUS < width {
-                add(&mut running, &columns[x + RADIUS], 1.0);
-            }
-            if x > RADIUS {
-                add(&mut running, &columns[x - RADIUS - 1], -1.0);
-            }
-            running
-        })
-        .collect()
+    for (x, sum) in sums.iter_mut().enumerate() {
+        if x + RADIUS < width {
+            add(&mut running, &columns[x + RADIUS], 1.0);
+        }
+        if x > RADIUS {
+            add(&mut running, &columns[x - RADIUS - 1], -1.0);
+        }
+        *sum = running;
+    }
 }
 
 /// Every plane's mean over each pixel's window, as [`wiener_rgb`] sees it (the pixels in
@@ -181,19 +211,30 @@ pub fn window_means(image: &Image, unusable: Option<&[bool]>) -> (Image, Vec<f32
     let (width, height) = (image.width, image.height);
     let usable = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
     let mut counts = vec![0.0f32; width * height];
-    counts.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
-        for (v, [count]) in row.iter_mut().zip(window_sums(width, height, y, |p| [usable(p)])) {
-            *v = count as f32;
-        }
-    });
+    windowed_rows(
+        width,
+        height,
+        |p| [usable(p)],
+        &mut counts,
+        |_, sums, row| {
+            for (v, [count]) in row.iter_mut().zip(sums) {
+                *v = *count as f32;
+            }
+        },
+    );
     let mut out = Image::zeros(width, height, image.channels.len());
     for (plane, source) in out.channels.iter_mut().zip(&image.channels) {
-        plane.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
-            let sums = window_sums(width, height, y, |p| [usable(p), usable(p) * source[p] as f64]);
-            for (v, [count, sum]) in row.iter_mut().zip(sums) {
-                *v = if count > 0.0 { (sum / count) as f32 } else { 0.0 };
-            }
-        });
+        windowed_rows(
+            width,
+            height,
+            |p| [usable(p), usable(p) * source[p] as f64],
+            plane,
+            |_, sums, row| {
+                for (v, [count, sum]) in row.iter_mut().zip(sums) {
+                    *v = if *count > 0.0 { (sum / count) as f32 } else { 0.0 };
+                }
+            },
+        );
     }
     (out, counts)
 }
@@ -232,6 +273,31 @@ mod tests {
             }
         }
         assert!(invert([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]]).is_none());
+    }
+
+    #[test]
+    fn window_means_match_a_direct_sum_across_strips_edges_and_unusable_pixels() {
+        let (width, height) = (13, 2 * STRIP + 7);
+        let mut rng = Rng(5);
+        let image = Image { width, height, channels: vec![(0..width * height).map(|_| rng.uniform()).collect()] };
+        let unusable: Vec<bool> = (0..width * height).map(|p| p % 11 == 3).collect();
+        let (means, counts) = window_means(&image, Some(&unusable));
+        for y in 0..height {
+            for x in 0..width {
+                let (mut sum, mut count) = (0.0f64, 0.0f64);
+                for v in y.saturating_sub(RADIUS)..(y + RADIUS + 1).min(height) {
+                    for u in x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width) {
+                        if !unusable[v * width + u] {
+                            sum += f64::from(image.channels[0][v * width + u]);
+                            count += 1.0;
+                        }
+                    }
+                }
+                let p = y * width + x;
+                assert_eq!(counts[p], count as f32, "count at {x},{y}");
+                assert!((f64::from(means.channels[0][p]) - sum / count).abs() < 1e-6, "mean at {x},{y}");
+            }
+        }
     }
 
     /// A textured image (a shared shading pattern with distinct albedos per channel).

@@ -49,7 +49,12 @@ pub fn run(size: &str, runs: usize, json: bool, scipy: Option<&Path>, ofx: Optio
     }
     println!("{}x{}, {} threads, median of {} runs", report.width, report.height, report.threads, report.runs);
     println!("{:<10} {:>8} {:>12} {:>8} {:>10}", "kernel", "ms", "floor ms", "ratio", "fps");
-    for (name, t) in [("relight", report.relight), ("solve", report.solve), ("solve N=3", report.solve3)] {
+    for (name, t) in [
+        ("relight", report.relight),
+        ("solve", report.solve),
+        ("solve N=3", report.solve3),
+        ("estimate", report.estimate),
+    ] {
         let (ms, floor_ms) = (t.seconds * 1e3, t.floor_seconds * 1e3);
         println!("{name:<10} {ms:>8.2} {floor_ms:>12.2} {:>8.2} {:>10.1}", t.ratio, 1.0 / t.seconds);
     }

@@ -182,6 +182,50 @@ fn the_noise_aware_estimate_is_never_worse_than_the_papers_formula_over_a_noise_
 }
 
 #[test]
+fn shot_noise_given_or_estimated_keeps_the_estimate_below_the_papers_formula() {
+    let scene = scene(2, 0.35);
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let swap = vec![vec![key, fill], vec![fill, key]];
+    let manifest = manifest(&swap);
+    let compiled = Schedule::compile(&manifest).unwrap();
+    let (read, shot) = (0.0005f32, 4e-5f32);
+    let frames: Vec<Image> = swap
+        .iter()
+        .enumerate()
+        .map(|(k, colours)| {
+            let mut frame = compose(&scene, colours, false, 1.0);
+            symlight_core::scene::add_sensor_noise(&mut frame, read, shot, 70 + k as u64);
+            frame
+        })
+        .collect();
+    let paper = solve(&manifest, &compiled, &frames, None).unwrap();
+    let ours = |noise: Option<NoiseModel>| {
+        let mut solved = paper.clone();
+        let options = EstimateOptions { noise, filter_reflectance: true, ..Default::default() };
+        let separation = estimate(&compiled, &frames, None, &solved.beta, &mut solved.reflectance, &options);
+        solved.lights = Some(separation.lights);
+        (solved, separation.noise)
+    };
+    let (given, _) = ours(Some(NoiseModel { read, shot }));
+    let (estimated, model) = ours(None);
+    eprintln!("sensor noise σ² = {read}² + {shot}·I: estimated {}² + {}·I", model.read, model.shot);
+    // The signal-dependent part is found, and the variance at a typical level (I = 0.1) to 35%.
+    let variance = |read: f32, shot: f32| read * read + shot * 0.1;
+    let ratio = variance(model.read, model.shot) / variance(read, shot);
+    assert!(model.shot > 0.0 && (ratio - 1.0).abs() < 0.35, "estimated {model:?}: variance at 0.1 off by {ratio}");
+    for colours in [[[1.0, 0.6, 0.3], [0.2, 0.45, 1.0]], [[1.0, 1.0, 1.0], OFF]] {
+        let p = error(&paper, &scene, &colours);
+        let (g, e) = (error(&given, &scene, &colours), error(&estimated, &scene, &colours));
+        eprintln!(
+            "look {colours:?}: paper {p:.3}, noise given {g:.3} ({:.2}×), estimated {e:.3} ({:.2}×)",
+            g / p,
+            e / p
+        );
+        assert!(g <= 0.95 * p && e <= 0.95 * p, "look {colours:?}: given {g}, estimated {e}, the paper's {p}");
+    }
+}
+
+#[test]
 fn the_read_noise_is_estimated_from_the_frames() {
     let scene = scene(2, 0.0);
     let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
@@ -191,8 +235,9 @@ fn the_read_noise_is_estimated_from_the_frames() {
     for sigma in [0.001f32, 0.004] {
         let frames = frames(&scene, &swap, sigma);
         let solved = solve(&manifest, &compiled, &frames, None).unwrap();
-        let read = estimate_noise(&compiled, &frames, None, &solved.beta, &solved.reflectance).read;
-        assert!((read / sigma - 1.0).abs() < 0.35, "σ = {sigma}: estimated {read}");
+        let model = estimate_noise(&compiled, &frames, None, &solved.beta, &solved.reflectance);
+        assert!((model.read / sigma - 1.0).abs() < 0.35, "σ = {sigma}: estimated {model:?}");
+        assert_eq!(model.shot, 0.0, "σ = {sigma}: no shot noise in these frames, estimated {model:?}");
     }
 }
 

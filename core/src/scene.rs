@@ -85,6 +85,17 @@ pub fn add_noise(image: &mut Image, sigma: f32, seed: u64) {
     }
 }
 
+/// Add a sensor's noise to an image: Gaussian with variance `read² + shot · max(I, 0)` per sample
+/// (read noise plus the Gaussian limit of photon shot noise).
+pub fn add_sensor_noise(image: &mut Image, read: f32, shot: f32, seed: u64) {
+    let mut rng = Rng(seed ^ 0x5eed_5407);
+    for plane in &mut image.channels {
+        for v in plane.iter_mut() {
+            *v += (read * read + shot * v.max(0.0)).sqrt() * rng.gaussian();
+        }
+    }
+}
+
 /// Render every fixture alone (and the ambient) for a spec.
 pub fn render(spec: &SceneSpec) -> Scene {
     let terrain = Terrain::new(spec);

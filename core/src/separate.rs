@@ -16,12 +16,18 @@
 //! paper's formula for the swap). Deviations are kept summing to zero over fixtures, so `Σ_i X_i`
 //! stays `S`, and each `X_i` non-negative.
 //!
-//! Without a noise model in the manifest, `read` is estimated from the frames themselves: where
-//! the β model holds (most of a set) `d` is pure noise, so the median of `|d|` over the lit pixels
-//! of each separable channel, against the median response of `d` to a known noise added to the
-//! same pixels, is the frames' noise; the pixels that break the model are the minority the median
-//! ignores. (Where the β model fails almost everywhere, the estimate is high and the estimate
-//! leans to the β model: safe, not exact. A manifest `noise` gives exactness there.)
+//! Without a noise model in the manifest, it is estimated from the frames themselves: where
+//! the β model holds (most of a set) `d` is pure noise. It is measured on `d`'s second difference
+//! along a row (deviations that span pixels, like highlights, barely show there; white noise
+//! does), at sampled lit, unclipped pixels of each separable channel, against the responses of
+//! the same to two known noises added to the same pixels and re-solved (a read-like one of fixed
+//! variance and a shot-like one of variance ∝ I): so no model of how the β fit absorbs noise is
+//! needed. Over bands of brightness, `median |d|² = read² · R + shot · H` (R, H the probes'
+//! responses) is fitted by least squares; where the signal-dependent part explains less than a
+//! fifth of the variance the model is read noise alone, `median |d| / median |Δd_read|` over all
+//! samples. The medians ignore the minority of pixels that break the model. (Where the β model
+//! fails almost everywhere, the estimate is high and the estimate leans to the β model: safe,
+//! not exact. A manifest `noise` gives exactness there.)
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -103,7 +109,7 @@ pub fn estimate(
         let resampling = vec![None; frames.len()];
         let noise = FrameNoise { scale: &scale, resampling: &resampling };
         View { schedule, frames: &inputs, dark: dark.as_deref(), noise, beta, reflectance, coherent: None }
-            .estimate_noise()
+            .estimate_noise(options.clipped.as_deref())
     });
     // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
     let dark = crate::clip::too_dark(reflectance, 3.0 * noise.read);
@@ -137,7 +143,8 @@ pub fn estimate_noise(
     let scale = vec![1.0; frames.len()];
     let resampling = vec![None; frames.len()];
     let noise = FrameNoise { scale: &scale, resampling: &resampling };
-    View { schedule, frames: &inputs, dark: dark.as_deref(), noise, beta, reflectance, coherent: None }.estimate_noise()
+    View { schedule, frames: &inputs, dark: dark.as_deref(), noise, beta, reflectance, coherent: None }
+        .estimate_noise(None)
 }
 
 /// Per pixel and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` (frame `k`'s
@@ -303,6 +310,69 @@ pub fn relight_lights(
     out
 }
 
+/// Brightness bands the shot noise is measured in, and the fewest samples a band needs.
+const BANDS: usize = 8;
+const MIN_BAND: usize = 64;
+
+/// `median |d|²`, `median |Δd_read|²` and `median |Δd_shot|²` of some `[level, |d|, |Δd_read|,
+/// |Δd_shot|]` points (for Gaussian noise, each a fixed multiple of that variance).
+fn medians(points: &[[f32; 4]]) -> Option<[f64; 3]> {
+    let of = |k: usize| {
+        let mut values: Vec<f32> = points.iter().map(|p| p[k]).collect();
+        median(&mut values).map(|m| f64::from(m) * f64::from(m))
+    };
+    Some([of(1)?, of(2)?, of(3)?])
+}
+
+/// `D = read² · R + shot · H` fitted to measured bands `[D, R, H]` (the deviation's variance, and
+/// the variances a unit read and a unit shot noise give it) by least squares on relative
+/// errors; `None` if there are too few bands or the fit finds no significant signal-dependent
+/// part (then the read noise alone, measured over all pixels, is the better estimate).
+fn fit_sensor_noise(bands: &[[f64; 3]]) -> Option<NoiseModel> {
+    let bands: Vec<[f64; 3]> = bands.iter().copied().filter(|b| b[0] > 0.0 && b[1] > 0.0 && b[2] > 0.0).collect();
+    if bands.len() < 3 {
+        return None;
+    }
+    // Weighted normal equations, weight 1/D².
+    let (mut rr, mut rh, mut hh, mut rd, mut hd) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for [d, r, h] in &bands {
+        let w = 1.0 / (d * d);
+        rr += w * r * r;
+        rh += w * r * h;
+        hh += w * h * h;
+        rd += w * r * d;
+        hd += w * h * d;
+    }
+    let det = rr * hh - rh * rh;
+    let (mut read2, mut shot) =
+        if det > 0.0 { ((rd * hh - hd * rh) / det, (hd * rr - rd * rh) / det) } else { (rd / rr, 0.0) };
+    if read2 < 0.0 {
+        (read2, shot) = (0.0, hd / hh);
+    }
+    if shot <= 0.0 {
+        return None;
+    }
+    // Significant: over the bands, the shot part explains at least a fifth of the variance.
+    let share: f64 = bands.iter().map(|[d, _, h]| shot * h / d).sum::<f64>() / bands.len() as f64;
+    (share >= 0.2).then(|| NoiseModel { read: read2.sqrt() as f32, shot: shot as f32 })
+}
+
+/// Sampled frames with a probe noise added, and their β-model solve.
+struct Perturbed {
+    frames: Vec<Vec<f32>>,
+    dark: Option<Vec<Vec<f32>>>,
+    beta: Image,
+    reflectance: Image,
+}
+
+impl Perturbed {
+    /// The planes, as a [`View`] takes them.
+    fn planes(&self) -> (Vec<&[f32]>, Option<Vec<&[f32]>>) {
+        let frames = self.frames.iter().map(Vec::as_slice).collect();
+        (frames, self.dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect()))
+    }
+}
+
 /// `v` shrunk towards 0 by `tau` (soft thresholding).
 fn soft(v: f32, tau: f32) -> f32 {
     v.signum() * (v.abs() - tau).max(0.0)
@@ -369,82 +439,131 @@ impl View<'_> {
     /// part of it), so the scale is calibrated on the same pixels: known noise is added to the
     /// sampled frames, the sample re-solved, and `median |d| / median |Δd|` per channel and fixture
     /// gives the frames' noise in units of the added noise.
-    fn estimate_noise(&self) -> NoiseModel {
-        NoiseModel { read: self.estimate_read_noise(), shot: 0.0 }
-    }
-
-    fn estimate_read_noise(&self) -> f32 {
+    fn estimate_noise(&self, exclude: Option<&[bool]>) -> NoiseModel {
         let (schedule, pixels) = (self.schedule, self.reflectance.pixel_count());
         let lit = self.lit_floor();
-        let samples: Vec<usize> =
-            (0..pixels).step_by(SAMPLE).filter(|&p| (0..3).any(|c| self.reflectance.channels[c][p] > lit)).collect();
+        // Samples come in rows of three (p − 1, p, p + 1): the noise is measured on the deviation's
+        // second difference `d(p) − (d(p − 1) + d(p + 1)) / 2`, which a highlight or any other
+        // deviation that spans pixels barely shows, and white noise passes (the same for the
+        // probes, so the ratios still measure the frames' noise). Clipped pixels are left out.
+        let width = self.reflectance.width;
+        let usable = |p: usize| exclude.is_none_or(|e| !e[p]) && (0..3).any(|c| self.reflectance.channels[c][p] > lit);
+        let samples: Vec<usize> = (0..pixels)
+            .step_by(SAMPLE)
+            .filter(|&p| width >= 3 && (1..width - 1).contains(&(p % width)) && (p - 1..=p + 1).all(usable))
+            .flat_map(|p| [p - 1, p, p + 1])
+            .collect();
         if samples.is_empty() {
-            return 0.0;
+            return NoiseModel::default();
         }
-        // The added noise: a thousandth of the brightest S (small against the light, large against rounding).
+        // Two probes of known noise, each added to the sampled frames and the samples re-solved:
+        // a read-like one (standard deviation `probe`, a thousandth of the brightest S: small
+        // against the light, large against rounding) and a shot-like one (variance `q · I`).
+        // Each frame's probes are scaled like its noise, so the ratios measure the sensor's.
         let probe = lit.max(f32::MIN_POSITIVE);
-        let mut rng = crate::scene::Rng(0x5eed_0001);
-        // Each frame's probe is scaled like its noise, so the ratio measures the sensor's.
+        let mean_level = {
+            let sum: f64 = samples
+                .iter()
+                .map(|&p| (0..self.frames.len()).map(|j| f64::from(self.frames[j][p].max(0.0))).sum::<f64>())
+                .sum();
+            (sum / (samples.len() * self.frames.len()) as f64).max(f64::from(f32::MIN_POSITIVE)) as f32
+        };
+        let q = probe * probe / mean_level;
+        let read_probe = self.perturbed(&samples, 0x5eed_0001, &|_| probe * probe);
+        let shot_probe = self.perturbed(&samples, 0x5eed_0002, &|value| q * value.max(0.0));
+        // The probes measure the sensor's noise alone: the resampling's share is not in them.
+        let no_resampling = vec![None; self.noise.scale.len()];
+        let noise = FrameNoise { scale: self.noise.scale, resampling: &no_resampling };
+        let ((read_frames, read_dark), (shot_frames, shot_dark)) = (read_probe.planes(), shot_probe.planes());
+        let read_view = View {
+            schedule,
+            frames: &read_frames,
+            dark: read_dark.as_deref(),
+            noise,
+            coherent: None,
+            beta: &read_probe.beta,
+            reflectance: &read_probe.reflectance,
+        };
+        let shot_view = View {
+            frames: &shot_frames,
+            dark: shot_dark.as_deref(),
+            beta: &shot_probe.beta,
+            reflectance: &shot_probe.reflectance,
+            ..read_view
+        };
+        // Per separable channel and fixture, over all samples and over bands of brightness:
+        // `median |d|²` against the same of each probe's response.
+        let m = samples.len();
+        let mut overall = Vec::new();
+        let mut bands: Vec<[f64; 3]> = Vec::new();
+        for c in (0..3).filter(|&c| schedule.separable[c]) {
+            for i in 0..schedule.fixtures {
+                let deviation = |view: &View, j: usize, p: usize| {
+                    view.separated(p, c, i) - view.beta.channels[i][j] * view.reflectance.channels[c][j]
+                };
+                let second_difference = |f: &dyn Fn(usize) -> f32, j: usize| f(j + 1) - 0.5 * (f(j) + f(j + 2));
+                let mut points: Vec<[f32; 4]> = Vec::with_capacity(m / 3);
+                for j in (0..m).step_by(3) {
+                    let p = samples[j + 1];
+                    if self.reflectance.channels[c][p] <= lit {
+                        continue;
+                    }
+                    let d = second_difference(&|j| deviation(self, samples[j], samples[j]), j);
+                    let r = second_difference(&|j| deviation(&read_view, j, j), j);
+                    let h = second_difference(&|j| deviation(&shot_view, j, j), j);
+                    let level = (0..schedule.frames).map(|f| self.frames[f * 3 + c][p]).sum::<f32>();
+                    points.push([level, d.abs(), (r - d).abs(), (h - d).abs()]);
+                }
+                if let Some([d, r, _]) = medians(&points) {
+                    if r > 0.0 {
+                        overall.push((d / r).sqrt() as f32 * probe);
+                    }
+                }
+                points.sort_by(|a, b| a[0].total_cmp(&b[0]));
+                if points.len() >= BANDS * MIN_BAND {
+                    for band in points.chunks(points.len() / BANDS).filter(|band| band.len() >= MIN_BAND) {
+                        if let Some([d, r, h]) = medians(band) {
+                            bands.push([d, r / f64::from(probe * probe), h / f64::from(q)]);
+                        }
+                    }
+                }
+            }
+        }
+        let read = median(&mut overall).unwrap_or(0.0);
+        fit_sensor_noise(&bands).unwrap_or(NoiseModel { read, shot: 0.0 })
+    }
+
+    /// The sampled frames with Gaussian noise of variance `variance(value)` added (times each
+    /// frame's scale), re-solved by the β model.
+    fn perturbed(&self, samples: &[usize], seed: u64, variance: &dyn Fn(f32) -> f32) -> Perturbed {
+        let mut rng = crate::scene::Rng(seed);
         let mut jitter = |planes: &[&[f32]], scale: &dyn Fn(usize) -> f32| -> Vec<Vec<f32>> {
             let planes = planes.iter().enumerate();
             planes
                 .map(|(j, plane)| {
-                    let std = probe * scale(j / 3).sqrt();
-                    samples.iter().map(|&p| plane[p] + std * rng.gaussian()).collect()
+                    let scale = scale(j / 3);
+                    samples.iter().map(|&p| plane[p] + (scale * variance(plane[p])).sqrt() * rng.gaussian()).collect()
                 })
                 .collect()
         };
         let frames = jitter(self.frames, &|k| self.noise.scale[k]);
         let dark = self.dark.map(|d| jitter(d, &|_| 1.0));
-        let frame_refs: Vec<&[f32]> = frames.iter().map(Vec::as_slice).collect();
-        let dark_refs: Option<Vec<&[f32]>> = dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect());
-        let (n, m) = (schedule.fixtures, samples.len());
+        let (n, m) = (self.schedule.fixtures, samples.len());
         let (mut beta, mut reflectance) = (vec![vec![0.0f32; m]; n], vec![vec![0.0f32; m]; 3]);
         {
+            let frame_refs: Vec<&[f32]> = frames.iter().map(Vec::as_slice).collect();
+            let dark_refs: Option<Vec<&[f32]>> = dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect());
             let mut beta: Vec<&mut [f32]> = beta.iter_mut().map(Vec::as_mut_slice).collect();
             let mut reflectance: Vec<&mut [f32]> = reflectance.iter_mut().map(Vec::as_mut_slice).collect();
-            crate::solve::solve_span(
-                schedule,
-                &frame_refs,
-                dark_refs.as_deref(),
-                &mut beta,
-                &mut reflectance,
-                &mut Vec::new(),
-            );
+            let dark = dark_refs.as_deref();
+            crate::solve::solve_span(self.schedule, &frame_refs, dark, &mut beta, &mut reflectance, &mut Vec::new());
         }
-        // The probe measures the sensor's noise alone: the resampling's share is not in it.
-        let no_resampling = vec![None; self.noise.scale.len()];
-        let perturbed = View {
-            schedule,
-            frames: &frame_refs,
-            dark: dark_refs.as_deref(),
-            noise: FrameNoise { scale: self.noise.scale, resampling: &no_resampling },
-            coherent: None,
-            beta: &Image { width: m, height: 1, channels: beta },
-            reflectance: &Image { width: m, height: 1, channels: reflectance },
-        };
-        let mut scales = Vec::new();
-        for c in (0..3).filter(|&c| schedule.separable[c]) {
-            for i in 0..n {
-                let (mut deviation, mut response) = (Vec::with_capacity(m), Vec::with_capacity(m));
-                for (j, &p) in samples.iter().enumerate() {
-                    if self.reflectance.channels[c][p] <= lit {
-                        continue;
-                    }
-                    let d = self.separated(p, c, i) - self.beta.channels[i][p] * self.reflectance.channels[c][p];
-                    let d2 = perturbed.separated(j, c, i)
-                        - perturbed.beta.channels[i][j] * perturbed.reflectance.channels[c][j];
-                    deviation.push(d.abs());
-                    response.push((d2 - d).abs());
-                }
-                if let (Some(d), Some(r)) = (median(&mut deviation), median(&mut response)) {
-                    if r > 0.0 {
-                        scales.push(d / r * probe);
-                    }
-                }
-            }
+        Perturbed {
+            frames,
+            dark,
+            beta: Image { width: m, height: 1, channels: beta },
+            reflectance: Image { width: m, height: 1, channels: reflectance },
         }
-        median(&mut scales).unwrap_or(0.0)
     }
 
     /// `S` below this (a thousandth of the brightest) counts as unlit for the noise estimate.

@@ -92,8 +92,15 @@ struct Fixture {
 
 impl Fixture {
     fn new() -> Fixture {
+        Fixture::with_specular(0.0)
+    }
+
+    /// With a white highlight of strength `specular` (which the β model cannot hold).
+    fn with_specular(specular: f32) -> Fixture {
         let dir = temp();
-        let scene = render(&SceneSpec::two_fixtures(SIZE.0, SIZE.1, 5));
+        let mut spec = SceneSpec::two_fixtures(SIZE.0, SIZE.1, 5);
+        spec.specular = specular;
+        let scene = render(&spec);
         let manifest = write_capture(dir.path(), &scene, &swap_pair(), &CaptureOptions::default());
         let solved_path = solve(&manifest);
         let relit_path = dir.path().join("relit.exr");
@@ -115,6 +122,13 @@ impl Fixture {
         }
         let solved = io::read_solved(&solved_path).unwrap();
         write_raw(&dir.path().join("solved.raw"), &solved.reflectance, Some(&solved.beta.channels[0]));
+        if let Some(lights) = &solved.lights {
+            for i in 0..2 {
+                let light =
+                    Image { width: SIZE.0, height: SIZE.1, channels: lights.channels[3 * i..3 * i + 3].to_vec() };
+                write_raw(&dir.path().join(format!("light{}.raw", i + 1)), &light, None);
+            }
+        }
         Fixture { dir, solved, relit: io::read_rgb(&relit_path).unwrap() }
     }
 
@@ -211,6 +225,48 @@ fn relight_solved_from_a_shuffled_solve_matches_the_cli() {
         let d = max_difference(plane, cli);
         assert!(d <= 1e-5, "channel {c}: RelightSolved differs from `symlight relight` by {d}");
     }
+}
+
+#[test]
+fn relight_solved_relights_the_separated_lights_as_the_cli_does() {
+    let f = Fixture::with_specular(0.5);
+    assert!(f.solved.lights.is_some(), "a highlight the β model cannot hold keeps the separated lights");
+    let run = |inputs: &[&str], out: &Path| {
+        let mut args: Vec<String> =
+            ["--effect", "org.symlight.RelightSolved", "--context", "filter"].map(String::from).into();
+        args.extend(f.size_args());
+        for clip in inputs {
+            let file =
+                if *clip == "Source" { "solved.raw".to_string() } else { format!("{}.raw", clip.to_lowercase()) };
+            args.extend(["--input".to_string(), format!("{clip}={}", f.path(&file).display())]);
+        }
+        for (flag, value) in [
+            ("--param", format!("colour1={}", rgb(NEW_KEY))),
+            ("--param", format!("colour2={}", rgb(NEW_FILL))),
+            ("--param", "gain2=1.5".into()),
+            ("--threads", "3".into()),
+            ("--tile", "20".into()),
+            ("--out", out.display().to_string()),
+        ] {
+            args.extend([flag.to_string(), value]);
+        }
+        host(&args)
+    };
+    let (with_lights, without) = (f.path("with_lights.raw"), f.path("without.raw"));
+    host_succeeds(&run(&["Source", "Light1", "Light2"], &with_lights));
+    host_succeeds(&run(&["Source"], &without));
+    let (planes, beta_model) = (read_raw(&with_lights), read_raw(&without));
+    let mut beta_model_difference = 0.0f32;
+    for c in 0..3 {
+        let d = max_difference(&planes[c], &f.relit.channels[c]);
+        assert!(d <= 1e-5, "channel {c}: RelightSolved with the lights differs from `symlight relight` by {d}");
+        beta_model_difference = beta_model_difference.max(max_difference(&beta_model[c], &f.relit.channels[c]));
+    }
+    assert!(planes[3].iter().all(|&a| a == 1.0), "relit alpha is 1");
+    eprintln!("RelightSolved: with the separated lights ≤ 1e-5 of the CLI; the β model alone {beta_model_difference:.4} off");
+    assert!(beta_model_difference > 1e-2, "the β model alone should miss the highlight: {beta_model_difference}");
+    let stderr = host_fails(&run(&["Source", "Light1"], &f.path("half.raw")));
+    assert!(stderr.contains("connect both Light1 and Light2"), "{stderr}");
 }
 
 #[test]

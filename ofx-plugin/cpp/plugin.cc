@@ -397,17 +397,34 @@ public:
         : ImageEffect(handle),
           output_(fetchClip(kOfxImageEffectOutputClipName)),
           source_(fetchClip(kOfxImageEffectSimpleSourceClipName)),
+          separated1_(fetchClip("Light1")),
+          separated2_(fetchClip("Light2")),
           light1_(*this, 1),
           light2_(*this, 2) {}
 
     void render(const RenderArguments& args) override {
         guarded(*this, [&] {
-            std::unique_ptr<Image> source = fetch(*this, source_, args, true);
-            std::unique_ptr<Image> out = fetchOutput(*this, output_, args);
-            const InView vs = inView(source.get());
-            OutView vout = outView(out.get());
             const sl::Light l1 = light1_.at(args.time), l2 = light2_.at(args.time);
-            sl::render_relight_solved(l1, l2, windowOf(args.renderWindow), vs.desc, vs.bytes, vout.desc, vout.bytes);
+            if (separated1_->isConnected() != separated2_->isConnected()) {
+                fail(*this, "connect both Light1 and Light2 (the solved EXR's light.<fixture> layers), or neither");
+            }
+            if (separated1_->isConnected()) {
+                // The separated lights carry everything: Source is not read.
+                std::unique_ptr<Image> x1 = fetch(*this, separated1_, args, true);
+                std::unique_ptr<Image> x2 = fetch(*this, separated2_, args, true);
+                std::unique_ptr<Image> out = fetchOutput(*this, output_, args);
+                const InView v1 = inView(x1.get()), v2 = inView(x2.get());
+                OutView vout = outView(out.get());
+                sl::render_relight_lights(l1, l2, windowOf(args.renderWindow), v1.desc, v1.bytes, v2.desc, v2.bytes,
+                                          vout.desc, vout.bytes);
+            } else {
+                std::unique_ptr<Image> source = fetch(*this, source_, args, true);
+                std::unique_ptr<Image> out = fetchOutput(*this, output_, args);
+                const InView vs = inView(source.get());
+                OutView vout = outView(out.get());
+                sl::render_relight_solved(l1, l2, windowOf(args.renderWindow), vs.desc, vs.bytes, vout.desc,
+                                          vout.bytes);
+            }
             clearPersistentMessage();
         });
     }
@@ -418,7 +435,7 @@ public:
     }
 
 private:
-    Clip *output_, *source_;
+    Clip *output_, *source_, *separated1_, *separated2_;
     LightParams light1_, light2_;
 };
 
@@ -430,13 +447,17 @@ public:
         describeCommon(desc, "RelightSolved (symlight)",
                        "Relight a solved symmetric-lighting capture: Source holds the reflectance in RGB and fixture "
                        "1's share of the light (beta) in alpha, e.g. a Shuffle of the solved EXR's reflectance.R/G/B "
-                       "and beta.<fixture1> layers, or the 'reflectance' output of Relight.");
+                       "and beta.<fixture1> layers, or the 'reflectance' output of Relight. Where the solve kept each "
+                       "fixture's separated light (its light.<fixture>.R/G/B layers: highlights and inter-reflections "
+                       "the beta model cannot hold), connect them to Light1 and Light2 and they are relit instead.");
         desc.addSupportedContext(eContextFilter);
     }
 
     void describeInContext(ImageEffectDescriptor& desc, ContextEnum) override {
         ClipDescriptor* source = defineImageClip(desc, kOfxImageEffectSimpleSourceClipName, false);
         source->setOptional(false);
+        defineImageClip(desc, "Light1", true);
+        defineImageClip(desc, "Light2", true);
         ClipDescriptor* out = desc.defineClip(kOfxImageEffectOutputClipName);
         out->addSupportedComponent(ePixelComponentRGBA);
         out->addSupportedComponent(ePixelComponentRGB);

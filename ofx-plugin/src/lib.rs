@@ -99,6 +99,21 @@ pub mod ffi {
             out_pixels: &mut [u8],
         ) -> Result<()>;
 
+        /// Relight from each fixture's separated light (RGB under unit white: the solved EXR's
+        /// `light.<fixture>` layers).
+        #[allow(clippy::too_many_arguments)]
+        fn render_relight_lights(
+            light1: &Light,
+            light2: &Light,
+            window: &Window,
+            separated1: &ImageDesc,
+            separated1_pixels: &[u8],
+            separated2: &ImageDesc,
+            separated2_pixels: &[u8],
+            out: &ImageDesc,
+            out_pixels: &mut [u8],
+        ) -> Result<()>;
+
         /// Relight a solved source (reflectance in RGB, β of fixture 1 in alpha).
         #[allow(clippy::too_many_arguments)]
         fn render_relight_solved(
@@ -151,6 +166,26 @@ fn render_relight_solved(
         let source = Pixels::new("Source", source, source_pixels)?.ok_or("the Source clip has no image")?;
         let out = PixelsMut::new("Output", out, out_pixels)?;
         render::relight_solved([*light1, *light2], *window, &source, out)
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn render_relight_lights(
+    light1: &Light,
+    light2: &Light,
+    window: &Window,
+    separated1: &ImageDesc,
+    separated1_pixels: &[u8],
+    separated2: &ImageDesc,
+    separated2_pixels: &[u8],
+    out: &ImageDesc,
+    out_pixels: &mut [u8],
+) -> Result<(), String> {
+    guarded(|| {
+        let x1 = Pixels::new("Light1", separated1, separated1_pixels)?.ok_or("the Light1 clip has no image")?;
+        let x2 = Pixels::new("Light2", separated2, separated2_pixels)?.ok_or("the Light2 clip has no image")?;
+        let out = PixelsMut::new("Output", out, out_pixels)?;
+        render::relight_lights([*light1, *light2], *window, [&x1, &x2], out)
     })
 }
 

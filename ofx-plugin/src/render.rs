@@ -146,6 +146,39 @@ pub fn relight_solved(lights: [Light; 2], window: Window, source: &Pixels, out: 
     })
 }
 
+/// `org.symlight.RelightSolved` with its Light1 and Light2 clips connected: each fixture's own
+/// light (RGB under unit white, the solved EXR's `light.<fixture>` layers, separated per channel
+/// where the β model breaks), relit as `Σ_i gain_i · colour_i ⊙ X_i` over `window`: what
+/// `symlight relight` does when the solve kept the separated lights.
+pub fn relight_lights(
+    lights: [Light; 2],
+    window: Window,
+    separated: [&Pixels; 2],
+    out: PixelsMut,
+) -> Result<(), String> {
+    let width = checked_width(window)?;
+    let look = Look {
+        colours: lights.iter().map(|l| l.colour).collect(),
+        gains: lights.iter().map(|l| if l.mute { 0.0 } else { l.gain }).collect(),
+        ambient: false,
+    };
+    let k = Coefficients::new(&look, AMBIENT_GAIN).fixed::<2>();
+    let mut rows = out.rows(window)?;
+    in_bands(&mut rows, width, |s, row| {
+        let [x1, x2] = &mut s.frames;
+        separated[0].read_row(row.y, row.x1, &mut rows_mut(x1), &[0.0; 3])?;
+        separated[1].read_row(row.y, row.x1, &mut rows_mut(x2), &[0.0; 3])?;
+        for (c, k) in k.iter().enumerate() {
+            for ((o, a), b) in s.out[c].iter_mut().zip(&x1[c]).zip(&x2[c]) {
+                *o = k[0] * a + k[1] * b;
+            }
+        }
+        s.out[3].fill(1.0);
+        write(row, &s.out);
+        Ok(())
+    })
+}
+
 /// Channels per pixel of an output row of `pixels` pixels.
 fn row_channels(out: &[f32], pixels: usize) -> usize {
     out.len() / pixels.max(1)

@@ -263,7 +263,9 @@ fn relight_solved_relights_the_separated_lights_as_the_cli_does() {
         beta_model_difference = beta_model_difference.max(max_difference(&beta_model[c], &f.relit.channels[c]));
     }
     assert!(planes[3].iter().all(|&a| a == 1.0), "relit alpha is 1");
-    eprintln!("RelightSolved: with the separated lights ≤ 1e-5 of the CLI; the β model alone {beta_model_difference:.4} off");
+    eprintln!(
+        "RelightSolved: with the separated lights ≤ 1e-5 of the CLI; the β model alone {beta_model_difference:.4} off"
+    );
     assert!(beta_model_difference > 1e-2, "the β model alone should miss the highlight: {beta_model_difference}");
     let stderr = host_fails(&run(&["Source", "Light1"], &f.path("half.raw")));
     assert!(stderr.contains("connect both Light1 and Light2"), "{stderr}");

@@ -656,3 +656,45 @@ impl View<'_> {
         largest
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::manifest::Manifest;
+    use crate::scene::Rng;
+
+    fn swap() -> Schedule {
+        let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "frames": [{"image": "A.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.08, 0.23]}},
+                       {"image": "B.exr", "emit": {"key": [0.07, 0.08, 0.23], "fill": [0.77, 0.11, 0.19]}}]});
+        Schedule::compile(&Manifest::parse(&text.to_string(), "t.json".as_ref()).unwrap()).unwrap()
+    }
+
+    /// Tiny, black, and one-row or one-column images go through every window and sample without
+    /// a panic, and give finite lights.
+    #[test]
+    fn degenerate_images_are_estimated_without_panicking() {
+        let schedule = swap();
+        let mut rng = Rng(9);
+        for (width, height, level) in [(1, 1, 0.3), (2, 1, 0.3), (1, 7, 0.3), (5, 2, 0.3), (4, 4, 0.0), (40, 3, 0.2)] {
+            let frame = |rng: &mut Rng| Image {
+                width,
+                height,
+                channels: (0..3)
+                    .map(|_| (0..width * height).map(|_| level * (1.0 + 0.1 * rng.gaussian())).collect())
+                    .collect(),
+            };
+            let frames = [frame(&mut rng), frame(&mut rng)];
+            let (mut beta, mut solved_reflectance) = (Image::zeros(width, height, 2), Image::zeros(width, height, 3));
+            let planes = planes(&frames);
+            crate::solve::solve_planes(&schedule, &planes, None, &mut beta.channels, &mut solved_reflectance.channels);
+            let mut reflectance = solved_reflectance.clone();
+            for noise in [None, Some(NoiseModel { read: 0.01, shot: 0.001 })] {
+                let options = EstimateOptions { noise, filter_reflectance: true, ..Default::default() };
+                let separation = estimate(&schedule, &frames, None, &beta, &mut reflectance, &options);
+                assert!(separation.lights.channels.iter().flatten().all(|v| v.is_finite()), "{width}×{height}");
+                assert!(reflectance.channels.iter().flatten().all(|v| v.is_finite()), "{width}×{height}");
+            }
+        }
+    }
+}

@@ -11,10 +11,15 @@
 //! The estimate combines the two by the noise model (`var I = read² + shot·I`, from the manifest
 //! or estimated from the frames): with the separated deviation from the β model
 //! `d = X_sep − β·S` and its standard deviation `σ_d` (propagated through `P_c`), it keeps
-//! `X = β·S + soft(d, 3σ_d)`: the deviation only where it stands out of the noise, shrunk by the
-//! threshold. Noise-free, `X` is the exact separation; where noise dominates it is the β model (the
-//! paper's formula for the swap). Deviations are kept summing to zero over fixtures, so `Σ_i X_i`
-//! stays `S`, and each `X_i` non-negative.
+//! `X = β·S + soft(d̄, 3σ_d̄) + soft(d − d̄, 3σ_d)`: the deviation only where it stands out of the
+//! noise, shrunk by the threshold, in two parts: `d̄`, its mean over the window of
+//! [`crate::denoise`] (a highlight spans pixels, the noise does not, so `d̄` shows what one
+//! pixel's noise hides), and the rest at the pixel. Noise-free, `X` is the exact separation;
+//! where noise dominates it is the β model (the paper's formula for the swap). Deviations are
+//! kept summing to zero over fixtures, so `Σ_i X_i` stays `S`, and each `X_i` non-negative.
+//!
+//! [`estimate`] runs the whole noise-aware estimate: the noise model, then `S` filtered by it
+//! ([`crate::denoise`]), then the separation around the filtered β model.
 //!
 //! Without a noise model in the manifest, it is estimated from the frames themselves: where
 //! the β model holds (most of a set) `d` is pure noise. It is measured on `d`'s second difference

@@ -226,6 +226,27 @@ fn shot_noise_given_or_estimated_keeps_the_estimate_below_the_papers_formula() {
 }
 
 #[test]
+fn under_noise_three_fixture_schedules_relight_better_than_the_beta_model() {
+    let scene = scene(3, 0.35);
+    let palette = [RED, GREEN, BLUE];
+    let cyclic: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| palette[(i + k) % 3]).collect()).collect();
+    let olat: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| if i == k { WHITE } else { OFF }).collect()).collect();
+    let s3 = [[1, 0, 1], [0, 1, 1], [1, 1, 0]];
+    let hadamard: Vec<Vec<[f32; 3]>> =
+        s3.iter().map(|row| row.iter().map(|&on| if on == 1 { WHITE } else { OFF }).collect()).collect();
+    for (name, schedule) in [("cyclic", cyclic), ("OLAT", olat), ("Hadamard S3", hadamard)] {
+        for sigma in [0.001f32, 0.005] {
+            let (estimate, beta_model) = solve_both(&scene, &schedule, sigma, None);
+            for colours in looks3() {
+                let (ours, paper) = (error(&estimate, &scene, &colours), error(&beta_model, &scene, &colours));
+                eprintln!("{name}, σ = {sigma}: {ours:.3} against the β model's {paper:.3} ({:.2}×)", ours / paper);
+                assert!(ours <= 0.95 * paper, "{name}, σ = {sigma}, look {colours:?}: {ours} against {paper}");
+            }
+        }
+    }
+}
+
+#[test]
 fn the_read_noise_is_estimated_from_the_frames() {
     let scene = scene(2, 0.0);
     let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);

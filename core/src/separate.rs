@@ -255,7 +255,7 @@ fn separate_scaled(
         coherent: None,
     };
     let coherent = (noise.read > 0.0 || noise.shot > 0.0).then(|| view.coherent_deviations(&noise, unusable));
-    view.coherent = coherent.as_ref().map(|(mean, variance)| (mean, variance));
+    view.coherent = coherent.as_ref();
     let mut lights = Image::zeros(width, height, 3 * n);
     let mut confidence = Image::zeros(width, height, 1);
     let pixels = width * height;
@@ -362,6 +362,16 @@ fn fit_sensor_noise(bands: &[[f64; 3]]) -> Option<NoiseModel> {
     (share >= 0.2).then(|| NoiseModel { read: read2.sqrt() as f32, shot: shot as f32 })
 }
 
+/// Per fixture `i` and separable channel `c` (plane `3i + c`): the deviation `d` from the β
+/// model, its variance under the noise model, and the window means of both (the mean's
+/// variance: the mean variance over the window's count).
+struct Coherent {
+    deviation: Image,
+    variance: Image,
+    mean: Image,
+    mean_variance: Image,
+}
+
 /// Sampled frames with a probe noise added, and their β-model solve.
 struct Perturbed {
     frames: Vec<Vec<f32>>,
@@ -404,7 +414,7 @@ struct View<'a> {
     reflectance: &'a Image,
     /// Per fixture and channel (plane `3i + c`), the window mean of the deviation `d` and that
     /// mean's variance (see [`View::coherent_deviations`]); `None` noise-free.
-    coherent: Option<(&'a Image, &'a Image)>,
+    coherent: Option<&'a Coherent>,
 }
 
 impl View<'_> {
@@ -581,7 +591,7 @@ impl View<'_> {
     /// [`crate::denoise`] the mean of `d` has `1/count` of its variance and shows deviations
     /// that a single pixel's noise hides (in the channels the schedule separates poorly).
     /// Returns the window means of `d` and their variances, planes `3i + c`.
-    fn coherent_deviations(&self, noise: &NoiseModel, unusable: Option<&[bool]>) -> (Image, Image) {
+    fn coherent_deviations(&self, noise: &NoiseModel, unusable: Option<&[bool]>) -> Coherent {
         let (width, height, n) = (self.reflectance.width, self.reflectance.height, self.schedule.fixtures);
         let mut deviation = Image::zeros(width, height, 3 * n);
         let mut variance = Image::zeros(width, height, 3 * n);
@@ -599,7 +609,7 @@ impl View<'_> {
         for plane in &mut mean_variance.channels {
             plane.par_iter_mut().zip(&counts).for_each(|(v, count)| *v /= count.max(1.0));
         }
-        (mean, mean_variance)
+        Coherent { deviation, variance, mean, mean_variance }
     }
 
     /// Estimate pixel `p` into `out[3i + c][q]` and its β deviation into `confidence`; returns
@@ -617,7 +627,11 @@ impl View<'_> {
             for i in 0..n {
                 let model = self.beta.channels[i][p] * s[c];
                 out[3 * i + c][q] = model;
-                let variance = self.variance(p, c, i, noise);
+                let cached = self.coherent.filter(|_| self.schedule.separable[c]);
+                let variance = match cached {
+                    Some(coherent) => coherent.variance.channels[3 * i + c][p],
+                    None => self.variance(p, c, i, noise),
+                };
                 if i < 16 && den > 0.0 {
                     let w = weight[c] * s[c] / den;
                     beta_variance[i] += w * w * variance;
@@ -625,12 +639,18 @@ impl View<'_> {
                 if !self.schedule.separable[c] || i >= 16 {
                     continue;
                 }
-                let d = self.separated(p, c, i) - model;
                 // The coherent part (the window mean) against its own noise, and the rest
                 // against the pixel's: noise-free the two add up to `d`.
-                let (coherent, coherent_variance) = match self.coherent {
-                    Some((mean, variance)) => (mean.channels[3 * i + c][p], variance.channels[3 * i + c][p]),
-                    None => (0.0, 0.0),
+                let (d, coherent, coherent_variance) = match cached {
+                    Some(coherent) => {
+                        let plane = 3 * i + c;
+                        (
+                            coherent.deviation.channels[plane][p],
+                            coherent.mean.channels[plane][p],
+                            coherent.mean_variance.channels[plane][p],
+                        )
+                    }
+                    None => (self.separated(p, c, i) - model, 0.0, 0.0),
                 };
                 kept[i] = soft(coherent, THRESHOLD * coherent_variance.sqrt())
                     + soft(d - coherent, THRESHOLD * variance.sqrt());

@@ -140,8 +140,12 @@ fn estimate(value: [f64; 3], window: &[f64; MOMENTS], second_step: bool) -> [f64
 }
 
 /// Rows per work item of [`windowed_rows`]: each strip slides its column sums down its rows, so
-/// a sample is summed in about twice (in and out) rather than once per row of the window.
+/// a sample is computed once and summed in twice (in and out) rather than once per row of the
+/// window.
 const STRIP: usize = 32;
+
+/// Rows a strip keeps the samples of: the window's, and the one leaving it.
+const RING: usize = 2 * RADIUS + 2;
 
 /// For every row `y` (in parallel strips): `write(y, sums, row)` with, for each pixel of the row,
 /// the sums of `sample` over its window (clipped to the image), and that row of `out`.
@@ -152,28 +156,40 @@ fn windowed_rows<const Q: usize, T: Send>(
     out: &mut [T],
     write: impl Fn(usize, &[[f64; Q]], &mut [T]) + Sync,
 ) {
-    let add_row = |columns: &mut [[f64; Q]], row: usize, sign: f64| {
-        for (x, column) in columns.iter_mut().enumerate() {
-            for (c, v) in column.iter_mut().zip(sample(row * width + x)) {
-                *c += sign * v;
-            }
-        }
-    };
     out.par_chunks_mut(width * STRIP).enumerate().for_each(|(strip, rows)| {
         let first = strip * STRIP;
         let mut columns = vec![[0.0f64; Q]; width];
         let mut sums = vec![[0.0f64; Q]; width];
+        // The samples of the rows in the window, by row index modulo RING.
+        let mut ring = vec![[0.0f64; Q]; RING * width];
+        let enter = |columns: &mut [[f64; Q]], ring: &mut [[f64; Q]], row: usize| {
+            let slot = &mut ring[(row % RING) * width..][..width];
+            for (x, (column, kept)) in columns.iter_mut().zip(slot).enumerate() {
+                *kept = sample(row * width + x);
+                for (c, v) in column.iter_mut().zip(kept.iter()) {
+                    *c += v;
+                }
+            }
+        };
+        let leave = |columns: &mut [[f64; Q]], ring: &[[f64; Q]], row: usize| {
+            let slot = &ring[(row % RING) * width..][..width];
+            for (column, kept) in columns.iter_mut().zip(slot) {
+                for (c, v) in column.iter_mut().zip(kept) {
+                    *c -= v;
+                }
+            }
+        };
         for row in first.saturating_sub(RADIUS)..(first + RADIUS + 1).min(height) {
-            add_row(&mut columns, row, 1.0);
+            enter(&mut columns, &mut ring, row);
         }
         for (dy, row_out) in rows.chunks_mut(width).enumerate() {
             let y = first + dy;
             if dy > 0 {
                 if y + RADIUS < height {
-                    add_row(&mut columns, y + RADIUS, 1.0);
+                    enter(&mut columns, &mut ring, y + RADIUS);
                 }
                 if y > RADIUS {
-                    add_row(&mut columns, y - RADIUS - 1, -1.0);
+                    leave(&mut columns, &ring, y - RADIUS - 1);
                 }
             }
             slide(&columns, &mut sums);

@@ -33,21 +33,6 @@ pub fn white_level(frames: &[&Image], declared: Option<f32>) -> Option<f32> {
     level
 }
 
-/// Pixels where any channel of any frame is at or above `level` (in the frames' stored values,
-/// before any colour conversion).
-pub fn clipped(frames: &[&Image], level: f32) -> Vec<bool> {
-    let pixels = frames.first().map_or(0, |f| f.pixel_count());
-    let mut mask = vec![false; pixels];
-    for image in frames {
-        for plane in &image.channels {
-            for (m, v) in mask.iter_mut().zip(plane) {
-                *m |= *v >= level;
-            }
-        }
-    }
-    mask
-}
-
 /// Per pixel, bit `1 << c` set where channel `c` of any frame is at or above `level` (in the
 /// frames' stored values, before any colour conversion).
 pub fn clipped_channels(frames: &[&Image], level: f32) -> Vec<u8> {
@@ -180,6 +165,35 @@ mod tests {
         let smooth = Image { width: 100, height: 100, channels: vec![(0..10_000).map(|p| p as f32).collect(); 3] };
         assert_eq!(white_level(&[&smooth], None), None);
         assert_eq!(white_level(&[&smooth], Some(2.0)), Some(2.0));
+    }
+
+    #[test]
+    fn a_pixel_clipped_in_one_channel_is_measured_from_the_others() {
+        let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "frames": [{"image": "A.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.08, 0.23]}},
+                       {"image": "B.exr", "emit": {"key": [0.07, 0.08, 0.23], "fill": [0.77, 0.11, 0.19]}}]});
+        let manifest = crate::manifest::Manifest::parse(&text.to_string(), "t.json".as_ref()).unwrap();
+        let schedule = Schedule::compile(&manifest).unwrap();
+        let (beta_key, s) = (0.3f32, [0.9f32, 0.5, 0.4]);
+        let frame = |key: [f32; 3], fill: [f32; 3]| Image {
+            width: 1,
+            height: 1,
+            channels: (0..3).map(|c| vec![s[c] * (beta_key * key[c] + (1.0 - beta_key) * fill[c])]).collect(),
+        };
+        let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+        let mut frames = [frame(key, fill), frame(fill, key)];
+        frames[0].channels[0][0] = 0.25; // red clipped in frame A: the value is the white level
+        let frame_refs: Vec<&Image> = frames.iter().collect();
+        let bits = clipped_channels(&frame_refs, 0.25);
+        assert_eq!(bits, vec![0b001]);
+        let reflectance = Image { width: 1, height: 1, channels: s.iter().map(|v| vec![*v]).collect() };
+        let mut beta = Image { width: 1, height: 1, channels: vec![vec![0.5], vec![0.5]] };
+        let solved = solve_surviving_channels(&schedule, &frames, None, &bits, &reflectance, &mut beta);
+        assert_eq!(solved, vec![true]);
+        assert!((beta.channels[0][0] - beta_key).abs() < 1e-4, "β from green and blue: {}", beta.channels[0][0]);
+        // Every channel clipped: nothing to measure from.
+        let solved = solve_surviving_channels(&schedule, &frames, None, &[0b111], &reflectance, &mut beta);
+        assert_eq!(solved, vec![false]);
     }
 
     #[test]

@@ -125,16 +125,11 @@ fn residual(schedule: &Schedule, windows: &[Vec<Vec<f32>>], dark: Option<&Vec<Ve
         let mut r: Vec<&mut [f32]> = reflectance.iter_mut().map(Vec::as_mut_slice).collect();
         solve_span(schedule, &frames, dark.as_deref(), &mut b, &mut r, &mut Vec::new());
     }
-    let k = schedule.frames;
     let mut total = 0.0f64;
     for c in 0..3 {
         for i in 0..n {
-            let unmix = &schedule.unmix[c][i * k..(i + 1) * k];
             for p in 0..len {
-                let mut x: f32 = unmix.iter().enumerate().map(|(f, u)| u * frames[f * 3 + c][p]).sum();
-                if let Some(dark) = &dark {
-                    x -= schedule.ambient[c][i] * dark[c][p];
-                }
+                let x = schedule.unmix_pixel(c, i, |f| frames[f * 3 + c][p], dark.as_ref().map(|d| d[c][p]));
                 let d = x - beta[i][p] * reflectance[c][p];
                 total += f64::from(d * d);
             }

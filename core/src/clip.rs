@@ -65,7 +65,7 @@ pub fn solve_surviving_channels(
     reflectance: &Image,
     beta: &mut Image,
 ) -> Vec<bool> {
-    let (n, k) = (schedule.fixtures, schedule.frames);
+    let n = schedule.fixtures;
     let all = 0b111u8;
     let mut solved = vec![false; clipped.len()];
     for (p, bits) in clipped.iter().enumerate() {
@@ -79,9 +79,7 @@ pub fn solve_surviving_channels(
             continue;
         }
         let light = |i: usize, c: usize| {
-            let unmix = &schedule.unmix[c][i * k..(i + 1) * k];
-            let x: f32 = unmix.iter().zip(frames).map(|(u, f)| u * f.channels[c][p]).sum();
-            x - ambient.map_or(0.0, |a| schedule.ambient[c][i] * a.channels[c][p])
+            schedule.unmix_pixel(c, i, |f| frames[f].channels[c][p], ambient.map(|a| a.channels[c][p]))
         };
         let shares: Vec<f32> = (0..n)
             .map(|i| surviving.iter().map(|&c| schedule.weight[c] * s(c) * light(i, c)).sum::<f32>() / den)

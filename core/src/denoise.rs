@@ -221,10 +221,9 @@ fn slide<const Q: usize>(columns: &[[f64; Q]], sums: &mut [[f64; Q]]) {
     }
 }
 
-/// Every plane's mean over each pixel's window, as [`wiener_rgb`] sees it (the pixels in
-/// `unusable` left out), and how many pixels each window held.
-pub fn window_means(image: &Image, unusable: Option<&[bool]>) -> (Image, Vec<f32>) {
-    let (width, height) = (image.width, image.height);
+/// How many pixels each pixel's window holds, as [`wiener_rgb`] sees it (the pixels in
+/// `unusable` left out).
+pub fn window_counts(width: usize, height: usize, unusable: Option<&[bool]>) -> Vec<f32> {
     let usable = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
     let mut counts = vec![0.0f32; width * height];
     windowed_rows(
@@ -238,6 +237,14 @@ pub fn window_means(image: &Image, unusable: Option<&[bool]>) -> (Image, Vec<f32
             }
         },
     );
+    counts
+}
+
+/// Every plane's mean over each pixel's window, as [`wiener_rgb`] sees it (the pixels in
+/// `unusable` left out; 0 where a window holds none).
+pub fn window_means(image: &Image, unusable: Option<&[bool]>) -> Image {
+    let (width, height) = (image.width, image.height);
+    let usable = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
     let mut out = Image::zeros(width, height, image.channels.len());
     for (plane, source) in out.channels.iter_mut().zip(&image.channels) {
         windowed_rows(
@@ -252,7 +259,7 @@ pub fn window_means(image: &Image, unusable: Option<&[bool]>) -> (Image, Vec<f32
             },
         );
     }
-    (out, counts)
+    out
 }
 
 fn multiply(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
@@ -297,7 +304,7 @@ mod tests {
         let mut rng = Rng(5);
         let image = Image { width, height, channels: vec![(0..width * height).map(|_| rng.uniform()).collect()] };
         let unusable: Vec<bool> = (0..width * height).map(|p| p % 11 == 3).collect();
-        let (means, counts) = window_means(&image, Some(&unusable));
+        let (means, counts) = (window_means(&image, Some(&unusable)), window_counts(width, height, Some(&unusable)));
         for y in 0..height {
             for x in 0..width {
                 let (mut sum, mut count) = (0.0f64, 0.0f64);

@@ -97,6 +97,17 @@ impl Schedule {
         let separable = independence.map(|v| v >= INDEPENDENCE_FLOOR);
         Ok(Schedule { fixtures: n, frames: k, unmix, ambient, weight, separable })
     }
+
+    /// Fixture `i`'s own light `X_i(c)` at one pixel: the frames' samples of channel `c`
+    /// (`sample(k)` for frame `k`) unmixed, less the dark frame's sample `dark` (if any).
+    pub fn unmix_pixel(&self, c: usize, i: usize, sample: impl Fn(usize) -> f32, dark: Option<f32>) -> f32 {
+        let k = self.frames;
+        let x: f32 = self.unmix[c][i * k..(i + 1) * k].iter().enumerate().map(|(f, u)| u * sample(f)).sum();
+        match dark {
+            Some(dark) => x - self.ambient[c][i] * dark,
+            None => x,
+        }
+    }
 }
 
 struct CompiledChannel {

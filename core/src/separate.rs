@@ -108,25 +108,30 @@ pub fn estimate(
     options: &EstimateOptions,
 ) -> Separation {
     let scale = frame_variance(&options.frame_variance, frames.len());
-    let noise = options.noise.unwrap_or_else(|| {
-        let inputs = planes(frames);
-        let dark = ambient.map(|a| planes(std::slice::from_ref(a)));
-        let resampling = vec![None; frames.len()];
-        let noise = FrameNoise { scale: &scale, resampling: &resampling };
-        View { schedule, frames: &inputs, dark: dark.as_deref(), noise, beta, reflectance, coherent: None }
-            .estimate_noise(options.clipped.as_deref())
-    });
+    let resampling: Vec<Option<&Image>> =
+        (0..frames.len()).map(|k| options.resampling.get(k).and_then(Option::as_ref)).collect();
+    let frame_noise = FrameNoise { scale: &scale, resampling: &resampling };
+    let (noise, variance) = {
+        let (inputs, dark) = (planes(frames), ambient.map(|a| planes(std::slice::from_ref(a))));
+        let view = View {
+            schedule,
+            frames: &inputs,
+            dark: dark.as_deref(),
+            noise: frame_noise,
+            beta,
+            reflectance,
+            coherent: None,
+        };
+        let noise = options.noise.unwrap_or_else(|| view.estimate_noise(options.clipped.as_deref()));
+        (noise, options.filter_reflectance.then(|| reflectance_variance(&view, &noise)))
+    };
     // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
     let dark = crate::clip::too_dark(reflectance, 3.0 * noise.read);
     let unusable: Vec<bool> = match &options.clipped {
         Some(clipped) => clipped.iter().zip(&dark).map(|(c, d)| *c || *d).collect(),
         None => dark,
     };
-    let resampling: Vec<Option<&Image>> =
-        (0..frames.len()).map(|k| options.resampling.get(k).and_then(Option::as_ref)).collect();
-    let frame_noise = FrameNoise { scale: &scale, resampling: &resampling };
-    if options.filter_reflectance {
-        let variance = reflectance_variance(schedule, frames, ambient, &noise, &frame_noise);
+    if let Some(variance) = variance {
         crate::denoise::wiener_rgb(reflectance, &variance, Some(&unusable));
     }
     let mut separation =
@@ -135,7 +140,7 @@ pub fn estimate(
     separation
 }
 
-/// The frames' noise, measured on the β model's residual (see the module docs): read noise only.
+/// The frames' noise, read and shot, measured on the β model's residual (see the module docs).
 pub fn estimate_noise(
     schedule: &Schedule,
     frames: &[Image],
@@ -152,33 +157,18 @@ pub fn estimate_noise(
         .estimate_noise(None)
 }
 
-/// Per pixel and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` (frame `k`'s
-/// scaled by `scale[k]`): the frames' variances through the schedule's unmixing, summed over fixtures.
-fn reflectance_variance(
-    schedule: &Schedule,
-    frames: &[Image],
-    ambient: Option<&Image>,
-    noise: &NoiseModel,
-    frame_noise: &FrameNoise,
-) -> Image {
-    let (width, height) = (frames[0].width, frames[0].height);
+/// Per pixel and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` as `view` sees
+/// the frames: their variances through the schedule's unmixing, summed over fixtures.
+fn reflectance_variance(view: &View, noise: &NoiseModel) -> Image {
+    let (schedule, width, height) = (view.schedule, view.reflectance.width, view.reflectance.height);
     let (n, k) = (schedule.fixtures, schedule.frames);
-    let read = noise.read * noise.read;
     let mut variance = Image::zeros(width, height, 3);
     for (c, plane) in variance.channels.iter_mut().enumerate() {
-        let weight: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
+        let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
         let dark_weight: f32 = schedule.ambient[c][..n].iter().sum();
         plane.par_chunks_mut(CHUNK).enumerate().for_each(|(j, chunk)| {
-            let start = j * CHUNK;
             for (q, v) in chunk.iter_mut().enumerate() {
-                let p = start + q;
-                let var = |w: f32, value: f32| w * w * (read + noise.shot * value.max(0.0));
-                let frame = |(f, frame): (usize, &Image)| {
-                    let resampling = frame_noise.resampling[f].map_or(0.0, |r| r.channels[c][p]);
-                    frame_noise.scale[f] * var(weight[f], frame.channels[c][p]) + weight[f] * weight[f] * resampling
-                };
-                *v = frames.iter().enumerate().map(frame).sum::<f32>()
-                    + ambient.map_or(0.0, |a| var(dark_weight, a.channels[c][p]));
+                *v = view.variance_through(j * CHUNK + q, c, &weights, dark_weight, noise);
             }
         });
     }
@@ -420,21 +410,21 @@ struct View<'a> {
 impl View<'_> {
     /// `X_sep,i(c)` at pixel `p` (ambient taken off).
     fn separated(&self, p: usize, c: usize, i: usize) -> f32 {
-        let k = self.schedule.frames;
-        let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
-        let mut v: f32 = unmix.iter().enumerate().map(|(f, u)| u * self.frames[f * 3 + c][p]).sum();
-        if let Some(dark) = self.dark {
-            v -= self.schedule.ambient[c][i] * dark[c][p];
-        }
-        v
+        self.schedule.unmix_pixel(c, i, |f| self.frames[f * 3 + c][p], self.dark.map(|dark| dark[c][p]))
     }
 
     /// The variance of `X_sep,i(c)` at pixel `p` under `noise`.
     fn variance(&self, p: usize, c: usize, i: usize, noise: &NoiseModel) -> f32 {
         let k = self.schedule.frames;
         let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
+        self.variance_through(p, c, unmix, self.schedule.ambient[c][i], noise)
+    }
+
+    /// The variance at pixel `p` of `Σ_k weights[k] · I_k(c) − dark_weight · A(c)` under `noise`
+    /// (each frame's scaled, plus what its resampling added).
+    fn variance_through(&self, p: usize, c: usize, weights: &[f32], dark_weight: f32, noise: &NoiseModel) -> f32 {
         let read = noise.read * noise.read;
-        let mut v: f32 = unmix
+        let mut v: f32 = weights
             .iter()
             .enumerate()
             .map(|(f, u)| {
@@ -443,17 +433,16 @@ impl View<'_> {
             })
             .sum();
         if let Some(dark) = self.dark {
-            let a = self.schedule.ambient[c][i];
-            v += a * a * (read + noise.shot * dark[c][p].max(0.0));
+            v += dark_weight * dark_weight * (read + noise.shot * dark[c][p].max(0.0));
         }
         v
     }
 
-    /// The read noise that explains the deviations from the β model (see the module docs). How
-    /// much of the frames' noise shows in `d` depends on the schedule, β and S (the β fit absorbs
-    /// part of it), so the scale is calibrated on the same pixels: known noise is added to the
-    /// sampled frames, the sample re-solved, and `median |d| / median |Δd|` per channel and fixture
-    /// gives the frames' noise in units of the added noise.
+    /// The read and shot noise that explain the deviations from the β model (see the module
+    /// docs), the pixels in `exclude` (clipped) left out. How much of the frames' noise shows in
+    /// `d` depends on the schedule, β and S (the β fit absorbs part of it), so it is calibrated
+    /// on the same pixels: known noises are added to the sampled frames, the sample re-solved,
+    /// and `median |d|²` is fitted by the probes' `median |Δd|²`.
     fn estimate_noise(&self, exclude: Option<&[bool]>) -> NoiseModel {
         let (schedule, pixels) = (self.schedule, self.reflectance.pixel_count());
         let lit = self.lit_floor();
@@ -604,8 +593,9 @@ impl View<'_> {
                 });
             }
         }
-        let (mean, _) = crate::denoise::window_means(&deviation, unusable);
-        let (mut mean_variance, counts) = crate::denoise::window_means(&variance, unusable);
+        let mean = crate::denoise::window_means(&deviation, unusable);
+        let mut mean_variance = crate::denoise::window_means(&variance, unusable);
+        let counts = crate::denoise::window_counts(width, height, unusable);
         for plane in &mut mean_variance.channels {
             plane.par_iter_mut().zip(&counts).for_each(|(v, count)| *v /= count.max(1.0));
         }

@@ -101,17 +101,21 @@ fn looks3() -> [[[f32; 3]; 3]; 3] {
     ]
 }
 
+/// Three fixtures under a cyclic permutation of red, green and blue, one light at a time, and
+/// the Hadamard S-matrix of order 3 (each frame lights two of the three fixtures, white).
+fn three_fixture_schedules() -> [(&'static str, Vec<Vec<[f32; 3]>>); 3] {
+    let palette = [RED, GREEN, BLUE];
+    let cyclic = (0..3).map(|k| (0..3).map(|i| palette[(i + k) % 3]).collect()).collect();
+    let olat = (0..3).map(|k| (0..3).map(|i| if i == k { WHITE } else { OFF }).collect()).collect();
+    let s3 = [[1, 0, 1], [0, 1, 1], [1, 1, 0]];
+    let hadamard = s3.iter().map(|row| row.iter().map(|&on| if on == 1 { WHITE } else { OFF }).collect()).collect();
+    [("cyclic", cyclic), ("OLAT", olat), ("Hadamard S3", hadamard)]
+}
+
 #[test]
 fn three_fixture_cyclic_olat_and_hadamard_schedules_relight_exactly_noise_free() {
     let scene = scene(3, 0.35);
-    let palette = [RED, GREEN, BLUE];
-    let cyclic: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| palette[(i + k) % 3]).collect()).collect();
-    let olat: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| if i == k { WHITE } else { OFF }).collect()).collect();
-    // The S-matrix of order 3: each frame lights two of the three fixtures (white).
-    let s3 = [[1, 0, 1], [0, 1, 1], [1, 1, 0]];
-    let hadamard: Vec<Vec<[f32; 3]>> =
-        s3.iter().map(|row| row.iter().map(|&on| if on == 1 { WHITE } else { OFF }).collect()).collect();
-    for (name, schedule) in [("cyclic", cyclic), ("OLAT", olat), ("Hadamard S3", hadamard)] {
+    for (name, schedule) in three_fixture_schedules() {
         let (estimate, beta_model) = solve_both(&scene, &schedule, 0.0, Some(NoiseModel::default()));
         for colours in looks3() {
             let (ours, paper) = (error(&estimate, &scene, &colours), error(&beta_model, &scene, &colours));
@@ -124,7 +128,7 @@ fn three_fixture_cyclic_olat_and_hadamard_schedules_relight_exactly_noise_free()
 #[test]
 fn olat_with_strong_specular_needs_separation() {
     let scene = scene(3, 0.8);
-    let olat: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| if i == k { WHITE } else { OFF }).collect()).collect();
+    let [_, (_, olat), _] = three_fixture_schedules();
     let (estimate, beta_model) = solve_both(&scene, &olat, 0.0, Some(NoiseModel::default()));
     let colours = [RED, GREEN, BLUE];
     let (ours, paper) = (error(&estimate, &scene, &colours), error(&beta_model, &scene, &colours));
@@ -228,13 +232,7 @@ fn shot_noise_given_or_estimated_keeps_the_estimate_below_the_papers_formula() {
 #[test]
 fn under_noise_three_fixture_schedules_relight_better_than_the_beta_model() {
     let scene = scene(3, 0.35);
-    let palette = [RED, GREEN, BLUE];
-    let cyclic: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| palette[(i + k) % 3]).collect()).collect();
-    let olat: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| if i == k { WHITE } else { OFF }).collect()).collect();
-    let s3 = [[1, 0, 1], [0, 1, 1], [1, 1, 0]];
-    let hadamard: Vec<Vec<[f32; 3]>> =
-        s3.iter().map(|row| row.iter().map(|&on| if on == 1 { WHITE } else { OFF }).collect()).collect();
-    for (name, schedule) in [("cyclic", cyclic), ("OLAT", olat), ("Hadamard S3", hadamard)] {
+    for (name, schedule) in three_fixture_schedules() {
         for sigma in [0.001f32, 0.005] {
             let (estimate, beta_model) = solve_both(&scene, &schedule, sigma, None);
             for colours in looks3() {

@@ -140,6 +140,31 @@ impl Fixture {
         vec!["--size".into(), SIZE.0.to_string(), SIZE.1.to_string()]
     }
 
+    /// Arguments for `org.symlight.RelightSolved` with the CLI's look, the given input clips
+    /// (Source: the shuffled solve; Light1/Light2: the separated lights), on `threads` threads
+    /// in tiles of `tile`, into `out`.
+    fn relight_solved_args(&self, clips: &[&str], threads: usize, tile: usize, out: &Path) -> Vec<String> {
+        let mut args: Vec<String> =
+            ["--effect", "org.symlight.RelightSolved", "--context", "filter"].map(String::from).into();
+        args.extend(self.size_args());
+        for clip in clips {
+            let file =
+                if *clip == "Source" { "solved.raw".to_string() } else { format!("{}.raw", clip.to_lowercase()) };
+            args.extend(["--input".to_string(), format!("{clip}={}", self.path(&file).display())]);
+        }
+        for (flag, value) in [
+            ("--param", format!("colour1={}", rgb(NEW_KEY))),
+            ("--param", format!("colour2={}", rgb(NEW_FILL))),
+            ("--param", "gain2=1.5".into()),
+            ("--threads", threads.to_string()),
+            ("--tile", tile.to_string()),
+            ("--out", out.display().to_string()),
+        ] {
+            args.extend([flag.to_string(), value]);
+        }
+        args
+    }
+
     /// Arguments for `org.symlight.Relight` on the pair with the CLI's look.
     fn relight_args(&self, output: u32) -> Vec<String> {
         let mut args = vec!["--effect".into(), "org.symlight.Relight".into()];
@@ -205,21 +230,7 @@ fn relight_outputs_beta_and_reflectance_as_the_solve_writes_them() {
 fn relight_solved_from_a_shuffled_solve_matches_the_cli() {
     let f = Fixture::new();
     let out = f.path("solved_out.raw");
-    let mut args: Vec<String> =
-        ["--effect", "org.symlight.RelightSolved", "--context", "filter"].map(String::from).into();
-    args.extend(f.size_args());
-    for (flag, value) in [
-        ("--input", format!("Source={}", f.path("solved.raw").display())),
-        ("--param", format!("colour1={}", rgb(NEW_KEY))),
-        ("--param", format!("colour2={}", rgb(NEW_FILL))),
-        ("--param", "gain2=1.5".into()),
-        ("--threads", "4".into()),
-        ("--tile", "24".into()),
-        ("--out", out.display().to_string()),
-    ] {
-        args.extend([flag.to_string(), value]);
-    }
-    host_succeeds(&host(&args));
+    host_succeeds(&host(f.relight_solved_args(&["Source"], 4, 24, &out)));
     let planes = read_raw(&out);
     for (c, (plane, cli)) in planes.iter().zip(&f.relit.channels).enumerate() {
         let d = max_difference(plane, cli);
@@ -231,27 +242,7 @@ fn relight_solved_from_a_shuffled_solve_matches_the_cli() {
 fn relight_solved_relights_the_separated_lights_as_the_cli_does() {
     let f = Fixture::with_specular(0.5);
     assert!(f.solved.lights.is_some(), "a highlight the β model cannot hold keeps the separated lights");
-    let run = |inputs: &[&str], out: &Path| {
-        let mut args: Vec<String> =
-            ["--effect", "org.symlight.RelightSolved", "--context", "filter"].map(String::from).into();
-        args.extend(f.size_args());
-        for clip in inputs {
-            let file =
-                if *clip == "Source" { "solved.raw".to_string() } else { format!("{}.raw", clip.to_lowercase()) };
-            args.extend(["--input".to_string(), format!("{clip}={}", f.path(&file).display())]);
-        }
-        for (flag, value) in [
-            ("--param", format!("colour1={}", rgb(NEW_KEY))),
-            ("--param", format!("colour2={}", rgb(NEW_FILL))),
-            ("--param", "gain2=1.5".into()),
-            ("--threads", "3".into()),
-            ("--tile", "20".into()),
-            ("--out", out.display().to_string()),
-        ] {
-            args.extend([flag.to_string(), value]);
-        }
-        host(&args)
-    };
+    let run = |clips: &[&str], out: &Path| host(f.relight_solved_args(clips, 3, 20, out));
     let (with_lights, without) = (f.path("with_lights.raw"), f.path("without.raw"));
     host_succeeds(&run(&["Source", "Light1", "Light2"], &with_lights));
     host_succeeds(&run(&["Source"], &without));

@@ -145,8 +145,8 @@ fn render_relight(
     out_pixels: &mut [u8],
 ) -> Result<(), String> {
     guarded(|| {
-        let a = Pixels::new("CaptureA", capture_a, capture_a_pixels)?.ok_or("the CaptureA clip has no image")?;
-        let b = Pixels::new("CaptureB", capture_b, capture_b_pixels)?.ok_or("the CaptureB clip has no image")?;
+        let a = required("CaptureA", capture_a, capture_a_pixels)?;
+        let b = required("CaptureB", capture_b, capture_b_pixels)?;
         let ambient = Pixels::new("Ambient", ambient, ambient_pixels)?;
         let out = PixelsMut::new("Output", out, out_pixels)?;
         render::relight(params, *window, &a, &b, ambient.as_ref(), out)
@@ -163,7 +163,7 @@ fn render_relight_solved(
     out_pixels: &mut [u8],
 ) -> Result<(), String> {
     guarded(|| {
-        let source = Pixels::new("Source", source, source_pixels)?.ok_or("the Source clip has no image")?;
+        let source = required("Source", source, source_pixels)?;
         let out = PixelsMut::new("Output", out, out_pixels)?;
         render::relight_solved([*light1, *light2], *window, &source, out)
     })
@@ -182,11 +182,16 @@ fn render_relight_lights(
     out_pixels: &mut [u8],
 ) -> Result<(), String> {
     guarded(|| {
-        let x1 = Pixels::new("Light1", separated1, separated1_pixels)?.ok_or("the Light1 clip has no image")?;
-        let x2 = Pixels::new("Light2", separated2, separated2_pixels)?.ok_or("the Light2 clip has no image")?;
+        let x1 = required("Light1", separated1, separated1_pixels)?;
+        let x2 = required("Light2", separated2, separated2_pixels)?;
         let out = PixelsMut::new("Output", out, out_pixels)?;
         render::relight_lights([*light1, *light2], *window, [&x1, &x2], out)
     })
+}
+
+/// A clip's image that must be there.
+fn required<'a>(clip: &'static str, desc: &ImageDesc, bytes: &'a [u8]) -> Result<Pixels<'a>, String> {
+    Pixels::new(clip, desc, bytes)?.ok_or_else(|| format!("the {clip} clip has no image"))
 }
 
 /// Run an entry point so that neither a panic nor an error escapes as anything but a message.

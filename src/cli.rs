@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-use clap::{ArgAction, Parser, Subcommand};
+use clap::{ArgAction, Args, Parser, Subcommand};
+use symlight_core::SolveOptions;
 
 /// Capture, relight and edit on-set lighting from symmetric-lighting photographs.
 #[derive(Debug, Parser)]
@@ -18,6 +19,37 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// How to solve: the flags `solve` and `ingest` share.
+#[derive(Debug, Clone, Args)]
+pub struct SolveFlags {
+    /// The colour space to solve in (default: the config's scene_linear role).
+    #[arg(long, value_name = "NAME")]
+    pub working_space: Option<String>,
+    /// Treat NaN or infinite pixels as unlit (counted in the log) instead of failing.
+    #[arg(long)]
+    pub allow_non_finite: bool,
+    /// Do not estimate and undo the camera's movement between frames.
+    #[arg(long)]
+    pub no_align: bool,
+    /// Keep the reflectance as each pixel's solve gives it, instead of filtering it by the
+    /// noise model (which takes out the noise the light colours amplify).
+    #[arg(long)]
+    pub no_denoise: bool,
+}
+
+impl SolveFlags {
+    /// The library's options these flags ask for.
+    pub fn options(&self, lights: bool) -> SolveOptions {
+        SolveOptions {
+            allow_non_finite: self.allow_non_finite,
+            working_space: self.working_space.clone(),
+            lights,
+            align: !self.no_align,
+            denoise: !self.no_denoise,
+        }
+    }
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Solve a capture: frames → β per fixture and the reflectance image, in one EXR.
@@ -27,23 +59,12 @@ pub enum Command {
         /// The solved EXR to write.
         #[arg(short, long)]
         output: PathBuf,
-        /// Treat NaN or infinite pixels as unlit (counted in the log) instead of failing.
-        #[arg(long)]
-        allow_non_finite: bool,
         /// Write each fixture's separated image (light.FIXTURE.R/G/B) even where it adds nothing
         /// to β and the reflectance.
         #[arg(long)]
         lights: bool,
-        /// Do not estimate and undo the camera's movement between frames.
-        #[arg(long)]
-        no_align: bool,
-        /// Keep the reflectance as each pixel's solve gives it, instead of filtering it by the
-        /// noise model (which takes out the noise the light colours amplify).
-        #[arg(long)]
-        no_denoise: bool,
-        /// The colour space to solve in (default: the config's scene_linear role).
-        #[arg(long, value_name = "NAME")]
-        working_space: Option<String>,
+        #[command(flatten)]
+        solve: SolveFlags,
     },
     /// The whole per-capture job: solve, then the solved EXR, a USD light rig and previews in OUT/NAME/.
     Ingest {
@@ -55,19 +76,8 @@ pub enum Command {
         /// Looks to add as USD variants and previews (schemas/looks.schema.json).
         #[arg(long, value_name = "LOOKS.json")]
         looks: Option<PathBuf>,
-        /// The colour space to solve in (default: the config's scene_linear role).
-        #[arg(long, value_name = "NAME")]
-        working_space: Option<String>,
-        /// Treat NaN or infinite pixels as unlit instead of failing.
-        #[arg(long)]
-        allow_non_finite: bool,
-        /// Do not estimate and undo the camera's movement between frames.
-        #[arg(long)]
-        no_align: bool,
-        /// Keep the reflectance as each pixel's solve gives it, instead of filtering it by the
-        /// noise model (which takes out the noise the light colours amplify).
-        #[arg(long)]
-        no_denoise: bool,
+        #[command(flatten)]
+        solve: SolveFlags,
     },
     /// Watch set storage and ingest every capture set exactly once per content (into OUT/NAME/).
     Watch(WatchArgs),
@@ -151,7 +161,7 @@ pub enum Command {
         /// A calibration frame: fixture FIXTURE alone, in its colour of schedule frame K, on the
         /// grey card (repeatable).
         #[arg(long = "frame", value_name = "K:FIXTURE=FILE", value_parser = crate::commands::calibrate::parse_measurement, required = true)]
-        frames: Vec<crate::commands::calibrate::Measurement>,
+        frames: Vec<symlight_core::calibrate::Measurement>,
         /// A dark frame (every fixture off) to take off each calibration frame.
         #[arg(long, value_name = "FILE")]
         dark: Option<PathBuf>,

@@ -143,7 +143,7 @@ fn non_finite_pixels_are_counted_and_refused_unless_allowed() {
     // An invalid pixel is unlit (S = 0): flagged, and its shares filled in from its neighbours.
     let p = 5 * 48 + 7;
     assert_eq!(solved.reflectance.channels[0][p], 0.0);
-    assert_eq!(solved.confidence.as_ref().unwrap().channels[0][p], 1.0, "an invalid pixel is flagged");
+    assert_eq!(solved.beta_sigma.as_ref().unwrap().channels[0][p], 1.0, "an invalid pixel is flagged");
     let neighbours = (solved.beta.channels[0][p - 1] + solved.beta.channels[0][p + 1]) / 2.0;
     assert!((solved.beta.channels[0][p] - neighbours).abs() < 0.05, "filled from its neighbours");
 }

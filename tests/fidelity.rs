@@ -8,13 +8,11 @@ use std::ffi::OsStr;
 
 use symlight_core::colour::LinearSpaces;
 use symlight_core::eval::compare;
-use symlight_core::manifest::Manifest;
-use symlight_core::relight::{relight, Look};
 use symlight_core::scene::{add_noise, compose, render, PointLight, Scene, SceneSpec};
-use symlight_core::schedule::Schedule;
-use symlight_core::separate::{estimate, estimate_noise, EstimateOptions, NoiseModel};
-use symlight_core::solve::solve;
-use symlight_core::{io, Image, Solved};
+use symlight_core::{
+    estimate, estimate_noise, io, relight, solve, EstimateOptions, Image, Look, NoiseModel, ResolvedManifest, Schedule,
+    Solved,
+};
 
 use crate::util::{solve as cli_solve, succeeds, symlight, temp, write_capture, CaptureOptions, FrameSpec};
 
@@ -33,7 +31,7 @@ fn scene(n: usize, specular: f32) -> Scene {
     render(&spec)
 }
 
-fn manifest(schedule: &[Vec<[f32; 3]>]) -> Manifest {
+fn manifest(schedule: &[Vec<[f32; 3]>]) -> ResolvedManifest {
     let n = schedule[0].len();
     let frames: Vec<serde_json::Value> = schedule
         .iter()
@@ -46,7 +44,7 @@ fn manifest(schedule: &[Vec<[f32; 3]>]) -> Manifest {
         .collect();
     let text = serde_json::json!({"symlight": 1, "name": "fidelity", "colorspace": "ACEScg",
         "fixtures": NAMES[..n], "frames": frames});
-    Manifest::parse(&text.to_string(), "fidelity.json".as_ref()).unwrap()
+    ResolvedManifest::parse(&text.to_string(), "fidelity.json".as_ref()).unwrap()
 }
 
 /// Solve `scene` captured under `schedule` with noise `sigma`; returns the solved capture with
@@ -400,7 +398,7 @@ fn calibrate_recovers_the_fixture_colours_from_grey_card_frames_to_one_percent()
         out.clone().into(),
     ]);
     succeeds(&symlight(&args));
-    let calibrated = Manifest::parse(&std::fs::read_to_string(&out).unwrap(), &out).unwrap();
+    let calibrated = ResolvedManifest::parse(&std::fs::read_to_string(&out).unwrap(), &out).unwrap();
     // Up to one scale per fixture (its distance to the card, which the solve absorbs), every
     // measured colour matches the real one to 1% in every channel, in both frames.
     for (i, name) in ["key", "fill"].iter().enumerate() {
@@ -465,7 +463,7 @@ fn clipped_highlights_are_masked_filled_and_flagged_without_smearing() {
     let masked = mask.iter().filter(|m| **m).count();
     assert!(masked > 50, "the white level should clip some pixels ({masked})");
     // Flagged; shares valid; filled, not garbage.
-    let confidence = &clipped.confidence.as_ref().unwrap().channels[0];
+    let confidence = &clipped.beta_sigma.as_ref().unwrap().channels[0];
     for p in (0..mask.len()).filter(|&p| mask[p]) {
         assert_eq!(confidence[p], 1.0, "pixel {p} is clipped but not flagged");
         let (b0, b1) = (clipped.beta.channels[0][p], clipped.beta.channels[1][p]);

@@ -4,15 +4,12 @@
 //! `cargo run -p symlight-core --example relight_in_memory`
 
 use symlight_core::colour::LinearSpaces;
-use symlight_core::manifest::Manifest;
-use symlight_core::relight::{relight, Look};
 use symlight_core::scene::{compose, render, SceneSpec};
-use symlight_core::schedule::Schedule;
-use symlight_core::{eval, solve::solve};
+use symlight_core::{eval, relight, solve, Look, ResolvedManifest, Schedule};
 
 fn main() -> Result<(), symlight_core::Error> {
     let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
-    let manifest = Manifest::parse(
+    let manifest = ResolvedManifest::parse(
         &serde_json::json!({
             "symlight": 1, "name": "example", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
             "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}},

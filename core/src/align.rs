@@ -139,6 +139,7 @@ fn residual(schedule: &Schedule, windows: &[Vec<Vec<f32>>], dark: Option<&Vec<Ve
 }
 
 /// Undo `shift` in place: the image afterwards shows frame 0's geometry.
+#[cfg(test)]
 pub fn undo(image: &mut Image, shift: Shift) {
     let (w, h) = (image.width, image.height);
     for plane in &mut image.channels {
@@ -336,7 +337,7 @@ fn solve_small(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::manifest::Manifest;
+    use crate::manifest::ResolvedManifest;
     use crate::scene::{compose, render, SceneSpec};
 
     #[test]
@@ -350,7 +351,7 @@ mod tests {
             .map(|(k, c)| serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": c[0], "fill": c[1]}}))
             .collect();
         let text = serde_json::json!({"symlight": 1, "name": "f", "colorspace": "ACEScg", "fixtures": ["key", "fill"], "frames": frames_json});
-        let manifest = Manifest::parse(&text.to_string(), "f.json".as_ref()).unwrap();
+        let manifest = ResolvedManifest::parse(&text.to_string(), "f.json".as_ref()).unwrap();
         let schedule = Schedule::compile(&manifest).unwrap();
         let flickers = [1.0f32, 1.06, 0.93];
         let frames: Vec<Image> =
@@ -367,7 +368,8 @@ mod tests {
         let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
         let text = serde_json::json!({"symlight": 1, "name": "a", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
             "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}}, {"image": "B.exr", "emit": {"key": fill, "fill": key}}]});
-        let schedule = Schedule::compile(&Manifest::parse(&text.to_string(), "a.json".as_ref()).unwrap()).unwrap();
+        let schedule =
+            Schedule::compile(&ResolvedManifest::parse(&text.to_string(), "a.json".as_ref()).unwrap()).unwrap();
         let a = compose(&scene, &[key, fill], false, 1.0);
         let b0 = compose(&scene, &[fill, key], false, 1.0);
         for shift in [Shift { dx: 1.5, dy: -0.75 }, Shift { dx: -2.25, dy: 0.5 }] {

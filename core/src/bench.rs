@@ -11,7 +11,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::manifest::Manifest;
+use crate::manifest::ResolvedManifest;
 use crate::relight::{relight_planes, Coefficients, Look};
 use crate::schedule::Schedule;
 use crate::solve::solve_planes;
@@ -28,6 +28,12 @@ pub struct Timing {
     pub ratio: f64,
     /// Bytes the kernel reads plus writes per run.
     pub bytes: usize,
+}
+
+impl Timing {
+    fn new(seconds: f64, floor_seconds: f64, bytes: usize) -> Self {
+        Timing { seconds, floor_seconds, ratio: seconds / floor_seconds, bytes }
+    }
 }
 
 /// The whole benchmark.
@@ -119,7 +125,7 @@ pub fn floor(bytes: usize, runs: usize) -> f64 {
     })
 }
 
-fn cyclic_manifest() -> Manifest {
+fn cyclic_manifest() -> ResolvedManifest {
     let palette = [[0.9, 0.15, 0.1], [0.15, 0.8, 0.2], [0.1, 0.2, 0.9]];
     let fixtures = ["key", "fill", "rim"];
     let frames: Vec<serde_json::Value> = (0..3)
@@ -130,15 +136,15 @@ fn cyclic_manifest() -> Manifest {
         })
         .collect();
     let text = serde_json::json!({"symlight": 1, "name": "bench3", "colorspace": "lin_rec709", "fixtures": fixtures, "frames": frames});
-    Manifest::parse(&text.to_string(), std::path::Path::new("bench3")).expect("the bench manifest is valid")
+    ResolvedManifest::parse(&text.to_string(), std::path::Path::new("bench3")).expect("the bench manifest is valid")
 }
 
-fn swap_manifest() -> Manifest {
+fn swap_manifest() -> ResolvedManifest {
     let text = serde_json::json!({
         "symlight": 1, "name": "bench", "colorspace": "lin_rec709", "fixtures": ["key", "fill"],
         "frames": [ {"image": "A.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.08, 0.23]}},
                     {"image": "B.exr", "emit": {"key": [0.07, 0.08, 0.23], "fill": [0.77, 0.11, 0.19]}} ] });
-    Manifest::parse(&text.to_string(), std::path::Path::new("bench")).expect("the bench manifest is valid")
+    ResolvedManifest::parse(&text.to_string(), std::path::Path::new("bench")).expect("the bench manifest is valid")
 }
 
 fn plane(len: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> Vec<f32> {
@@ -146,6 +152,23 @@ fn plane(len: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> Vec<f32> {
 }
 
 /// Run the benchmark at `width × height`, `runs` timed runs per median; `step` is told what runs.
+/// The N = 3 cyclic solve against its floor.
+fn solve_three_fixtures(width: usize, height: usize, runs: usize, step: &mut impl FnMut(&str)) -> Timing {
+    let len = width * height;
+    step("solve, 3 fixtures");
+    let cyclic = Schedule::compile(&cyclic_manifest()).expect("the cyclic schedule solves");
+    let frames3: Vec<Vec<f32>> = (0..9).map(|p| plane(len, |i| 0.1 + ((i * 7 + p * 13) % 97) as f32 / 120.0)).collect();
+    let frame3_refs: Vec<&[f32]> = frames3.iter().map(Vec::as_slice).collect();
+    let (mut beta3, mut reflectance3) = (Image::zeros(width, height, 3), Image::zeros(width, height, 3));
+    let seconds =
+        time(runs, || solve_planes(&cyclic, &frame3_refs, None, &mut beta3.channels, &mut reflectance3.channels));
+    let bytes = (9 + 6) * len * 4;
+    step("solve, 3 fixtures, floor");
+    Timing::new(seconds, floor(bytes / 2, runs), bytes)
+}
+
+/// Time every kernel at `width`×`height` (the median of `runs`), each against the copy floor of
+/// its bytes; `step` names each stage as it starts, for a progress display.
 pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str)) -> Report {
     let len = width * height;
     let manifest = swap_manifest();
@@ -164,17 +187,7 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     step("solve floor");
     let solve_floor = floor(solve_bytes / 2, runs);
 
-    step("solve, 3 fixtures");
-    let cyclic = Schedule::compile(&cyclic_manifest()).expect("the cyclic schedule solves");
-    let frames3: Vec<Vec<f32>> = (0..9).map(|p| plane(len, |i| 0.1 + ((i * 7 + p * 13) % 97) as f32 / 120.0)).collect();
-    let frame3_refs: Vec<&[f32]> = frames3.iter().map(Vec::as_slice).collect();
-    let (mut beta3, mut reflectance3) = (Image::zeros(width, height, 3), Image::zeros(width, height, 3));
-    let solve3_seconds =
-        time(runs, || solve_planes(&cyclic, &frame3_refs, None, &mut beta3.channels, &mut reflectance3.channels));
-    let solve3_bytes = (9 + 6) * plane_bytes;
-    step("solve, 3 fixtures, floor");
-    let solve3_floor = floor(solve3_bytes / 2, runs);
-    drop((frames3, beta3, reflectance3));
+    let solve3 = solve_three_fixtures(width, height, runs, &mut step);
 
     step("relight");
     let mut look = Look::captured(&manifest);
@@ -192,15 +205,15 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     step("noise-aware estimate");
     let images: Vec<Image> =
         frames.chunks(3).map(|planes| Image { width, height, channels: planes.to_vec() }).collect();
-    let options = crate::separate::EstimateOptions {
-        noise: Some(crate::separate::NoiseModel { read: 1e-3, shot: 0.0 }),
+    let options = crate::pipeline::EstimateOptions {
+        noise: Some(crate::noise::NoiseModel { read: 1e-3, shot: 0.0 }),
         filter_reflectance: true,
         ..Default::default()
     };
     let mut filtered = reflectance.clone();
     let estimate_seconds = time(runs.min(5), || {
         filtered.channels.clone_from(&reflectance.channels);
-        crate::separate::estimate(&schedule, &images, None, &beta, &mut filtered, &options);
+        crate::pipeline::estimate(&schedule, &images, None, &beta, &mut filtered, &options);
     });
     drop((images, filtered));
     let estimate_bytes = (11 + 10) * plane_bytes;
@@ -210,12 +223,7 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     step("poisson");
     let poisson = poisson(width, height, runs.min(7));
 
-    let timing = |seconds: f64, floor_seconds: f64, bytes: usize| Timing {
-        seconds,
-        floor_seconds,
-        ratio: seconds / floor_seconds,
-        bytes,
-    };
+    let timing = Timing::new;
     Report {
         width,
         height,
@@ -223,7 +231,7 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
         runs,
         relight: timing(relight_seconds, relight_floor, relight_bytes),
         solve: timing(solve_seconds, solve_floor, solve_bytes),
-        solve3: timing(solve3_seconds, solve3_floor, solve3_bytes),
+        solve3,
         estimate: timing(estimate_seconds, estimate_floor, estimate_bytes),
         poisson,
     }

@@ -170,7 +170,7 @@ mod tests {
         let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
             "frames": [{"image": "A.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.08, 0.23]}},
                        {"image": "B.exr", "emit": {"key": [0.07, 0.08, 0.23], "fill": [0.77, 0.11, 0.19]}}]});
-        let manifest = crate::manifest::Manifest::parse(&text.to_string(), "t.json".as_ref()).unwrap();
+        let manifest = crate::manifest::ResolvedManifest::parse(&text.to_string(), "t.json".as_ref()).unwrap();
         let schedule = Schedule::compile(&manifest).unwrap();
         let (beta_key, s) = (0.3f32, [0.9f32, 0.5, 0.4]);
         let frame = |key: [f32; 3], fill: [f32; 3]| Image {

@@ -8,34 +8,32 @@
 //! `i` alone gives under unit white light. The paper's model writes `X_i = S ⊙ β_i`: one
 //! reflectance-and-shading image `S` and per-pixel shares `β_i ≥ 0`, `Σ β_i = 1`.
 //!
-//! Data flows through small modules, each with one job:
+//! The crate is layered; a module imports only from its own layer or below (checked by
+//! `core/tests/architecture.rs`, which also prints the graph into `docs/architecture.md`):
 //!
-//! - [`manifest`]: the capture manifest (serde types, schema check, path safety);
-//! - [`schedule`]: the manifest's colour schedule compiled once into per-channel matrices;
-//! - [`solve`]: frames → β per fixture and the reflectance `S` (row-parallel, branch-light);
-//! - [`denoise`]: the noise-aware estimate of `S` (a local Wiener filter across channels);
-//! - [`separate`]: per-channel separation of each fixture's image, blended with the β model by
-//!   the sensor noise model;
-//! - [`relight`]: β and `S` → a frame under any new colours and gains;
-//! - [`looks`]: named looks files shared by relight and the USD rig;
-//! - [`io`]: EXR in and out (the `exr` crate), PNG previews, atomic writes;
-//! - [`scene`]: the generator of test scenes that returns each fixture's image alone;
-//! - [`eval`]: CIEDE2000 and error statistics;
-//! - [`bench`](mod@bench): kernel timings against the memory-bandwidth floor.
+//! - **data**: [`Image`], [`manifest`] ([`Manifest`] → [`ResolvedManifest`]), [`Schedule`] (the
+//!   colour schedule compiled once), [`NoiseModel`], [`Solved`], a seeded RNG;
+//! - **edges**: [`colour`] (OpenColorIO or built-in matrices), [`io`] (EXR through the `exr`
+//!   crate, OpenImageIO, PNG previews, atomic writes), [`eval`] (CIEDE2000);
+//! - **kernels**: the per-pixel solve ([`solve`], [`solve_span`], [`FixedSchedule`]), relight
+//!   ([`relight()`], [`relight_span`]) and unmixing, fused and allocation-free;
+//! - **stages**: alignment, clipping, the noise estimate ([`estimate_noise`]), the S filter,
+//!   separation, light editing ([`edit`]), [`looks`], grey-card [`calibrate`];
+//! - **pipeline**: [`pipeline`], the one place that knows the order of the stages
+//!   ([`solve_capture`]).
 //!
-//! Pixels live in planar [`Image`] buffers; file formats stay at the edges.
+//! The test-scene generator (`scene`, feature `scene`) and kernel benchmarks (`bench`, feature
+//! `bench`) are for the tests and the CLI; a library caller such as the OpenFX plugin builds
+//! without them.
 //!
 //! # Example: solve a swapped pair in memory and relight it
 //!
 //! ```
-//! use symlight_core::manifest::Manifest;
-//! use symlight_core::relight::{relight, Look};
 //! use symlight_core::scene::{compose, render, SceneSpec};
-//! use symlight_core::schedule::Schedule;
-//! use symlight_core::{eval, colour::LinearSpaces, solve::solve};
+//! use symlight_core::{eval, colour::LinearSpaces, relight, solve, Look, ResolvedManifest, Schedule};
 //!
 //! let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
-//! let manifest = Manifest::parse(&serde_json::json!({
+//! let manifest = ResolvedManifest::parse(&serde_json::json!({
 //!     "symlight": 1, "name": "doc", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
 //!     "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}},
 //!                {"image": "B.exr", "emit": {"key": fill, "fill": key}}]
@@ -60,25 +58,54 @@
 #![cfg_attr(any(feature = "ocio", feature = "oiio"), deny(unsafe_code))]
 #![warn(missing_docs)]
 
-pub mod align;
-pub mod bench;
-pub mod clip;
-pub mod colour;
-pub mod denoise;
-pub mod edit;
+// Data.
 mod error;
-pub mod eval;
 mod image;
-pub mod io;
-pub mod looks;
 pub mod manifest;
-pub mod relight;
-pub mod scene;
-pub mod schedule;
+mod noise;
+mod rng;
+mod schedule;
 mod schema;
-pub mod separate;
-pub mod solve;
+mod solved;
+
+// Edges: colour management, files, evaluation.
+pub mod colour;
+pub mod eval;
+pub mod io;
+
+// Kernels.
+mod relight;
+mod solve;
+mod unmix;
+
+// Stages.
+mod align;
+pub mod calibrate;
+mod clip;
+mod denoise;
+pub mod edit;
+pub mod looks;
+mod noise_estimate;
+mod separate;
+
+// The pipeline.
+pub mod pipeline;
+
+// For the tests and the CLI.
+#[cfg(feature = "bench")]
+pub mod bench;
+#[cfg(any(test, feature = "scene"))]
+pub mod scene;
 
 pub use error::{Error, Result};
 pub use image::Image;
-pub use solve::Solved;
+pub use manifest::{Capture, Manifest, ResolvedManifest};
+pub use noise::NoiseModel;
+pub use noise_estimate::estimate_noise;
+pub use pipeline::{estimate, solve_capture, EstimateOptions, SolveOptions};
+pub use relight::{fixture_index, relight, relight_pixel, relight_planes, relight_span, Coefficients, Look};
+pub use rng::Rng;
+pub use schedule::Schedule;
+pub use separate::{separate, Separation};
+pub use solve::{solve, solve_planes, solve_span, FixedSchedule};
+pub use solved::Solved;

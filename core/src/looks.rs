@@ -7,7 +7,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::colour::ColourSystem;
-use crate::manifest::{Emit, Manifest};
+use crate::manifest::{Emit, ResolvedManifest};
 use crate::relight::{fixture_index, Look};
 use crate::schema::Schema;
 use crate::{Error, Result};
@@ -42,13 +42,18 @@ static LOOKS_SCHEMA: Schema = Schema::new(SCHEMA);
 
 /// Read a looks file and resolve it for `manifest` (a solved capture's, in its working space):
 /// colours are converted from the file's `colorspace` to the working space through `system`.
-pub fn load(path: &Path, manifest: &Manifest, system: &dyn ColourSystem) -> Result<Vec<NamedLook>> {
+pub fn load(path: &Path, manifest: &ResolvedManifest, system: &dyn ColourSystem) -> Result<Vec<NamedLook>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse(&text, path, manifest, system)
 }
 
 /// [`load`] on text already read; `path` names the file in errors.
-pub fn parse(text: &str, path: &Path, manifest: &Manifest, system: &dyn ColourSystem) -> Result<Vec<NamedLook>> {
+pub fn parse(
+    text: &str,
+    path: &Path,
+    manifest: &ResolvedManifest,
+    system: &dyn ColourSystem,
+) -> Result<Vec<NamedLook>> {
     let fail = |message: String| Error::manifest(path, message);
     let value: serde_json::Value = serde_json::from_str(text).map_err(|e| fail(format!("not valid JSON: {e}")))?;
     LOOKS_SCHEMA.check(&value, path)?;
@@ -81,12 +86,12 @@ mod tests {
     use super::*;
     use crate::colour::LinearSpaces;
 
-    fn manifest() -> Manifest {
+    fn manifest() -> ResolvedManifest {
         let text = serde_json::json!({
             "symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
             "frames": [ {"image": "A.exr", "emit": {"key": [0.7, 0.2, 0.1], "fill": [0.1, 0.2, 0.7]}},
                         {"image": "B.exr", "emit": {"key": [0.1, 0.2, 0.7], "fill": [0.7, 0.2, 0.1]}} ] });
-        Manifest::parse(&text.to_string(), Path::new("m.json")).unwrap()
+        ResolvedManifest::parse(&text.to_string(), Path::new("m.json")).unwrap()
     }
 
     #[test]

@@ -11,8 +11,9 @@ use std::path::{Component, Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::colour::{kelvin_to_xyz, ColourSystem};
+use crate::error::{Error, Result};
+use crate::noise::NoiseModel;
 use crate::schema::Schema;
-use crate::{Error, Result};
 
 /// The JSON Schema every manifest must satisfy (the file under `schemas/`, compiled in).
 pub const SCHEMA: &str = include_str!("../../schemas/capture.schema.json");
@@ -51,7 +52,7 @@ pub struct Manifest {
     pub white_level: Option<f32>,
     /// The sensor's noise, in the working space's units (estimated from the frames if absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub noise: Option<crate::separate::NoiseModel>,
+    pub noise: Option<NoiseModel>,
 }
 
 /// The kind of a fixture, as the USD rig represents it.
@@ -169,18 +170,8 @@ impl Manifest {
         Ok(manifest)
     }
 
-    /// The RGB fixture `fixture` (an index into `fixtures`) gave in frame `frame`, in the
-    /// manifest's working colours (see [`Manifest::in_working_space`]); off is black.
-    pub fn emit(&self, frame: usize, fixture: usize) -> [f32; 3] {
-        match self.frames[frame].emit.get(&self.fixtures[fixture]) {
-            Some(Emit::Rgb(rgb)) => *rgb,
-            Some(Emit::Temperature { .. }) => panic!("emit colours must be resolved with in_working_space first"),
-            None => [0.0; 3],
-        }
-    }
-
     /// Whether every colour is RGB in one space (what [`Manifest::in_working_space`] returns).
-    pub fn is_resolved(&self) -> bool {
+    fn is_resolved(&self) -> bool {
         self.emit_colorspace.is_none()
             && self.frames.iter().all(|f| f.colorspace.is_none() && f.emit.values().all(|e| matches!(e, Emit::Rgb(_))))
     }
@@ -188,7 +179,7 @@ impl Manifest {
     /// This manifest with every emit colour converted to RGB in `working` (temperatures through
     /// D65-adapted XYZ), `colorspace` set to `working`, and no per-frame or emit colour spaces:
     /// the form the solver and a solved file hold. `path` names the manifest in errors.
-    pub fn in_working_space(&self, system: &dyn ColourSystem, working: &str, path: &Path) -> Result<Manifest> {
+    pub fn in_working_space(&self, system: &dyn ColourSystem, working: &str, path: &Path) -> Result<ResolvedManifest> {
         let emit_space = self.emit_colorspace.as_deref().unwrap_or(&self.colorspace);
         let pointer = if self.emit_colorspace.is_some() { "/emit_colorspace" } else { "/colorspace" };
         let emit_space = system.canonical(emit_space).map_err(|e| Error::manifest(path, format!("{pointer}: {e}")))?;
@@ -203,7 +194,7 @@ impl Manifest {
         }
         resolved.colorspace = working.to_string();
         resolved.emit_colorspace = None;
-        Ok(resolved)
+        Ok(ResolvedManifest(resolved))
     }
 
     /// The rules the schema cannot express.
@@ -244,6 +235,55 @@ impl Manifest {
 }
 
 static CAPTURE_SCHEMA: Schema = Schema::new(SCHEMA);
+
+/// A manifest whose colours are all RGB in its `colorspace` (no temperatures, no per-frame or
+/// emit colour spaces): the form the solver compiles and a solved file holds. Only
+/// [`Manifest::in_working_space`] and [`ResolvedManifest::new`] make one, so code holding one
+/// can read every emit colour without a failure case.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct ResolvedManifest(Manifest);
+
+impl ResolvedManifest {
+    /// A manifest already in resolved form (a solved file's, or one written with RGB colours in
+    /// `colorspace` only); refused, naming `path`, if a colour still needs converting.
+    pub fn new(manifest: Manifest, path: &Path) -> Result<ResolvedManifest> {
+        if !manifest.is_resolved() {
+            return Err(Error::manifest(
+                path,
+                "the colours must be RGB in \"colorspace\" (no temperatures, emit_colorspace or per-frame colorspace); convert them with Manifest::in_working_space",
+            ));
+        }
+        Ok(ResolvedManifest(manifest))
+    }
+
+    /// Parse a manifest whose colours are already resolved (see [`ResolvedManifest::new`]).
+    pub fn parse(text: &str, path: &Path) -> Result<ResolvedManifest> {
+        ResolvedManifest::new(Manifest::parse(text, path)?, path)
+    }
+
+    /// The RGB fixture `fixture` (an index into `fixtures`) gave in frame `frame`; off is black.
+    pub fn emit(&self, frame: usize, fixture: usize) -> [f32; 3] {
+        match self.0.frames[frame].emit.get(&self.0.fixtures[fixture]) {
+            Some(Emit::Rgb(rgb)) => *rgb,
+            // Unreachable by construction; black keeps the API total.
+            Some(Emit::Temperature { .. }) | None => [0.0; 3],
+        }
+    }
+
+    /// The manifest itself.
+    pub fn into_inner(self) -> Manifest {
+        self.0
+    }
+}
+
+impl std::ops::Deref for ResolvedManifest {
+    type Target = Manifest;
+
+    fn deref(&self) -> &Manifest {
+        &self.0
+    }
+}
 
 /// A manifest loaded from disk, with its folder, so frame paths can be resolved safely.
 #[derive(Debug, Clone)]
@@ -329,9 +369,17 @@ mod tests {
     fn the_issue_example_parses() {
         let m = parse(GOOD).unwrap();
         assert_eq!(m.fixtures, ["key", "fill"]);
-        assert_eq!(m.emit(1, 0), [0.07, 0.08, 0.23]);
+        let resolved = ResolvedManifest::new(m.clone(), Path::new("shot/capture.json")).unwrap();
+        assert_eq!(resolved.emit(1, 0), [0.07, 0.08, 0.23]);
         assert_eq!(m.frames[0].exposure, 1.0);
         assert_eq!(m.ambient.as_deref(), Some("dark.exr"));
+    }
+
+    #[test]
+    fn a_temperature_is_not_taken_for_resolved() {
+        let warm = GOOD.replacen("\"key\": [0.77, 0.11, 0.19]", "\"key\": {\"kelvin\": 3200}", 1);
+        let err = ResolvedManifest::new(parse(&warm).unwrap(), Path::new("m.json")).unwrap_err().to_string();
+        assert!(err.starts_with("m.json: the colours must be RGB"), "{err}");
     }
 
     #[test]

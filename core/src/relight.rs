@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 
 use crate::image::{chunk_planes_mut, window};
-use crate::manifest::Manifest;
+use crate::manifest::{Manifest, ResolvedManifest};
 use crate::{Error, Image, Result, Solved};
 
 const CHUNK: usize = 4096;
@@ -25,12 +25,12 @@ pub struct Look {
 
 impl Look {
     /// The look the capture was shot in: frame 0's colours, unit gains, ambient on.
-    pub fn captured(manifest: &Manifest) -> Look {
+    pub fn captured(manifest: &ResolvedManifest) -> Look {
         Look::frame(manifest, 0)
     }
 
     /// The colours of frame `k` of the schedule.
-    pub fn frame(manifest: &Manifest, k: usize) -> Look {
+    pub fn frame(manifest: &ResolvedManifest, k: usize) -> Look {
         let n = manifest.fixtures.len();
         Look { colours: (0..n).map(|i| manifest.emit(k, i)).collect(), gains: vec![1.0; n], ambient: true }
     }
@@ -73,7 +73,7 @@ pub fn relight(solved: &Solved, look: &Look) -> Image {
     let coefficients = Coefficients::new(look, exposure);
     if let Some(lights) = &solved.lights {
         let ambient = solved.ambient.as_ref().filter(|_| look.ambient);
-        return crate::separate::relight_lights(lights, &coefficients.per_fixture, coefficients.ambient, ambient);
+        return relight_lights(lights, &coefficients.per_fixture, coefficients.ambient, ambient);
     }
     relight_planes(&coefficients, &beta, &reflectance, ambient.as_deref(), &mut out.channels);
     out
@@ -210,4 +210,28 @@ fn add_ambient(gain: f32, ambient: &[&[f32]], out: [&mut [f32]; 3]) {
             *o += gain * a;
         }
     }
+}
+
+/// Relight from separated lights: `out(c) = g₀ · (Σ_i gain_i · colour_i(c) · X_i(c) + A(c))`.
+fn relight_lights(lights: &Image, per_fixture: &[Vec<f32>; 3], ambient_gain: f32, ambient: Option<&Image>) -> Image {
+    let (width, height) = (lights.width, lights.height);
+    let mut out = Image::zeros(width, height, 3);
+    for (c, plane) in out.channels.iter_mut().enumerate() {
+        let k = &per_fixture[c];
+        plane.par_chunks_mut(CHUNK).enumerate().for_each(|(j, chunk)| {
+            let start = j * CHUNK;
+            for (i, coefficient) in k.iter().enumerate() {
+                let light = &lights.channels[3 * i + c][start..start + chunk.len()];
+                for (o, x) in chunk.iter_mut().zip(light) {
+                    *o += coefficient * x;
+                }
+            }
+            if let Some(ambient) = ambient {
+                for (o, a) in chunk.iter_mut().zip(&ambient.channels[c][start..]) {
+                    *o += ambient_gain * a;
+                }
+            }
+        });
+    }
+    out
 }

@@ -9,7 +9,7 @@
 //! `(L2² − L1²)²`, which makes the pooled estimate in [`crate::solve`] exactly the paper's
 //! least-squares formula; a channel where the colours agree gets weight 0.
 
-use crate::manifest::Manifest;
+use crate::manifest::ResolvedManifest;
 use crate::{Error, Result};
 
 /// A channel whose relative Gram determinant is below this tells the fixtures nothing.
@@ -38,13 +38,23 @@ pub struct Schedule {
 
 impl Schedule {
     /// Compile a manifest's schedule; refuses one where no channel tells the fixtures apart.
-    pub fn compile(manifest: &Manifest) -> Result<Schedule> {
-        if !manifest.is_resolved() {
-            return Err(Error::Invalid(
-                "the manifest's colours must be converted to one space first (Manifest::in_working_space)".into(),
-            ));
-        }
+    pub fn compile(manifest: &ResolvedManifest) -> Result<Schedule> {
         let (n, k) = (manifest.fixtures.len(), manifest.frames.len());
+        let emit: Vec<Vec<[f32; 3]>> = (0..k).map(|f| (0..n).map(|i| manifest.emit(f, i)).collect()).collect();
+        let exposure: Vec<f32> = manifest.frames.iter().map(|f| f.exposure).collect();
+        Schedule::from_colours(&manifest.fixtures, &emit, &exposure)
+    }
+
+    /// Compile a schedule from its colours directly: `emit[k][i]` is fixture `i`'s RGB in frame
+    /// `k`, `exposure[k]` frame `k`'s exposure, `fixtures` the names errors use. What the OpenFX
+    /// plugin calls on every render, without a manifest to write and check.
+    pub fn from_colours(fixtures: &[String], emit: &[Vec<[f32; 3]>], exposure: &[f32]) -> Result<Schedule> {
+        let (n, k) = (fixtures.len(), emit.len());
+        if exposure.len() != k || emit.iter().any(|frame| frame.len() != n) {
+            return Err(Error::Invalid(format!(
+                "a schedule of {k} frames needs {k} exposures and {n} colours per frame"
+            )));
+        }
         if k < n {
             return Err(Error::Schedule(format!(
                 "{k} frames cannot separate {n} fixtures: the schedule needs at least one frame per fixture"
@@ -56,14 +66,13 @@ impl Schedule {
         let mut independence = [0.0f64; 3];
         let mut confused: Vec<Vec<usize>> = Vec::new();
         for c in 0..3 {
-            let design: Vec<Vec<f64>> =
-                (0..k).map(|f| (0..n).map(|i| f64::from(manifest.emit(f, i)[c])).collect()).collect();
+            let design: Vec<Vec<f64>> = (0..k).map(|f| (0..n).map(|i| f64::from(emit[f][i][c])).collect()).collect();
             let compiled = compile_channel(&design)
                 .map_err(|why| Error::Schedule(format!("the {} channel: {why}", CHANNEL_NAMES[c])))?;
             unmix[c] = (0..n)
                 .flat_map(|i| {
                     let row = &compiled.pinv[i];
-                    (0..k).map(move |f| (row[f] / f64::from(manifest.frames[f].exposure)) as f32)
+                    (0..k).map(move |f| (row[f] / f64::from(exposure[f])) as f32)
                 })
                 .collect();
             ambient[c] = compiled.pinv.iter().map(|row| row.iter().sum::<f64>() as f32).collect();
@@ -75,10 +84,10 @@ impl Schedule {
             // Name the fixtures no channel tells apart (in every channel's near-null space).
             let mut names: Vec<&str> = (0..n)
                 .filter(|i| confused.iter().all(|c: &Vec<usize>| c.contains(i)))
-                .map(|i| manifest.fixtures[i].as_str())
+                .map(|i| fixtures[i].as_str())
                 .collect();
             if names.len() < 2 {
-                names = manifest.fixtures.iter().map(String::as_str).collect();
+                names = fixtures.iter().map(String::as_str).collect();
             }
             return Err(Error::Schedule(format!(
                 "fixtures {} cannot be told apart: in every channel their colours across the frames are \
@@ -216,12 +225,12 @@ mod tests {
     use super::*;
     use std::path::Path;
 
-    fn swap_manifest(l1: [f32; 3], l2: [f32; 3]) -> Manifest {
+    fn swap_manifest(l1: [f32; 3], l2: [f32; 3]) -> ResolvedManifest {
         let text = serde_json::json!({
             "symlight": 1, "name": "t", "colorspace": "lin_rec709", "fixtures": ["key", "fill"],
             "frames": [ {"image": "A.exr", "emit": {"key": l1, "fill": l2}},
                         {"image": "B.exr", "emit": {"key": l2, "fill": l1}} ] });
-        Manifest::parse(&text.to_string(), Path::new("m.json")).unwrap()
+        ResolvedManifest::parse(&text.to_string(), Path::new("m.json")).unwrap()
     }
 
     #[test]

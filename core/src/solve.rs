@@ -9,7 +9,7 @@
 //! For the paper's two-frame swap, `S = (I1+I2)/(L1+L2)`, `w_c = (L2²−L1²)²`, and this is exactly
 //! the paper's pooled solution of `β·(I1+I2)(L2−L1) = I2·L2 − I1·L1`; it extends unchanged to more
 //! frames and fixtures. β is clamped to the physical range and renormalised (`Σ β_i = 1`); a pixel
-//! no light reaches gets equal shares and `S = 0` from the kernel; [`solve_capture`] then fills β
+//! no light reaches gets equal shares and `S = 0` from the kernel; [`crate::pipeline`] then fills β
 //! in from the surroundings there and where a frame is clipped ([`crate::clip`]).
 //!
 //! The kernel runs over chunks of pixels in parallel (rayon), each chunk a handful of
@@ -18,11 +18,11 @@
 
 use rayon::prelude::*;
 
-use crate::colour::ColourSystem;
-use crate::image::{chunk_planes_mut, window};
-use crate::manifest::{Capture, Manifest};
+use crate::error::{Error, Result};
+use crate::image::{chunk_planes_mut, window, Image};
+use crate::manifest::ResolvedManifest;
 use crate::schedule::Schedule;
-use crate::{io, Error, Image, Result};
+use crate::solved::Solved;
 
 /// Pixels per work item: small enough that a chunk's scratch stays in L1/L2.
 const CHUNK: usize = 4096;
@@ -30,255 +30,13 @@ const CHUNK: usize = 4096;
 /// Below this `Σ_c w_c S(c)²` a pixel counts as unlit.
 const UNLIT: f32 = 1e-24;
 
-/// A solved capture: everything later commands (relight, edit, export) need.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Solved {
-    /// The capture's manifest (fixtures, schedule colours, colour space).
-    pub manifest: Manifest,
-    /// Per fixture (manifest order), its share β of the light at each pixel.
-    pub beta: Image,
-    /// The reflectance-and-shading image `S` (RGB): the frames with the light colours divided out.
-    pub reflectance: Image,
-    /// The ambient (dark) frame, if the capture had one, at exposure 1.
-    pub ambient: Option<Image>,
-    /// Per fixture `i`, channel `c` (plane `3i + c`): its own light, separated per channel and
-    /// blended with the β model by the noise model ([`crate::separate`]); present when it adds to
-    /// β and `S` (or was asked for). Relight uses it when present.
-    pub lights: Option<Image>,
-    /// Per pixel, the predicted standard deviation of β under the noise model (1 where unlit).
-    pub confidence: Option<Image>,
-}
-
-impl Solved {
-    /// Image width in pixels.
-    pub fn width(&self) -> usize {
-        self.reflectance.width
-    }
-
-    /// Image height in pixels.
-    pub fn height(&self) -> usize {
-        self.reflectance.height
-    }
-}
-
-/// How [`solve_capture`] works.
-#[derive(Debug, Clone, Default)]
-pub struct SolveOptions {
-    /// Treat NaN/infinite pixels as unlit (counted and logged) instead of refusing the frame.
-    pub allow_non_finite: bool,
-    /// The space to solve in; default: the colour system's working space (scene_linear role).
-    pub working_space: Option<String>,
-    /// Keep the separated lights even where they add nothing to β and `S`.
-    pub lights: bool,
-    /// Do not estimate and undo the frames' translation and flicker gain against frame 0.
-    pub no_align: bool,
-    /// Keep `S` as each pixel's solve gives it, instead of filtering it by the noise model
-    /// ([`crate::denoise`]).
-    pub no_denoise: bool,
-}
-
-/// Read a capture's frames from disk, convert them to the working space and solve.
-pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &SolveOptions) -> Result<Solved> {
-    let manifest = &capture.manifest;
-    let at_manifest = |pointer: &str, e: String| Error::manifest(&capture.path, format!("{pointer}: {e}"));
-    let working = match &options.working_space {
-        Some(name) => system.canonical(name).map_err(|e| Error::Invalid(format!("--working-space: {e}")))?,
-        None => system.default_working_space(&manifest.colorspace).map_err(|e| at_manifest("/colorspace", e))?,
-    };
-    let resolved = manifest.in_working_space(system, &working, &capture.path)?;
-    let schedule = Schedule::compile(&resolved).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
-    let mut frames = io::read_capture_frames(capture)?;
-    let frame_spaces: Vec<(String, String)> = (0..frames.paths.len())
-        .map(|k| {
-            let (pointer, name) = match manifest.frames.get(k).and_then(|f| f.colorspace.as_deref()) {
-                Some(name) => (format!("/frames/{k}/colorspace"), name),
-                None => ("/colorspace".to_string(), manifest.colorspace.as_str()),
-            };
-            let canonical = system.canonical(name).map_err(|e| at_manifest(&pointer, e))?;
-            Ok((pointer, canonical))
-        })
-        .collect::<Result<_>>()?;
-    let mut invalid = 0;
-    for (image, path) in frames.images.iter().chain(frames.ambient.as_ref()).zip(&frames.paths) {
-        let (count, first) = image.non_finite();
-        if count > 0 && !options.allow_non_finite {
-            let (x, y) = first.unwrap_or_default();
-            return Err(Error::image(
-                path,
-                format!("{count} samples are NaN or infinite (first at pixel {x},{y}); fix the frame or pass --allow-non-finite to treat them as unlit"),
-            ));
-        }
-        invalid += count;
-    }
-    if invalid > 0 {
-        let pixels = zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
-        tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
-    }
-    // Clipping is judged on the values as stored, before any colour conversion (per frame, so
-    // each frame's mask can follow its alignment).
-    let stored: Vec<&Image> = frames.images.iter().collect();
-    let level = crate::clip::white_level(&stored, manifest.white_level);
-    let frame_masks: Option<Vec<Vec<u8>>> =
-        level.map(|l| stored.iter().map(|f| crate::clip::clipped_channels(&[f], l)).collect());
-    // A conversion into the working space mixes the channels: one clipped channel taints all.
-    let mixes_channels = frame_spaces.iter().any(|(_, space)| space != &working);
-    let images = frames.images.iter_mut().chain(frames.ambient.as_mut());
-    for (((image, path), format), (pointer, space)) in images.zip(&frames.paths).zip(&frames.formats).zip(&frame_spaces)
-    {
-        if format == "uint8" && system.is_linear(space) {
-            tracing::warn!(file = %path.display(), colorspace = %space,
-                "an 8-bit frame declared scene-linear ({pointer}): 8-bit files are almost always display-encoded (e.g. srgb_tx), and linear 8-bit bands in the shadows");
-        }
-        system
-            .convert_image(image, space, &working)
-            .map_err(|e| Error::image(path, format!("{space} → {working}: {e}")))?;
-    }
-    tracing::info!(working = %working, colour = %system.describe(), "frames in the working space");
-    let shifts = if options.no_align || frames.images.len() < 2 {
-        vec![crate::align::Shift::default(); frames.images.len()]
-    } else {
-        crate::align::estimate(&schedule, &frames.images, frames.ambient.as_ref())
-    };
-    let mut uncertainty: Vec<Option<Image>> = vec![None; frames.images.len()];
-    for (k, shift) in shifts.iter().enumerate().filter(|(_, s)| s.matters()) {
-        tracing::warn!(frame = k, dx = shift.dx, dy = shift.dy, file = %frames.paths[k].display(),
-            "the camera moved between frames: frame {k} is {:.2}, {:.2} px off frame 0; aligned (--no-align to keep it)", shift.dx, shift.dy);
-        uncertainty[k] = Some(crate::align::undo_with_uncertainty(&mut frames.images[k], *shift));
-    }
-    let mut gains = vec![1.0f32; frames.images.len()];
-    if !options.no_align {
-        let exposure: Vec<f32> = resolved.frames.iter().map(|f| f.exposure).collect();
-        let measured = crate::align::flicker(
-            &schedule,
-            |k, i| resolved.emit(k, i),
-            &exposure,
-            &frames.images,
-            frames.ambient.as_ref(),
-        );
-        for (k, gain) in measured.iter().enumerate().filter(|(_, g)| (**g - 1.0).abs() > FLICKER) {
-            tracing::warn!(frame = k, gain, file = %frames.paths[k].display(),
-                "frame {k} is {gain:.4}× as bright as the schedule says (flicker or exposure drift); corrected (--no-align to keep it)");
-            let image = std::mem::replace(&mut frames.images[k], Image::zeros(0, 0, 0));
-            frames.images[k] = image.scaled(1.0 / gain);
-            uncertainty[k] = uncertainty[k].take().map(|u| u.scaled(1.0 / (gain * gain)));
-            gains[k] = *gain;
-        }
-    }
-    let (width, height) = (frames.images[0].width, frames.images[0].height);
-    let clipped_channels: Option<Vec<u8>> = frame_masks.map(|masks| {
-        let mut all = vec![0u8; width * height];
-        for (mask, shift) in masks.iter().zip(&shifts) {
-            let mask =
-                if shift.matters() { crate::align::undo_mask(mask, width, height, *shift) } else { mask.clone() };
-            for (a, m) in all.iter_mut().zip(mask) {
-                *a |= if mixes_channels && m != 0 { 0b111 } else { m };
-            }
-        }
-        all
-    });
-    let clipped: Option<Vec<bool>> = clipped_channels.as_ref().map(|bits| bits.iter().map(|b| *b != 0).collect());
-    if let (Some(level), Some(mask)) = (level, &clipped) {
-        let count = mask.iter().filter(|m| **m).count();
-        let source = if manifest.white_level.is_some() { "the manifest's" } else { "detected" };
-        tracing::info!(white_level = level, source, clipped = count, "clipped pixels are masked");
-    }
-    let mut solved = solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())?;
-    let estimate = crate::separate::EstimateOptions {
-        noise: manifest.noise,
-        filter_reflectance: !options.no_denoise,
-        frame_variance: shifts.iter().zip(&gains).map(|(shift, gain)| shift.noise_variance() / (gain * gain)).collect(),
-        clipped,
-        resampling: uncertainty,
-    };
-    let separation = crate::separate::estimate(
-        &schedule,
-        &frames.images,
-        frames.ambient.as_ref(),
-        &solved.beta,
-        &mut solved.reflectance,
-        &estimate,
-    );
-    let used = separation.deviation > LIGHTS_MATTER;
-    tracing::info!(
-        read_noise = separation.noise.read,
-        shot_noise = separation.noise.shot,
-        deviation = separation.deviation,
-        lights = used || options.lights,
-        "per-channel separation"
-    );
-    let mask = separation.unusable;
-    let (mut lights, mut confidence) = (separation.lights, separation.confidence);
-    if mask.iter().any(|m| *m) {
-        // Measured from the surviving channels where some survive; filled from the
-        // surroundings (which now include those) where none does.
-        let measured = match &clipped_channels {
-            Some(bits) => crate::clip::solve_surviving_channels(
-                &schedule,
-                &frames.images,
-                frames.ambient.as_ref(),
-                bits,
-                &solved.reflectance,
-                &mut solved.beta,
-            ),
-            None => vec![false; mask.len()],
-        };
-        let unmeasured: Vec<bool> = mask.iter().zip(&measured).map(|(m, s)| *m && !*s).collect();
-        tracing::info!(
-            from_surviving_channels = measured.iter().filter(|m| **m).count(),
-            filled = unmeasured.iter().filter(|m| **m).count(),
-            "β where frames clipped or no light reaches"
-        );
-        crate::clip::fill_beta(&mut solved.beta, &unmeasured);
-        for (p, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
-            confidence.channels[0][p] = 1.0;
-            for (i, beta) in solved.beta.channels.iter().enumerate() {
-                for c in 0..3 {
-                    lights.channels[3 * i + c][p] = beta[p] * solved.reflectance.channels[c][p];
-                }
-            }
-        }
-    }
-    solved.confidence = Some(confidence);
-    if used || options.lights {
-        solved.lights = Some(lights);
-    }
-    Ok(solved)
-}
-
-/// Flicker gains closer to 1 than this are left alone.
-const FLICKER: f32 = 2e-3;
-
-/// Separated lights that deviate from the β model by less than this (relative to the brightest
-/// `S`) add nothing a relight could show, and are not kept.
-const LIGHTS_MATTER: f32 = 1e-4;
-
-/// Set every sample of a pixel to 0 in every image where any image has a non-finite sample
-/// there; returns how many pixels that was.
-fn zero_non_finite_pixels<'a>(images: impl Iterator<Item = &'a mut Image>) -> usize {
-    let mut images: Vec<&mut Image> = images.collect();
-    let pixels = images.first().map_or(0, |i| i.pixel_count());
-    let mut bad = vec![false; pixels];
-    for image in images.iter() {
-        for plane in &image.channels {
-            for (b, v) in bad.iter_mut().zip(plane) {
-                *b |= !v.is_finite();
-            }
-        }
-    }
-    for image in images.iter_mut() {
-        for plane in &mut image.channels {
-            for (v, b) in plane.iter_mut().zip(&bad) {
-                if *b {
-                    *v = 0.0;
-                }
-            }
-        }
-    }
-    bad.iter().filter(|b| **b).count()
-}
-
 /// Solve frames (RGB, in schedule order) already in memory.
-pub fn solve(manifest: &Manifest, schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) -> Result<Solved> {
+pub fn solve(
+    manifest: &ResolvedManifest,
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+) -> Result<Solved> {
     let first = frames.first().ok_or_else(|| Error::Invalid("no frames to solve".into()))?;
     let (width, height) = (first.width, first.height);
     if frames.len() != schedule.frames {
@@ -300,7 +58,7 @@ pub fn solve(manifest: &Manifest, schedule: &Schedule, frames: &[Image], ambient
         reflectance,
         ambient: ambient.cloned(),
         lights: None,
-        confidence: None,
+        beta_sigma: None,
     })
 }
 
@@ -363,7 +121,7 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
     let len = reflectance[0].len();
     let frames: [[&[f32]; 3]; K] = std::array::from_fn(|k| std::array::from_fn(|c| &frames[k * 3 + c][..len]));
     let dark: [&[f32]; 3] = std::array::from_fn(|c| ambient.map_or(&[][..], |a| &a[c][..len]));
-    let fixed = schedule.fixed::<N, K>();
+    let fixed = FixedSchedule::<N, K>::new(schedule);
     let [refl_r, refl_g, refl_b] = reflectance else { unreachable!("three reflectance planes") };
     let refl: [&mut [f32]; 3] = [&mut refl_r[..len], &mut refl_g[..len], &mut refl_b[..len]];
     let mut beta_slices = beta.iter_mut();
@@ -388,23 +146,23 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
 #[derive(Debug, Clone, Copy)]
 pub struct FixedSchedule<const N: usize, const K: usize> {
     unmix: [[[f32; K]; N]; 3],
-    dark_unmix: [[f32; N]; 3],
+    ambient_unmix: [[f32; N]; 3],
     weight: [f32; 3],
 }
 
-impl Schedule {
-    /// This schedule's matrices as fixed-size arrays; panics unless it has `N` fixtures and `K` frames.
-    pub fn fixed<const N: usize, const K: usize>(&self) -> FixedSchedule<N, K> {
-        assert_eq!((self.fixtures, self.frames), (N, K), "the schedule's shape");
+impl<const N: usize, const K: usize> FixedSchedule<N, K> {
+    /// A schedule's matrices as fixed-size arrays; panics unless it has `N` fixtures and `K` frames.
+    pub fn new(schedule: &Schedule) -> Self {
+        assert_eq!((schedule.fixtures, schedule.frames), (N, K), "the schedule's shape");
         FixedSchedule {
-            unmix: std::array::from_fn(|c| std::array::from_fn(|i| std::array::from_fn(|k| self.unmix[c][i * K + k]))),
-            dark_unmix: std::array::from_fn(|c| std::array::from_fn(|i| self.ambient[c][i])),
-            weight: self.weight,
+            unmix: std::array::from_fn(|c| {
+                std::array::from_fn(|i| std::array::from_fn(|k| schedule.unmix[c][i * K + k]))
+            }),
+            ambient_unmix: std::array::from_fn(|c| std::array::from_fn(|i| schedule.ambient[c][i])),
+            weight: schedule.weight,
         }
     }
-}
 
-impl<const N: usize, const K: usize> FixedSchedule<N, K> {
     /// One pixel of the solve: its `K` frames (RGB) and, if `AMBIENT`, the dark frame → (β per
     /// fixture, `S`). The planar kernels and the OpenFX plugin's interleaved rows both call
     /// this, so every layout does the same arithmetic in the same order.
@@ -418,7 +176,7 @@ impl<const N: usize, const K: usize> FixedSchedule<N, K> {
             let mut x = [0.0f32; N];
             let mut s = 0.0f32;
             for i in 0..N {
-                let mut v = if AMBIENT { -self.dark_unmix[c][i] * dark[c] } else { 0.0 };
+                let mut v = if AMBIENT { -self.ambient_unmix[c][i] * dark[c] } else { 0.0 };
                 for k in 0..K {
                     v += self.unmix[c][i][k] * frames[k][c];
                 }
@@ -536,7 +294,7 @@ mod tests {
                 .map(|k| serde_json::json!({"image": format!("{k}.exr"), "emit": {"key": colours[k % 3], "fill": colours[(k + 1) % 3]}, "exposure": 1.0 + k as f32}))
                 .collect();
             let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "lin_rec709", "fixtures": ["key", "fill"], "frames": frame_json});
-            let manifest = Manifest::parse(&text.to_string(), Path::new("t.json")).unwrap();
+            let manifest = ResolvedManifest::parse(&text.to_string(), Path::new("t.json")).unwrap();
             let schedule = Schedule::compile(&manifest).unwrap();
             let len = 1000;
             let planes: Vec<Vec<f32>> = (0..frames * 3 + 3)

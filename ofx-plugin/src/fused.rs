@@ -10,8 +10,7 @@
 //! and any row holding a NaN or infinite sample (so that the general path can name it), goes the
 //! general way.
 
-use symlight_core::relight::relight_pixel;
-use symlight_core::solve::FixedSchedule;
+use symlight_core::{relight_pixel, FixedSchedule};
 
 use crate::pixels::all_finite;
 use crate::render::Output;

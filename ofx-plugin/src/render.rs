@@ -5,10 +5,7 @@
 //! Each worker keeps its planar scratch rows between rows, so nothing is allocated per row.
 
 use rayon::prelude::*;
-use symlight_core::manifest::Manifest;
-use symlight_core::relight::{relight_span, Coefficients, Look};
-use symlight_core::schedule::Schedule;
-use symlight_core::solve::{solve_span, FixedSchedule};
+use symlight_core::{relight_span, solve_span, Coefficients, FixedSchedule, Look, Schedule};
 
 use crate::ffi::{Light, RelightParams, Window};
 use crate::fused::{self, AMBIENT_GAIN};
@@ -49,16 +46,15 @@ pub fn relight(
 ) -> Result<(), String> {
     let output = Output::from_choice(params.output)?;
     let width = checked_width(window)?;
-    let manifest = pair_manifest(params.captured1, params.captured2)?;
-    let schedule = Schedule::compile(&manifest).map_err(|e| format!("the captured colours: {e}"))?;
-    let mut look = Look::captured(&manifest);
+    let schedule = pair_schedule(params.captured1, params.captured2)?;
+    let mut look = Look { colours: vec![params.captured1, params.captured2], gains: vec![1.0; 2], ambient: true };
     look.ambient = ambient.is_some();
     for (i, light) in [params.light1, params.light2].iter().enumerate() {
         look.colours[i] = light.colour;
         look.gains[i] = if light.mute { 0.0 } else { light.gain };
     }
     let coefficients = Coefficients::new(&look, AMBIENT_GAIN);
-    let fixed = schedule.fixed::<2, 2>();
+    let fixed = FixedSchedule::<2, 2>::new(&schedule);
     let k = coefficients.fixed::<2>();
     let mut rows = out.rows(window)?;
     in_bands(&mut rows, width, |s, row| {
@@ -236,14 +232,16 @@ fn in_bands(
     })
 }
 
-/// The two-frame swap as a manifest: frame A has the captured colours, frame B has them swapped.
-fn pair_manifest(captured1: [f32; 3], captured2: [f32; 3]) -> Result<Manifest, String> {
-    let text = format!(
-        r#"{{"symlight": 1, "name": "ofx", "colorspace": "host", "fixtures": ["1", "2"],
-            "frames": [{{"image": "CaptureA", "emit": {{"1": {captured1:?}, "2": {captured2:?}}}}},
-                       {{"image": "CaptureB", "emit": {{"1": {captured2:?}, "2": {captured1:?}}}}}]}}"#
-    );
-    Manifest::parse(&text, "captured colours".as_ref()).map_err(|e| e.to_string())
+/// The two-frame swap's schedule: frame A has the captured colours, frame B has them swapped.
+fn pair_schedule(captured1: [f32; 3], captured2: [f32; 3]) -> Result<Schedule, String> {
+    for (n, colour) in [(1, captured1), (2, captured2)] {
+        if !colour.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return Err(format!("the captured colours: capturedColour{n} {colour:?} must be finite and non-negative"));
+        }
+    }
+    let fixtures = ["1".to_string(), "2".to_string()];
+    let emit = [vec![captured1, captured2], vec![captured2, captured1]];
+    Schedule::from_colours(&fixtures, &emit, &[1.0, 1.0]).map_err(|e| format!("the captured colours: {e}"))
 }
 
 fn checked_width(window: Window) -> Result<usize, String> {

@@ -12,11 +12,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use symlight_core::colour::default_system;
 use symlight_core::eval::compare;
 use symlight_core::io::Tag;
-use symlight_core::relight::{relight, Look};
 use symlight_core::scene::{compose, render, SceneSpec};
-use symlight_core::{io, Image};
-
-use super::ingest::preview_exposure;
+use symlight_core::{io, relight, Image, Look, SolveOptions};
+use symlight_ingest::{preview_exposure, solve_manifest, write_solved};
 
 const KEY: [f32; 3] = [0.77, 0.11, 0.19];
 const FILL: [f32; 3] = [0.07, 0.08, 0.23];
@@ -78,10 +76,10 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     bar.inc(1);
 
     bar.set_message("solving");
-    let options = symlight_core::solve::SolveOptions { working_space: Some(space.into()), ..Default::default() };
-    let solved = super::solve::solve_manifest(&manifest_path, system, &options)?;
+    let options = SolveOptions { working_space: Some(space.into()), ..Default::default() };
+    let solved = solve_manifest(&manifest_path, system, &options)?;
     let solved_path = out.join("solved.exr");
-    super::solve::write_solved(&solved_path, &solved, system)?;
+    write_solved(&solved_path, &solved, system)?;
     bar.inc(1);
 
     let exposure = preview_exposure(&frame_a);

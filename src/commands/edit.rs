@@ -32,14 +32,9 @@ pub fn run(
         specs.push(edit::parse_op(op)?);
     }
     let resolved = edit::resolve(&specs, &solved)?;
+    // Drops the separated lights and β's uncertainty too: they describe the unedited capture.
     edit::apply(&mut solved, &resolved).with_context(|| format!("could not edit {}", solved_path.display()))?;
-    // Edits act on β: separated lights (and the β confidence) describe the unedited capture, so a
-    // relight of the edited file must come from β and S.
-    if solved.lights.take().is_some() {
-        tracing::info!("the separated lights are dropped: an edited capture relights from its edited β");
-    }
-    solved.confidence = None;
-    super::solve::write_solved(output, &solved, default_system()?.as_ref())?;
+    symlight_ingest::write_solved(output, &solved, default_system()?.as_ref())?;
     println!("{}", output.display());
     Ok(())
 }

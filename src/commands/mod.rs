@@ -10,25 +10,16 @@ mod relight;
 mod solve;
 mod watch;
 
-use symlight_core::solve::SolveOptions;
+use symlight_ingest::IngestOptions;
 
 use crate::cli::Command;
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Solve { manifest, output, allow_non_finite, working_space, lights, no_align, no_denoise } => {
-            solve::run(
-                &manifest,
-                &output,
-                SolveOptions { allow_non_finite, working_space, lights, no_align, no_denoise },
-            )
+        Command::Solve { manifest, output, lights, solve } => solve::run(&manifest, &output, &solve.options(lights)),
+        Command::Ingest { manifest, out, looks, solve } => {
+            ingest::run(&manifest, &out, &IngestOptions { solve: solve.options(false), looks })
         }
-        Command::Ingest { manifest, out, looks, working_space, allow_non_finite, no_align, no_denoise } => ingest::run(
-            &manifest,
-            &out,
-            looks.as_deref(),
-            SolveOptions { allow_non_finite, working_space, lights: false, no_align, no_denoise },
-        ),
         Command::Relight(args) => relight::run(&args),
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {
             edit::run(&solved, &ops, edits.as_deref(), import_beta.as_deref(), fixture.as_deref(), &output)

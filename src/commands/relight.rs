@@ -6,8 +6,7 @@ use anyhow::{bail, Context};
 use symlight_core::colour::{default_system, ColourSystem};
 use symlight_core::io::{self, Tag};
 use symlight_core::looks;
-use symlight_core::relight::{relight, Look};
-use symlight_core::Solved;
+use symlight_core::{relight, Look, Solved};
 
 pub use crate::cli::RelightArgs as Args;
 

@@ -1,27 +1,19 @@
 //! `symlight watch ROOT --out OUT` and `symlight status OUT [--json]`.
 
+use std::io::{IsTerminal, Write};
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
-use symlight_core::solve::SolveOptions;
+use symlight_ingest::IngestJob;
 use symlight_watcher::executor::{Executor, Local};
 use symlight_watcher::journal::Journal;
 use symlight_watcher::opencue::{OpenCue, OpenCueOptions};
 use symlight_watcher::slurm::{Slurm, SlurmOptions};
-use symlight_watcher::{stop_on_signals, watch, Config, Job};
+use symlight_watcher::{stop_on_signals, watch, Config, Progress};
 
 use crate::cli::{ExecutorKind, WatchArgs};
-
-/// The watcher's job: `symlight ingest` into the staging folder.
-struct Ingest;
-
-impl Job for Ingest {
-    fn run(&self, manifest: &Path, staging: &Path) -> Result<(), String> {
-        super::ingest::ingest_into(manifest, staging, None, &SolveOptions::default()).map_err(|e| format!("{e:#}"))
-    }
-}
 
 pub fn run(args: &WatchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.root.is_dir(), "{}: not a folder", args.root.display());
@@ -50,7 +42,7 @@ pub fn run(args: &WatchArgs) -> anyhow::Result<()> {
         }
     };
     let executor: Arc<dyn Executor> = match args.executor {
-        ExecutorKind::Local => Arc::new(Local::new(Arc::new(Ingest))),
+        ExecutorKind::Local => Arc::new(Local::new(Arc::new(IngestJob::default()))),
         ExecutorKind::Slurm => Arc::new(
             Slurm::new(SlurmOptions {
                 command,
@@ -80,7 +72,17 @@ pub fn run(args: &WatchArgs) -> anyhow::Result<()> {
     // Farm jobs read the manifests by path: give them absolute ones.
     let config =
         Config { root: args.root.canonicalize().with_context(|| format!("{}", args.root.display()))?, out, ..config };
-    watch(&config, executor, stop_on_signals()?)?;
+    let interactive = std::io::stderr().is_terminal();
+    let mut show = |p: &Progress| {
+        if interactive {
+            eprint!("\r{} done, {} in flight, {} queued, {} failed   ", p.done, p.in_flight, p.queued, p.failed);
+            let _ = std::io::stderr().flush();
+        }
+    };
+    watch(&config, executor, stop_on_signals()?, &mut show)?;
+    if interactive {
+        eprintln!();
+    }
     Ok(())
 }
 
@@ -88,23 +90,7 @@ pub fn status(out: &Path, json: bool) -> anyhow::Result<()> {
     anyhow::ensure!(Journal::path_in(out).exists(), "{}: no watcher journal here", out.display());
     let entries = Journal::read(out)?;
     if json {
-        let sets: Vec<serde_json::Value> = entries
-            .iter()
-            .map(|e| {
-                let mut v = serde_json::json!({"name": e.name, "hash": e.hash, "state": e.state, "attempts": e.attempts, "completed": e.completed});
-                if let Some(error) = &e.error {
-                    v["error"] = error.clone().into();
-                }
-                if let Some(job) = &e.job {
-                    v["job"] = job.clone().into();
-                }
-                if let Some(job_state) = &e.job_state {
-                    v["job_state"] = job_state.clone().into();
-                }
-                v
-            })
-            .collect();
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "sets": sets }))?);
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "sets": entries }))?);
         return Ok(());
     }
     println!(
@@ -113,7 +99,8 @@ pub fn status(out: &Path, json: bool) -> anyhow::Result<()> {
     );
     for e in &entries {
         let state = serde_json::to_value(e.state)?.as_str().unwrap_or("?").to_string();
-        let (job, job_state) = (e.job.as_deref().unwrap_or("-"), e.job_state.as_deref().unwrap_or("-"));
+        let job = e.job.as_ref().map_or("-".to_string(), ToString::to_string);
+        let job_state = e.job_state.map_or("-", |s| s.label());
         println!(
             "{:<32} {:<16} {:<8} {:>8} {:>9}  {job:<18} {job_state}",
             e.name, e.hash, state, e.attempts, e.completed

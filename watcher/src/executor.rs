@@ -13,9 +13,9 @@ use std::sync::{Arc, Mutex};
 
 use crate::Job;
 
-/// What an executor knows of one job.
+/// What an executor's poll says of one job.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum JobState {
+pub enum Polled {
     /// Submitted, waiting for resources.
     Pending,
     /// Running.
@@ -24,18 +24,6 @@ pub enum JobState {
     Succeeded,
     /// Finished without outputs (failed, cancelled, timed out): why, with the job's stderr.
     Failed(String),
-}
-
-impl JobState {
-    /// The name journaled for this state.
-    pub fn label(&self) -> &'static str {
-        match self {
-            JobState::Pending => "pending",
-            JobState::Running => "running",
-            JobState::Succeeded => "succeeded",
-            JobState::Failed(_) => "failed",
-        }
-    }
 }
 
 /// One job the watcher asks for.
@@ -59,7 +47,7 @@ pub trait Executor: Send + Sync {
     /// Start a job; returns its id.
     fn submit(&self, job: &Submission) -> Result<String, String>;
     /// The states of jobs by id (same order), each with its submission.
-    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<JobState>;
+    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<Polled>;
     /// The id of a job submitted under `tag` that this executor still knows (after a restart).
     fn find(&self, tag: &str) -> Option<String>;
     /// Whether jobs outlive the watcher (farm jobs do; local jobs die with it).
@@ -69,7 +57,7 @@ pub trait Executor: Send + Sync {
 /// Runs the [`Job`] in threads of this process.
 pub struct Local {
     job: Arc<dyn Job>,
-    states: Arc<Mutex<HashMap<String, JobState>>>,
+    states: Arc<Mutex<HashMap<String, Polled>>>,
     next: AtomicU64,
 }
 
@@ -87,27 +75,27 @@ impl Executor for Local {
 
     fn submit(&self, job: &Submission) -> Result<String, String> {
         let id = format!("{}-{}", std::process::id(), self.next.fetch_add(1, Ordering::Relaxed));
-        self.states.lock().expect("job states").insert(id.clone(), JobState::Running);
+        self.states.lock().expect("job states").insert(id.clone(), Polled::Running);
         let (runner, states, submission, key) = (self.job.clone(), self.states.clone(), job.clone(), id.clone());
         std::thread::spawn(move || {
             let state = match runner.run(&submission.manifest, &submission.staging) {
-                Ok(()) => JobState::Succeeded,
-                Err(e) => JobState::Failed(e),
+                Ok(()) => Polled::Succeeded,
+                Err(e) => Polled::Failed(e),
             };
             states.lock().expect("job states").insert(key, state);
         });
         Ok(id)
     }
 
-    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<JobState> {
+    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<Polled> {
         let mut states = self.states.lock().expect("job states");
         jobs.iter()
             .map(|(id, _)| {
                 let state = states
                     .get(*id)
                     .cloned()
-                    .unwrap_or_else(|| JobState::Failed("the job ran in a watcher process that has stopped".into()));
-                if matches!(state, JobState::Succeeded | JobState::Failed(_)) {
+                    .unwrap_or_else(|| Polled::Failed("the job ran in a watcher process that has stopped".into()));
+                if matches!(state, Polled::Succeeded | Polled::Failed(_)) {
                     states.remove(*id);
                 }
                 state
@@ -181,11 +169,11 @@ impl FarmFiles {
     }
 
     /// The outcome from the exit record, if the job wrote it.
-    pub fn outcome(&self) -> Option<JobState> {
+    pub fn outcome(&self) -> Option<Polled> {
         let code = std::fs::read_to_string(&self.exit).ok()?;
         Some(match code.trim() {
-            "0" => JobState::Succeeded,
-            code => JobState::Failed(format!("the ingest exited with status {code}{}", self.stderr_tail())),
+            "0" => Polled::Succeeded,
+            code => Polled::Failed(format!("the ingest exited with status {code}{}", self.stderr_tail())),
         })
     }
 
@@ -208,5 +196,24 @@ pub fn shell_quote(s: &str) -> String {
         s.to_string()
     } else {
         format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What `sh -c 'printf %s <quoted>'` prints back.
+    fn through_a_shell(s: &str) -> String {
+        let out = std::process::Command::new("sh").arg("-c").arg(format!("printf %s {}", shell_quote(s))).output();
+        String::from_utf8(out.unwrap().stdout).unwrap()
+    }
+
+    #[test]
+    fn shell_quoting_survives_a_real_shell() {
+        for s in ["plain", "/set/shot 010/capture.json", "it's", "$HOME `id` \"q\"", "a;b|c&d", "", "--x=1,2"] {
+            assert_eq!(through_a_shell(s), s, "{s:?} as {}", shell_quote(s));
+        }
+        assert_eq!(shell_quote("/set/a.json"), "/set/a.json", "safe text is left bare");
     }
 }

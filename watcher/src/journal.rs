@@ -25,6 +25,77 @@ pub enum State {
     Failed,
 }
 
+/// A job as the journal names it: which executor ran it, and that executor's id for it.
+/// Written `<executor>:<id>` (e.g. `slurm:4711`), the form `symlight status` shows.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(into = "String", try_from = "String")]
+pub struct JobId {
+    /// The executor's name ([`crate::executor::Executor::name`]).
+    pub executor: String,
+    /// The executor's id of the job.
+    pub id: String,
+}
+
+impl JobId {
+    /// Job `id` of executor `executor`.
+    pub fn new(executor: &str, id: &str) -> Self {
+        JobId { executor: executor.into(), id: id.into() }
+    }
+}
+
+impl std::fmt::Display for JobId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}", self.executor, self.id)
+    }
+}
+
+impl From<JobId> for String {
+    fn from(job: JobId) -> String {
+        job.to_string()
+    }
+}
+
+impl TryFrom<String> for JobId {
+    type Error = String;
+
+    fn try_from(text: String) -> std::result::Result<JobId, String> {
+        match text.split_once(':') {
+            Some((executor, id)) if !executor.is_empty() && !id.is_empty() => Ok(JobId::new(executor, id)),
+            _ => Err(format!("{text:?} is not <executor>:<id>")),
+        }
+    }
+}
+
+/// Where a set version's job is, as journaled (the executor's view, plus the watcher's own
+/// `submitted` and `retrying`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JobState {
+    /// Handed to the executor.
+    Submitted,
+    /// Waiting for resources.
+    Pending,
+    /// Running.
+    Running,
+    /// Finished with its outputs in staging.
+    Succeeded,
+    /// Failed; resubmitted after a backoff.
+    Retrying,
+}
+
+impl JobState {
+    /// The word journaled and shown by `symlight status`.
+    pub fn label(self) -> &'static str {
+        match self {
+            JobState::Submitted => "submitted",
+            JobState::Pending => "pending",
+            JobState::Running => "running",
+            JobState::Succeeded => "succeeded",
+            JobState::Retrying => "retrying",
+        }
+    }
+}
+
 /// One line of the journal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Record {
@@ -37,12 +108,12 @@ pub struct Record {
     /// The failure, for `Failed`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
-    /// The executor's job: `<executor>:<id>` (e.g. `slurm:4711`), once submitted.
+    /// The executor's job, once submitted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub job: Option<String>,
-    /// The executor's word for the job's state (`submitted`, `pending`, `running`, `retrying`, ...).
+    pub job: Option<JobId>,
+    /// Where that job is.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub job_state: Option<String>,
+    pub job_state: Option<JobState>,
 }
 
 impl Record {
@@ -68,12 +139,12 @@ pub struct Entry {
     /// The latest failure (of the set, or of a job attempt that will be retried).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
-    /// The executor's latest job for it: `<executor>:<id>`.
+    /// The executor's latest job for it.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub job: Option<String>,
-    /// That job's latest state, in the executor's words.
+    pub job: Option<JobId>,
+    /// That job's latest state.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub job_state: Option<String>,
+    pub job_state: Option<JobState>,
 }
 
 /// The journal of one output folder.
@@ -177,7 +248,7 @@ fn apply(entries: &mut BTreeMap<(String, String), Entry>, record: &Record) {
         entry.job = record.job.clone();
     }
     if record.job_state.is_some() {
-        entry.job_state = record.job_state.clone();
+        entry.job_state = record.job_state;
     }
     match record.state {
         State::Running if new_job => entry.attempts += 1,
@@ -230,5 +301,21 @@ mod tests {
         journal.record(record("c", "3", State::Queued)).unwrap();
         assert_eq!(Journal::read(&dir).unwrap().len(), 3);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The typed job id and state read and write the journal's words.
+    #[test]
+    fn job_ids_and_states_round_trip_through_the_journal_format() {
+        let record = Record {
+            job: Some(JobId::new("slurm", "4711")),
+            job_state: Some(JobState::Retrying),
+            ..record("a", "1", State::Queued)
+        };
+        let line = serde_json::to_string(&record).unwrap();
+        assert!(line.contains(r#""job":"slurm:4711""#) && line.contains(r#""job_state":"retrying""#), "{line}");
+        assert_eq!(serde_json::from_str::<Record>(&line).unwrap(), record);
+        // An OpenCue id holds colons of its own: only the first one separates the executor.
+        assert_eq!(JobId::try_from("opencue:a:b".to_string()).unwrap(), JobId::new("opencue", "a:b"));
+        assert!(JobId::try_from("nocolon".to_string()).is_err());
     }
 }

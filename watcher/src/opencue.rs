@@ -15,7 +15,7 @@ use std::process::Command;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use crate::executor::{Executor, FarmFiles, JobState, Submission};
+use crate::executor::{Executor, FarmFiles, Polled, Submission};
 
 /// The helper, embedded.
 const HELPER: &str = include_str!("../opencue/symlight_opencue.py");
@@ -121,7 +121,7 @@ impl Executor for OpenCue {
         Ok(job.tag.clone())
     }
 
-    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<JobState> {
+    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<Polled> {
         jobs.iter()
             .map(|(id, submission)| {
                 let files = self.files(&submission.tag);
@@ -129,13 +129,13 @@ impl Executor for OpenCue {
                     return outcome;
                 }
                 if self.options.dry_run {
-                    return JobState::Pending;
+                    return Polled::Pending;
                 }
                 let now = Instant::now();
                 {
                     let mut asked = self.asked.lock().expect("cuebot queries");
                     if asked.get(*id).is_some_and(|t| now.duration_since(*t) < CUEBOT_INTERVAL) {
-                        return JobState::Running;
+                        return Polled::Running;
                     }
                     asked.insert(id.to_string(), now);
                 }
@@ -147,13 +147,13 @@ impl Executor for OpenCue {
                     .filter(|o| o.status.success())
                     .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
                 match state.as_deref() {
-                    Some("PENDING") => JobState::Running,
+                    Some("PENDING") => Polled::Running,
                     // Finished, killed, or not found: without an exit record the ingest did not finish.
                     Some("GONE" | "FINISHED") => files.outcome().unwrap_or_else(|| {
                         let tail = files.stderr_tail();
-                        JobState::Failed(format!("OpenCue job {id} ended without finishing the ingest{tail}"))
+                        Polled::Failed(format!("OpenCue job {id} ended without finishing the ingest{tail}"))
                     }),
-                    _ => JobState::Running, // Cuebot unreachable: ask again
+                    _ => Polled::Running, // Cuebot unreachable: ask again
                 }
             })
             .collect()

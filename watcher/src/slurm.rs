@@ -12,7 +12,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::Command;
 
-use crate::executor::{Executor, FarmFiles, JobState, Submission};
+use crate::executor::{Executor, FarmFiles, Polled, Submission};
 
 /// How jobs are submitted.
 #[derive(Debug, Clone, Default)]
@@ -71,11 +71,7 @@ impl Slurm {
             |ids: &str| Command::new("squeue").args(["-h", "--states=all", "-o", "%i %T", "-j", ids]).output().ok();
         // A successful query that does not list an id means the controller has purged it.
         let mut record = |asked: &[&str], stdout: &[u8]| {
-            for line in String::from_utf8_lossy(stdout).lines() {
-                if let Some((id, state)) = line.trim().split_once(' ') {
-                    states.insert(id.to_string(), state.trim().to_string());
-                }
-            }
+            states.extend(parse_queue_states(&String::from_utf8_lossy(stdout)));
             for id in asked {
                 states.entry(id.to_string()).or_insert_with(|| PURGED.into());
             }
@@ -134,16 +130,11 @@ impl Executor for Slurm {
         if !output.status.success() {
             return Err(format!("sbatch refused the job: {}", String::from_utf8_lossy(&output.stderr).trim()));
         }
-        let stdout = String::from_utf8_lossy(&output.stdout);
-        let id = stdout.trim().split(';').next().unwrap_or("").to_string();
-        if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit() || c == '_') {
-            return Err(format!("sbatch printed no job id: {stdout:?}"));
-        }
-        Ok(id)
+        parse_submitted_id(&String::from_utf8_lossy(&output.stdout))
     }
 
-    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<JobState> {
-        let outcomes: Vec<Option<JobState>> = jobs.iter().map(|(_, s)| self.files(&s.tag).outcome()).collect();
+    fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<Polled> {
+        let outcomes: Vec<Option<Polled>> = jobs.iter().map(|(_, s)| self.files(&s.tag).outcome()).collect();
         let unknown: Vec<&str> =
             jobs.iter().zip(&outcomes).filter(|(_, o)| o.is_none()).map(|((id, _), _)| *id).collect();
         let states = self.queue_states(&unknown);
@@ -154,18 +145,18 @@ impl Executor for Slurm {
                     return outcome;
                 }
                 let files = self.files(&submission.tag);
-                match states.get(*id).map(String::as_str).unwrap_or(UNKNOWN) {
-                    "PENDING" | "CONFIGURING" | "REQUEUED" | "RESIZING" | "SUSPENDED" => JobState::Pending,
-                    // Not reachable now: ask again next tick.
-                    "RUNNING" | "COMPLETING" | "STAGE_OUT" | "SIGNALING" | UNKNOWN => JobState::Running,
+                let state = states.get(*id).map(String::as_str).unwrap_or(UNKNOWN);
+                match phase(state) {
+                    Phase::Pending => Polled::Pending,
+                    Phase::Running => Polled::Running,
                     // Finished: the exit record may have landed since we looked.
-                    PURGED => files.outcome().unwrap_or_else(|| {
+                    Phase::Ended => files.outcome().unwrap_or_else(|| {
                         let tail = files.stderr_tail();
-                        JobState::Failed(format!("Slurm job {id} is gone and left no exit record{tail}"))
-                    }),
-                    state => files.outcome().unwrap_or_else(|| {
-                        let tail = files.stderr_tail();
-                        JobState::Failed(format!("Slurm job {id} ended {state} without finishing the ingest{tail}"))
+                        if state == PURGED {
+                            Polled::Failed(format!("Slurm job {id} is gone and left no exit record{tail}"))
+                        } else {
+                            Polled::Failed(format!("Slurm job {id} ended {state} without finishing the ingest{tail}"))
+                        }
                     }),
                 }
             })
@@ -174,12 +165,100 @@ impl Executor for Slurm {
 
     fn find(&self, tag: &str) -> Option<String> {
         let output = Command::new("squeue").args(["-h", "--states=all", "-o", "%i", "--name", tag]).output().ok()?;
-        let text = String::from_utf8_lossy(&output.stdout);
-        // The newest job of that name, if several.
-        text.lines().filter_map(|l| l.trim().parse::<u64>().ok()).max().map(|id| id.to_string())
+        newest_job_id(&String::from_utf8_lossy(&output.stdout))
     }
 
     fn jobs_survive_restarts(&self) -> bool {
         true
+    }
+}
+
+/// Where a Slurm job state puts a job, for the watcher.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// Waiting to run.
+    Pending,
+    /// Running, or not known right now (the controller unreachable: ask again next tick).
+    Running,
+    /// No longer running: its exit record tells how it ended.
+    Ended,
+}
+
+/// The phase of a state as `squeue -o %T` prints it (or [`PURGED`], [`UNKNOWN`]).
+fn phase(state: &str) -> Phase {
+    match state {
+        "PENDING" | "CONFIGURING" | "REQUEUED" | "RESIZING" | "SUSPENDED" => Phase::Pending,
+        "RUNNING" | "COMPLETING" | "STAGE_OUT" | "SIGNALING" | UNKNOWN => Phase::Running,
+        _ => Phase::Ended,
+    }
+}
+
+/// `squeue -h -o "%i %T"` output → (job id, state) pairs.
+fn parse_queue_states(stdout: &str) -> Vec<(String, String)> {
+    stdout
+        .lines()
+        .filter_map(|line| line.trim().split_once(' '))
+        .map(|(id, state)| (id.to_string(), state.trim().to_string()))
+        .collect()
+}
+
+/// The job id `sbatch --parsable` prints: `<id>` or `<id>;<cluster>`.
+fn parse_submitted_id(stdout: &str) -> Result<String, String> {
+    let id = stdout.trim().split(';').next().unwrap_or("").to_string();
+    if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit() || c == '_') {
+        return Err(format!("sbatch printed no job id: {stdout:?}"));
+    }
+    Ok(id)
+}
+
+/// The newest (highest) job id in `squeue -h -o %i` output, if any.
+fn newest_job_id(stdout: &str) -> Option<String> {
+    stdout.lines().filter_map(|l| l.trim().parse::<u64>().ok()).max().map(|id| id.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn squeue_lines_become_id_state_pairs() {
+        let out = "4711 RUNNING\n  4712 PENDING \n\ngarbage\n4713 COMPLETED\n";
+        let pairs = parse_queue_states(out);
+        let want = [("4711", "RUNNING"), ("4712", "PENDING"), ("4713", "COMPLETED")];
+        assert_eq!(pairs, want.map(|(i, s)| (i.to_string(), s.to_string())));
+    }
+
+    #[test]
+    fn states_map_to_phases() {
+        for (state, want) in [
+            ("PENDING", Phase::Pending),
+            ("REQUEUED", Phase::Pending),
+            ("RUNNING", Phase::Running),
+            ("COMPLETING", Phase::Running),
+            (UNKNOWN, Phase::Running),
+            ("COMPLETED", Phase::Ended),
+            ("CANCELLED", Phase::Ended),
+            ("TIMEOUT", Phase::Ended),
+            (PURGED, Phase::Ended),
+        ] {
+            assert_eq!(phase(state), want, "{state}");
+        }
+    }
+
+    #[test]
+    fn sbatch_ids_are_parsed_with_or_without_a_cluster() {
+        assert_eq!(parse_submitted_id("4711\n").unwrap(), "4711");
+        assert_eq!(parse_submitted_id("4711;cluster\n").unwrap(), "4711");
+        assert_eq!(parse_submitted_id("12_3").unwrap(), "12_3");
+        for bad in ["", "\n", "Submitted batch job 4711", ";cluster"] {
+            assert!(parse_submitted_id(bad).is_err(), "{bad:?} accepted");
+        }
+    }
+
+    #[test]
+    fn the_newest_job_of_a_name_is_the_highest_id() {
+        assert_eq!(newest_job_id("17\n230\n 99 \n").as_deref(), Some("230"));
+        assert_eq!(newest_job_id("").as_deref(), None);
+        assert_eq!(newest_job_id("JOBID\n").as_deref(), None);
     }
 }

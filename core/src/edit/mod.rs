@@ -17,5 +17,5 @@ pub mod ops;
 pub mod poisson;
 mod spec;
 
-pub use ops::{apply, restore_shares, Edit, Operation};
+pub use ops::{apply, forget_unedited, restore_shares, Edit, Operation};
 pub use spec::{import_beta, load_edit_list, parse_op, resolve, EditSpec, EDIT_SCHEMA};

@@ -75,8 +75,25 @@ pub struct Edit {
     pub strength: f64,
 }
 
-/// Apply edits in order to a solved capture's β.
+/// Apply edits in order to a solved capture's β. The separated lights and β's uncertainty
+/// describe the unedited capture, so they are dropped: the edited capture relights from its
+/// edited β and `S` (see [`forget_unedited`]).
 pub fn apply(solved: &mut Solved, edits: &[Edit]) -> Result<()> {
+    apply_to_beta(solved, edits)?;
+    forget_unedited(solved);
+    Ok(())
+}
+
+/// Drop what describes β before an edit: the separated `light.*` layers (a relight would use
+/// them and ignore the edit) and `beta_sigma`.
+pub fn forget_unedited(solved: &mut Solved) {
+    if solved.lights.take().is_some() {
+        tracing::info!("the separated lights are dropped: an edited capture relights from its edited β");
+    }
+    solved.beta_sigma = None;
+}
+
+fn apply_to_beta(solved: &mut Solved, edits: &[Edit]) -> Result<()> {
     let (w, h) = (solved.width(), solved.height());
     let mut solver: Option<Poisson> = None;
     for edit in edits {

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::ops::{feather_mask, restore_shares, Edit, Operation};
+use super::ops::{feather_mask, forget_unedited, restore_shares, Edit, Operation};
 use crate::relight::fixture_index;
 use crate::schema::Schema;
 use crate::{io, Error, Image, Result, Solved};
@@ -132,7 +132,8 @@ pub struct ImportReport {
 
 /// Replace β with maps edited elsewhere: `beta.<fixture>` channels of an EXR (any subset), or,
 /// with `fixture`, the first channel of any image for that one fixture. Sizes must match and
-/// samples be finite; values are clamped to [0, 1] and the shares restored to sum to 1.
+/// samples be finite; values are clamped to [0, 1] and the shares restored to sum to 1. Like
+/// [`super::apply`], drops what described the old β.
 pub fn import_beta(solved: &mut Solved, path: &Path, fixture: Option<&str>) -> Result<ImportReport> {
     let (w, h) = (solved.width(), solved.height());
     let mut imported: Vec<(usize, Vec<f32>)> = Vec::new();
@@ -172,6 +173,7 @@ pub fn import_beta(solved: &mut Solved, path: &Path, fixture: Option<&str>) -> R
     } else {
         report.renormalised = normalise(&mut solved.beta);
     }
+    forget_unedited(solved);
     Ok(report)
 }
 

@@ -19,8 +19,15 @@ use exr::prelude::{self as x, ReadChannels, ReadLayers, ReadSpecificChannel, Wri
 pub mod oiio;
 
 use crate::colour::{Chromaticities, ColourSystem, LinearSpace};
-use crate::manifest::{Capture, Manifest};
-use crate::{Error, Image, Result, Solved};
+use crate::error::{Error, Result};
+use crate::image::Image;
+use crate::manifest::{Capture, ResolvedManifest};
+use crate::solved::Solved;
+
+/// The solved file's channel holding β's standard deviation under the noise model (higher is
+/// less certain; 1 where nothing was measured). Named `confidence` in files since the first
+/// release; [`Solved::beta_sigma`] in code says what it holds.
+pub const BETA_SIGMA_CHANNEL: &str = "confidence";
 
 /// Header attribute holding the capture manifest (JSON) in a solved EXR.
 pub const MANIFEST_ATTRIBUTE: &str = "symlight:manifest";
@@ -191,6 +198,16 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&mut BufWriter<File>) ->
     Ok(())
 }
 
+/// Write `bytes` to `path` atomically (see [`write_atomically`]).
+pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomically(path, |f| f.write_all(bytes).map_err(|e| Error::io(path, e)))
+}
+
+/// Write `text` to `path` atomically (see [`write_atomically`]).
+pub fn write_text(path: &Path, text: &str) -> Result<()> {
+    write_bytes(path, text.as_bytes())
+}
+
 fn text(s: &str) -> x::Text {
     // EXR text is 8-bit; JSON escapes keep any UTF-8 input representable.
     let ascii: String = s
@@ -302,8 +319,8 @@ pub fn write_solved(path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -
             }
         }
     }
-    if let Some(confidence) = &solved.confidence {
-        channels.push(("confidence".into(), &confidence.channels[0]));
+    if let Some(beta_sigma) = &solved.beta_sigma {
+        channels.push((BETA_SIGMA_CHANNEL.into(), &beta_sigma.channels[0]));
     }
     let manifest = serde_json::to_string(&solved.manifest).map_err(|e| Error::Invalid(e.to_string()))?;
     let attributes = [
@@ -374,7 +391,7 @@ pub fn read_solved(path: &Path) -> Result<Solved> {
     let manifest_json = exr.attribute(MANIFEST_ATTRIBUTE).ok_or_else(|| {
         Error::image(path, format!("has no {MANIFEST_ATTRIBUTE} attribute: not a solved capture from `symlight solve`"))
     })?;
-    let manifest = Manifest::parse(manifest_json, path)?;
+    let manifest = ResolvedManifest::parse(manifest_json, path)?;
     let (width, height) = (exr.width, exr.height);
     let require = |name: String| {
         exr.channel(&name).map(<[f32]>::to_vec).ok_or_else(|| Error::image(path, format!("has no channel {name}")))
@@ -394,11 +411,11 @@ pub fn read_solved(path: &Path) -> Result<Solved> {
         Some(_) => Some(planes(light_names)?),
         None => None,
     };
-    let confidence = match exr.channel("confidence") {
-        Some(_) => Some(planes(vec!["confidence".into()])?),
+    let beta_sigma = match exr.channel(BETA_SIGMA_CHANNEL) {
+        Some(_) => Some(planes(vec![BETA_SIGMA_CHANNEL.into()])?),
         None => None,
     };
-    Ok(Solved { manifest, beta, reflectance, ambient, lights, confidence })
+    Ok(Solved { manifest, beta, reflectance, ambient, lights, beta_sigma })
 }
 
 /// Write a preview PNG of a linear image in `space`: scaled by `exposure`, then through the

@@ -1,0 +1,259 @@
+//! The sensor's noise, measured from the frames when the manifest does not give it.
+//!
+//! Where the β model holds (most of a set) the separated deviation `d = X_sep − β·S` is pure
+//! noise. It is measured on `d`'s second difference
+//! Without a noise model in the manifest, it is estimated from the frames themselves: where
+//! the β model holds (most of a set) `d` is pure noise. It is measured on `d`'s second difference
+//! along a row (deviations that span pixels, like highlights, barely show there; white noise
+//! does), at sampled lit, unclipped pixels of each separable channel, against the responses of
+//! the same to two known noises added to the same pixels and re-solved (a read-like one of fixed
+//! variance and a shot-like one of variance ∝ I): so no model of how the β fit absorbs noise is
+//! needed. Over bands of brightness, `median |d|² = read² · R + shot · H` (R, H the probes'
+//! responses) is fitted by least squares; where the signal-dependent part explains less than a
+//! fifth of the variance the model is read noise alone, `median |d| / median |Δd_read|` over all
+//! samples. The medians ignore the minority of pixels that break the model. (Where the β model
+//! fails almost everywhere, the estimate is high and the estimate leans to the β model: safe,
+//! not exact. A manifest `noise` gives exactness there.)
+
+use crate::image::Image;
+use crate::noise::NoiseModel;
+use crate::rng::Rng;
+use crate::schedule::Schedule;
+use crate::solve::solve_span;
+use crate::unmix::{planes, FrameNoise, View};
+
+/// Every `SAMPLE`-th pixel feeds the noise estimate.
+const SAMPLE: usize = 7;
+
+/// Brightness bands the shot noise is measured in, and the fewest samples a band needs.
+const BANDS: usize = 8;
+const MIN_BAND: usize = 64;
+
+/// The frames' noise, read and shot, measured on the β model's residual (see the module docs).
+pub fn estimate_noise(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    beta: &Image,
+    reflectance: &Image,
+) -> NoiseModel {
+    let inputs = planes(frames);
+    let dark = ambient.map(|a| planes(std::slice::from_ref(a)));
+    let scale = vec![1.0; frames.len()];
+    let resampling = vec![None; frames.len()];
+    let noise = FrameNoise { scale: &scale, resampling: &resampling };
+    measure(&View { schedule, frames: &inputs, dark: dark.as_deref(), noise, beta, reflectance }, None)
+}
+
+/// `median |d|²`, `median |Δd_read|²` and `median |Δd_shot|²` of some `[level, |d|, |Δd_read|,
+/// |Δd_shot|]` points (for Gaussian noise, each a fixed multiple of that variance).
+fn medians(points: &[[f32; 4]]) -> Option<[f64; 3]> {
+    let of = |k: usize| {
+        let mut values: Vec<f32> = points.iter().map(|p| p[k]).collect();
+        median(&mut values).map(|m| f64::from(m) * f64::from(m))
+    };
+    Some([of(1)?, of(2)?, of(3)?])
+}
+
+/// `D = read² · R + shot · H` fitted to measured bands `[D, R, H]` (the deviation's variance, and
+/// the variances a unit read and a unit shot noise give it) by least squares on relative
+/// errors; `None` if there are too few bands or the fit finds no significant signal-dependent
+/// part (then the read noise alone, measured over all pixels, is the better estimate).
+fn fit_sensor_noise(bands: &[[f64; 3]]) -> Option<NoiseModel> {
+    let bands: Vec<[f64; 3]> = bands.iter().copied().filter(|b| b[0] > 0.0 && b[1] > 0.0 && b[2] > 0.0).collect();
+    if bands.len() < 3 {
+        return None;
+    }
+    // Weighted normal equations, weight 1/D².
+    let (mut rr, mut rh, mut hh, mut rd, mut hd) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for [d, r, h] in &bands {
+        let w = 1.0 / (d * d);
+        rr += w * r * r;
+        rh += w * r * h;
+        hh += w * h * h;
+        rd += w * r * d;
+        hd += w * h * d;
+    }
+    let det = rr * hh - rh * rh;
+    let (mut read2, mut shot) =
+        if det > 0.0 { ((rd * hh - hd * rh) / det, (hd * rr - rd * rh) / det) } else { (rd / rr, 0.0) };
+    if read2 < 0.0 {
+        (read2, shot) = (0.0, hd / hh);
+    }
+    if shot <= 0.0 {
+        return None;
+    }
+    // Significant: over the bands, the shot part explains at least a fifth of the variance.
+    let share: f64 = bands.iter().map(|[d, _, h]| shot * h / d).sum::<f64>() / bands.len() as f64;
+    (share >= 0.2).then(|| NoiseModel { read: read2.sqrt() as f32, shot: shot as f32 })
+}
+
+/// Sampled frames with a probe noise added, and their β-model solve.
+struct Perturbed {
+    frames: Vec<Vec<f32>>,
+    dark: Option<Vec<Vec<f32>>>,
+    beta: Image,
+    reflectance: Image,
+}
+
+impl Perturbed {
+    /// The planes, as a [`View`] takes them.
+    fn planes(&self) -> (Vec<&[f32]>, Option<Vec<&[f32]>>) {
+        let frames = self.frames.iter().map(Vec::as_slice).collect();
+        (frames, self.dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect()))
+    }
+}
+
+/// The median of some values (reordering them), if any.
+fn median(values: &mut [f32]) -> Option<f32> {
+    if values.is_empty() {
+        return None;
+    }
+    let middle = values.len() / 2;
+    let (_, m, _) = values.select_nth_unstable_by(middle, f32::total_cmp);
+    Some(*m)
+}
+
+/// The read and shot noise that explain the deviations from the β model (see the module
+/// docs), the pixels in `exclude` (clipped) left out. How much of the frames' noise shows in
+/// `d` depends on the schedule, β and S (the β fit absorbs part of it), so it is calibrated
+/// on the same pixels: known noises are added to the sampled frames, the sample re-solved,
+/// and `median |d|²` is fitted by the probes' `median |Δd|²`.
+pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
+    let schedule = view.schedule;
+    let lit = lit_floor(view);
+    let samples = sample_triples(view, exclude, lit);
+    if samples.is_empty() {
+        return NoiseModel::default();
+    }
+    // Two probes of known noise, each added to the sampled frames and the samples re-solved:
+    // a read-like one (standard deviation `probe`, a thousandth of the brightest S: small
+    // against the light, large against rounding) and a shot-like one (variance `q · I`).
+    // Each frame's probes are scaled like its noise, so the ratios measure the sensor's.
+    let probe = lit.max(f32::MIN_POSITIVE);
+    let mean_level = mean_level(view, &samples);
+    let q = probe * probe / mean_level;
+    let read_probe = perturbed(view, &samples, 0x5eed_0001, &|_| probe * probe);
+    let shot_probe = perturbed(view, &samples, 0x5eed_0002, &|value| q * value.max(0.0));
+    // The probes measure the sensor's noise alone: the resampling's share is not in them.
+    let no_resampling = vec![None; view.noise.scale.len()];
+    let noise = FrameNoise { scale: view.noise.scale, resampling: &no_resampling };
+    let ((read_frames, read_dark), (shot_frames, shot_dark)) = (read_probe.planes(), shot_probe.planes());
+    let read_view = View {
+        schedule,
+        frames: &read_frames,
+        dark: read_dark.as_deref(),
+        noise,
+        beta: &read_probe.beta,
+        reflectance: &read_probe.reflectance,
+    };
+    let shot_view = View {
+        frames: &shot_frames,
+        dark: shot_dark.as_deref(),
+        beta: &shot_probe.beta,
+        reflectance: &shot_probe.reflectance,
+        ..read_view
+    };
+    // Per separable channel and fixture, over all samples and over bands of brightness:
+    // `median |d|²` against the same of each probe's response.
+    let m = samples.len();
+    let mut overall = Vec::new();
+    let mut bands: Vec<[f64; 3]> = Vec::new();
+    for c in (0..3).filter(|&c| schedule.separable[c]) {
+        for i in 0..schedule.fixtures {
+            let deviation = |view: &View, j: usize, p: usize| {
+                view.separated(p, c, i) - view.beta.channels[i][j] * view.reflectance.channels[c][j]
+            };
+            let second_difference = |f: &dyn Fn(usize) -> f32, j: usize| f(j + 1) - 0.5 * (f(j) + f(j + 2));
+            let mut points: Vec<[f32; 4]> = Vec::with_capacity(m / 3);
+            for j in (0..m).step_by(3) {
+                let p = samples[j + 1];
+                if view.reflectance.channels[c][p] <= lit {
+                    continue;
+                }
+                let d = second_difference(&|j| deviation(view, samples[j], samples[j]), j);
+                let r = second_difference(&|j| deviation(&read_view, j, j), j);
+                let h = second_difference(&|j| deviation(&shot_view, j, j), j);
+                let level = (0..schedule.frames).map(|f| view.frames[f * 3 + c][p]).sum::<f32>();
+                points.push([level, d.abs(), (r - d).abs(), (h - d).abs()]);
+            }
+            if let Some([d, r, _]) = medians(&points) {
+                if r > 0.0 {
+                    overall.push((d / r).sqrt() as f32 * probe);
+                }
+            }
+            points.sort_by(|a, b| a[0].total_cmp(&b[0]));
+            if points.len() >= BANDS * MIN_BAND {
+                for band in points.chunks(points.len() / BANDS).filter(|band| band.len() >= MIN_BAND) {
+                    if let Some([d, r, h]) = medians(band) {
+                        bands.push([d, r / f64::from(probe * probe), h / f64::from(q)]);
+                    }
+                }
+            }
+        }
+    }
+    let read = median(&mut overall).unwrap_or(0.0);
+    fit_sensor_noise(&bands).unwrap_or(NoiseModel { read, shot: 0.0 })
+}
+
+/// The pixels the noise is measured at, in rows of three (p − 1, p, p + 1): the noise is
+/// measured on the deviation's second difference `d(p) − (d(p − 1) + d(p + 1)) / 2`, which a
+/// highlight or any other deviation that spans pixels barely shows, and white noise passes (the
+/// same for the probes, so the ratios still measure the frames' noise). Clipped (`exclude`) and
+/// unlit pixels are left out.
+fn sample_triples(view: &View, exclude: Option<&[bool]>, lit: f32) -> Vec<usize> {
+    let width = view.reflectance.width;
+    let usable = |p: usize| exclude.is_none_or(|e| !e[p]) && (0..3).any(|c| view.reflectance.channels[c][p] > lit);
+    (0..view.reflectance.pixel_count())
+        .step_by(SAMPLE)
+        .filter(|&p| width >= 3 && (1..width - 1).contains(&(p % width)) && (p - 1..=p + 1).all(usable))
+        .flat_map(|p| [p - 1, p, p + 1])
+        .collect()
+}
+
+/// The mean of the frames' samples at `samples` (at least the smallest positive f32).
+fn mean_level(view: &View, samples: &[usize]) -> f32 {
+    let sum: f64 = samples
+        .iter()
+        .map(|&p| (0..view.frames.len()).map(|j| f64::from(view.frames[j][p].max(0.0))).sum::<f64>())
+        .sum();
+    (sum / (samples.len() * view.frames.len()) as f64).max(f64::from(f32::MIN_POSITIVE)) as f32
+}
+
+/// The sampled frames with Gaussian noise of variance `variance(value)` added (times each
+/// frame's scale), re-solved by the β model.
+fn perturbed(view: &View, samples: &[usize], seed: u64, variance: &dyn Fn(f32) -> f32) -> Perturbed {
+    let mut rng = Rng(seed);
+    let mut jitter = |planes: &[&[f32]], scale: &dyn Fn(usize) -> f32| -> Vec<Vec<f32>> {
+        let planes = planes.iter().enumerate();
+        planes
+            .map(|(j, plane)| {
+                let scale = scale(j / 3);
+                samples.iter().map(|&p| plane[p] + (scale * variance(plane[p])).sqrt() * rng.gaussian()).collect()
+            })
+            .collect()
+    };
+    let frames = jitter(view.frames, &|k| view.noise.scale[k]);
+    let dark = view.dark.map(|d| jitter(d, &|_| 1.0));
+    let (n, m) = (view.schedule.fixtures, samples.len());
+    let (mut beta, mut reflectance) = (vec![vec![0.0f32; m]; n], vec![vec![0.0f32; m]; 3]);
+    {
+        let frame_refs: Vec<&[f32]> = frames.iter().map(Vec::as_slice).collect();
+        let dark_refs: Option<Vec<&[f32]>> = dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect());
+        let mut beta: Vec<&mut [f32]> = beta.iter_mut().map(Vec::as_mut_slice).collect();
+        let mut reflectance: Vec<&mut [f32]> = reflectance.iter_mut().map(Vec::as_mut_slice).collect();
+        let dark = dark_refs.as_deref();
+        solve_span(view.schedule, &frame_refs, dark, &mut beta, &mut reflectance, &mut Vec::new());
+    }
+    Perturbed {
+        frames,
+        dark,
+        beta: Image { width: m, height: 1, channels: beta },
+        reflectance: Image { width: m, height: 1, channels: reflectance },
+    }
+}
+
+/// `S` below this (a thousandth of the brightest) counts as unlit for the noise estimate.
+fn lit_floor(view: &View) -> f32 {
+    view.reflectance.channels.iter().flatten().fold(0.0f32, |m, v| m.max(*v)) * 1e-3
+}

@@ -1,0 +1,105 @@
+//! Unmixing, seen one pixel at a time: the frames, the ambient frame and the β-model solution
+//! of a capture, with each fixture's separated light `X_sep,i(c) = Σ_k P_c[i][k] I_k(c)` and its
+//! variance under a noise model, propagated through the schedule's unmixing.
+//!
+//! A kernel: the noise estimate ([`crate::noise_estimate`]), the separation
+//! ([`crate::separate`]) and the variance the S filter needs ([`crate::denoise`]) all read
+//! pixels through this one view, so they agree on the arithmetic.
+
+use rayon::prelude::*;
+
+use crate::image::Image;
+use crate::noise::NoiseModel;
+use crate::schedule::Schedule;
+
+/// Pixels per work item.
+const CHUNK: usize = 4096;
+
+/// The planes of some RGB images, frame-major (`k * 3 + c`).
+pub(crate) fn planes(images: &[Image]) -> Vec<&[f32]> {
+    images.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect()
+}
+
+/// How each frame's noise differs from the sensor's.
+#[derive(Clone, Copy)]
+pub(crate) struct FrameNoise<'a> {
+    /// Per frame, its noise variance against the sensor's.
+    pub(crate) scale: &'a [f32],
+    /// Per frame, the variance its resampling added (per pixel and channel), if resampled.
+    pub(crate) resampling: &'a [Option<&'a Image>],
+}
+
+impl<'a> FrameNoise<'a> {
+    /// Every frame as the sensor gave it (`scale` all 1, nothing resampled).
+    pub(crate) fn as_captured(scale: &'a [f32], resampling: &'a [Option<&'a Image>]) -> Self {
+        FrameNoise { scale, resampling }
+    }
+}
+
+/// The frames, dark frame and β-model solution, seen one pixel at a time.
+pub(crate) struct View<'a> {
+    pub(crate) schedule: &'a Schedule,
+    pub(crate) frames: &'a [&'a [f32]],
+    pub(crate) dark: Option<&'a [&'a [f32]]>,
+    /// How each frame's noise differs from the sensor's.
+    pub(crate) noise: FrameNoise<'a>,
+    pub(crate) beta: &'a Image,
+    pub(crate) reflectance: &'a Image,
+}
+
+impl View<'_> {
+    /// `X_sep,i(c)` at pixel `p` (ambient taken off).
+    pub(crate) fn separated(&self, p: usize, c: usize, i: usize) -> f32 {
+        self.schedule.unmix_pixel(c, i, |f| self.frames[f * 3 + c][p], self.dark.map(|dark| dark[c][p]))
+    }
+
+    /// The variance of `X_sep,i(c)` at pixel `p` under `noise`.
+    pub(crate) fn variance(&self, p: usize, c: usize, i: usize, noise: &NoiseModel) -> f32 {
+        let k = self.schedule.frames;
+        let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
+        self.variance_through(p, c, unmix, self.schedule.ambient[c][i], noise)
+    }
+
+    /// The variance at pixel `p` of `Σ_k weights[k] · I_k(c) − dark_weight · A(c)` under `noise`
+    /// (each frame's scaled, plus what its resampling added).
+    pub(crate) fn variance_through(
+        &self,
+        p: usize,
+        c: usize,
+        weights: &[f32],
+        dark_weight: f32,
+        noise: &NoiseModel,
+    ) -> f32 {
+        let read = noise.read * noise.read;
+        let mut v: f32 = weights
+            .iter()
+            .enumerate()
+            .map(|(f, u)| {
+                let resampling = self.noise.resampling[f].map_or(0.0, |r| r.channels[c][p]);
+                u * u * (self.noise.scale[f] * (read + noise.shot * self.frames[f * 3 + c][p].max(0.0)) + resampling)
+            })
+            .sum();
+        if let Some(dark) = self.dark {
+            v += dark_weight * dark_weight * (read + noise.shot * dark[c][p].max(0.0));
+        }
+        v
+    }
+}
+
+/// Per pixel and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` as `view` sees
+/// the frames: their variances through the schedule's unmixing, summed over fixtures.
+pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel) -> Image {
+    let (schedule, width, height) = (view.schedule, view.reflectance.width, view.reflectance.height);
+    let (n, k) = (schedule.fixtures, schedule.frames);
+    let mut variance = Image::zeros(width, height, 3);
+    for (c, plane) in variance.channels.iter_mut().enumerate() {
+        let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
+        let dark_weight: f32 = schedule.ambient[c][..n].iter().sum();
+        plane.par_chunks_mut(CHUNK).enumerate().for_each(|(j, chunk)| {
+            for (q, v) in chunk.iter_mut().enumerate() {
+                *v = view.variance_through(j * CHUNK + q, c, &weights, dark_weight, noise);
+            }
+        });
+    }
+    variance
+}

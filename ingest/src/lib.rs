@@ -1,0 +1,102 @@
+//! # symlight-ingest
+//!
+//! The per-capture job a pipeline runs: solve a capture, write its solved EXR, previews of every
+//! look and its USD light rig into one folder. `symlight ingest` runs it on one manifest; the
+//! watcher runs it on every capture set that arrives ([`IngestJob`] is its [`symlight_watcher::Job`]).
+//! It lives in its own crate because it needs both the core and `symlight-usd`, which know
+//! nothing of each other.
+//!
+//! Writes `DIR/`: `<name>.exr` (solved), `<name>.capture.json` (the manifest as given),
+//! `<name>.png` (the captured look), `<name>.<look>.png` per look, `<name>.beta.png`, and last
+//! `<name>.usda` (the light rig), so a rig on disk means a complete ingest. Every file is written
+//! to a temporary name and renamed into place.
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+mod job;
+mod previews;
+mod rig;
+mod solve;
+
+use std::path::{Path, PathBuf};
+
+use symlight_core::colour::{default_system, ColourSystem};
+use symlight_core::looks::{self, NamedLook};
+use symlight_core::{io, Capture, Look, SolveOptions};
+
+pub use job::IngestJob;
+pub use previews::preview_exposure;
+pub use rig::RENDERING_SPACE;
+pub use solve::{solve_manifest, write_solved};
+
+/// What can go wrong in an ingest.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// Reading, solving or writing the capture failed.
+    #[error(transparent)]
+    Core(#[from] symlight_core::Error),
+    /// The light rig could not be written.
+    #[error(transparent)]
+    Usd(#[from] symlight_usd::Error),
+    /// A colour could not be converted into the rig's rendering space.
+    #[error("colour {from} → {to}: {message}")]
+    Colour {
+        /// The space converted from.
+        from: String,
+        /// The space converted into.
+        to: String,
+        /// What the colour system said.
+        message: String,
+    },
+    /// The solve failed; `source` says why.
+    #[error("could not solve {}", manifest.display())]
+    Solve {
+        /// The capture manifest.
+        manifest: PathBuf,
+        /// Why.
+        source: symlight_core::Error,
+    },
+}
+
+/// This crate's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// How to ingest.
+#[derive(Debug, Clone, Default)]
+pub struct IngestOptions {
+    /// How to solve.
+    pub solve: SolveOptions,
+    /// A looks file: a preview and a rig variant per look, besides `captured`.
+    pub looks: Option<PathBuf>,
+}
+
+/// Ingest `manifest` into `out/<name>/`, with the default colour system; returns that folder.
+pub fn ingest(manifest: &Path, out: &Path, options: &IngestOptions) -> Result<PathBuf> {
+    let capture = Capture::load(manifest)?;
+    let dir = out.join(&capture.manifest.name);
+    ingest_into(manifest, &dir, options, default_system()?.as_ref())?;
+    Ok(dir)
+}
+
+/// The per-capture job, writing every output into `dir` (the watcher's staging folder, or
+/// `OUT/<name>/`).
+pub fn ingest_into(manifest: &Path, dir: &Path, options: &IngestOptions, system: &dyn ColourSystem) -> Result<()> {
+    let solved = solve_manifest(manifest, system, &options.solve)?;
+    let name = solved.manifest.name.clone();
+    let mut looks = vec![NamedLook { name: symlight_usd::CAPTURED.into(), look: Look::captured(&solved.manifest) }];
+    if let Some(file) = &options.looks {
+        looks.extend(looks::load(file, &solved.manifest, system)?);
+    }
+    std::fs::create_dir_all(dir).map_err(|e| symlight_core::Error::Io { path: dir.to_path_buf(), source: e })?;
+
+    write_solved(&dir.join(format!("{name}.exr")), &solved, system)?;
+    let text =
+        std::fs::read(manifest).map_err(|e| symlight_core::Error::Io { path: manifest.to_path_buf(), source: e })?;
+    io::write_bytes(&dir.join(format!("{name}.capture.json")), &text)?;
+    previews::write_previews(dir, &name, &solved, &looks, system)?;
+    let rig = rig::rig(&solved, &looks, system)?;
+    symlight_usd::write_rig(&dir.join(format!("{name}.usda")), &rig)?;
+    tracing::info!(capture = %name, folder = %dir.display(), looks = looks.len(), "ingested");
+    Ok(())
+}

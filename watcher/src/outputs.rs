@@ -1,0 +1,109 @@
+//! The output folder's side of a job: its staging folder, the commit that moves its outputs
+//! into place, `ERROR.txt` for a failure, and the recovery after a crash.
+
+use std::collections::HashSet;
+use std::fs;
+use std::path::Path;
+
+use crate::executor::{Executor, Submission};
+use crate::journal::{Journal, Record, State};
+use crate::{Error, Result, HASH_FILE};
+
+/// The job for attempt `attempt` of a set version: its tag and staging folder.
+pub(crate) fn submission(staging_root: &Path, name: &str, hash: &str, manifest: &Path, attempt: u32) -> Submission {
+    let tag: String = format!("symlight-{name}-{hash}-{attempt}")
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || "._-".contains(c) { c } else { '_' })
+        .collect();
+    Submission {
+        tag,
+        name: name.to_string(),
+        manifest: manifest.to_path_buf(),
+        staging: staging_root.join(format!("{name}-{hash}")).join(name),
+    }
+}
+
+/// An empty staging folder (its parent is the `--out` of a farm job's `symlight ingest`).
+pub(crate) fn prepare_staging(staging: &Path) -> Result<(), String> {
+    let parent = staging.parent().expect("staging has a parent");
+    let _ = fs::remove_dir_all(parent);
+    fs::create_dir_all(staging).map_err(|e| format!("{}: {e}", staging.display()))
+}
+
+/// Fail a set version: `OUT/<name>/ERROR.txt` says why, and the journal records it.
+pub(crate) fn fail(journal: &mut Journal, out: &Path, name: &str, hash: &str, reason: &str) -> Result<()> {
+    tracing::warn!(set = %name, reason = %reason, "set failed");
+    let dir = out.join(name);
+    fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let error_file = dir.join("ERROR.txt");
+    symlight_core::io::write_text(&error_file, &format!("{name} (version {hash}) failed:\n{reason}\n"))
+        .map_err(|e| Error::io(&error_file, std::io::Error::other(e.to_string())))?;
+    journal.record(Record { error: Some(reason.into()), ..Record::new(name, hash, State::Failed) })
+}
+
+/// Move a finished job's outputs (`staging`) into place as `OUT/<name>/`, keeping any previous
+/// version under `OUT/.symlight/versions/<name>/<hash>/`. The hash file is written first, so a
+/// crash after the rename is recognised as committed.
+pub(crate) fn commit(staging: &Path, out: &Path, name: &str, hash: &str) -> Result<(), String> {
+    if !staging.is_dir() {
+        return Err(format!("the job reported success but left no outputs in {}", staging.display()));
+    }
+    let hash_file = staging.join(HASH_FILE);
+    fs::write(&hash_file, hash).map_err(|e| format!("{}: {e}", hash_file.display()))?;
+    sync_dir(staging);
+    let target = out.join(name);
+    if target.exists() {
+        let versions = out.join(".symlight").join("versions").join(name);
+        fs::create_dir_all(&versions).map_err(|e| format!("{}: {e}", versions.display()))?;
+        let old = fs::read_to_string(target.join(HASH_FILE)).unwrap_or_else(|_| "unversioned".into());
+        let kept = versions.join(old.trim());
+        let _ = fs::remove_dir_all(&kept);
+        fs::rename(&target, &kept).map_err(|e| format!("{}: {e}", target.display()))?;
+    }
+    fs::rename(staging, &target).map_err(|e| format!("{}: {e}", target.display()))?;
+    sync_dir(out);
+    if let Some(parent) = staging.parent() {
+        let _ = fs::remove_dir_all(parent);
+    }
+    Ok(())
+}
+
+fn sync_dir(dir: &Path) {
+    if let Ok(d) = fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+}
+
+/// After a crash: a version journaled running whose output folder carries its hash committed
+/// before the crash; journal it done. Anything else runs again (or, on a farm, is followed).
+pub(crate) fn recover(journal: &mut Journal, out: &Path) -> Result<()> {
+    let interrupted: Vec<(String, String)> = journal
+        .entries()
+        .filter(|e| matches!(e.state, State::Running | State::Queued))
+        .map(|e| (e.name.clone(), e.hash.clone()))
+        .collect();
+    for (name, hash) in interrupted {
+        let committed = fs::read_to_string(out.join(&name).join(HASH_FILE)).is_ok_and(|h| h.trim() == hash);
+        if committed {
+            tracing::info!(set = %name, hash = %hash, "committed before a crash");
+            journal.record(Record::new(&name, &hash, State::Done))?;
+        }
+    }
+    Ok(())
+}
+
+/// Remove staging folders left by an earlier run, except those of farm jobs still to follow.
+pub(crate) fn clean_staging(journal: &Journal, staging_root: &Path, executor: &dyn Executor) -> Result<()> {
+    fs::create_dir_all(staging_root).map_err(|e| Error::io(staging_root, e))?;
+    let keep: HashSet<String> = journal
+        .entries()
+        .filter(|e| executor.jobs_survive_restarts() && e.state == State::Running)
+        .map(|e| format!("{}-{}", e.name, e.hash))
+        .collect();
+    for entry in fs::read_dir(staging_root).map_err(|e| Error::io(staging_root, e))?.flatten() {
+        if !keep.contains(entry.file_name().to_string_lossy().as_ref()) {
+            let _ = fs::remove_dir_all(entry.path());
+        }
+    }
+    Ok(())
+}

@@ -68,13 +68,13 @@ pub fn estimate(schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) 
     let crop = |image: &Image, shift: Shift| -> Vec<Vec<f32>> {
         image.channels.iter().map(|plane| resample_window(plane, w, h, shift, x0, y0, cw, ch)).collect()
     };
-    let dark = ambient.map(|a| crop(a, Shift::default()));
+    let ambient_window = ambient.map(|a| crop(a, Shift::default()));
     let mut shifts = vec![Shift::default(); frames.len()];
     let mut windows: Vec<Vec<Vec<f32>>> = frames.iter().map(|f| crop(f, Shift::default())).collect();
     for k in 1..frames.len() {
         let mut cost = |s: Shift| {
             windows[k] = crop(&frames[k], s);
-            residual(schedule, &windows, dark.as_ref(), cw * ch)
+            residual(schedule, &windows, ambient_window.as_ref(), cw * ch)
         };
         let mut best = (cost(Shift::default()), Shift::default());
         for dy in -REACH..=REACH {
@@ -115,21 +115,21 @@ pub fn estimate(schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) 
 
 /// The β model's residual over the windows (`windows[k][c]`), summed over pixels, channels and fixtures.
 #[allow(clippy::needless_range_loop)] // channel × fixture × pixel, as the formula reads
-fn residual(schedule: &Schedule, windows: &[Vec<Vec<f32>>], dark: Option<&Vec<Vec<f32>>>, len: usize) -> f64 {
+fn residual(schedule: &Schedule, windows: &[Vec<Vec<f32>>], ambient: Option<&Vec<Vec<f32>>>, len: usize) -> f64 {
     let frames: Vec<&[f32]> = windows.iter().flat_map(|f| f.iter().map(Vec::as_slice)).collect();
-    let dark: Option<Vec<&[f32]>> = dark.map(|d| d.iter().map(Vec::as_slice).collect());
+    let ambient: Option<Vec<&[f32]>> = ambient.map(|d| d.iter().map(Vec::as_slice).collect());
     let n = schedule.fixtures;
     let (mut beta, mut reflectance) = (vec![vec![0.0f32; len]; n], vec![vec![0.0f32; len]; 3]);
     {
         let mut b: Vec<&mut [f32]> = beta.iter_mut().map(Vec::as_mut_slice).collect();
         let mut r: Vec<&mut [f32]> = reflectance.iter_mut().map(Vec::as_mut_slice).collect();
-        solve_span(schedule, &frames, dark.as_deref(), &mut b, &mut r, &mut Vec::new());
+        solve_span(schedule, &frames, ambient.as_deref(), &mut b, &mut r, &mut Vec::new());
     }
     let mut total = 0.0f64;
     for c in 0..3 {
         for i in 0..n {
             for p in 0..len {
-                let x = schedule.unmix_pixel(c, i, |f| frames[f * 3 + c][p], dark.as_ref().map(|d| d[c][p]));
+                let x = schedule.unmix_pixel(c, i, |f| frames[f * 3 + c][p], ambient.as_ref().map(|a| a[c][p]));
                 let d = x - beta[i][p] * reflectance[c][p];
                 total += f64::from(d * d);
             }
@@ -284,10 +284,10 @@ pub fn flicker(
             if (0..k).any(|f| frames[f].channels[c][p] < 0.02 * brightest) {
                 continue;
             }
-            let dark = ambient.map_or(0.0, |a| f64::from(a.channels[c][p]));
+            let ambient_sample = ambient.map_or(0.0, |a| f64::from(a.channels[c][p]));
             for row in &projector {
                 let a: Vec<f64> = (1..k).map(|f| row[f] * f64::from(frames[f].channels[c][p])).collect();
-                let b = (0..k).map(|f| row[f] * f64::from(exposure[f]) * dark).sum::<f64>()
+                let b = (0..k).map(|f| row[f] * f64::from(exposure[f]) * ambient_sample).sum::<f64>()
                     - row[0] * f64::from(frames[0].channels[c][p]);
                 for r in 0..m {
                     rhs[r] += a[r] * b;

@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::colour::ColourSystem;
+use crate::colour::{ColourError, ColourSystem};
 use crate::error::{Error, Result};
 use crate::image::Image;
 use crate::io;
@@ -37,6 +37,17 @@ pub struct Card {
 
 /// The capture's manifest with each measured emit colour replaced by the measurement
 /// (converted from the frames' space into the emit colours' space).
+///
+/// ```no_run
+/// use symlight_core::calibrate::{calibrate, Card, Measurement};
+/// use symlight_core::{colour::default_system, Capture};
+///
+/// let capture = Capture::load("shot010/capture.json".as_ref())?;
+/// let key = Measurement { frame: 0, fixture: "key".into(), file: "cal/key.exr".into() };
+/// let card = Card { region: Some([100, 80, 64, 64]), reflectance: 0.18 };
+/// let calibrated = calibrate(&capture, &[key], Some("cal/dark.exr".as_ref()), card, default_system()?.as_ref())?;
+/// # Ok::<(), symlight_core::Error>(())
+/// ```
 pub fn calibrate(
     capture: &Capture,
     measurements: &[Measurement],
@@ -51,7 +62,7 @@ pub fn calibrate(
         return Err(Error::Invalid("give at least one --frame K:FIXTURE=FILE".into()));
     }
     let mut manifest = capture.manifest.clone();
-    let at_manifest = |e: String| Error::manifest(&capture.path, e);
+    let at_manifest = |e: ColourError| Error::manifest(&capture.path, e.to_string());
     let frames_space = system.canonical(&manifest.colorspace).map_err(at_manifest)?;
     let emit_space =
         system.canonical(manifest.emit_colorspace.as_deref().unwrap_or(&manifest.colorspace)).map_err(at_manifest)?;

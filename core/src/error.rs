@@ -1,4 +1,4 @@
-//! The library's one error type: every variant names the file or the input it is about, so a
+//! The library's error types: every variant names the file or the input it is about, so a
 //! pipeline TD reading a log line knows what to fix without a debugger.
 
 use std::path::{Path, PathBuf};
@@ -34,6 +34,9 @@ pub enum Error {
     /// The colour schedule cannot be solved (for example identical colours everywhere).
     #[error("colour schedule: {0}")]
     Schedule(String),
+    /// A colour space or conversion failed, with no file to name.
+    #[error(transparent)]
+    Colour(#[from] ColourError),
     /// An argument or an in-memory input is not valid.
     #[error("{0}")]
     Invalid(String),
@@ -54,4 +57,35 @@ impl Error {
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
         Error::Io { path: path.to_path_buf(), source }
     }
+}
+
+/// What a colour question can fail on; the messages are what a TD reads, callers add the file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ColourError {
+    /// A name that is no colour space, alias or role of the system.
+    #[error("unknown colour space {name:?}{context}")]
+    UnknownSpace {
+        /// The name asked for.
+        name: String,
+        /// Where it was looked up and what was there (`" in <config>; closest: A, B"`).
+        context: String,
+        /// The closest names the system knows, best first (for "did you mean").
+        closest: Vec<String>,
+    },
+    /// The system lacks something the pipeline needs (a role, a space).
+    #[error("{0}")]
+    Missing(String),
+    /// OpenColorIO refused a transform, a processor or a lookup.
+    #[error("{0}")]
+    Ocio(String),
+    /// The image to convert is not RGB.
+    #[error("expected an RGB image")]
+    NotRgb,
+    /// A colour temperature outside the locus fit.
+    #[error("{kelvin} K is outside 1667–25000 K")]
+    Temperature {
+        /// The temperature asked for.
+        kelvin: f64,
+    },
 }

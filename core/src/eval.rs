@@ -153,8 +153,8 @@ pub fn compare_map(
     space: &str,
     white_y: f64,
 ) -> Result<(Stats, Vec<f32>)> {
-    let space = system.canonical(space).map_err(Error::Invalid)?;
-    let matrix = system.rgb_to_xyz(&space).map_err(Error::Invalid)?;
+    let space = system.canonical(space)?;
+    let matrix = system.rgb_to_xyz(&space)?;
     let delta = delta_e_image(a, b, &LabConverter::new(matrix, white_y))?;
     let stats = summarise(&mut delta.clone(), &space, white_y);
     Ok((stats, delta))
@@ -213,8 +213,8 @@ pub fn delta_e_image(a: &Image, b: &Image, converter: &LabConverter) -> Result<V
 
 /// Compare two images in colour space `space` of `system`, diffuse white at `white_y`.
 pub fn compare(a: &Image, b: &Image, system: &dyn ColourSystem, space: &str, white_y: f64) -> Result<Stats> {
-    let space = system.canonical(space).map_err(Error::Invalid)?;
-    let matrix = system.rgb_to_xyz(&space).map_err(Error::Invalid)?;
+    let space = system.canonical(space)?;
+    let matrix = system.rgb_to_xyz(&space)?;
     let mut delta = delta_e_image(a, b, &LabConverter::new(matrix, white_y))?;
     Ok(summarise(&mut delta, &space, white_y))
 }

@@ -48,6 +48,20 @@ pub fn load(path: &Path, manifest: &ResolvedManifest, system: &dyn ColourSystem)
 }
 
 /// [`load`] on text already read; `path` names the file in errors.
+///
+/// ```
+/// use symlight_core::{colour::LinearSpaces, looks, ResolvedManifest};
+///
+/// let manifest = ResolvedManifest::parse(r#"{"symlight": 1, "name": "doc", "colorspace": "ACEScg",
+///     "fixtures": ["key", "fill"],
+///     "frames": [{"image": "A.exr", "emit": {"key": [0.7, 0.2, 0.1], "fill": [0.1, 0.2, 0.7]}},
+///                {"image": "B.exr", "emit": {"key": [0.1, 0.2, 0.7], "fill": [0.7, 0.2, 0.1]}}]}"#,
+///     "doc.json".as_ref())?;
+/// let text = r#"{"symlight": 1, "looks": {"night": {"key": {"gain": 0.2}, "fill": {"colour": [0.2, 0.3, 1.0]}}}}"#;
+/// let night = &looks::parse(text, "looks.json".as_ref(), &manifest, &LinearSpaces)?[0];
+/// assert_eq!((night.name.as_str(), night.look.gains[0]), ("night", 0.2));
+/// # Ok::<(), symlight_core::Error>(())
+/// ```
 pub fn parse(
     text: &str,
     path: &Path,
@@ -70,7 +84,7 @@ pub fn parse(
             let at = |e: String| fail(format!("/looks/{name}/{fixture}: {e}"));
             let i = fixture_index(manifest, fixture).map_err(|e| at(e.to_string()))?;
             if let Some(colour) = setting.colour {
-                look.colours[i] = colour.in_space(system, &space, working).map_err(at)?;
+                look.colours[i] = colour.in_space(system, &space, working).map_err(|e| at(e.to_string()))?;
             }
             if let Some(gain) = setting.gain {
                 look.gains[i] = gain;

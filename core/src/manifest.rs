@@ -10,7 +10,7 @@ use std::path::{Component, Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::colour::{kelvin_to_xyz, ColourSystem};
+use crate::colour::{kelvin_to_xyz, ColourError, ColourResult, ColourSystem};
 use crate::error::{Error, Result};
 use crate::noise::NoiseModel;
 use crate::schema::Schema;
@@ -139,7 +139,7 @@ pub enum Emit {
 impl Emit {
     /// The colour as RGB in `working`: RGB converted from `rgb_space`, a temperature through
     /// D65-adapted XYZ.
-    pub fn in_space(&self, system: &dyn ColourSystem, rgb_space: &str, working: &str) -> Result<[f32; 3], String> {
+    pub fn in_space(&self, system: &dyn ColourSystem, rgb_space: &str, working: &str) -> ColourResult<[f32; 3]> {
         match *self {
             Emit::Rgb(rgb) => system.convert_colour(rgb, rgb_space, working),
             Emit::Temperature { kelvin, tint, intensity } => {
@@ -187,7 +187,7 @@ impl Manifest {
         for (k, frame) in resolved.frames.iter_mut().enumerate() {
             frame.colorspace = None;
             for (name, emit) in frame.emit.iter_mut() {
-                let at = |e: String| Error::manifest(path, format!("/frames/{k}/emit/{name}: {e}"));
+                let at = |e: ColourError| Error::manifest(path, format!("/frames/{k}/emit/{name}: {e}"));
                 let rgb = emit.in_space(system, &emit_space, working).map_err(at)?;
                 *emit = Emit::Rgb(rgb.map(|v| v.max(0.0)));
             }

@@ -38,11 +38,11 @@ pub fn estimate_noise(
     reflectance: &Image,
 ) -> NoiseModel {
     let inputs = planes(frames);
-    let dark = ambient.map(|a| planes(std::slice::from_ref(a)));
+    let ambient_planes = ambient.map(|a| planes(std::slice::from_ref(a)));
     let scale = vec![1.0; frames.len()];
     let resampling = vec![None; frames.len()];
     let noise = FrameNoise { scale: &scale, resampling: &resampling };
-    measure(&View { schedule, frames: &inputs, dark: dark.as_deref(), noise, beta, reflectance }, None)
+    measure(&View { schedule, frames: &inputs, ambient: ambient_planes.as_deref(), noise, beta, reflectance }, None)
 }
 
 /// `median |d|²`, `median |Δd_read|²` and `median |Δd_shot|²` of some `[level, |d|, |Δd_read|,
@@ -91,7 +91,7 @@ fn fit_sensor_noise(bands: &[[f64; 3]]) -> Option<NoiseModel> {
 /// Sampled frames with a probe noise added, and their β-model solve.
 struct Perturbed {
     frames: Vec<Vec<f32>>,
-    dark: Option<Vec<Vec<f32>>>,
+    ambient: Option<Vec<Vec<f32>>>,
     beta: Image,
     reflectance: Image,
 }
@@ -100,7 +100,7 @@ impl Perturbed {
     /// The planes, as a [`View`] takes them.
     fn planes(&self) -> (Vec<&[f32]>, Option<Vec<&[f32]>>) {
         let frames = self.frames.iter().map(Vec::as_slice).collect();
-        (frames, self.dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect()))
+        (frames, self.ambient.as_ref().map(|d| d.iter().map(Vec::as_slice).collect()))
     }
 }
 
@@ -138,18 +138,18 @@ pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
     // The probes measure the sensor's noise alone: the resampling's share is not in them.
     let no_resampling = vec![None; view.noise.scale.len()];
     let noise = FrameNoise { scale: view.noise.scale, resampling: &no_resampling };
-    let ((read_frames, read_dark), (shot_frames, shot_dark)) = (read_probe.planes(), shot_probe.planes());
+    let ((read_frames, read_ambient), (shot_frames, shot_ambient)) = (read_probe.planes(), shot_probe.planes());
     let read_view = View {
         schedule,
         frames: &read_frames,
-        dark: read_dark.as_deref(),
+        ambient: read_ambient.as_deref(),
         noise,
         beta: &read_probe.beta,
         reflectance: &read_probe.reflectance,
     };
     let shot_view = View {
         frames: &shot_frames,
-        dark: shot_dark.as_deref(),
+        ambient: shot_ambient.as_deref(),
         beta: &shot_probe.beta,
         reflectance: &shot_probe.reflectance,
         ..read_view
@@ -234,20 +234,19 @@ fn perturbed(view: &View, samples: &[usize], seed: u64, variance: &dyn Fn(f32) -
             .collect()
     };
     let frames = jitter(view.frames, &|k| view.noise.scale[k]);
-    let dark = view.dark.map(|d| jitter(d, &|_| 1.0));
+    let ambient = view.ambient.map(|d| jitter(d, &|_| 1.0));
     let (n, m) = (view.schedule.fixtures, samples.len());
     let (mut beta, mut reflectance) = (vec![vec![0.0f32; m]; n], vec![vec![0.0f32; m]; 3]);
     {
         let frame_refs: Vec<&[f32]> = frames.iter().map(Vec::as_slice).collect();
-        let dark_refs: Option<Vec<&[f32]>> = dark.as_ref().map(|d| d.iter().map(Vec::as_slice).collect());
+        let ambient_refs: Option<Vec<&[f32]>> = ambient.as_ref().map(|d| d.iter().map(Vec::as_slice).collect());
         let mut beta: Vec<&mut [f32]> = beta.iter_mut().map(Vec::as_mut_slice).collect();
         let mut reflectance: Vec<&mut [f32]> = reflectance.iter_mut().map(Vec::as_mut_slice).collect();
-        let dark = dark_refs.as_deref();
-        solve_span(view.schedule, &frame_refs, dark, &mut beta, &mut reflectance, &mut Vec::new());
+        solve_span(view.schedule, &frame_refs, ambient_refs.as_deref(), &mut beta, &mut reflectance, &mut Vec::new());
     }
     Perturbed {
         frames,
-        dark,
+        ambient,
         beta: Image { width: m, height: 1, channels: beta },
         reflectance: Image { width: m, height: 1, channels: reflectance },
     }

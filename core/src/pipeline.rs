@@ -15,7 +15,7 @@ use std::path::PathBuf;
 
 use crate::align::{self, Shift};
 use crate::clip;
-use crate::colour::ColourSystem;
+use crate::colour::{ColourError, ColourSystem};
 use crate::denoise;
 use crate::error::{Error, Result};
 use crate::image::Image;
@@ -93,6 +93,17 @@ struct Frames {
 }
 
 /// Read a capture's frames from disk, convert them to the working space and solve.
+///
+/// ```no_run
+/// use symlight_core::{colour::default_system, io, solve_capture, Capture, SolveOptions};
+///
+/// let capture = Capture::load("shot010/capture.json".as_ref())?;
+/// let system = default_system()?;
+/// let solved = solve_capture(&capture, system.as_ref(), &SolveOptions::default())?;
+/// let tag = io::Tag::for_space(system.as_ref(), &solved.manifest.colorspace);
+/// io::write_solved("shot010.solved.exr".as_ref(), &solved, &tag, "Raw")?;
+/// # Ok::<(), symlight_core::Error>(())
+/// ```
 pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &SolveOptions) -> Result<Solved> {
     let (working, resolved) = resolve(capture, system, options)?;
     let schedule = Schedule::compile(&resolved).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
@@ -199,7 +210,7 @@ fn clip_masks(capture: &Capture, frames: &Frames) -> Option<(f32, Vec<Vec<u8>>)>
 /// (then one clipped channel taints all).
 fn to_working_space(capture: &Capture, system: &dyn ColourSystem, working: &str, frames: &mut Frames) -> Result<bool> {
     let manifest = &capture.manifest;
-    let at_manifest = |pointer: &str, e: String| Error::manifest(&capture.path, format!("{pointer}: {e}"));
+    let at_manifest = |pointer: &str, e: ColourError| Error::manifest(&capture.path, format!("{pointer}: {e}"));
     let mut mixes_channels = false;
     let images = frames.images.iter_mut().chain(frames.ambient.as_mut());
     for (k, ((image, path), eight_bit)) in images.zip(&frames.paths).zip(&frames.eight_bit).enumerate() {
@@ -336,6 +347,26 @@ fn zero_non_finite_pixels<'a>(images: impl Iterator<Item = &'a mut Image>) -> us
 /// from the frames on the β model's residual, before anything is filtered), then `S` filtered by
 /// it in place (see `crate::denoise`), then each fixture's light separated around the
 /// filtered β model.
+///
+/// ```
+/// use symlight_core::scene::{compose, render, SceneSpec};
+/// use symlight_core::{estimate, solve, EstimateOptions, NoiseModel, ResolvedManifest, Schedule};
+///
+/// let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+/// let manifest = ResolvedManifest::parse(&serde_json::json!({
+///     "symlight": 1, "name": "doc", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+///     "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}},
+///                {"image": "B.exr", "emit": {"key": fill, "fill": key}}]
+/// }).to_string(), "doc.json".as_ref())?;
+/// let scene = render(&SceneSpec::two_fixtures(48, 32, 1));
+/// let frames = [compose(&scene, &[key, fill], false, 1.0), compose(&scene, &[fill, key], false, 1.0)];
+/// let schedule = Schedule::compile(&manifest)?;
+/// let mut solved = solve(&manifest, &schedule, &frames, None)?;
+/// let options = EstimateOptions { noise: Some(NoiseModel::default()), filter_reflectance: true, ..Default::default() };
+/// let separation = estimate(&schedule, &frames, None, &solved.beta, &mut solved.reflectance, &options);
+/// assert_eq!(separation.lights.channels.len(), 6); // R, G, B of each fixture's own light
+/// # Ok::<(), symlight_core::Error>(())
+/// ```
 pub fn estimate(
     schedule: &Schedule,
     frames: &[Image],
@@ -349,16 +380,23 @@ pub fn estimate(
         (0..frames.len()).map(|k| options.resampling.get(k).and_then(Option::as_ref)).collect();
     let frame_noise = FrameNoise { scale: &scale, resampling: &resampling };
     let (noise, variance) = {
-        let (inputs, dark) = (planes(frames), ambient.map(|a| planes(std::slice::from_ref(a))));
-        let view = View { schedule, frames: &inputs, dark: dark.as_deref(), noise: frame_noise, beta, reflectance };
+        let (inputs, ambient_planes) = (planes(frames), ambient.map(|a| planes(std::slice::from_ref(a))));
+        let view = View {
+            schedule,
+            frames: &inputs,
+            ambient: ambient_planes.as_deref(),
+            noise: frame_noise,
+            beta,
+            reflectance,
+        };
         let noise = options.noise.unwrap_or_else(|| noise_estimate::measure(&view, options.clipped.as_deref()));
         (noise, options.filter_reflectance.then(|| reflectance_variance(&view, &noise)))
     };
     // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
-    let dark = clip::too_dark(reflectance, 3.0 * noise.read);
+    let too_dark = clip::too_dark(reflectance, 3.0 * noise.read);
     let unusable: Vec<bool> = match &options.clipped {
-        Some(clipped) => clipped.iter().zip(&dark).map(|(c, d)| *c || *d).collect(),
-        None => dark,
+        Some(clipped) => clipped.iter().zip(&too_dark).map(|(c, d)| *c || *d).collect(),
+        None => too_dark,
     };
     if let Some(variance) = variance {
         denoise::wiener_rgb(reflectance, &variance, Some(&unusable));

@@ -63,6 +63,19 @@ pub fn fixture_index(manifest: &Manifest, fixture: &str) -> Result<usize> {
 
 /// Relight a solved capture: from its separated lights when it has them (the best estimate of
 /// each fixture's image), else from β and `S`.
+///
+/// The crate's front page solves and relights a capture in memory; from a file:
+///
+/// ```no_run
+/// use symlight_core::{io, relight, Look};
+///
+/// let solved = io::read_solved("shot010.solved.exr".as_ref())?;
+/// let mut look = Look::captured(&solved.manifest);
+/// look.set_colour(&solved.manifest, "fill", [0.2, 0.45, 1.0])?;
+/// look.set_gain(&solved.manifest, "key", 0.6)?;
+/// let relit = relight(&solved, &look);
+/// # Ok::<(), symlight_core::Error>(())
+/// ```
 pub fn relight(solved: &Solved, look: &Look) -> Image {
     let mut out = Image::zeros(solved.width(), solved.height(), 3);
     let beta: Vec<&[f32]> = solved.beta.channels.iter().map(Vec::as_slice).collect();

@@ -48,6 +48,18 @@ impl Schedule {
     /// Compile a schedule from its colours directly: `emit[k][i]` is fixture `i`'s RGB in frame
     /// `k`, `exposure[k]` frame `k`'s exposure, `fixtures` the names errors use. What the OpenFX
     /// plugin calls on every render, without a manifest to write and check.
+    ///
+    /// ```
+    /// use symlight_core::Schedule;
+    ///
+    /// let (l1, l2) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    /// let fixtures = ["key".to_string(), "fill".to_string()];
+    /// let swap = Schedule::from_colours(&fixtures, &[vec![l1, l2], vec![l2, l1]], &[1.0, 1.0])?;
+    /// assert_eq!((swap.fixtures, swap.frames), (2, 2));
+    /// // The same colours in both frames tell the fixtures apart in no channel: refused.
+    /// assert!(Schedule::from_colours(&fixtures, &[vec![l1, l1], vec![l1, l1]], &[1.0, 1.0]).is_err());
+    /// # Ok::<(), symlight_core::Error>(())
+    /// ```
     pub fn from_colours(fixtures: &[String], emit: &[Vec<[f32; 3]>], exposure: &[f32]) -> Result<Schedule> {
         let (n, k) = (fixtures.len(), emit.len());
         if exposure.len() != k || emit.iter().any(|frame| frame.len() != n) {
@@ -109,11 +121,11 @@ impl Schedule {
 
     /// Fixture `i`'s own light `X_i(c)` at one pixel: the frames' samples of channel `c`
     /// (`sample(k)` for frame `k`) unmixed, less the dark frame's sample `dark` (if any).
-    pub fn unmix_pixel(&self, c: usize, i: usize, sample: impl Fn(usize) -> f32, dark: Option<f32>) -> f32 {
+    pub fn unmix_pixel(&self, c: usize, i: usize, sample: impl Fn(usize) -> f32, ambient: Option<f32>) -> f32 {
         let k = self.frames;
         let x: f32 = self.unmix[c][i * k..(i + 1) * k].iter().enumerate().map(|(f, u)| u * sample(f)).sum();
-        match dark {
-            Some(dark) => x - self.ambient[c][i] * dark,
+        match ambient {
+            Some(a) => x - self.ambient[c][i] * a,
             None => x,
         }
     }

@@ -94,8 +94,9 @@ pub(crate) fn separate_scaled(
     let (width, height) = (reflectance.width, reflectance.height);
     let n = schedule.fixtures;
     let inputs = planes(frames);
-    let dark = ambient.map(|a| planes(std::slice::from_ref(a)));
-    let view = View { schedule, frames: &inputs, dark: dark.as_deref(), noise: *frame_noise, beta, reflectance };
+    let ambient_planes = ambient.map(|a| planes(std::slice::from_ref(a)));
+    let view =
+        View { schedule, frames: &inputs, ambient: ambient_planes.as_deref(), noise: *frame_noise, beta, reflectance };
     let coherent = (noise.read > 0.0 || noise.shot > 0.0).then(|| coherent_deviations(&view, &noise, unusable));
     let mut lights = Image::zeros(width, height, 3 * n);
     let mut beta_sigma = Image::zeros(width, height, 1);

@@ -120,7 +120,7 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
 ) {
     let len = reflectance[0].len();
     let frames: [[&[f32]; 3]; K] = std::array::from_fn(|k| std::array::from_fn(|c| &frames[k * 3 + c][..len]));
-    let dark: [&[f32]; 3] = std::array::from_fn(|c| ambient.map_or(&[][..], |a| &a[c][..len]));
+    let ambient_planes: [&[f32]; 3] = std::array::from_fn(|c| ambient.map_or(&[][..], |a| &a[c][..len]));
     let fixed = FixedSchedule::<N, K>::new(schedule);
     let [refl_r, refl_g, refl_b] = reflectance else { unreachable!("three reflectance planes") };
     let refl: [&mut [f32]; 3] = [&mut refl_r[..len], &mut refl_g[..len], &mut refl_b[..len]];
@@ -131,7 +131,7 @@ fn solve_fixed<const N: usize, const K: usize, const AMBIENT: bool>(
     });
     for p in 0..len {
         let pixel: [[f32; 3]; K] = std::array::from_fn(|k| std::array::from_fn(|c| frames[k][c][p]));
-        let a = if AMBIENT { [dark[0][p], dark[1][p], dark[2][p]] } else { [0.0; 3] };
+        let a = if AMBIENT { [ambient_planes[0][p], ambient_planes[1][p], ambient_planes[2][p]] } else { [0.0; 3] };
         let (shares, s) = fixed.solve_pixel::<AMBIENT>(&pixel, a);
         for c in 0..3 {
             refl[c][p] = s[c];
@@ -168,7 +168,7 @@ impl<const N: usize, const K: usize> FixedSchedule<N, K> {
     /// this, so every layout does the same arithmetic in the same order.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // index notation mirrors the formulas
-    pub fn solve_pixel<const AMBIENT: bool>(&self, frames: &[[f32; 3]; K], dark: [f32; 3]) -> ([f32; N], [f32; 3]) {
+    pub fn solve_pixel<const AMBIENT: bool>(&self, frames: &[[f32; 3]; K], ambient: [f32; 3]) -> ([f32; N], [f32; 3]) {
         let mut num = [0.0f32; N];
         let mut den = 0.0f32;
         let mut refl = [0.0f32; 3];
@@ -176,7 +176,7 @@ impl<const N: usize, const K: usize> FixedSchedule<N, K> {
             let mut x = [0.0f32; N];
             let mut s = 0.0f32;
             for i in 0..N {
-                let mut v = if AMBIENT { -self.ambient_unmix[c][i] * dark[c] } else { 0.0 };
+                let mut v = if AMBIENT { -self.ambient_unmix[c][i] * ambient[c] } else { 0.0 };
                 for k in 0..K {
                     v += self.unmix[c][i][k] * frames[k][c];
                 }

@@ -36,11 +36,11 @@ impl<'a> FrameNoise<'a> {
     }
 }
 
-/// The frames, dark frame and β-model solution, seen one pixel at a time.
+/// The frames, ambient frame and β-model solution, seen one pixel at a time.
 pub(crate) struct View<'a> {
     pub(crate) schedule: &'a Schedule,
     pub(crate) frames: &'a [&'a [f32]],
-    pub(crate) dark: Option<&'a [&'a [f32]]>,
+    pub(crate) ambient: Option<&'a [&'a [f32]]>,
     /// How each frame's noise differs from the sensor's.
     pub(crate) noise: FrameNoise<'a>,
     pub(crate) beta: &'a Image,
@@ -50,7 +50,7 @@ pub(crate) struct View<'a> {
 impl View<'_> {
     /// `X_sep,i(c)` at pixel `p` (ambient taken off).
     pub(crate) fn separated(&self, p: usize, c: usize, i: usize) -> f32 {
-        self.schedule.unmix_pixel(c, i, |f| self.frames[f * 3 + c][p], self.dark.map(|dark| dark[c][p]))
+        self.schedule.unmix_pixel(c, i, |f| self.frames[f * 3 + c][p], self.ambient.map(|a| a[c][p]))
     }
 
     /// The variance of `X_sep,i(c)` at pixel `p` under `noise`.
@@ -60,14 +60,14 @@ impl View<'_> {
         self.variance_through(p, c, unmix, self.schedule.ambient[c][i], noise)
     }
 
-    /// The variance at pixel `p` of `Σ_k weights[k] · I_k(c) − dark_weight · A(c)` under `noise`
+    /// The variance at pixel `p` of `Σ_k weights[k] · I_k(c) − ambient_weight · A(c)` under `noise`
     /// (each frame's scaled, plus what its resampling added).
     pub(crate) fn variance_through(
         &self,
         p: usize,
         c: usize,
         weights: &[f32],
-        dark_weight: f32,
+        ambient_weight: f32,
         noise: &NoiseModel,
     ) -> f32 {
         let read = noise.read * noise.read;
@@ -79,8 +79,8 @@ impl View<'_> {
                 u * u * (self.noise.scale[f] * (read + noise.shot * self.frames[f * 3 + c][p].max(0.0)) + resampling)
             })
             .sum();
-        if let Some(dark) = self.dark {
-            v += dark_weight * dark_weight * (read + noise.shot * dark[c][p].max(0.0));
+        if let Some(ambient) = self.ambient {
+            v += ambient_weight * ambient_weight * (read + noise.shot * ambient[c][p].max(0.0));
         }
         v
     }
@@ -94,10 +94,10 @@ pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel) -> Image {
     let mut variance = Image::zeros(width, height, 3);
     for (c, plane) in variance.channels.iter_mut().enumerate() {
         let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
-        let dark_weight: f32 = schedule.ambient[c][..n].iter().sum();
+        let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
         plane.par_chunks_mut(CHUNK).enumerate().for_each(|(j, chunk)| {
             for (q, v) in chunk.iter_mut().enumerate() {
-                *v = view.variance_through(j * CHUNK + q, c, &weights, dark_weight, noise);
+                *v = view.variance_through(j * CHUNK + q, c, &weights, ambient_weight, noise);
             }
         });
     }

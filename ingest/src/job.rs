@@ -14,19 +14,9 @@ pub struct IngestJob {
 }
 
 impl symlight_watcher::Job for IngestJob {
-    fn run(&self, manifest: &Path, staging: &Path) -> Result<(), String> {
-        let system = default_system().map_err(|e| e.to_string())?;
-        ingest_into(manifest, staging, &self.options, system.as_ref()).map_err(|e| with_causes(&e))
+    fn run(&self, manifest: &Path, staging: &Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+        let system = default_system()?;
+        ingest_into(manifest, staging, &self.options, system.as_ref())?;
+        Ok(())
     }
-}
-
-/// An error and its causes on one line, `outer: inner: …` (as the CLI prints them).
-fn with_causes(error: &dyn std::error::Error) -> String {
-    let mut text = error.to_string();
-    let mut cause = error.source();
-    while let Some(e) = cause {
-        text = format!("{text}: {e}");
-        cause = e.source();
-    }
-    text
 }

@@ -40,14 +40,14 @@ pub enum Error {
     #[error(transparent)]
     Usd(#[from] symlight_usd::Error),
     /// A colour could not be converted into the rig's rendering space.
-    #[error("colour {from} → {to}: {message}")]
+    #[error("colour {from} → {to}")]
     Colour {
         /// The space converted from.
         from: String,
         /// The space converted into.
         to: String,
         /// What the colour system said.
-        message: String,
+        source: symlight_core::colour::ColourError,
     },
     /// The solve failed; `source` says why.
     #[error("could not solve {}", manifest.display())]
@@ -72,6 +72,15 @@ pub struct IngestOptions {
 }
 
 /// Ingest `manifest` into `out/<name>/`, with the default colour system; returns that folder.
+///
+/// ```no_run
+/// use symlight_ingest::{ingest, IngestOptions};
+///
+/// let options = IngestOptions { looks: Some("shot010/looks.json".into()), ..Default::default() };
+/// let folder = ingest("shot010/capture.json".as_ref(), "shots".as_ref(), &options)?;
+/// assert!(folder.join("shot010_take01.usda").exists());
+/// # Ok::<(), symlight_ingest::Error>(())
+/// ```
 pub fn ingest(manifest: &Path, out: &Path, options: &IngestOptions) -> Result<PathBuf> {
     let capture = Capture::load(manifest)?;
     let dir = out.join(&capture.manifest.name);

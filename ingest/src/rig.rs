@@ -1,6 +1,6 @@
 //! A solved capture and its looks as the USD rig's description, colours in its rendering space.
 
-use symlight_core::colour::ColourSystem;
+use symlight_core::colour::{ColourError, ColourSystem};
 use symlight_core::looks::NamedLook;
 use symlight_core::Solved;
 use symlight_usd::{Light, LookColours, Rig};
@@ -14,7 +14,8 @@ pub const RENDERING_SPACE: &str = "ACEScg";
 pub(crate) fn rig(solved: &Solved, looks: &[NamedLook], system: &dyn ColourSystem) -> Result<Rig> {
     let manifest = &solved.manifest;
     let working = &manifest.colorspace;
-    let colour_error = |message: String| Error::Colour { from: working.clone(), to: RENDERING_SPACE.into(), message };
+    let colour_error =
+        |source: ColourError| Error::Colour { from: working.clone(), to: RENDERING_SPACE.into(), source };
     let rendering = system.canonical(RENDERING_SPACE).map_err(colour_error)?;
     let lights = manifest
         .fixtures

@@ -18,7 +18,7 @@ use crate::render::Output;
 /// Pixels per block.
 const LANES: usize = 4;
 
-/// The gain on the dark frame: the exposure the plugin renders at (frame 0's, taken as 1), as
+/// The gain on the ambient (dark) frame: the exposure the plugin renders at (frame 0's, taken as 1), as
 /// in `Coefficients::new(look, exposure)`.
 pub const AMBIENT_GAIN: f32 = 1.0;
 
@@ -45,7 +45,7 @@ pub fn relight_solved_row<const O: usize>(k: &[[f32; 2]; 3], source: &[f32], out
     all_finite(&source[..out.len() / O * 4])
 }
 
-/// `org.symlight.Relight` on one row: frames `a`, `b` (and the dark frame `dark` if `AMBIENT`)
+/// `org.symlight.Relight` on one row: frames `a`, `b` (and the ambient frame `ambient_row` if `AMBIENT`)
 /// of `C` channels (3 or 4) → `output` in `O` channels. False if a sample is NaN or infinite.
 #[allow(clippy::too_many_arguments)]
 pub fn relight_row<const C: usize, const O: usize, const AMBIENT: bool>(
@@ -54,28 +54,28 @@ pub fn relight_row<const C: usize, const O: usize, const AMBIENT: bool>(
     output: Output,
     a: &[f32],
     b: &[f32],
-    dark: &[f32],
+    ambient_row: &[f32],
     out: &mut [f32],
 ) -> bool {
     let pixels = out.len() / O;
-    // Without a dark frame, `a` stands in for it (never read) so that the blocks have one shape.
-    let dark_or_a = if AMBIENT { dark } else { a };
+    // Without an ambient frame, `a` stands in for it (never read) so that the blocks have one shape.
+    let ambient_or_a = if AMBIENT { ambient_row } else { a };
     by_blocks::<3, C, O>(
-        [a, b, dark_or_a],
+        [a, b, ambient_or_a],
         out,
         #[inline(always)]
         |[a, b, d], o| {
             assert!(a.len() >= C * LANES && b.len() >= C * LANES && d.len() >= C * LANES && o.len() >= O * LANES);
             for l in 0..LANES {
                 let at = |image: &[f32]| [image[C * l], image[C * l + 1], image[C * l + 2]];
-                let dark = if AMBIENT { at(d) } else { [0.0; 3] };
-                let (beta, s) = fixed.solve_pixel::<AMBIENT>(&[at(a), at(b)], dark);
+                let ambient_row = if AMBIENT { at(d) } else { [0.0; 3] };
+                let (beta, s) = fixed.solve_pixel::<AMBIENT>(&[at(a), at(b)], ambient_row);
                 let (rgb, alpha) = match output {
                     Output::Relit => {
                         let mut rgb = relight_pixel(k, &beta, s);
                         if AMBIENT {
                             for c in 0..3 {
-                                rgb[c] += AMBIENT_GAIN * dark[c];
+                                rgb[c] += AMBIENT_GAIN * ambient_row[c];
                             }
                         }
                         (rgb, 1.0)
@@ -91,7 +91,7 @@ pub fn relight_row<const C: usize, const O: usize, const AMBIENT: bool>(
         },
     );
     let n = pixels * C;
-    all_finite(&a[..n]) && all_finite(&b[..n]) && (!AMBIENT || all_finite(&dark[..n]))
+    all_finite(&a[..n]) && all_finite(&b[..n]) && (!AMBIENT || all_finite(&ambient_row[..n]))
 }
 
 /// Run `block` over the row in blocks of [`LANES`] pixels: `M` inputs of `C` samples per pixel,

@@ -69,19 +69,19 @@ pub fn relight(
             ambient.read_row(y, row.x1, &mut rows_mut(&mut s.ambient), &[0.0; 3])?;
         }
         let frames: Vec<&[f32]> = s.frames.iter().flatten().map(Vec::as_slice).collect();
-        let dark: Vec<&[f32]> = s.ambient.iter().map(Vec::as_slice).collect();
-        let dark = ambient.map(|_| &dark[..]);
+        let ambient_planes: Vec<&[f32]> = s.ambient.iter().map(Vec::as_slice).collect();
+        let ambient_planes = ambient.map(|_| &ambient_planes[..]);
         solve_span(
             &schedule,
             &frames,
-            dark,
+            ambient_planes,
             &mut rows_mut(&mut s.beta),
             &mut rows_mut(&mut s.reflectance),
             &mut s.spare,
         );
         match output {
             Output::Relit => {
-                relight_into(&coefficients, &s.beta, &s.reflectance, dark, &mut s.out);
+                relight_into(&coefficients, &s.beta, &s.reflectance, ambient_planes, &mut s.out);
                 s.out[3].fill(1.0);
             }
             Output::Beta => {
@@ -197,7 +197,7 @@ fn fused_relight(
         return false;
     }
     let (Some(a), Some(b)) = (a.float_row(y, x1, pixels), b.float_row(y, x1, pixels)) else { return false };
-    let dark = match ambient.map(|d| d.float_row(y, x1, pixels)) {
+    let ambient_planes = match ambient.map(|d| d.float_row(y, x1, pixels)) {
         Some(None) => return false,
         Some(Some(d)) => Some(d),
         None => None,
@@ -205,7 +205,7 @@ fn fused_relight(
     let Some(out) = row.float_samples() else { return false };
     macro_rules! go {
         ($c:literal, $o:literal) => {
-            match dark {
+            match ambient_planes {
                 Some(d) => fused::relight_row::<$c, $o, true>(fixed, k, output, a, b, d, out),
                 None => fused::relight_row::<$c, $o, false>(fixed, k, output, a, b, &[], out),
             }

@@ -21,7 +21,7 @@ pub fn run(
         Some(name) => name.to_string(),
         None => match io::read_colorspace(truth)?.or(io::read_colorspace(relit)?) {
             Some(name) => name,
-            None => system.default_working_space("lin_rec709").map_err(anyhow::Error::msg)?,
+            None => system.default_working_space("lin_rec709")?,
         },
     };
     let (a, b) = (io::read_frame(relit, None)?.image, io::read_frame(truth, None)?.image);
@@ -31,10 +31,7 @@ pub fn run(
         io::write_png(png, &heat_map(&delta, a.width, a.height))?;
     }
     if let Some(file) = report {
-        let text = serde_json::to_string_pretty(&stats)?;
-        io::write_atomically(file, |f| {
-            std::io::Write::write_all(f, text.as_bytes()).map_err(|e| symlight_core::Error::Invalid(e.to_string()))
-        })?;
+        io::write_text(file, &serde_json::to_string_pretty(&stats)?)?;
     }
     if json {
         println!("{}", serde_json::to_string_pretty(&stats)?);

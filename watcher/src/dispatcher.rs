@@ -239,7 +239,7 @@ impl<'a> Dispatcher<'a> {
                     ..Record::new(&name, &job.hash, State::Done)
                 })
             }
-            Err(reason) => fail(&mut self.journal, &self.config.out, &name, &job.hash, &reason),
+            Err(reason) => fail(&mut self.journal, &self.config.out, &name, &job.hash, &reason.to_string()),
         }
     }
 

@@ -13,6 +13,56 @@ use std::sync::{Arc, Mutex};
 
 use crate::Job;
 
+/// Why an executor could not be set up or could not start a job.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ExecutorError {
+    /// A file of the job (its script, staging folder, helper) could not be written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// The farm's client program could not be run.
+    #[error("cannot run {program}: {source}")]
+    Spawn {
+        /// The program (and a hint at what it needs).
+        program: String,
+        /// Why it did not start.
+        source: std::io::Error,
+    },
+    /// The farm refused the job, or its client failed.
+    #[error("{0}")]
+    Refused(String),
+    /// The executor cannot work as configured.
+    #[error("{0}")]
+    Unusable(String),
+}
+
+impl ExecutorError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        ExecutorError::Io { path: path.to_path_buf(), source }
+    }
+
+    pub(crate) fn spawn(program: impl Into<String>, source: std::io::Error) -> Self {
+        ExecutorError::Spawn { program: program.into(), source }
+    }
+}
+
+/// An error and its causes on one line, `outer: inner: …` (how a failure is journaled and
+/// written to `ERROR.txt`).
+pub fn error_chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut cause = error.source();
+    while let Some(e) = cause {
+        text = format!("{text}: {e}");
+        cause = e.source();
+    }
+    text
+}
+
 /// What an executor's poll says of one job.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Polled {
@@ -45,7 +95,7 @@ pub trait Executor: Send + Sync {
     /// The executor's name, the prefix of its job ids in the journal (`local`, `slurm`, `opencue`).
     fn name(&self) -> &'static str;
     /// Start a job; returns its id.
-    fn submit(&self, job: &Submission) -> Result<String, String>;
+    fn submit(&self, job: &Submission) -> Result<String, ExecutorError>;
     /// The states of jobs by id (same order), each with its submission.
     fn poll(&self, jobs: &[(&str, &Submission)]) -> Vec<Polled>;
     /// The id of a job submitted under `tag` that this executor still knows (after a restart).
@@ -73,14 +123,14 @@ impl Executor for Local {
         "local"
     }
 
-    fn submit(&self, job: &Submission) -> Result<String, String> {
+    fn submit(&self, job: &Submission) -> Result<String, ExecutorError> {
         let id = format!("{}-{}", std::process::id(), self.next.fetch_add(1, Ordering::Relaxed));
         self.states.lock().expect("job states").insert(id.clone(), Polled::Running);
         let (runner, states, submission, key) = (self.job.clone(), self.states.clone(), job.clone(), id.clone());
         std::thread::spawn(move || {
             let state = match runner.run(&submission.manifest, &submission.staging) {
                 Ok(()) => Polled::Succeeded,
-                Err(e) => Polled::Failed(e),
+                Err(e) => Polled::Failed(error_chain(e.as_ref())),
             };
             states.lock().expect("job states").insert(key, state);
         });
@@ -142,11 +192,12 @@ impl FarmFiles {
     /// the tag): `header` lines, then `command MANIFEST --out STAGING-PARENT` (the contract
     /// `symlight ingest`, which writes `STAGING-PARENT/<name>/`), then its exit status to the
     /// exit record.
-    pub fn write_script(&self, command: &[String], job: &Submission, header: &[String]) -> Result<(), String> {
+    pub fn write_script(&self, command: &[String], job: &Submission, header: &[String]) -> Result<(), ExecutorError> {
         for stale in [&self.exit, &self.stdout, &self.stderr] {
             let _ = std::fs::remove_file(stale);
         }
-        let staging_parent = job.staging.parent().ok_or("the staging folder has no parent")?;
+        let staging_parent =
+            job.staging.parent().ok_or_else(|| ExecutorError::Unusable("the staging folder has no parent".into()))?;
         let mut command = command.to_vec();
         command.extend([
             job.manifest.to_string_lossy().into_owned(),
@@ -165,7 +216,7 @@ impl FarmFiles {
         let (exit, partial) =
             (shell_quote(&self.exit.to_string_lossy()), shell_quote(&format!("{}.partial", self.exit.display())));
         text.push_str(&format!("code=$?\necho $code > {partial} && mv {partial} {exit}\nexit $code\n"));
-        std::fs::write(&self.script, text).map_err(|e| format!("{}: {e}", self.script.display()))
+        std::fs::write(&self.script, text).map_err(|e| ExecutorError::io(&self.script, e))
     }
 
     /// The outcome from the exit record, if the job wrote it.

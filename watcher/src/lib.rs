@@ -62,6 +62,12 @@ pub enum Error {
         /// The operating system's error.
         source: std::io::Error,
     },
+    /// A job reported success but left nothing in its staging folder.
+    #[error("the job reported success but left no outputs in {}", staging.display())]
+    NoOutputs {
+        /// The staging folder.
+        staging: PathBuf,
+    },
     /// Watching the root failed.
     #[error("watching {}: {message}", path.display())]
     Watch {
@@ -83,8 +89,9 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// The work done per ready set version, by the [`executor::Local`] executor.
 pub trait Job: Send + Sync {
-    /// Ingest `manifest`, writing every output into `staging` (an empty folder).
-    fn run(&self, manifest: &Path, staging: &Path) -> Result<(), String>;
+    /// Ingest `manifest`, writing every output into `staging` (an empty folder). The error
+    /// and its causes become the set's failure ([`executor::error_chain`]).
+    fn run(&self, manifest: &Path, staging: &Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>>;
 }
 
 /// How to watch.

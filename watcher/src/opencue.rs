@@ -15,7 +15,7 @@ use std::process::Command;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use crate::executor::{Executor, FarmFiles, Polled, Submission};
+use crate::executor::{Executor, ExecutorError, FarmFiles, Polled, Submission};
 
 /// The helper, embedded.
 const HELPER: &str = include_str!("../opencue/symlight_opencue.py");
@@ -55,24 +55,27 @@ pub struct OpenCue {
 
 impl OpenCue {
     /// An OpenCue executor; writes the helper and checks that the Python imports pyoutline.
-    pub fn new(options: OpenCueOptions) -> Result<Self, String> {
-        std::fs::create_dir_all(&options.jobs).map_err(|e| format!("{}: {e}", options.jobs.display()))?;
+    pub fn new(options: OpenCueOptions) -> Result<Self, ExecutorError> {
+        std::fs::create_dir_all(&options.jobs).map_err(|e| ExecutorError::io(&options.jobs, e))?;
         if options.jobs.to_string_lossy().contains(char::is_whitespace) {
             // pyoutline joins a layer's command with spaces, unquoted.
-            return Err(format!("{}: OpenCue job commands cannot hold paths with spaces", options.jobs.display()));
+            return Err(ExecutorError::Unusable(format!(
+                "{}: OpenCue job commands cannot hold paths with spaces",
+                options.jobs.display()
+            )));
         }
         let helper = options.jobs.join("symlight_opencue.py");
-        std::fs::write(&helper, HELPER).map_err(|e| format!("{}: {e}", helper.display()))?;
+        std::fs::write(&helper, HELPER).map_err(|e| ExecutorError::io(&helper, e))?;
         let check = Command::new(&options.python)
             .args(["-c", "import outline, opencue"])
             .output()
-            .map_err(|e| format!("cannot run {}: {e}", options.python.display()))?;
+            .map_err(|e| ExecutorError::spawn(options.python.display().to_string(), e))?;
         if !check.status.success() {
-            return Err(format!(
+            return Err(ExecutorError::Unusable(format!(
                 "{} cannot import OpenCue's client libraries (pip install opencue-pyoutline==1.37 opencue-pycue==1.37): {}",
                 options.python.display(),
                 String::from_utf8_lossy(&check.stderr).trim()
-            ));
+            )));
         }
         Ok(OpenCue { options, helper, asked: Mutex::default() })
     }
@@ -92,7 +95,7 @@ impl Executor for OpenCue {
         "opencue"
     }
 
-    fn submit(&self, job: &Submission) -> Result<String, String> {
+    fn submit(&self, job: &Submission) -> Result<String, ExecutorError> {
         let files = self.files(&job.tag);
         // OpenCue keeps a frame's log itself; the script also keeps stdout/stderr beside the exit record.
         let redirect = vec![format!(
@@ -114,9 +117,10 @@ impl Executor for OpenCue {
         if self.options.dry_run {
             helper.arg("--dry-run");
         }
-        let output = helper.output().map_err(|e| format!("cannot run {}: {e}", self.options.python.display()))?;
+        let output = helper.output().map_err(|e| ExecutorError::spawn(self.options.python.display().to_string(), e))?;
         if !output.status.success() {
-            return Err(format!("OpenCue refused the job: {}", String::from_utf8_lossy(&output.stderr).trim()));
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            return Err(ExecutorError::Refused(format!("OpenCue refused the job: {}", stderr.trim())));
         }
         Ok(job.tag.clone())
     }

@@ -5,7 +5,7 @@ use std::collections::HashSet;
 use std::fs;
 use std::path::Path;
 
-use crate::executor::{Executor, Submission};
+use crate::executor::{Executor, ExecutorError, Submission};
 use crate::journal::{Journal, Record, State};
 use crate::{Error, Result, HASH_FILE};
 
@@ -24,10 +24,10 @@ pub(crate) fn submission(staging_root: &Path, name: &str, hash: &str, manifest: 
 }
 
 /// An empty staging folder (its parent is the `--out` of a farm job's `symlight ingest`).
-pub(crate) fn prepare_staging(staging: &Path) -> Result<(), String> {
+pub(crate) fn prepare_staging(staging: &Path) -> Result<(), ExecutorError> {
     let parent = staging.parent().expect("staging has a parent");
     let _ = fs::remove_dir_all(parent);
-    fs::create_dir_all(staging).map_err(|e| format!("{}: {e}", staging.display()))
+    fs::create_dir_all(staging).map_err(|e| ExecutorError::io(staging, e))
 }
 
 /// Fail a set version: `OUT/<name>/ERROR.txt` says why, and the journal records it.
@@ -44,23 +44,23 @@ pub(crate) fn fail(journal: &mut Journal, out: &Path, name: &str, hash: &str, re
 /// Move a finished job's outputs (`staging`) into place as `OUT/<name>/`, keeping any previous
 /// version under `OUT/.symlight/versions/<name>/<hash>/`. The hash file is written first, so a
 /// crash after the rename is recognised as committed.
-pub(crate) fn commit(staging: &Path, out: &Path, name: &str, hash: &str) -> Result<(), String> {
+pub(crate) fn commit(staging: &Path, out: &Path, name: &str, hash: &str) -> Result<()> {
     if !staging.is_dir() {
-        return Err(format!("the job reported success but left no outputs in {}", staging.display()));
+        return Err(Error::NoOutputs { staging: staging.to_path_buf() });
     }
     let hash_file = staging.join(HASH_FILE);
-    fs::write(&hash_file, hash).map_err(|e| format!("{}: {e}", hash_file.display()))?;
+    fs::write(&hash_file, hash).map_err(|e| Error::io(&hash_file, e))?;
     sync_dir(staging);
     let target = out.join(name);
     if target.exists() {
         let versions = out.join(".symlight").join("versions").join(name);
-        fs::create_dir_all(&versions).map_err(|e| format!("{}: {e}", versions.display()))?;
+        fs::create_dir_all(&versions).map_err(|e| Error::io(&versions, e))?;
         let old = fs::read_to_string(target.join(HASH_FILE)).unwrap_or_else(|_| "unversioned".into());
         let kept = versions.join(old.trim());
         let _ = fs::remove_dir_all(&kept);
-        fs::rename(&target, &kept).map_err(|e| format!("{}: {e}", target.display()))?;
+        fs::rename(&target, &kept).map_err(|e| Error::io(&target, e))?;
     }
-    fs::rename(staging, &target).map_err(|e| format!("{}: {e}", target.display()))?;
+    fs::rename(staging, &target).map_err(|e| Error::io(&target, e))?;
     sync_dir(out);
     if let Some(parent) = staging.parent() {
         let _ = fs::remove_dir_all(parent);

@@ -12,7 +12,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::Command;
 
-use crate::executor::{Executor, FarmFiles, Polled, Submission};
+use crate::executor::{Executor, ExecutorError, FarmFiles, Polled, Submission};
 
 /// How jobs are submitted.
 #[derive(Debug, Clone, Default)]
@@ -41,17 +41,17 @@ pub struct Slurm {
 
 impl Slurm {
     /// A Slurm executor; checks that `sbatch` and `squeue` run (the cluster is reachable).
-    pub fn new(options: SlurmOptions) -> Result<Self, String> {
-        std::fs::create_dir_all(&options.jobs).map_err(|e| format!("{}: {e}", options.jobs.display()))?;
+    pub fn new(options: SlurmOptions) -> Result<Self, ExecutorError> {
+        std::fs::create_dir_all(&options.jobs).map_err(|e| ExecutorError::io(&options.jobs, e))?;
         let output = Command::new("squeue")
             .args(["-h", "-o", "%i", "--me"])
             .output()
-            .map_err(|e| format!("cannot run squeue (is Slurm installed and on PATH?): {e}"))?;
+            .map_err(|e| ExecutorError::spawn("squeue (is Slurm installed and on PATH?)", e))?;
         if !output.status.success() {
-            return Err(format!(
+            return Err(ExecutorError::Refused(format!(
                 "squeue failed (is the cluster reachable?): {}",
                 String::from_utf8_lossy(&output.stderr).trim()
-            ));
+            )));
         }
         Ok(Slurm { options })
     }
@@ -104,7 +104,7 @@ impl Executor for Slurm {
         "slurm"
     }
 
-    fn submit(&self, job: &Submission) -> Result<String, String> {
+    fn submit(&self, job: &Submission) -> Result<String, ExecutorError> {
         let files = self.files(&job.tag);
         files.write_script(&self.options.command, job, &[])?;
         let mut sbatch = Command::new("sbatch");
@@ -126,9 +126,10 @@ impl Executor for Slurm {
             sbatch.arg(format!("--mem={m}"));
         }
         sbatch.args(&self.options.extra).arg(&files.script);
-        let output = sbatch.output().map_err(|e| format!("cannot run sbatch: {e}"))?;
+        let output = sbatch.output().map_err(|e| ExecutorError::spawn("sbatch", e))?;
         if !output.status.success() {
-            return Err(format!("sbatch refused the job: {}", String::from_utf8_lossy(&output.stderr).trim()));
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            return Err(ExecutorError::Refused(format!("sbatch refused the job: {}", stderr.trim())));
         }
         parse_submitted_id(&String::from_utf8_lossy(&output.stdout))
     }
@@ -203,10 +204,10 @@ fn parse_queue_states(stdout: &str) -> Vec<(String, String)> {
 }
 
 /// The job id `sbatch --parsable` prints: `<id>` or `<id>;<cluster>`.
-fn parse_submitted_id(stdout: &str) -> Result<String, String> {
+fn parse_submitted_id(stdout: &str) -> Result<String, ExecutorError> {
     let id = stdout.trim().split(';').next().unwrap_or("").to_string();
     if id.is_empty() || !id.chars().all(|c| c.is_ascii_digit() || c == '_') {
-        return Err(format!("sbatch printed no job id: {stdout:?}"));
+        return Err(ExecutorError::Refused(format!("sbatch printed no job id: {stdout:?}")));
     }
     Ok(id)
 }

@@ -3,9 +3,9 @@
 
 /// CIE XYZ (Y = 1) of a black body at `kelvin`, moved `tint` Δuv (CIE 1960) off the locus;
 /// positive tint is towards green. Errors outside 1667–25000 K.
-pub fn kelvin_to_xyz(kelvin: f64, tint: f64) -> Result<[f64; 3], String> {
+pub fn kelvin_to_xyz(kelvin: f64, tint: f64) -> super::ColourResult<[f64; 3]> {
     if !(1667.0..=25000.0).contains(&kelvin) {
-        return Err(format!("{kelvin} K is outside 1667–25000 K"));
+        return Err(super::ColourError::Temperature { kelvin });
     }
     let uv = |t: f64| {
         let (x, y) = planckian_xy(t);

@@ -19,39 +19,44 @@ pub use linear::{invert3, mul_vec, rgb_to_xyz, srgb_encode, Chromaticities, Line
 
 use crate::Image;
 
-/// The answers the pipeline needs about colour. Errors are plain messages; callers add the file.
+pub use crate::error::ColourError;
+
+/// The result of a colour question.
+pub type ColourResult<T> = std::result::Result<T, ColourError>;
+
+/// The answers the pipeline needs about colour. Callers add the file to errors.
 pub trait ColourSystem: Sync {
     /// What this is, for logs and headers ("OpenColorIO config /path", "built-in linear spaces").
     fn describe(&self) -> String;
 
     /// The canonical name of a colour space, alias or role; the error names the closest spaces.
-    fn canonical(&self, name: &str) -> Result<String, String>;
+    fn canonical(&self, name: &str) -> ColourResult<String>;
 
     /// The working space when none is asked for: the scene_linear role, or (without a config)
     /// the capture's own linear space.
-    fn default_working_space(&self, capture_space: &str) -> Result<String, String>;
+    fn default_working_space(&self, capture_space: &str) -> ColourResult<String>;
 
     /// Whether a space stores scene-linear values (an 8-bit file in one is suspicious).
     fn is_linear(&self, space: &str) -> bool;
 
     /// Convert RGB planes in place from one space to another.
-    fn convert_image(&self, image: &mut Image, from: &str, to: &str) -> Result<(), String>;
+    fn convert_image(&self, image: &mut Image, from: &str, to: &str) -> ColourResult<()>;
 
     /// Convert one colour.
-    fn convert_colour(&self, rgb: [f32; 3], from: &str, to: &str) -> Result<[f32; 3], String> {
+    fn convert_colour(&self, rgb: [f32; 3], from: &str, to: &str) -> ColourResult<[f32; 3]> {
         let mut image = Image { width: 1, height: 1, channels: rgb.iter().map(|v| vec![*v]).collect() };
         self.convert_image(&mut image, from, to)?;
         Ok([image.channels[0][0], image.channels[1][0], image.channels[2][0]])
     }
 
     /// D65-adapted CIE XYZ → RGB in `to` (for colours given as a temperature).
-    fn xyz_to(&self, xyz: [f64; 3], to: &str) -> Result<[f32; 3], String>;
+    fn xyz_to(&self, xyz: [f64; 3], to: &str) -> ColourResult<[f32; 3]>;
 
     /// The 3×3 matrix taking linear RGB in `space` to D65-adapted CIE XYZ.
-    fn rgb_to_xyz(&self, space: &str) -> Result<[[f64; 3]; 3], String>;
+    fn rgb_to_xyz(&self, space: &str) -> ColourResult<[[f64; 3]; 3]>;
 
     /// Display-encoded RGB in [0, 1] of a linear image, for previews.
-    fn display(&self, image: &Image, from: &str) -> Result<Image, String>;
+    fn display(&self, image: &Image, from: &str) -> ColourResult<Image>;
 }
 
 /// The colour system of this build: an OpenColorIO config (`$OCIO`, else the built-in one)
@@ -97,13 +102,14 @@ fn edit_distance(a: &str, b: &str) -> usize {
 pub struct LinearSpaces;
 
 impl LinearSpaces {
-    fn space(&self, name: &str) -> Result<LinearSpace, String> {
+    fn space(&self, name: &str) -> ColourResult<LinearSpace> {
         LinearSpace::from_name(name).ok_or_else(|| {
             let names: Vec<&str> = LinearSpace::NAMES.iter().map(|(n, _)| *n).collect();
-            format!(
-                "unknown colour space {name:?}; without OpenColorIO the known linear spaces are {}",
-                names.join(", ")
-            )
+            ColourError::UnknownSpace {
+                name: name.into(),
+                context: format!("; without OpenColorIO the known linear spaces are {}", names.join(", ")),
+                closest: closest(name, names.iter().copied()).into_iter().map(String::from).collect(),
+            }
         })
     }
 }
@@ -113,11 +119,11 @@ impl ColourSystem for LinearSpaces {
         "built-in linear spaces (no OpenColorIO)".into()
     }
 
-    fn canonical(&self, name: &str) -> Result<String, String> {
+    fn canonical(&self, name: &str) -> ColourResult<String> {
         Ok(self.space(name)?.name().to_string())
     }
 
-    fn default_working_space(&self, capture_space: &str) -> Result<String, String> {
+    fn default_working_space(&self, capture_space: &str) -> ColourResult<String> {
         self.canonical(capture_space)
     }
 
@@ -125,13 +131,13 @@ impl ColourSystem for LinearSpaces {
         true
     }
 
-    fn convert_image(&self, image: &mut Image, from: &str, to: &str) -> Result<(), String> {
+    fn convert_image(&self, image: &mut Image, from: &str, to: &str) -> ColourResult<()> {
         let (from, to) = (self.space(from)?, self.space(to)?);
         if from == to {
             return Ok(());
         }
         let m = linear::conversion(from, to);
-        let [r, g, b] = &mut image.channels[..] else { return Err("expected an RGB image".into()) };
+        let [r, g, b] = &mut image.channels[..] else { return Err(ColourError::NotRgb) };
         for ((r, g), b) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()) {
             let v = mul_vec(&m, [f64::from(*r), f64::from(*g), f64::from(*b)]);
             (*r, *g, *b) = (v[0] as f32, v[1] as f32, v[2] as f32);
@@ -139,15 +145,15 @@ impl ColourSystem for LinearSpaces {
         Ok(())
     }
 
-    fn xyz_to(&self, xyz: [f64; 3], to: &str) -> Result<[f32; 3], String> {
+    fn xyz_to(&self, xyz: [f64; 3], to: &str) -> ColourResult<[f32; 3]> {
         Ok(mul_vec(&invert3(&self.rgb_to_xyz(to)?), xyz).map(|v| v as f32))
     }
 
-    fn rgb_to_xyz(&self, space: &str) -> Result<[[f64; 3]; 3], String> {
+    fn rgb_to_xyz(&self, space: &str) -> ColourResult<[[f64; 3]; 3]> {
         Ok(linear::rgb_to_xyz_d65(self.space(space)?))
     }
 
-    fn display(&self, image: &Image, _from: &str) -> Result<Image, String> {
+    fn display(&self, image: &Image, _from: &str) -> ColourResult<Image> {
         let channels = image.channels.iter().map(|p| p.iter().map(|v| srgb_encode(*v)).collect()).collect();
         Ok(Image { width: image.width, height: image.height, channels })
     }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::{closest, ColourSystem};
+use super::{closest, ColourError, ColourResult, ColourSystem};
 use crate::{Error, Image, Result};
 
 /// The config symlight writes for itself (used when `$OCIO` is not set).
@@ -65,12 +65,12 @@ unsafe impl Sync for Processor {}
 const CHUNK: usize = 16384;
 
 impl Processor {
-    fn apply(&self, image: &mut Image) -> Result<(), String> {
-        let [r, g, b] = &mut image.channels[..] else { return Err("expected an RGB image".into()) };
+    fn apply(&self, image: &mut Image) -> ColourResult<()> {
+        let [r, g, b] = &mut image.channels[..] else { return Err(ColourError::NotRgb) };
         r.par_chunks_mut(CHUNK)
             .zip(g.par_chunks_mut(CHUNK))
             .zip(b.par_chunks_mut(CHUNK))
-            .try_for_each(|((r, g), b)| ffi::ocio_apply_planar(&self.0, r, g, b).map_err(|e| e.to_string()))
+            .try_for_each(|((r, g), b)| ffi::ocio_apply_planar(&self.0, r, g, b).map_err(ocio_error))
     }
 }
 
@@ -116,15 +116,14 @@ impl Config {
         ffi::ocio_is_data(&self.inner, space).unwrap_or(false)
     }
 
-    fn processor(&self, from: &str, to: &str) -> Result<Processor, String> {
-        ffi::ocio_processor(&self.inner, from, to).map(Processor).map_err(|e| e.to_string())
+    fn processor(&self, from: &str, to: &str) -> ColourResult<Processor> {
+        ffi::ocio_processor(&self.inner, from, to).map(Processor).map_err(ocio_error)
     }
 
-    fn xyz_space(&self) -> Result<String, String> {
-        ["cie_xyz_d65_interchange", "CIE-XYZ-D65"]
-            .iter()
-            .find_map(|n| self.canonical(n).ok())
-            .ok_or_else(|| format!("{} has no cie_xyz_d65_interchange role or CIE-XYZ-D65 space", self.source))
+    fn xyz_space(&self) -> ColourResult<String> {
+        ["cie_xyz_d65_interchange", "CIE-XYZ-D65"].iter().find_map(|n| self.canonical(n).ok()).ok_or_else(|| {
+            ColourError::Missing(format!("{} has no cie_xyz_d65_interchange role or CIE-XYZ-D65 space", self.source))
+        })
     }
 }
 
@@ -133,35 +132,40 @@ impl ColourSystem for Config {
         self.source.clone()
     }
 
-    fn canonical(&self, name: &str) -> Result<String, String> {
-        let found = ffi::ocio_canonical_name(&self.inner, name).map_err(|e| e.to_string())?;
+    fn canonical(&self, name: &str) -> ColourResult<String> {
+        let found = ffi::ocio_canonical_name(&self.inner, name).map_err(ocio_error)?;
         if !found.is_empty() {
             return Ok(found);
         }
         let near = closest(name, self.spaces.iter().map(String::as_str));
-        Err(format!("unknown colour space {name:?} in {}; closest: {}", self.source, near.join(", ")))
+        Err(ColourError::UnknownSpace {
+            name: name.into(),
+            context: format!(" in {}; closest: {}", self.source, near.join(", ")),
+            closest: near.into_iter().map(String::from).collect(),
+        })
     }
 
-    fn default_working_space(&self, _capture_space: &str) -> Result<String, String> {
-        self.canonical("scene_linear").map_err(|_| format!("{} has no scene_linear role", self.source))
+    fn default_working_space(&self, _capture_space: &str) -> ColourResult<String> {
+        self.canonical("scene_linear")
+            .map_err(|_| ColourError::Missing(format!("{} has no scene_linear role", self.source)))
     }
 
     fn is_linear(&self, space: &str) -> bool {
         ffi::ocio_encoding(&self.inner, space).is_ok_and(|e| e == "scene-linear" || e == "display-linear")
     }
 
-    fn convert_image(&self, image: &mut Image, from: &str, to: &str) -> Result<(), String> {
+    fn convert_image(&self, image: &mut Image, from: &str, to: &str) -> ColourResult<()> {
         if self.canonical(from)? == self.canonical(to)? {
             return Ok(());
         }
         self.processor(from, to)?.apply(image)
     }
 
-    fn xyz_to(&self, xyz: [f64; 3], to: &str) -> Result<[f32; 3], String> {
+    fn xyz_to(&self, xyz: [f64; 3], to: &str) -> ColourResult<[f32; 3]> {
         self.convert_colour(xyz.map(|v| v as f32), &self.xyz_space()?, to)
     }
 
-    fn rgb_to_xyz(&self, space: &str) -> Result<[[f64; 3]; 3], String> {
+    fn rgb_to_xyz(&self, space: &str) -> ColourResult<[[f64; 3]; 3]> {
         let xyz = self.xyz_space()?;
         let mut columns = [[0.0; 3]; 3];
         for (c, column) in columns.iter_mut().enumerate() {
@@ -172,16 +176,20 @@ impl ColourSystem for Config {
         Ok([0, 1, 2].map(|r| [columns[0][r], columns[1][r], columns[2][r]]))
     }
 
-    fn display(&self, image: &Image, from: &str) -> Result<Image, String> {
-        let display = ffi::ocio_default_display(&self.inner).map_err(|e| e.to_string())?;
-        let view = ffi::ocio_default_view(&self.inner, &display).map_err(|e| e.to_string())?;
-        let processor = ffi::ocio_display_processor(&self.inner, from, &display, &view)
-            .map(Processor)
-            .map_err(|e| e.to_string())?;
+    fn display(&self, image: &Image, from: &str) -> ColourResult<Image> {
+        let display = ffi::ocio_default_display(&self.inner).map_err(ocio_error)?;
+        let view = ffi::ocio_default_view(&self.inner, &display).map_err(ocio_error)?;
+        let processor =
+            ffi::ocio_display_processor(&self.inner, from, &display, &view).map(Processor).map_err(ocio_error)?;
         let mut out = image.clone();
         processor.apply(&mut out)?;
         Ok(out)
     }
+}
+
+/// An exception OpenColorIO threw, as an error.
+fn ocio_error(e: cxx::Exception) -> ColourError {
+    ColourError::Ocio(e.to_string())
 }
 
 #[cfg(test)]
@@ -227,6 +235,9 @@ mod tests {
     #[test]
     fn unknown_space_names_the_closest() {
         let err = Config::builtin().unwrap().canonical("ACEScgg").unwrap_err();
+        let ColourError::UnknownSpace { closest, .. } = &err else { panic!("{err:?}") };
+        assert_eq!(closest.first().map(String::as_str), Some("ACEScg"), "{err}");
+        let err = err.to_string();
         assert!(err.contains("unknown colour space \"ACEScgg\"") && err.contains("closest: ACEScg"), "{err}");
     }
 

@@ -78,6 +78,17 @@ pub struct Edit {
 /// Apply edits in order to a solved capture's β. The separated lights and β's uncertainty
 /// describe the unedited capture, so they are dropped: the edited capture relights from its
 /// edited β and `S` (see [`forget_unedited`]).
+///
+/// ```no_run
+/// use symlight_core::{edit, io};
+///
+/// let mut solved = io::read_solved("shot010.solved.exr".as_ref())?;
+/// let specs = [edit::parse_op("diffuse fixture=key radius=6")?];
+/// let edits = edit::resolve(&specs, &solved)?;
+/// edit::apply(&mut solved, &edits)?;
+/// assert!(solved.lights.is_none() && solved.beta_sigma.is_none());
+/// # Ok::<(), symlight_core::Error>(())
+/// ```
 pub fn apply(solved: &mut Solved, edits: &[Edit]) -> Result<()> {
     apply_to_beta(solved, edits)?;
     forget_unedited(solved);

@@ -386,6 +386,12 @@ pub fn read_exr_channels(path: &Path) -> Result<ExrChannels> {
 }
 
 /// Read a solved capture written by [`write_solved`].
+///
+/// ```no_run
+/// let solved = symlight_core::io::read_solved("shot010.solved.exr".as_ref())?;
+/// println!("{} fixtures: {}", solved.manifest.fixtures.len(), solved.manifest.fixtures.join(", "));
+/// # Ok::<(), symlight_core::Error>(())
+/// ```
 pub fn read_solved(path: &Path) -> Result<Solved> {
     let exr = read_exr_channels(path)?;
     let manifest_json = exr.attribute(MANIFEST_ATTRIBUTE).ok_or_else(|| {

@@ -13,6 +13,8 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+#[cfg(feature = "demo")]
+pub mod demo;
 mod job;
 mod previews;
 mod rig;

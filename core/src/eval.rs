@@ -271,21 +271,14 @@ fn summarise(delta: &mut [f32], space: &str, white_y: f64) -> Stats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::path::PathBuf;
 
-    /// `../shared/data` beside the repository, or `$SYMLIGHT_SHARED/data`.
-    fn sharma_table() -> PathBuf {
-        let shared = std::env::var_os("SYMLIGHT_SHARED")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"));
-        shared.join("data/ciede2000_sharma2005.csv")
-    }
+    /// The published CIEDE2000 test pairs (Sharma, Wu & Dalal 2005, Table 1), carried in the
+    /// repository so a fresh clone tests against them.
+    const SHARMA_TABLE: &str = include_str!("../tests/data/ciede2000_sharma2005.csv");
 
     #[test]
     fn ciede2000_matches_all_34_sharma_pairs() {
-        let path = sharma_table();
-        let text =
-            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e} (set SYMLIGHT_SHARED)", path.display()));
+        let text = SHARMA_TABLE;
         let mut checked = 0;
         for line in text.lines().filter(|l| !l.starts_with('#') && !l.starts_with("pair")) {
             let v: Vec<f64> = line.split(',').map(|f| f.trim().parse().unwrap()).collect();

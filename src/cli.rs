@@ -15,6 +15,10 @@ pub struct Cli {
     /// Only errors.
     #[arg(short, long, global = true, conflicts_with = "verbose")]
     pub quiet: bool,
+    /// The largest image (width × height) any reader accepts; larger headers are refused before
+    /// anything is allocated (default 8192×8192 = 67108864).
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_pixels: Option<u64>,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -122,7 +126,7 @@ pub enum Command {
         #[arg(long)]
         json: bool,
         /// Scene-linear luminance taken as diffuse white (L* = 100).
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, value_parser = positive::<f64>)]
         white: f64,
         /// Colour space of both images (default: the files' symlight:colorspace, else scene_linear).
         #[arg(long)]
@@ -169,7 +173,7 @@ pub enum Command {
         #[arg(long, value_name = "X,Y,W,H", value_parser = parse_region)]
         region: Option<[usize; 4]>,
         /// The card's reflectance (18% grey by default).
-        #[arg(long, default_value_t = 0.18)]
+        #[arg(long, default_value_t = 0.18, value_parser = positive::<f32>)]
         card_reflectance: f32,
         /// The calibrated manifest to write.
         #[arg(short, long)]
@@ -300,7 +304,7 @@ pub struct RelightArgs {
     #[arg(long, value_name = "PNG")]
     pub preview: Option<PathBuf>,
     /// Exposure gain applied to the preview only.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = positive::<f32>)]
     pub preview_exposure: f32,
 }
 
@@ -314,4 +318,15 @@ pub fn init_logging(cli: &Cli) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+}
+
+/// A finite number above 0 (`--white`, exposures, reflectances): 0, NaN, `inf` and overflowing
+/// literals such as `1e999` are refused at parse time.
+fn positive<T: std::str::FromStr + Into<f64> + Copy>(text: &str) -> Result<T, String> {
+    let value: T = text.trim().parse().map_err(|_| format!("{text:?} is not a number"))?;
+    let wide: f64 = value.into();
+    if !wide.is_finite() || wide <= 0.0 {
+        return Err(format!("{text} must be a finite number above 0"));
+    }
+    Ok(value)
 }

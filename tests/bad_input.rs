@@ -125,7 +125,7 @@ fn non_finite_pixels_are_counted_and_refused_unless_allowed() {
     let mut a = io::read_rgb(&a_path).unwrap();
     a.channels[1][5 * 48 + 7] = f32::NAN;
     a.channels[0][9 * 48 + 2] = f32::INFINITY;
-    io::write_rgb(&a_path, &a, &tag()).unwrap();
+    write_frame_unchecked(&a_path, &a);
     solve_fails(dir.path(), &manifest, &["A.exr", "2 samples are NaN or infinite (first at pixel 7,5)"]);
 
     let out = dir.path().join("solved.exr");

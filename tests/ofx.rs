@@ -301,6 +301,35 @@ fn muting_a_fixture_leaves_the_other_alone() {
     }
 }
 
+/// A host without the message suite V2 (optional since OFX 1.2): both effects still render, as
+/// exactly as with it, and a failure is still reported (through the V1 message).
+#[test]
+fn both_effects_render_in_a_host_without_the_message_suite_v2() {
+    let f = Fixture::new();
+    let out = f.path("no_v2.raw");
+    let mut args = f.relight_args(0);
+    args.extend(["--no-message-suite-v2", "--out"].map(String::from));
+    args.push(out.display().to_string());
+    host_succeeds(&host(&args));
+    let planes = read_raw(&out);
+    for (c, (plane, cli)) in planes.iter().zip(&f.relit.channels).enumerate() {
+        let d = max_difference(plane, cli);
+        assert!(d <= 1e-5, "Relight without message suite V2, channel {c}: differs from the CLI by {d}");
+    }
+    let solved_out = f.path("no_v2_solved.raw");
+    let mut args = f.relight_solved_args(&["Source"], 2, 0, &solved_out);
+    args.push("--no-message-suite-v2".into());
+    host_succeeds(&host(&args));
+    for (c, (plane, cli)) in read_raw(&solved_out).iter().zip(&f.relit.channels).enumerate() {
+        let d = max_difference(plane, cli);
+        assert!(d <= 1e-5, "RelightSolved without message suite V2, channel {c}: differs from the CLI by {d}");
+    }
+    let mut args = f.relight_args(0);
+    args.extend(["--window", "10", "10", "10", "20", "--no-message-suite-v2"].map(String::from));
+    let stderr = host_fails(&host(&args));
+    assert!(stderr.contains("render window (10, 10)–(10, 20) is empty"), "{stderr}");
+}
+
 #[test]
 fn a_missing_clip_an_empty_window_and_nan_pixels_fail_with_messages() {
     let f = Fixture::new();

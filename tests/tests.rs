@@ -9,6 +9,7 @@ mod colour;
 mod edit;
 mod farm;
 mod fidelity;
+mod hostile;
 mod interop;
 mod ofx;
 mod physics;

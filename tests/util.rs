@@ -139,3 +139,11 @@ pub fn delta_e(path: &Path, truth: &Image) -> f64 {
 pub fn temp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
 }
+
+/// Write an RGB float EXR as a camera or another tool might, NaN and infinities included (the
+/// library's own writers refuse non-finite samples).
+pub fn write_frame_unchecked(path: &Path, image: &Image) {
+    let at = |c: usize, x: usize, y: usize| image.channels[c][y * image.width + x];
+    exr::prelude::write_rgb_file(path, image.width, image.height, |x, y| (at(0, x, y), at(1, x, y), at(2, x, y)))
+        .unwrap();
+}

@@ -2,6 +2,7 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include <algorithm>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -37,16 +38,38 @@ bool pick_rgb(const OIIO::ImageSpec &spec, const std::string &layer, const std::
         rgb[0] = 0, rgb[1] = 1, rgb[2] = 2;
         return true;
     }
-    if (layer.empty() && spec.nchannels >= 1 && spec.nchannels <= 2) {
-        rgb[0] = rgb[1] = rgb[2] = 0;  // grey (+ alpha)
-        return true;
-    }
     return false;
+}
+
+// Refuse a declared size over the limits before anything is allocated for it.
+void check_size(const OIIO::ImageSpec &spec, size_t max_pixels, size_t max_channels, size_t max_bytes) {
+    if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0) {
+        throw std::runtime_error("declares an empty image (" + std::to_string(spec.width) + "x" +
+                                 std::to_string(spec.height) + ", " + std::to_string(spec.nchannels) + " channels)");
+    }
+    const size_t w = static_cast<size_t>(spec.width), h = static_cast<size_t>(spec.height);
+    const size_t channels = static_cast<size_t>(spec.nchannels);
+    const std::string size = std::to_string(w) + "x" + std::to_string(h);
+    if (w > max_pixels / h) {
+        throw std::runtime_error("declares " + size + " pixels, more than the limit of " + std::to_string(max_pixels) +
+                                 " (raise it with --max-pixels)");
+    }
+    if (channels > max_channels) {
+        throw std::runtime_error("declares " + std::to_string(channels) + " channels, more than the limit of " +
+                                 std::to_string(max_channels));
+    }
+    // The whole image as float, plus three planes of it.
+    if (w * h > max_bytes / (4 * (channels + 3))) {
+        throw std::runtime_error("declares " + size + " x " + std::to_string(channels) +
+                                 " channels, more decoded bytes than the limit of " +
+                                 std::to_string(max_bytes >> 20) + " MiB");
+    }
 }
 
 }  // namespace
 
-OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str) {
+OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str, size_t max_pixels, size_t max_channels,
+                        size_t max_bytes) {
     const std::string path = str(path_str), layer = str(layer_str);
     auto input = OIIO::ImageInput::open(path);
     if (!input) throw std::runtime_error(OIIO::geterror());
@@ -54,6 +77,9 @@ OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str) {
     bool found = false;
     for (; input->seek_subimage(subimage, 0); ++subimage) {
         const OIIO::ImageSpec &spec = input->spec();
+        if (static_cast<size_t>(std::max(spec.nchannels, 0)) > max_channels) {
+            check_size(spec, max_pixels, max_channels, max_bytes);
+        }
         if (pick_rgb(spec, layer, spec.get_string_attribute("name"), rgb)) {
             found = true;
             break;
@@ -63,10 +89,12 @@ OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str) {
         input->seek_subimage(0, 0);
         std::string have;
         for (const auto &n : input->spec().channelnames) have += (have.empty() ? "" : ", ") + n;
-        throw std::runtime_error(layer.empty() ? "has no R, G, B channels (it has " + have + ")"
+        throw std::runtime_error(layer.empty() ? "has no R, G and B channels (it has " + have +
+                                                     "): a capture frame must be colour"
                                                : "has no layer or part \"" + layer + "\" with R, G, B (channels: " + have + ")");
     }
     const OIIO::ImageSpec spec = input->spec();
+    check_size(spec, max_pixels, max_channels, max_bytes);
     std::vector<float> all(static_cast<size_t>(spec.width) * spec.height * spec.nchannels);
     if (!input->read_image(subimage, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, all.data())) {
         std::string why = input->geterror();

@@ -1,12 +1,14 @@
 // The OpenImageIO side of symlight-core's `oiio` bridge: read one RGB image as float.
 #pragma once
+#include <cstddef>
+
 #include "rust/cxx.h"
 
 namespace symlight {
 
 struct OiioImage;
 
-OiioImage oiio_read_rgb(rust::Str path, rust::Str layer);
+OiioImage oiio_read_rgb(rust::Str path, rust::Str layer, size_t max_pixels, size_t max_channels, size_t max_bytes);
 rust::String oiio_version();
 
 }  // namespace symlight

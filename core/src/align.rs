@@ -10,10 +10,11 @@
 //! within ±`REACH`, then halving steps to an eighth of a pixel), and is undone by bicubic
 //! (Catmull–Rom) resampling with clamped edges.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::schedule::Schedule;
-use crate::solve::solve_span;
+use crate::solve::UNLIT;
 use crate::Image;
 
 /// The largest shift searched, in pixels.
@@ -57,6 +58,12 @@ impl Shift {
 
 /// Estimate every frame's shift against frame 0 (`frames` in schedule order, in the working
 /// space; the first entry is frame 0's, always zero).
+///
+/// Each frame is searched once, against the others as they stand (earlier frames already
+/// aligned): the residual of the β model over a central window, computed from the unmixed
+/// lights `X_i(c) = Σ_k P_c[i][k] I_k(c)`, whose sum over the other frames is kept as a running
+/// total, so a candidate shift costs one resampled window whatever the number of frames. The
+/// whole estimate is linear in the frame count.
 pub fn estimate(schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) -> Vec<Shift> {
     let (w, h) = (frames[0].width, frames[0].height);
     let margin = REACH as usize + 2;
@@ -68,74 +75,144 @@ pub fn estimate(schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) 
     let crop = |image: &Image, shift: Shift| -> Vec<Vec<f32>> {
         image.channels.iter().map(|plane| resample_window(plane, w, h, shift, x0, y0, cw, ch)).collect()
     };
+    let windows: Vec<Vec<Vec<f32>>> = frames.iter().map(|f| crop(f, Shift::default())).collect();
     let ambient_window = ambient.map(|a| crop(a, Shift::default()));
+    let mut lights = Lights::new(schedule, &windows, ambient_window.as_ref(), cw * ch);
     let mut shifts = vec![Shift::default(); frames.len()];
-    let mut windows: Vec<Vec<Vec<f32>>> = frames.iter().map(|f| crop(f, Shift::default())).collect();
     for k in 1..frames.len() {
-        let mut cost = |s: Shift| {
-            windows[k] = crop(&frames[k], s);
-            residual(schedule, &windows, ambient_window.as_ref(), cw * ch)
-        };
-        let mut best = (cost(Shift::default()), Shift::default());
-        for dy in -REACH..=REACH {
-            for dx in -REACH..=REACH {
-                let s = Shift { dx: dx as f32, dy: dy as f32 };
-                let c = cost(s);
-                if c < best.0 {
-                    best = (c, s);
-                }
-            }
-        }
-        let mut step = 0.5f32;
-        while step >= 0.125 {
-            let mut improved = true;
-            while improved {
-                improved = false;
-                let centre = best.1;
-                for (ddx, ddy) in [(step, 0.0), (-step, 0.0), (0.0, step), (0.0, -step)] {
-                    let s = Shift { dx: centre.dx + ddx, dy: centre.dy + ddy };
-                    let c = cost(s);
-                    if c < best.0 {
-                        best = (c, s);
-                        improved = true;
-                    }
-                }
-            }
-            step /= 2.0;
-        }
+        lights.remove(k, &windows[k]);
+        let cost = |s: Shift| lights.residual_with(k, &crop(&frames[k], s));
+        let best = search(&cost);
         // A shift must explain the frames clearly better than none: where the β model does not
         // hold everywhere (highlights), the residual's floor is not zero and flat around it.
         let unshifted = cost(Shift::default());
         let shift = if best.0 < SIGNIFICANT * unshifted { best.1 } else { Shift::default() };
         shifts[k] = shift;
-        windows[k] = crop(&frames[k], shift);
+        lights.add(k, &crop(&frames[k], shift));
     }
     shifts
 }
 
-/// The β model's residual over the windows (`windows[k][c]`), summed over pixels, channels and fixtures.
-#[allow(clippy::needless_range_loop)] // channel × fixture × pixel, as the formula reads
-fn residual(schedule: &Schedule, windows: &[Vec<Vec<f32>>], ambient: Option<&Vec<Vec<f32>>>, len: usize) -> f64 {
-    let frames: Vec<&[f32]> = windows.iter().flat_map(|f| f.iter().map(Vec::as_slice)).collect();
-    let ambient: Option<Vec<&[f32]>> = ambient.map(|d| d.iter().map(Vec::as_slice).collect());
-    let n = schedule.fixtures;
-    let (mut beta, mut reflectance) = (vec![vec![0.0f32; len]; n], vec![vec![0.0f32; len]; 3]);
-    {
-        let mut b: Vec<&mut [f32]> = beta.iter_mut().map(Vec::as_mut_slice).collect();
-        let mut r: Vec<&mut [f32]> = reflectance.iter_mut().map(Vec::as_mut_slice).collect();
-        solve_span(schedule, &frames, ambient.as_deref(), &mut b, &mut r, &mut Vec::new());
+/// The shift of least `cost`: the whole pixels within [`REACH`] (in parallel), then a pattern
+/// search down to an eighth of a pixel. Returns (cost, shift).
+fn search(cost: &(impl Fn(Shift) -> f64 + Sync)) -> (f64, Shift) {
+    let grid: Vec<Shift> = (-REACH..=REACH)
+        .flat_map(|dy| (-REACH..=REACH).map(move |dx| Shift { dx: dx as f32, dy: dy as f32 }))
+        .collect();
+    let costs: Vec<f64> = grid.par_iter().map(|s| cost(*s)).collect();
+    // The first least cost in scan order, starting from no shift (as a serial scan finds it).
+    let mut best = (cost(Shift::default()), Shift::default());
+    for (c, s) in costs.into_iter().zip(grid) {
+        if c < best.0 {
+            best = (c, s);
+        }
     }
-    let mut total = 0.0f64;
-    for c in 0..3 {
-        for i in 0..n {
-            for p in 0..len {
-                let x = schedule.unmix_pixel(c, i, |f| frames[f * 3 + c][p], ambient.as_ref().map(|a| a[c][p]));
-                let d = x - beta[i][p] * reflectance[c][p];
-                total += f64::from(d * d);
+    let mut step = 0.5f32;
+    while step >= 0.125 {
+        let mut improved = true;
+        while improved {
+            improved = false;
+            let centre = best.1;
+            for (ddx, ddy) in [(step, 0.0), (-step, 0.0), (0.0, step), (0.0, -step)] {
+                let s = Shift { dx: centre.dx + ddx, dy: centre.dy + ddy };
+                let c = cost(s);
+                if c < best.0 {
+                    best = (c, s);
+                    improved = true;
+                }
+            }
+        }
+        step /= 2.0;
+    }
+    best
+}
+
+/// The unmixed lights `X_i(c)` over the window, summed over the frames currently in it.
+struct Lights<'a> {
+    schedule: &'a Schedule,
+    /// Plane `3i + c`.
+    x: Vec<Vec<f32>>,
+}
+
+impl<'a> Lights<'a> {
+    /// Every frame's window unmixed, less the ambient frame's.
+    fn new(schedule: &'a Schedule, windows: &[Vec<Vec<f32>>], ambient: Option<&Vec<Vec<f32>>>, len: usize) -> Self {
+        let mut lights = Lights { schedule, x: vec![vec![0.0; len]; 3 * schedule.fixtures] };
+        for (k, window) in windows.iter().enumerate() {
+            lights.add(k, window);
+        }
+        if let Some(ambient) = ambient {
+            for i in 0..schedule.fixtures {
+                for (c, plane) in ambient.iter().enumerate().take(3) {
+                    let a = schedule.ambient[c][i];
+                    lights.x[3 * i + c].iter_mut().zip(plane).for_each(|(x, v)| *x -= a * v);
+                }
+            }
+        }
+        lights
+    }
+
+    /// `P_c[i][k]` of frame `k`.
+    fn coefficient(&self, c: usize, i: usize, k: usize) -> f32 {
+        self.schedule.unmix[c][i * self.schedule.frames + k]
+    }
+
+    /// Add frame `k`'s window (`window[c]`) to the lights.
+    fn add(&mut self, k: usize, window: &[Vec<f32>]) {
+        self.accumulate(k, window, 1.0);
+    }
+
+    /// Take frame `k`'s window back out of the lights.
+    fn remove(&mut self, k: usize, window: &[Vec<f32>]) {
+        self.accumulate(k, window, -1.0);
+    }
+
+    fn accumulate(&mut self, k: usize, window: &[Vec<f32>], sign: f32) {
+        for i in 0..self.schedule.fixtures {
+            for (c, plane) in window.iter().enumerate().take(3) {
+                let u = sign * self.coefficient(c, i, k);
+                self.x[3 * i + c].iter_mut().zip(plane).for_each(|(x, v)| *x += u * v);
             }
         }
     }
-    total
+
+    /// The β model's residual `Σ (X_i(c) − β_i S(c))²` with frame `k`'s window (taken out
+    /// before) put back as `window`: β pooled over channels by the schedule's weights, clamped
+    /// to [0, 1] and renormalised, as the solve does.
+    #[allow(clippy::needless_range_loop)] // pixel × fixture × channel, as the formula reads
+    fn residual_with(&self, k: usize, window: &[Vec<f32>]) -> f64 {
+        let n = self.schedule.fixtures;
+        let weight = self.schedule.weight;
+        let coefficients: Vec<[f32; 3]> = (0..n).map(|i| std::array::from_fn(|c| self.coefficient(c, i, k))).collect();
+        let mut x = vec![[0.0f32; 3]; n];
+        let mut shares = vec![0.0f32; n];
+        let mut total = 0.0f64;
+        for p in 0..window[0].len() {
+            let mut s = [0.0f32; 3];
+            for i in 0..n {
+                for c in 0..3 {
+                    x[i][c] = self.x[3 * i + c][p] + coefficients[i][c] * window[c][p];
+                    s[c] += x[i][c];
+                }
+            }
+            let den: f32 = (0..3).map(|c| weight[c] * s[c] * s[c]).sum();
+            let inv = if den > UNLIT { 1.0 / den } else { 0.0 };
+            let mut sum = 0.0f32;
+            for i in 0..n {
+                let num: f32 = (0..3).map(|c| weight[c] * s[c] * x[i][c]).sum();
+                shares[i] = (num * inv).clamp(0.0, 1.0);
+                sum += shares[i];
+            }
+            for i in 0..n {
+                let beta = if sum > 0.0 { shares[i] / sum } else { 1.0 / n as f32 };
+                for c in 0..3 {
+                    let d = x[i][c] - beta * s[c];
+                    total += f64::from(d * d);
+                }
+            }
+        }
+        total
+    }
 }
 
 /// Undo `shift` in place: the image afterwards shows frame 0's geometry.
@@ -194,6 +271,13 @@ fn resample_window_with(
     let (fx, fy) = (shift.dx.floor(), shift.dy.floor());
     let (wx, wy) = (weights(shift.dx - fx), weights(shift.dy - fy));
     let mut out = Vec::with_capacity(cw * ch);
+    if wx == [0.0, 1.0, 0.0, 0.0] && wy == wx {
+        // A whole-pixel shift: the kernel is the identity, the window a (clamped) copy.
+        for y in y0..y0 + ch {
+            out.extend((x0..x0 + cw).map(|x| sample(x as isize + fx as isize, y as isize + fy as isize)));
+        }
+        return out;
+    }
     for y in y0..y0 + ch {
         for x in x0..x0 + cw {
             let (bx, by) = (x as isize + fx as isize - 1, y as isize + fy as isize - 1);
@@ -258,12 +342,13 @@ pub fn flicker(
     if k <= n || frames.len() != k {
         return vec![1.0; k];
     }
-    let m = k - 1; // unknowns: 1/g_1 … 1/g_{K−1}
+    let m = k - 1; // unknowns: h_f = 1/g_f for f = 1 … K−1 (h_0 = 1)
     let (mut normal, mut rhs) = (vec![vec![0.0f64; m]; m], vec![0.0f64; m]);
-    let pixels = frames[0].pixel_count();
     let brightest = frames.iter().flat_map(|f| f.channels.iter().flatten()).fold(0.0f32, |a, v| a.max(*v));
     for c in 0..3 {
-        // M = I − E P, with E[j][i] = exposure_j · emit(j, i)[c] and P = unmix (exposure folded in).
+        // M = I − E P, with E[j][i] = exposure_j · emit(j, i)[c] and P = unmix (exposure folded in):
+        // consistent frames satisfy M · diag(I) · h = 0 at every pixel. Summed over pixels, the
+        // normal equations need only the frames' Gram matrix and the projector's MᵀM.
         let projector: Vec<Vec<f64>> = (0..k)
             .map(|j| {
                 (0..k)
@@ -271,67 +356,81 @@ pub fn flicker(
                         let ep: f64 = (0..n)
                             .map(|i| f64::from(exposure[j] * emit(j, i)[c]) * f64::from(schedule.unmix[c][i * k + f]))
                             .sum();
-                        if j == f {
-                            1.0 - ep
-                        } else {
-                            -ep
-                        }
+                        f64::from(u8::from(j == f)) - ep
                     })
                     .collect()
             })
             .collect();
-        for p in (0..pixels).step_by(3) {
-            if (0..k).any(|f| frames[f].channels[c][p] < 0.02 * brightest) {
-                continue;
-            }
-            let ambient_sample = ambient.map_or(0.0, |a| f64::from(a.channels[c][p]));
-            for row in &projector {
-                let a: Vec<f64> = (1..k).map(|f| row[f] * f64::from(frames[f].channels[c][p])).collect();
-                let b = (0..k).map(|f| row[f] * f64::from(exposure[f]) * ambient_sample).sum::<f64>()
-                    - row[0] * f64::from(frames[0].channels[c][p]);
-                for r in 0..m {
-                    rhs[r] += a[r] * b;
-                    for q in 0..m {
-                        normal[r][q] += a[r] * a[q];
-                    }
-                }
+        let mtm: Vec<Vec<f64>> =
+            (0..k).map(|r| (0..k).map(|q| (0..k).map(|j| projector[j][r] * projector[j][q]).sum()).collect()).collect();
+        // Mᵀα, α_j = Σ_f M[j][f] exposure_f: how the ambient frame enters each equation.
+        let alpha: Vec<f64> = (0..k).map(|j| (0..k).map(|f| projector[j][f] * f64::from(exposure[f])).sum()).collect();
+        let mta: Vec<f64> = (0..k).map(|r| (0..k).map(|j| projector[j][r] * alpha[j]).sum()).collect();
+        let (gram, with_ambient) = frame_gram(frames, ambient, c, 0.02 * brightest);
+        for r in 1..k {
+            rhs[r - 1] += mta[r] * with_ambient[r] - mtm[r][0] * gram[r][0];
+            for q in 1..k {
+                normal[r - 1][q - 1] += mtm[r][q] * gram[r][q];
             }
         }
     }
-    match solve_small(normal, rhs) {
-        Some(h) if h.iter().all(|v| *v > 0.0 && v.is_finite()) => {
-            std::iter::once(1.0).chain(h.iter().map(|v| (1.0 / v) as f32)).collect()
-        }
-        _ => vec![1.0; k],
+    let h = solve_around_one(&normal, &rhs);
+    if h.iter().all(|v| *v > 0.0 && v.is_finite()) {
+        std::iter::once(1.0).chain(h.iter().map(|v| (1.0 / v) as f32)).collect()
+    } else {
+        vec![1.0; k]
     }
 }
 
-/// Gaussian elimination with partial pivoting; `None` if singular.
-#[allow(clippy::needless_range_loop)] // row operations read best indexed
-fn solve_small(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
-    let n = b.len();
-    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    for col in 0..n {
-        let pivot = (col..n).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
-        if a[pivot][col].abs() <= scale * 1e-12 {
-            return None;
+/// The frames' Gram matrix `Σ_p I_f(p) I_g(p)` in channel `c`, and `Σ_p I_f(p) A(p)` with the
+/// ambient frame, over sampled pixels where every frame is above `floor`. The sample is thinned
+/// as the frame count grows, so the cost stays linear in it.
+fn frame_gram(frames: &[Image], ambient: Option<&Image>, c: usize, floor: f32) -> (Vec<Vec<f64>>, Vec<f64>) {
+    let k = frames.len();
+    let pixels = frames[0].pixel_count();
+    let step = (pixels * k * k).div_ceil(FLICKER_BUDGET).max(3);
+    let (mut gram, mut with_ambient) = (vec![vec![0.0f64; k]; k], vec![0.0f64; k]);
+    let mut sample = vec![0.0f64; k];
+    for p in (0..pixels).step_by(step) {
+        if (0..k).any(|f| frames[f].channels[c][p] < floor) {
+            continue;
         }
-        a.swap(col, pivot);
-        b.swap(col, pivot);
-        for row in col + 1..n {
-            let f = a[row][col] / a[col][col];
-            for j in col..n {
-                a[row][j] -= f * a[col][j];
+        for (s, frame) in sample.iter_mut().zip(frames) {
+            *s = f64::from(frame.channels[c][p]);
+        }
+        let a = ambient.map_or(0.0, |a| f64::from(a.channels[c][p]));
+        for (f, row) in gram.iter_mut().enumerate() {
+            for (g, v) in row.iter_mut().enumerate() {
+                *v += sample[f] * sample[g];
             }
-            b[row] -= f * b[col];
+            with_ambient[f] += sample[f] * a;
         }
     }
-    let mut x = vec![0.0; n];
-    for row in (0..n).rev() {
-        let sum: f64 = (row + 1..n).map(|j| a[row][j] * x[j]).sum();
-        x[row] = (b[row] - sum) / a[row][row];
+    (gram, with_ambient)
+}
+
+/// Sample-times-frame² work the flicker estimate spends per channel, at most.
+const FLICKER_BUDGET: usize = 64 << 20;
+
+/// `normal · h = rhs` solved for `h` around the prior `h = 1`: along directions the frames
+/// cannot tell (a repeated schedule entry is consistent at any brightness), `h` stays 1.
+fn solve_around_one(normal: &[Vec<f64>], rhs: &[f64]) -> Vec<f64> {
+    let m = rhs.len();
+    let (values, vectors) = crate::schedule::symmetric_eigen(normal);
+    let largest = values.iter().fold(0.0f64, |a, v| a.max(*v));
+    // The residual of the prior, r = rhs − normal · 1, projected on each identifiable direction.
+    let residual: Vec<f64> = (0..m).map(|r| rhs[r] - normal[r].iter().sum::<f64>()).collect();
+    let mut h = vec![1.0; m];
+    for (e, &value) in values.iter().enumerate() {
+        if value <= largest * 1e-9 || value <= 0.0 {
+            continue;
+        }
+        let along: f64 = (0..m).map(|r| vectors[r][e] * residual[r]).sum::<f64>() / value;
+        for (r, x) in h.iter_mut().enumerate() {
+            *x += along * vectors[r][e];
+        }
     }
-    Some(x)
+    h
 }
 
 #[cfg(test)]

@@ -190,7 +190,7 @@ fn compile_channel(design: &[Vec<f64>]) -> std::result::Result<CompiledChannel, 
 /// Eigen-decomposition of a small symmetric matrix by cyclic Jacobi rotations:
 /// returns (eigenvalues, eigenvectors as columns).
 #[allow(clippy::needless_range_loop)] // index notation mirrors the rotation formulas
-fn symmetric_eigen(matrix: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
+pub(crate) fn symmetric_eigen(matrix: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
     let n = matrix.len();
     let mut a = matrix.to_vec();
     let mut v: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect()).collect();

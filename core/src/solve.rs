@@ -28,7 +28,7 @@ use crate::solved::Solved;
 const CHUNK: usize = 4096;
 
 /// Below this `Σ_c w_c S(c)²` a pixel counts as unlit.
-const UNLIT: f32 = 1e-24;
+pub(crate) const UNLIT: f32 = 1e-24;
 
 /// Solve frames (RGB, in schedule order) already in memory.
 pub fn solve(

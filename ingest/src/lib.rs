@@ -29,7 +29,7 @@ use symlight_core::{io, Capture, Look, SolveOptions};
 pub use job::IngestJob;
 pub use previews::preview_exposure;
 pub use rig::RENDERING_SPACE;
-pub use solve::{solve_manifest, write_solved};
+pub use solve::{solve_manifest, stage_solved, write_solved};
 
 /// What can go wrong in an ingest.
 #[derive(Debug, thiserror::Error)]
@@ -101,13 +101,17 @@ pub fn ingest_into(manifest: &Path, dir: &Path, options: &IngestOptions, system:
     }
     std::fs::create_dir_all(dir).map_err(|e| symlight_core::Error::Io { path: dir.to_path_buf(), source: e })?;
 
-    write_solved(&dir.join(format!("{name}.exr")), &solved, system)?;
+    // All or nothing: every file is staged, and renamed into place (the rig last) only once
+    // all of them were written.
+    let mut outputs = io::Outputs::new();
+    stage_solved(&mut outputs, &dir.join(format!("{name}.exr")), &solved, system)?;
     let text =
         std::fs::read(manifest).map_err(|e| symlight_core::Error::Io { path: manifest.to_path_buf(), source: e })?;
-    io::write_bytes(&dir.join(format!("{name}.capture.json")), &text)?;
-    previews::write_previews(dir, &name, &solved, &looks, system)?;
+    outputs.bytes(&dir.join(format!("{name}.capture.json")), &text)?;
+    previews::stage_previews(&mut outputs, dir, &name, &solved, &looks, system)?;
     let rig = rig::rig(&solved, &looks, system)?;
-    symlight_usd::write_rig(&dir.join(format!("{name}.usda")), &rig)?;
+    outputs.bytes(&dir.join(format!("{name}.usda")), &symlight_usd::rig_usda(&rig)?)?;
+    outputs.commit()?;
     tracing::info!(capture = %name, folder = %dir.display(), looks = looks.len(), "ingested");
     Ok(())
 }

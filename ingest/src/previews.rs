@@ -10,7 +10,8 @@ use symlight_usd::CAPTURED;
 use crate::Result;
 
 /// `<name>.png` (the captured look), `<name>.<look>.png` per other look, `<name>.beta.png`.
-pub(crate) fn write_previews(
+pub(crate) fn stage_previews(
+    outputs: &mut io::Outputs,
     dir: &Path,
     name: &str,
     solved: &Solved,
@@ -23,11 +24,11 @@ pub(crate) fn write_previews(
         let image = relight(solved, &look.look);
         let e = *exposure.get_or_insert_with(|| preview_exposure(&image));
         let file = if look.name == CAPTURED { format!("{name}.png") } else { format!("{name}.{}.png", look.name) };
-        io::write_preview_png(&dir.join(file), &image, e, system, space)?;
+        outputs.preview_png(&dir.join(file), &image, e, system, space)?;
     }
     let beta =
         Image { width: solved.width(), height: solved.height(), channels: vec![solved.beta.channels[0].clone()] };
-    io::write_png(&dir.join(format!("{name}.beta.png")), &beta)?;
+    outputs.png(&dir.join(format!("{name}.beta.png")), &beta)?;
     Ok(())
 }
 

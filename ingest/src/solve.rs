@@ -26,7 +26,20 @@ pub fn solve_manifest(manifest: &Path, system: &dyn ColourSystem, options: &Solv
 
 /// Write a solved capture tagged with its working space (β tagged as data).
 pub fn write_solved(output: &Path, solved: &Solved, system: &dyn ColourSystem) -> Result<()> {
+    let mut outputs = io::Outputs::new();
+    stage_solved(&mut outputs, output, solved, system)?;
+    outputs.commit()?;
+    Ok(())
+}
+
+/// [`write_solved`] into staged outputs.
+pub fn stage_solved(
+    outputs: &mut io::Outputs,
+    output: &Path,
+    solved: &Solved,
+    system: &dyn ColourSystem,
+) -> Result<()> {
     let beta_space = system.canonical(DATA_SPACE).unwrap_or_else(|_| DATA_SPACE.to_string());
-    io::write_solved(output, solved, &Tag::for_space(system, &solved.manifest.colorspace), &beta_space)?;
+    outputs.solved(output, solved, &Tag::for_space(system, &solved.manifest.colorspace), &beta_space)?;
     Ok(())
 }

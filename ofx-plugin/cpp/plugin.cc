@@ -48,6 +48,15 @@ const double kCool[3] = {0.32, 0.55, 1.0};
     throwSuiteStatusException(kOfxStatFailed);
 }
 
+// Clear an earlier failure's message, where the host has persistent messages at all (the
+// message suite V2 is optional since OFX 1.2; without it a render must still succeed).
+void clearMessage(ImageEffect& effect) {
+    try {
+        effect.clearPersistentMessage();
+    } catch (...) {
+    }
+}
+
 // Run an action body; anything thrown becomes a reported kOfxStatFailed.
 template <class Body>
 void guarded(ImageEffect& effect, Body body) {
@@ -306,7 +315,7 @@ public:
             OutView vout = outView(out.get());
             sl::render_relight(params, windowOf(args.renderWindow), va.desc, va.bytes, vb.desc, vb.bytes,
                                vambient.desc, vambient.bytes, vout.desc, vout.bytes);
-            clearPersistentMessage();
+            clearMessage(*this);
         });
     }
 
@@ -425,7 +434,7 @@ public:
                 sl::render_relight_solved(l1, l2, windowOf(args.renderWindow), vs.desc, vs.bytes, vout.desc,
                                           vout.bytes);
             }
-            clearPersistentMessage();
+            clearMessage(*this);
         });
     }
 

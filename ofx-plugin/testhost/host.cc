@@ -11,7 +11,7 @@
 //
 //   symlight-ofx-host --plugin-path DIR --effect ID [--context general|filter] --size W H
 //       [--input CLIP=FILE]... [--param NAME=V[,V...]]... [--window X1 Y1 X2 Y2] [--scale S]
-//       [--tile N] [--threads T] [--repeat R] [--negative-row-bytes] [--out FILE]
+//       [--tile N] [--threads T] [--repeat R] [--negative-row-bytes] [--no-message-suite-v2] [--out FILE]
 //
 // Exit status: 0 on success; 2 if an action failed (the plugin's messages are printed); 1 on
 // bad usage or I/O errors.
@@ -70,6 +70,8 @@ struct Options {
     double scale = 1.0;
     int tile = 0, threads = 1, repeat = 1;
     bool negativeRowBytes = false;
+    // Offer no message suite V2 (optional since OFX 1.2; some hosts lack it).
+    bool noMessageSuiteV2 = false;
 };
 
 Options gOptions;
@@ -277,6 +279,13 @@ public:
 
 class Host : public H::ImageEffect::Host {
 public:
+    const void* fetchSuite(const char* suiteName, int suiteVersion) override {
+        if (gOptions.noMessageSuiteV2 && std::strcmp(suiteName, kOfxMessageSuite) == 0 && suiteVersion == 2) {
+            return nullptr;
+        }
+        return H::ImageEffect::Host::fetchSuite(suiteName, suiteVersion);
+    }
+
     Host() {
         _properties.setStringProperty(kOfxPropName, "org.symlight.testhost");
         _properties.setStringProperty(kOfxPropLabel, "symlight test host");
@@ -411,6 +420,7 @@ void parseArguments(int argc, char** argv) {
         else if (a == "--threads") need(i, 1), gOptions.threads = std::max(1, std::stoi(argv[++i]));
         else if (a == "--repeat") need(i, 1), gOptions.repeat = std::max(1, std::stoi(argv[++i]));
         else if (a == "--negative-row-bytes") gOptions.negativeRowBytes = true;
+        else if (a == "--no-message-suite-v2") gOptions.noMessageSuiteV2 = true;
         else if (a == "--out") need(i, 1), gOptions.out = argv[++i];
         else throw std::runtime_error("unknown argument " + a);
     }

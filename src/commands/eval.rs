@@ -27,12 +27,14 @@ pub fn run(
     let (a, b) = (io::read_frame(relit, None)?.image, io::read_frame(truth, None)?.image);
     let (stats, delta) = compare_map(&a, &b, system.as_ref(), &name, white)
         .with_context(|| format!("cannot compare {} with {}", relit.display(), truth.display()))?;
+    let mut outputs = io::Outputs::new();
     if let Some(png) = heatmap {
-        io::write_png(png, &heat_map(&delta, a.width, a.height))?;
+        outputs.png(png, &heat_map(&delta, a.width, a.height))?;
     }
     if let Some(file) = report {
-        io::write_text(file, &serde_json::to_string_pretty(&stats)?)?;
+        outputs.bytes(file, serde_json::to_string_pretty(&stats)?.as_bytes())?;
     }
+    outputs.commit()?;
     if json {
         println!("{}", serde_json::to_string_pretty(&stats)?);
     } else {

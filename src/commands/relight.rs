@@ -37,8 +37,13 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     for (_, look) in &mut jobs {
         apply_overrides(&solved, args, look)?;
     }
+    // All or nothing: a failed preview or look leaves every earlier output as it was.
+    let mut outputs = io::Outputs::new();
     for (output, look) in &jobs {
-        write_relit(&solved, look, output, system.as_ref(), args)?;
+        stage_relit(&mut outputs, &solved, look, output, system.as_ref(), args)?;
+    }
+    outputs.commit()?;
+    for (output, _) in &jobs {
         println!("{}", output.display());
     }
     Ok(())
@@ -50,7 +55,8 @@ fn beside(output: &Path, look: &str) -> PathBuf {
     output.with_file_name(format!("{stem}.{look}.exr"))
 }
 
-fn write_relit(
+fn stage_relit(
+    outputs: &mut io::Outputs,
     solved: &Solved,
     look: &Look,
     output: &Path,
@@ -59,11 +65,11 @@ fn write_relit(
 ) -> anyhow::Result<()> {
     let image = relight(solved, look);
     let space = &solved.manifest.colorspace;
-    io::write_rgb(output, &image, &Tag::for_space(system, space))?;
+    outputs.rgb(output, &image, &Tag::for_space(system, space))?;
     if let Some(preview) = &args.preview {
         let preview =
             if args.looks.is_some() && args.look.is_none() { beside_png(preview, output) } else { preview.clone() };
-        io::write_preview_png(&preview, &image, args.preview_exposure, system, space)?;
+        outputs.preview_png(&preview, &image, args.preview_exposure, system, space)?;
     }
     Ok(())
 }

@@ -26,7 +26,7 @@ mod names;
 mod rig;
 
 pub use names::{sanitise, sanitise_all};
-pub use rig::{write_rig, Light, LookColours, Rig, CAPTURED};
+pub use rig::{rig_usda, write_rig, Light, LookColours, Rig, CAPTURED};
 
 /// What can go wrong writing a rig.
 #[derive(Debug, thiserror::Error)]

@@ -1,7 +1,6 @@
 //! The rig description and its translation into USD specs.
 
 use std::collections::HashMap;
-use std::io::Write;
 use std::path::Path;
 
 use openusd::gf;
@@ -53,13 +52,16 @@ pub struct Rig {
 
 /// Write the rig as usda to `path` (atomically: a temporary file renamed into place).
 pub fn write_rig(path: &Path, rig: &Rig) -> Result<()> {
+    symlight_core::io::write_bytes(path, &rig_usda(rig)?)?;
+    Ok(())
+}
+
+/// The rig as usda text, for a caller that writes it with other files (all or nothing).
+pub fn rig_usda(rig: &Rig) -> Result<Vec<u8>> {
     let data = build(rig)?;
     let mut text = Vec::new();
     TextWriter::write(&data, &mut text).map_err(|e| Error::Usd(e.to_string()))?;
-    symlight_core::io::write_atomically(path, |out| {
-        out.write_all(&text).map_err(|e| symlight_core::Error::Invalid(format!("{}: {e}", path.display())))
-    })?;
-    Ok(())
+    Ok(text)
 }
 
 fn usd_path(text: &str) -> Result<sdf::Path> {

@@ -12,6 +12,7 @@
 //! Then the shares are restored: the edited fixture is clamped to [0, 1] and the other
 //! fixtures are scaled in proportion so that `Σ β_i = 1` (shared equally where they were all 0).
 
+mod blur;
 mod dct;
 pub mod ops;
 pub mod poisson;

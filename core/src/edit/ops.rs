@@ -3,6 +3,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::blur::gaussian_blur;
 use super::poisson::{divergence, gradient, Poisson};
 use crate::{Error, Image, Result, Solved};
 
@@ -264,63 +265,4 @@ fn bilinear_reflected(f: &[f32], w: usize, h: usize, x: f64, y: f64) -> f64 {
     let top = at(x0, y0) * (1.0 - tx) + at(x1, y0) * tx;
     let bottom = at(x0, y1) * (1.0 - tx) + at(x1, y1) * tx;
     top * (1.0 - ty) + bottom * ty
-}
-
-/// Separable Gaussian blur (σ = `sigma`, kernel ±3σ, edges clamped).
-pub fn gaussian_blur(g: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
-    if sigma <= 0.0 {
-        return g.to_vec();
-    }
-    let reach = (3.0 * sigma).ceil() as isize;
-    let kernel: Vec<f64> = (-reach..=reach).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
-    let total: f64 = kernel.iter().sum();
-    let kernel: Vec<f64> = kernel.iter().map(|k| k / total).collect();
-    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
-        let mut out = vec![0.0; w * h];
-        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-            for (x, o) in row.iter_mut().enumerate() {
-                let mut acc = 0.0;
-                for (j, k) in kernel.iter().enumerate() {
-                    let d = j as isize - reach;
-                    let (sx, sy) = if horizontal {
-                        ((x as isize + d).clamp(0, w as isize - 1) as usize, y)
-                    } else {
-                        (x, (y as isize + d).clamp(0, h as isize - 1) as usize)
-                    };
-                    acc += k * src[sy * w + sx];
-                }
-                *o = acc;
-            }
-        });
-        out
-    };
-    pass(&pass(g, true), false)
-}
-
-/// A mask feathered by `feather` pixels: a box blur of radius `feather / 2` applied twice, so its
-/// influence ends exactly `feather` pixels beyond the mask.
-pub fn feather_mask(mask: &[f32], w: usize, h: usize, feather: f64) -> Vec<f32> {
-    let radius = (feather / 2.0).ceil() as usize;
-    if radius == 0 {
-        return mask.to_vec();
-    }
-    let boxed = |src: &[f32], horizontal: bool| -> Vec<f32> {
-        let mut out = vec![0.0; w * h];
-        let n = (2 * radius + 1) as f32;
-        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-            for (x, o) in row.iter_mut().enumerate() {
-                let mut acc = 0.0;
-                for d in -(radius as isize)..=radius as isize {
-                    let (sx, sy) = if horizontal { (x as isize + d, y as isize) } else { (x as isize, y as isize + d) };
-                    if sx >= 0 && sy >= 0 && (sx as usize) < w && (sy as usize) < h {
-                        acc += src[sy as usize * w + sx as usize];
-                    }
-                }
-                *o = acc / n;
-            }
-        });
-        out
-    };
-    let once = boxed(&boxed(mask, true), false);
-    boxed(&boxed(&once, true), false)
 }

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::ops::{feather_mask, forget_unedited, restore_shares, Edit, Operation};
+use super::blur::feather_mask;
+use super::ops::{forget_unedited, restore_shares, Edit, Operation};
 use crate::relight::fixture_index;
 use crate::schema::Schema;
 use crate::{io, Error, Image, Result, Solved};

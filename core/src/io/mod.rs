@@ -15,8 +15,11 @@ use std::path::{Path, PathBuf};
 
 use exr::prelude::{self as x, ReadChannels, ReadLayers, ReadSpecificChannel, WritableImage};
 
+mod limits;
 #[cfg(feature = "oiio")]
 pub mod oiio;
+
+pub use limits::{limits, set_max_pixels, Limits};
 
 use crate::colour::{Chromaticities, ColourSystem, LinearSpace};
 use crate::error::{Error, Result};
@@ -69,6 +72,7 @@ pub fn read_exr_layer(path: &Path, layer: Option<&str>) -> Result<Image> {
     if !path.exists() {
         return Err(Error::image(path, "file not found"));
     }
+    limits::check_exr_header(path, Some(3))?;
     let name = |c: &str| layer.map_or_else(|| c.to_string(), |l| format!("{l}.{c}"));
     let (r, g, b) = (name("R"), name("G"), name("B"));
     let image = guarded(path, || {
@@ -112,13 +116,17 @@ pub fn read_frame(path: &Path, layer: Option<&str>) -> Result<Frame> {
     }
     #[cfg(feature = "oiio")]
     {
+        // OpenImageIO allocates for every declared channel as it opens a file: check an EXR's
+        // header first.
+        if is_exr(path) {
+            limits::check_exr_header(path, Some(3))?;
+        }
         let decoded = oiio::read_rgb(path, layer.unwrap_or(""))?;
         Ok(Frame { image: decoded.image, format: decoded.format })
     }
     #[cfg(not(feature = "oiio"))]
     {
-        let is_exr = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("exr"));
-        if !is_exr {
+        if !is_exr(path) {
             return Err(Error::image(
                 path,
                 "only EXR frames can be read in a build without OpenImageIO (feature oiio)",
@@ -126,6 +134,11 @@ pub fn read_frame(path: &Path, layer: Option<&str>) -> Result<Frame> {
         }
         Ok(Frame { image: read_exr_layer(path, layer)?, format: "float".into() })
     }
+}
+
+/// Whether a file is named as an EXR.
+fn is_exr(path: &Path) -> bool {
+    path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("exr"))
 }
 
 /// A capture's frames read from disk, with the files they came from.
@@ -176,6 +189,13 @@ pub fn read_capture_frames(capture: &Capture) -> Result<CaptureFrames> {
 /// Write `path` atomically: `write` fills a temporary file beside it, which is synced and
 /// renamed over `path` only if `write` succeeds.
 pub fn write_atomically(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+    let temp = write_temp(path, write)?;
+    temp.persist(path).map_err(|e| Error::io(path, e.error))?;
+    Ok(())
+}
+
+/// `write` into a synced temporary file beside `path` (removed again if dropped).
+fn write_temp(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<tempfile::TempPath> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
@@ -194,8 +214,86 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&mut BufWriter<File>) ->
     write(&mut writer)?;
     let file = writer.into_inner().map_err(|e| Error::io(path, e.into_error()))?;
     file.sync_all().map_err(|e| Error::io(path, e))?;
-    temp_path.persist(path).map_err(|e| Error::io(path, e.error))?;
-    Ok(())
+    Ok(temp_path)
+}
+
+/// Where a writer puts a finished file: at once ([`write_atomically`]), or staged with others in
+/// [`Outputs`].
+trait Sink {
+    fn put(&mut self, path: &Path, write: &mut dyn FnMut(&mut BufWriter<File>) -> Result<()>) -> Result<()>;
+}
+
+/// Each file renamed into place as soon as it is written.
+struct Immediate;
+
+impl Sink for Immediate {
+    fn put(&mut self, path: &Path, write: &mut dyn FnMut(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+        write_atomically(path, write)
+    }
+}
+
+/// Several output files, all or nothing: each is written to a temporary file beside its
+/// destination, and [`Outputs::commit`] renames them into place only once every one has been
+/// written. Dropped uncommitted (a later output failed), it removes them: the previous outputs
+/// stay byte-identical, and no new one appears.
+#[derive(Default)]
+pub struct Outputs {
+    staged: Vec<(tempfile::TempPath, PathBuf)>,
+}
+
+impl Sink for Outputs {
+    fn put(&mut self, path: &Path, write: &mut dyn FnMut(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+        let temp = write_temp(path, write)?;
+        self.staged.push((temp, path.to_path_buf()));
+        Ok(())
+    }
+}
+
+impl Outputs {
+    /// No outputs yet.
+    pub fn new() -> Self {
+        Outputs::default()
+    }
+
+    /// Stage an RGB EXR (see [`write_rgb`]).
+    pub fn rgb(&mut self, path: &Path, image: &Image, tag: &Tag) -> Result<()> {
+        rgb_into(self, path, image, tag)
+    }
+
+    /// Stage a solved EXR (see [`write_solved`]).
+    pub fn solved(&mut self, path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -> Result<()> {
+        solved_into(self, path, solved, tag, beta_space)
+    }
+
+    /// Stage a preview PNG (see [`write_preview_png`]).
+    pub fn preview_png(
+        &mut self,
+        path: &Path,
+        image: &Image,
+        exposure: f32,
+        system: &dyn ColourSystem,
+        space: &str,
+    ) -> Result<()> {
+        preview_png_into(self, path, image, exposure, system, space)
+    }
+
+    /// Stage a PNG of display values (see [`write_png`]).
+    pub fn png(&mut self, path: &Path, display: &Image) -> Result<()> {
+        png_into(self, path, display)
+    }
+
+    /// Stage a file of `bytes`.
+    pub fn bytes(&mut self, path: &Path, bytes: &[u8]) -> Result<()> {
+        self.put(path, &mut |f| f.write_all(bytes).map_err(|e| Error::io(path, e)))
+    }
+
+    /// Rename every staged file into place, in the order they were staged.
+    pub fn commit(self) -> Result<()> {
+        for (temp, path) in self.staged {
+            temp.persist(&path).map_err(|e| Error::io(&path, e.error))?;
+        }
+        Ok(())
+    }
 }
 
 /// Write `bytes` to `path` atomically (see [`write_atomically`]).
@@ -262,6 +360,7 @@ fn exr_chromaticities(c: &Chromaticities) -> x::attribute::Chromaticities {
 }
 
 fn write_channels(
+    sink: &mut dyn Sink,
     path: &Path,
     width: usize,
     height: usize,
@@ -269,6 +368,7 @@ fn write_channels(
     tag: &Tag,
     attributes: &[(&str, String)],
 ) -> Result<()> {
+    refuse_non_finite(path, width, &channels)?;
     let list: Vec<x::AnyChannel<x::FlatSamples>> = channels
         .into_iter()
         .map(|(name, data)| x::AnyChannel::new(text(&name), x::FlatSamples::F32(data.to_vec())))
@@ -285,21 +385,49 @@ fn write_channels(
     let layer = x::Layer::new((width, height), layer_attributes, encoding, x::AnyChannels::sort(list.into()));
     let mut image = x::Image::from_layer(layer);
     image.attributes.chromaticities = tag.chromaticities.as_ref().map(exr_chromaticities);
-    write_atomically(path, |out| {
+    sink.put(path, &mut |out| {
         image.write().to_buffered(&mut *out).map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
         out.flush().map_err(|e| Error::io(path, e))
     })
 }
 
+/// No file is written with a NaN or infinite sample: its inputs were out of range (colours near
+/// the float maximum, a gain of 1e308), and a compositor would find the hole much later.
+fn refuse_non_finite(path: &Path, width: usize, channels: &[(String, &[f32])]) -> Result<()> {
+    for (name, plane) in channels {
+        if let Some(p) = plane.iter().position(|v| !v.is_finite()) {
+            let count = plane.iter().filter(|v| !v.is_finite()).count();
+            return Err(Error::image(
+                path,
+                format!(
+                    "not written: channel {name} would hold {count} NaN or infinite samples (first at pixel {},{}); the inputs are out of range",
+                    p % width.max(1),
+                    p / width.max(1)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Write an RGB float EXR tagged with its colour space.
 pub fn write_rgb(path: &Path, image: &Image, tag: &Tag) -> Result<()> {
+    rgb_into(&mut Immediate, path, image, tag)
+}
+
+fn rgb_into(sink: &mut dyn Sink, path: &Path, image: &Image, tag: &Tag) -> Result<()> {
     let channels = RGB.iter().zip(&image.channels).map(|(n, p)| (n.to_string(), p.as_slice())).collect();
-    write_channels(path, image.width, image.height, channels, tag, &[(COLORSPACE_ATTRIBUTE, tag.colorspace.clone())])
+    let attributes = [(COLORSPACE_ATTRIBUTE, tag.colorspace.clone())];
+    write_channels(sink, path, image.width, image.height, channels, tag, &attributes)
 }
 
 /// Write a solved capture (layout in the module docs); `tag` is the working space
 /// (`solved.manifest.colorspace`), `beta_space` the data space β is tagged with.
 pub fn write_solved(path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -> Result<()> {
+    solved_into(&mut Immediate, path, solved, tag, beta_space)
+}
+
+fn solved_into(sink: &mut dyn Sink, path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -> Result<()> {
     let mut channels: Vec<(String, &[f32])> = Vec::new();
     for (fixture, plane) in solved.manifest.fixtures.iter().zip(&solved.beta.channels) {
         channels.push((beta_channel(fixture), plane));
@@ -329,7 +457,7 @@ pub fn write_solved(path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -
         (BETA_COLORSPACE_ATTRIBUTE, beta_space.to_string()),
         (VERSION_ATTRIBUTE, SOLVED_VERSION.to_string()),
     ];
-    write_channels(path, solved.width(), solved.height(), channels, tag, &attributes)
+    write_channels(sink, path, solved.width(), solved.height(), channels, tag, &attributes)
 }
 
 /// Every channel of an EXR's first layer as float planes, with its text attributes.
@@ -361,6 +489,8 @@ pub fn read_exr_channels(path: &Path) -> Result<ExrChannels> {
     if !path.exists() {
         return Err(Error::image(path, "file not found"));
     }
+    // Read natively, then copied to f32: twice the channels' worth at the peak.
+    limits::check_exr_header(path, None)?;
     let image = guarded(path, || {
         x::read()
             .no_deep_data()
@@ -433,13 +563,28 @@ pub fn write_preview_png(
     system: &dyn ColourSystem,
     space: &str,
 ) -> Result<()> {
+    preview_png_into(&mut Immediate, path, image, exposure, system, space)
+}
+
+fn preview_png_into(
+    sink: &mut dyn Sink,
+    path: &Path,
+    image: &Image,
+    exposure: f32,
+    system: &dyn ColourSystem,
+    space: &str,
+) -> Result<()> {
     let exposed = image.clone().scaled(exposure);
     let display = system.display(&exposed, space).map_err(|e| Error::image(path, format!("preview: {e}")))?;
-    write_png(path, &display)
+    png_into(sink, path, &display)
 }
 
 /// Write an 8-bit PNG of display-encoded values in [0, 1] (a one-channel image is grey).
 pub fn write_png(path: &Path, display: &Image) -> Result<()> {
+    png_into(&mut Immediate, path, display)
+}
+
+fn png_into(sink: &mut dyn Sink, path: &Path, display: &Image) -> Result<()> {
     let image = display;
     let pixels = image.pixel_count();
     let mut bytes = Vec::with_capacity(pixels * 3);
@@ -450,7 +595,7 @@ pub fn write_png(path: &Path, display: &Image) -> Result<()> {
             bytes.push((v * 255.0 + 0.5) as u8);
         }
     }
-    write_atomically(path, |out| {
+    sink.put(path, &mut |out| {
         let fail = |e: png::EncodingError| Error::image(path, format!("could not write PNG: {e}"));
         let mut encoder = png::Encoder::new(out, image.width as u32, image.height as u32);
         encoder.set_color(png::ColorType::Rgb);

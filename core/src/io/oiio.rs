@@ -23,7 +23,15 @@ mod ffi {
     unsafe extern "C++" {
         include!("symlight-core/cpp/oiio_bridge.h");
 
-        fn oiio_read_rgb(path: &str, layer: &str) -> Result<OiioImage>;
+        /// Refuses (before allocating) an image over `max_pixels` pixels, `max_channels`
+        /// channels or `max_bytes` decoded float bytes.
+        fn oiio_read_rgb(
+            path: &str,
+            layer: &str,
+            max_pixels: usize,
+            max_channels: usize,
+            max_bytes: usize,
+        ) -> Result<OiioImage>;
         fn oiio_version() -> String;
     }
 }
@@ -47,7 +55,9 @@ pub fn version() -> String {
 /// Read `path` (the R, G, B of `layer`, or of the unnamed layer when `layer` is empty).
 pub fn read_rgb(path: &Path, layer: &str) -> Result<Decoded> {
     let text = path.to_str().ok_or_else(|| Error::image(path, "path is not UTF-8"))?;
-    let read = ffi::oiio_read_rgb(text, layer).map_err(|e| Error::image(path, format!("not a readable image: {e}")))?;
+    let limits = super::limits();
+    let read = ffi::oiio_read_rgb(text, layer, limits.max_pixels, limits.max_channels, limits.max_bytes)
+        .map_err(|e| Error::image(path, format!("not a readable image: {e}")))?;
     let pixels = read.width * read.height;
     let mut channels: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(pixels)).collect();
     for rgb in read.rgb.chunks_exact(3) {

@@ -38,7 +38,8 @@ impl<'a> Pixels<'a> {
         let len = planes[0].len();
         let d = &self.desc;
         let inside_y = y >= d.y1 && y < d.y2;
-        let (from, to) = (x1.max(d.x1), (x1 + len as i32).min(d.x2));
+        let end = i32::try_from(i64::from(x1) + len as i64).unwrap_or(i32::MAX);
+        let (from, to) = (x1.max(d.x1), end.min(d.x2));
         for (c, plane) in planes.iter_mut().enumerate() {
             let fill = if c < self.components() { 0.0 } else { missing[c] };
             if !inside_y || from >= to || c >= self.components() {
@@ -80,7 +81,8 @@ impl<'a> Pixels<'a> {
     /// float-aligned and covers them all (the fast path); `None` otherwise.
     pub fn float_row(&self, y: i32, x1: i32, len: usize) -> Option<&'a [f32]> {
         let d = &self.desc;
-        if d.depth != Depth::Float || y < d.y1 || y >= d.y2 || x1 < d.x1 || x1 + len as i32 > d.x2 {
+        if d.depth != Depth::Float || y < d.y1 || y >= d.y2 || x1 < d.x1 || i64::from(x1) + len as i64 > i64::from(d.x2)
+        {
             return None;
         }
         let start = row_start(d, y) + (x1 - d.x1) as usize * self.pixel_bytes;
@@ -212,19 +214,27 @@ fn check(clip: &str, d: &ImageDesc, len: usize) -> Result<usize, String> {
         return Err(format!("the {clip} clip's image is empty (bounds ({}, {})–({}, {}))", d.x1, d.y1, d.x2, d.y2));
     }
     let pixel_bytes = d.components as usize * channel_bytes(d.depth);
-    let width_bytes = (d.x2 - d.x1) as usize * pixel_bytes;
-    let stride = d.row_bytes.unsigned_abs() as usize;
-    let height = (d.y2 - d.y1) as usize;
-    let needed = if height > 1 { stride * (height - 1) } else { 0 } + width_bytes;
-    let first_row = if d.row_bytes < 0 { stride * (height - 1) } else { 0 };
-    if (height > 1 && stride < width_bytes) || needed > len || d.origin != first_row {
-        return Err(format!(
+    let mismatch = || {
+        format!(
             "the {clip} clip's image memory does not match its bounds (row bytes {}, {} bytes for {}×{} pixels)",
             d.row_bytes,
             len,
-            d.x2 - d.x1,
-            height
-        ));
+            i64::from(d.x2) - i64::from(d.x1),
+            i64::from(d.y2) - i64::from(d.y1)
+        )
+    };
+    // Every size in checked arithmetic: a host's (or a fuzzer's) bounds may be anything.
+    let width = usize::try_from(i64::from(d.x2) - i64::from(d.x1)).map_err(|_| mismatch())?;
+    let height = usize::try_from(i64::from(d.y2) - i64::from(d.y1)).map_err(|_| mismatch())?;
+    let width_bytes = width.checked_mul(pixel_bytes).ok_or_else(mismatch)?;
+    let stride = usize::try_from(d.row_bytes.unsigned_abs()).map_err(|_| mismatch())?;
+    let rows_before_last = stride.checked_mul(height - 1).ok_or_else(mismatch)?;
+    let needed = rows_before_last.checked_add(width_bytes).ok_or_else(mismatch)?;
+    let first_row = if d.row_bytes < 0 { rows_before_last } else { 0 };
+    // Offsets are computed in i64 (see `row_start`): the image must fit in one.
+    let fits = i64::try_from(needed).is_ok() && i32::try_from(width).is_ok();
+    if !fits || (height > 1 && stride < width_bytes) || needed > len || d.origin != first_row {
+        return Err(mismatch());
     }
     Ok(pixel_bytes)
 }
@@ -363,6 +373,75 @@ fn encode(depth: Depth, planes: &[&[f32]], components: usize, bytes: &mut [u8]) 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// SplitMix64, for the descriptor fuzz below.
+    fn next(state: &mut u64) -> u64 {
+        *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = *state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Arbitrary bounds, origins, row bytes, depths and channel counts against buffers of
+    /// arbitrary length, read and written over arbitrary rows and windows: an error or a
+    /// result, never a panic (a panic would be caught before the host, but fail the render
+    /// with no reason a compositor can act on).
+    #[test]
+    fn arbitrary_descriptors_never_panic() {
+        let extremes = [i32::MIN, i32::MIN + 1, -1, 0, 1, 2, 7, i32::MAX - 1, i32::MAX];
+        let mut state = 0x0f_c0de;
+        let pick = |state: &mut u64, small: i32| -> i32 {
+            let r = next(state);
+            if r % 8 == 0 {
+                extremes[(r >> 8) as usize % extremes.len()]
+            } else {
+                (r >> 16) as i32 % small
+            }
+        };
+        for case in 0..20_000 {
+            let depth = [Depth::Byte, Depth::Short, Depth::Half, Depth::Float][next(&mut state) as usize % 4];
+            let components = [0u32, 1, 3, 4, 5][next(&mut state) as usize % 5];
+            let (x1, y1) = (pick(&mut state, 8), pick(&mut state, 8));
+            let (x2, y2) = (x1.saturating_add(pick(&mut state, 9)), y1.saturating_add(pick(&mut state, 9)));
+            let row_bytes = match next(&mut state) % 6 {
+                0 => i64::MIN,
+                1 => i64::MAX,
+                _ => i64::from(pick(&mut state, 200)),
+            };
+            let origin = (next(&mut state) % 512) as usize * usize::from(next(&mut state) % 3 != 0);
+            let d = ImageDesc { present: true, x1, y1, x2, y2, origin, row_bytes, components, depth };
+            let mut bytes = vec![0x3fu8; (next(&mut state) % 1024) as usize];
+            let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                if let Ok(Some(input)) = Pixels::new("Source", &d, &bytes) {
+                    let len = (next(&mut state) % 12) as usize;
+                    let mut planes = vec![vec![0.0f32; len]; 4];
+                    let mut refs: Vec<&mut [f32]> = planes.iter_mut().map(Vec::as_mut_slice).collect();
+                    let (y, x) = (pick(&mut state, 10), pick(&mut state, 10));
+                    if len > 0 {
+                        let _ = input.read_row(y, x, &mut refs, &[0.0; 4]);
+                    }
+                    let _ = input.float_row(y, x, len);
+                }
+                let window = Window {
+                    x1: pick(&mut state, 8),
+                    y1: pick(&mut state, 8),
+                    x2: pick(&mut state, 12),
+                    y2: pick(&mut state, 12),
+                };
+                if let Ok(output) = PixelsMut::new("Output", &d, &mut bytes) {
+                    if let Ok(mut rows) = output.rows(window) {
+                        for row in rows.iter_mut() {
+                            let planes: Vec<Vec<f32>> = (0..4).map(|_| vec![0.5; row.pixels()]).collect();
+                            let planes: Vec<&[f32]> = planes.iter().map(Vec::as_slice).collect();
+                            row.write(&planes);
+                        }
+                    }
+                }
+            }));
+            assert!(caught.is_ok(), "case {case}: {d:?} over {} bytes panicked", bytes.len());
+        }
+    }
 
     fn desc(depth: Depth, components: u32, row_bytes: i64, height: i32) -> ImageDesc {
         let origin = if row_bytes < 0 { (-row_bytes * i64::from(height - 1)) as usize } else { 0 };

@@ -393,7 +393,7 @@ mod tests {
         let mut state = 0x0f_c0de;
         let pick = |state: &mut u64, small: i32| -> i32 {
             let r = next(state);
-            if r % 8 == 0 {
+            if r.is_multiple_of(8) {
                 extremes[(r >> 8) as usize % extremes.len()]
             } else {
                 (r >> 16) as i32 % small
@@ -409,7 +409,7 @@ mod tests {
                 1 => i64::MAX,
                 _ => i64::from(pick(&mut state, 200)),
             };
-            let origin = (next(&mut state) % 512) as usize * usize::from(next(&mut state) % 3 != 0);
+            let origin = (next(&mut state) % 512) as usize * usize::from(!next(&mut state).is_multiple_of(3));
             let d = ImageDesc { present: true, x1, y1, x2, y2, origin, row_bytes, components, depth };
             let mut bytes = vec![0x3fu8; (next(&mut state) % 1024) as usize];
             let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

@@ -94,6 +94,8 @@ pub mod pipeline;
 // For the tests and the CLI.
 #[cfg(feature = "bench")]
 pub mod bench;
+#[cfg(feature = "fuzz")]
+pub mod fuzz;
 #[cfg(any(test, feature = "scene"))]
 pub mod scene;
 

@@ -188,11 +188,19 @@ fn read_frames(capture: &Capture, options: &SolveOptions) -> Result<Frames> {
                 format!("{count} samples are NaN or infinite (first at pixel {x},{y}); fix the frame or pass --allow-non-finite to treat them as unlit"),
             ));
         }
-        invalid += count;
+        let (huge, first) = out_of_range(image);
+        if huge > 0 && !options.allow_non_finite {
+            let (x, y) = first.unwrap_or_default();
+            return Err(Error::image(
+                path,
+                format!("{huge} samples are beyond ±{MAX_SAMPLE:e} (first at pixel {x},{y}), not a plausible scene-linear value (a corrupt frame?); fix it or pass --allow-non-finite to treat them as unlit"),
+            ));
+        }
+        invalid += count + huge;
     }
     if invalid > 0 {
         let pixels = zero_non_finite_pixels(frames.images.iter_mut().chain(frames.ambient.as_mut()));
-        tracing::warn!(pixels, "pixels with NaN or infinite samples are treated as unlit");
+        tracing::warn!(pixels, "pixels with NaN, infinite or out-of-range samples are treated as unlit");
     }
     Ok(frames)
 }
@@ -318,8 +326,30 @@ fn mark_unusable(unusable: &[bool], solved: &Solved, lights: &mut Image, beta_si
     }
 }
 
-/// Set every sample of a pixel to 0 in every image where any image has a non-finite sample
-/// there; returns how many pixels that was.
+/// Frame samples beyond this magnitude are taken for corruption, like NaN: no camera or render
+/// gives them, and squared (as the noise model and the filters do) they overflow a float.
+const MAX_SAMPLE: f32 = 1e9;
+
+/// A sample no frame can hold: NaN, infinite, or beyond [`MAX_SAMPLE`].
+fn implausible(v: f32) -> bool {
+    !v.is_finite() || v.abs() > MAX_SAMPLE
+}
+
+/// How many finite samples are beyond [`MAX_SAMPLE`], and the first such pixel `(x, y)`.
+fn out_of_range(image: &Image) -> (usize, Option<(usize, usize)>) {
+    let mut count = 0;
+    let mut first: Option<usize> = None;
+    for plane in &image.channels {
+        for (i, _) in plane.iter().enumerate().filter(|(_, v)| v.is_finite() && v.abs() > MAX_SAMPLE) {
+            count += 1;
+            first = Some(first.map_or(i, |f| f.min(i)));
+        }
+    }
+    (count, first.map(|i| (i % image.width.max(1), i / image.width.max(1))))
+}
+
+/// Set every sample of a pixel to 0 in every image where any image has an implausible sample
+/// there (NaN, infinite, or beyond [`MAX_SAMPLE`]); returns how many pixels that was.
 fn zero_non_finite_pixels<'a>(images: impl Iterator<Item = &'a mut Image>) -> usize {
     let mut images: Vec<&mut Image> = images.collect();
     let pixels = images.first().map_or(0, |i| i.pixel_count());
@@ -327,7 +357,7 @@ fn zero_non_finite_pixels<'a>(images: impl Iterator<Item = &'a mut Image>) -> us
     for image in images.iter() {
         for plane in &image.channels {
             for (b, v) in bad.iter_mut().zip(plane) {
-                *b |= !v.is_finite();
+                *b |= implausible(*v);
             }
         }
     }

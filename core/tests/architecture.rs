@@ -18,7 +18,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("kernels", &["solve", "relight", "unmix"]),
     ("stages", &["align", "clip", "denoise", "noise_estimate", "separate", "edit", "looks", "calibrate"]),
     ("pipeline", &["pipeline"]),
-    ("tools", &["scene", "bench"]),
+    ("tools", &["scene", "bench", "fuzz"]),
 ];
 
 /// The longest a function may be outside tests and the kernels (whose fused loops are long by

@@ -15,6 +15,8 @@
 #![warn(missing_docs)]
 
 pub mod fused;
+#[cfg(any(test, feature = "fuzz"))]
+pub mod fuzz;
 pub mod pixels;
 pub mod render;
 
@@ -211,6 +213,43 @@ fn guarded(body: impl FnOnce() -> Result<(), String>) -> Result<(), String> {
 
 #[cfg(test)]
 mod tests {
+    /// The fuzz harness over the committed seed corpus (`fuzz/corpus/ofx_pixels`) and, from
+    /// each seed, deterministic mutations (byte flips, truncations, overwritten fields): what
+    /// AFL++ runs for longer, bounded here.
+    #[test]
+    fn the_pixel_fuzz_harness_survives_its_corpus_and_mutations() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/corpus/ofx_pixels");
+        let seeds: Vec<Vec<u8>> =
+            std::fs::read_dir(&dir).unwrap().map(|e| std::fs::read(e.unwrap().path()).unwrap()).collect();
+        assert!(seeds.len() >= 8, "{} seeds in {}", seeds.len(), dir.display());
+        let mut state = 0x5eed_u64;
+        let mut next = || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        };
+        for seed in &seeds {
+            crate::fuzz::pixels(seed);
+            for _ in 0..500 {
+                let mut case = seed.clone();
+                for _ in 0..1 + next() % 4 {
+                    let at = next() as usize % case.len().max(1);
+                    match next() % 3 {
+                        0 => case[at] ^= 1 << (next() % 8),
+                        1 => case[at] = [0x00, 0x7f, 0x80, 0xff][next() as usize % 4],
+                        _ => case.truncate(at),
+                    }
+                    if case.is_empty() {
+                        break;
+                    }
+                }
+                crate::fuzz::pixels(&case);
+            }
+        }
+    }
+
     use super::*;
 
     #[test]

@@ -141,6 +141,12 @@ impl<'a> PixelsMut<'a> {
     /// output's bounds.
     pub fn rows(self, window: Window) -> Result<Vec<RowMut<'a>>, String> {
         let d = self.desc;
+        if window.x2 < window.x1 || window.y2 < window.y1 {
+            return Err(format!(
+                "the render window ({}, {})–({}, {}) is inverted",
+                window.x1, window.y1, window.x2, window.y2
+            ));
+        }
         if window.x1 < d.x1 || window.y1 < d.y1 || window.x2 > d.x2 || window.y2 > d.y2 {
             return Err(format!(
                 "the render window ({}, {})–({}, {}) is not inside the output image's bounds ({}, {})–({}, {})",

@@ -73,8 +73,14 @@ pub fn parse_op(text: &str) -> Result<EditSpec> {
 /// Read a JSON edit list; mask paths in it become relative to its folder.
 pub fn load_edit_list(path: &Path) -> Result<Vec<EditSpec>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse_edit_list(&text, path)
+}
+
+/// [`load_edit_list`] on text already read; `path` names the file in errors and anchors the
+/// masks' relative paths.
+pub fn parse_edit_list(text: &str, path: &Path) -> Result<Vec<EditSpec>> {
     let value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| Error::manifest(path, format!("not valid JSON: {e}")))?;
+        serde_json::from_str(text).map_err(|e| Error::manifest(path, format!("not valid JSON: {e}")))?;
     SCHEMA.check(&value, path)?;
     let list: EditList = serde_json::from_value(value).map_err(|e| Error::manifest(path, e.to_string()))?;
     let dir = path.parent().unwrap_or(Path::new(""));

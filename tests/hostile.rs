@@ -66,6 +66,19 @@ fn a_forged_data_window_is_refused_before_allocation() {
     assert!(err.contains("solved.exr") && err.contains("more than the limit"), "{err}");
 }
 
+/// A small file declaring a large image within the limits (4000×4000) cannot hold its blocks:
+/// refused from the header, before the decoder allocates the declared image (AFL found such
+/// 1 kB files taking seconds each).
+#[test]
+fn a_tiny_file_declaring_a_large_image_is_refused_from_its_offset_tables() {
+    let (dir, manifest, _) = solved_capture();
+    let b = dir.path().join("B.exr");
+    write_channels(&b, &["B".to_string(), "G".to_string(), "R".to_string()]);
+    forge_data_window(&b, [0, 0, 3_999, 3_999]);
+    let err = fails(&run(&[&"solve", &manifest, &"-o", &dir.path().join("x.exr")]));
+    assert!(err.contains("B.exr") && err.contains("blocks of pixels but is only"), "{err}");
+}
+
 /// 600 declared channels, and a frame larger than `--max-pixels`, are refused by name.
 #[test]
 fn channel_and_pixel_limits_name_the_file() {

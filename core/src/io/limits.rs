@@ -84,5 +84,16 @@ pub(crate) fn check_exr_header(path: &Path, channels_read: Option<usize>) -> Res
             limits.check(path, 1, 1, channels)?;
         }
     }
+    // Every chunk has an 8-byte entry in the offset tables: a file shorter than those cannot hold
+    // the image it declares (a truncated or forged file), and is refused before the decoder
+    // allocates for that image.
+    let chunks: usize = meta.headers.iter().map(|h| h.chunk_count).sum();
+    let length = std::fs::metadata(path).map_err(|e| Error::io(path, e))?.len();
+    if (chunks as u64).saturating_mul(8) > length {
+        return Err(Error::image(
+            path,
+            format!("declares {chunks} blocks of pixels but is only {length} bytes long (truncated or corrupt)"),
+        ));
+    }
     Ok(())
 }

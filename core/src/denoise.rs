@@ -10,16 +10,33 @@
 //! well-lit channel tells the dimly lit one where its edges are.
 //!
 //! Over a small window the three channels are modelled as a mean plus a signal with covariance
-//! `C_s` plus white noise with the (known, per-pixel) variances `Σ_n` that the noise model
+//! `C_s` plus white noise with the (known, per-pixel) variances `N` that the noise model
 //! propagates through the schedule. The linear estimate with the least expected error is
-//! `Ŝ = μ + C_s (C_s + Σ_n)⁻¹ (S − μ)`. `C_s` is estimated twice: a pilot from the noisy
-//! window's covariance less the noise, then from the pilot itself (the two-step "empirical
-//! Wiener" of image denoising, which keeps more texture than one step). Where the noise is
-//! zero the estimate is `S` exactly, so a noise-free solve stays exact; where the window is
-//! texture or an edge much stronger than the noise, `C_s` dominates and `S` is kept; in flat
-//! areas the window mean is taken. The filter adds no grain and takes away only what the
-//! model says is noise: the grain left is the frames' own, no longer amplified unevenly by the
-//! schedule's colours.
+//! `Ŝ = μ + C_s (C_s + N)⁻¹ (S − μ)`, i.e. the correction `δ = −N (C_s + N)⁻¹ (S − μ)`. `C_s` is
+//! estimated twice: a pilot from the noisy window's covariance less the noise, then from the
+//! pilot itself (the two-step "empirical Wiener" of image denoising, which keeps more texture
+//! than one step).
+//!
+//! The filter is built so that it cannot hurt, whatever the window holds:
+//! - **Centred statistics.** Each window's covariance is summed from its samples less the
+//!   window's own mean, never as `mean(xy) − mean(x)·mean(y)`: that difference cancels in flat
+//!   or single-coloured windows, leaving rounding residue (~1e-16 of the values squared) that
+//!   dwarfs a tiny noise variance and made the matrix indefinite.
+//! - **Whitened, projected to positive semi-definite.** The correction is computed in units of
+//!   each channel's noise, `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)` with `D = N^½` and
+//!   `K = D⁻¹ C_s D⁻¹`; `K`'s eigenvalues are clamped at 0, so `(I + K)⁻¹` shrinks every
+//!   component of the whitened deviation by a factor in (0, 1] and never amplifies.
+//! - **Bounded.** `|δ_c|` is at most [`BOUND`] standard deviations of the sample's own modelled
+//!   noise, so as the noise goes to 0 the filter goes continuously to the identity (a channel
+//!   with no noise is never changed), and no window, however adversarial, moves a sample
+//!   further than its noise could have.
+//!
+//! Where the window is texture or an edge much stronger than the noise, `K` is large and `S`
+//! is kept; in flat areas the window mean is taken. The filter adds no grain and takes away only
+//! what the model says is noise: the grain left is the frames' own, no longer amplified unevenly
+//! by the schedule's colours.
+
+use std::ops::Range;
 
 use rayon::prelude::*;
 
@@ -29,14 +46,19 @@ use crate::Image;
 /// generated sets at every noise level from 0.0005 to 0.01).
 pub const RADIUS: usize = 2;
 
+/// The largest correction, in standard deviations of the sample's own noise: a Wiener step in
+/// a flat window moves a sample by its noise (|δ| < 3σ for 99.7% of Gaussian samples), never by
+/// more than its noise could explain.
+pub const BOUND: f64 = 3.0;
+
 /// Filter the RGB image `image` in place, given each sample's noise variance
 /// (`variance`, three planes of its size). Pixels in `unusable` (clipped, or no light) are
 /// neither changed nor read, so a clipped highlight cannot leak into its neighbours. Does
-/// nothing where every variance is 0.
+/// nothing where every variance is 0; a sample whose noise is 0 is never changed.
 pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>) {
     assert_eq!(image.channels.len(), 3, "wiener_rgb filters RGB images");
     assert_eq!((image.width, image.height), (variance.width, variance.height), "variance has another size");
-    if variance.channels.iter().flatten().all(|v| *v <= 0.0) {
+    if !variance.channels.iter().flatten().any(|v| *v > 0.0) {
         return;
     }
     let pilot = pass(image, variance, unusable, None);
@@ -50,13 +72,17 @@ fn pass(noisy: &Image, variance: &Image, unusable: Option<&[bool]>, pilot: Optio
     let (width, height) = (noisy.width, noisy.height);
     let usable = |p: usize| unusable.is_none_or(|u| !u[p]);
     let mut estimates = vec![[0.0f32; 3]; width * height];
-    let sample = |p: usize| moments(noisy, variance, pilot, p, usable(p));
-    windowed_rows(width, height, sample, &mut estimates, |y, sums, row| {
-        for (x, (window, out)) in sums.iter().zip(row).enumerate() {
-            let p = y * width + x;
-            let value: [f64; 3] = std::array::from_fn(|c| noisy.channels[c][p] as f64);
-            let estimate = if usable(p) { estimate(value, window, pilot.is_some()) } else { value };
-            *out = estimate.map(|v| v as f32);
+    estimates.par_chunks_mut(width.max(1) * STRIP).enumerate().for_each(|(strip, out)| {
+        let rows = strip * STRIP..strip * STRIP + out.len() / width;
+        let statistics = strip_statistics(noisy, variance, pilot.unwrap_or(noisy), &usable, rows.clone());
+        for (q, (out, window)) in out.iter_mut().zip(statistics).enumerate() {
+            let p = rows.start * width + q;
+            let value = rgb(noisy, p);
+            *out = match window.filter(|_| usable(p)) {
+                Some(window) => correct(value, rgb(variance, p), &window, pilot.is_none()),
+                None => value,
+            }
+            .map(|v| v as f32);
         }
     });
     let mut out = Image::zeros(width, height, 3);
@@ -66,158 +92,246 @@ fn pass(noisy: &Image, variance: &Image, unusable: Option<&[bool]>, pilot: Optio
     out
 }
 
-/// The quantities summed over a window, at pixel `p`: its weight (1, or 0 if unusable), the
-/// noisy values (3), the noise variances (3), and the products of the values the signal
-/// covariance comes from (6: the noisy values', or the pilot's), with the pilot's values (3).
-const MOMENTS: usize = 16;
-
-fn moments(noisy: &Image, variance: &Image, pilot: Option<&Image>, p: usize, usable: bool) -> [f64; MOMENTS] {
-    if !usable {
-        return [0.0; MOMENTS];
-    }
-    let x: [f64; 3] = std::array::from_fn(|c| noisy.channels[c][p] as f64);
-    let n: [f64; 3] = std::array::from_fn(|c| variance.channels[c][p] as f64);
-    let s: [f64; 3] = match pilot {
-        Some(pilot) => std::array::from_fn(|c| pilot.channels[c][p] as f64),
-        None => x,
-    };
-    let products = [s[0] * s[0], s[1] * s[1], s[2] * s[2], s[0] * s[1], s[0] * s[2], s[1] * s[2]];
-    [
-        1.0,
-        x[0],
-        x[1],
-        x[2],
-        n[0],
-        n[1],
-        n[2],
-        products[0],
-        products[1],
-        products[2],
-        products[3],
-        products[4],
-        products[5],
-        s[0],
-        s[1],
-        s[2],
-    ]
+fn rgb(image: &Image, p: usize) -> [f64; 3] {
+    std::array::from_fn(|c| f64::from(image.channels[c][p]))
 }
 
-/// The estimate at one pixel from its window's sums (`count` pixels).
-fn estimate(value: [f64; 3], window: &[f64; MOMENTS], second_step: bool) -> [f64; 3] {
-    let count = window[0];
-    let mean = |k: usize| window[k] / count;
-    let noise = [mean(4), mean(5), mean(6)];
-    if count < 2.0 || noise.iter().all(|n| *n <= 0.0) {
+/// What a pixel's window tells of its neighbourhood.
+struct Statistics {
+    /// The noisy values' mean.
+    mean: [f64; 3],
+    /// The noise variances' mean.
+    noise: [f64; 3],
+    /// The covariance of the signal (the noisy values, or the pilot), centred: the mean over
+    /// the window of `h hᵀ`, `h` each sample less its own window's mean. A sum of outer
+    /// products, so positive semi-definite; and no large terms cancel, so a flat window's is
+    /// 0 to the rounding of its own (tiny) deviations, not of the values squared.
+    covariance: [[f64; 3]; 3],
+}
+
+/// The window statistics of every pixel in `rows` (`None` where a window holds under two
+/// usable samples or anything not finite), from the strip's own samples.
+fn strip_statistics(
+    noisy: &Image,
+    variance: &Image,
+    signal: &Image,
+    usable: &(impl Fn(usize) -> bool + Sync),
+    rows: Range<usize>,
+) -> Vec<Option<Statistics>> {
+    let (width, height) = (noisy.width, noisy.height);
+    let weight = |q: usize| if usable(q) { 1.0 } else { 0.0 };
+    // The means of the rows the centred samples are needed for (the strip and RADIUS around).
+    let around = rows.start.saturating_sub(RADIUS)..(rows.end + RADIUS).min(height);
+    let means = box_sums(width, height, around.clone(), |q| {
+        let w = weight(q);
+        let (x, n, s) = (rgb(noisy, q), rgb(variance, q), rgb(signal, q));
+        [w, w * x[0], w * x[1], w * x[2], w * n[0], w * n[1], w * n[2], w * s[0], w * s[1], w * s[2]]
+    });
+    let centred = |q: usize| -> [f64; 3] {
+        let sums = &means[q - around.start * width];
+        if !usable(q) || sums[0] == 0.0 {
+            return [0.0; 3];
+        }
+        let s = rgb(signal, q);
+        std::array::from_fn(|c| s[c] - sums[7 + c] / sums[0])
+    };
+    let products = box_sums(width, height, rows.clone(), |q| {
+        let h = centred(q);
+        [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]]
+    });
+    let offset = (rows.start - around.start) * width;
+    products
+        .iter()
+        .enumerate()
+        .map(|(q, product)| {
+            let sums = &means[offset + q];
+            let count = sums[0];
+            if count < 2.0 {
+                return None;
+            }
+            let [xx, yy, zz, xy, xz, yz] = product.map(|v| v / count);
+            let statistics = Statistics {
+                mean: [sums[1] / count, sums[2] / count, sums[3] / count],
+                noise: [sums[4] / count, sums[5] / count, sums[6] / count],
+                covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]],
+            };
+            let mut values =
+                statistics.mean.iter().chain(&statistics.noise).chain(statistics.covariance.iter().flatten());
+            values.all(|v| v.is_finite()).then_some(statistics)
+        })
+        .collect()
+}
+
+/// The sample `value` (own noise variances `own_noise`) corrected by its window:
+/// `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)`, each `|δ_c| ≤ BOUND·σ_c`. The first step's signal
+/// covariance is the window's less its mean noise; the second step's, the pilot's.
+fn correct(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step: bool) -> [f64; 3] {
+    let sigma = own_noise.map(|v| if v.is_finite() { v.max(0.0).sqrt() } else { 0.0 });
+    let largest = sigma.iter().fold(0.0f64, |m, s| m.max(*s));
+    if largest <= 0.0 || !value.iter().all(|v| v.is_finite()) {
         return value;
     }
-    let mu = [mean(1), mean(2), mean(3)];
-    let s_mean = [mean(13), mean(14), mean(15)];
-    let product = |k: usize, a: usize, b: usize| mean(k) - s_mean[a] * s_mean[b];
-    let mut covariance = [
-        [product(7, 0, 0), product(10, 0, 1), product(11, 0, 2)],
-        [product(10, 0, 1), product(8, 1, 1), product(12, 1, 2)],
-        [product(11, 0, 2), product(12, 1, 2), product(9, 2, 2)],
-    ];
-    let deviation = [value[0] - mu[0], value[1] - mu[1], value[2] - mu[2]];
-    if second_step {
-        // Ŝ = μ + C_s (C_s + Σ_n)⁻¹ (S − μ), C_s the pilot's covariance.
-        let mut observed = covariance;
-        let scale = (0..3).map(|c| covariance[c][c] + noise[c]).sum::<f64>();
-        for c in 0..3 {
-            observed[c][c] += noise[c] + 1e-9 * scale + 1e-30;
+    // A channel without noise is whitened by a tiny σ (it is then known far better than the
+    // others, which is what it is) and, bounded by its true σ = 0, never moves.
+    let whitening = sigma.map(|s| s.max(largest * 1e-6));
+    let mut k = window.covariance;
+    for a in 0..3 {
+        if first_step {
+            k[a][a] -= window.noise[a];
         }
-        let Some(inverse) = invert(observed) else { return value };
-        let gain = multiply(&covariance, &inverse);
-        std::array::from_fn(|a| mu[a] + (0..3).map(|b| gain[a][b] * deviation[b]).sum::<f64>())
-    } else {
-        // Ŝ = S − Σ_n C⁻¹ (S − μ), C the noisy window's covariance (at least the noise on its diagonal).
-        for c in 0..3 {
-            covariance[c][c] = covariance[c][c].max(noise[c]) + 1e-30;
+        for b in 0..3 {
+            k[a][b] /= whitening[a] * whitening[b];
         }
-        let Some(inverse) = invert(covariance) else { return value };
-        std::array::from_fn(|a| value[a] - noise[a] * (0..3).map(|b| inverse[a][b] * deviation[b]).sum::<f64>())
     }
+    let whitened: [f64; 3] = std::array::from_fn(|c| (value[c] - window.mean[c]) / whitening[c]);
+    let shrunk = shrink(&k, whitened);
+    std::array::from_fn(|c| {
+        let delta = -whitening[c] * shrunk[c];
+        let bound = BOUND * sigma[c];
+        if delta.is_finite() {
+            value[c] + delta.clamp(-bound, bound)
+        } else {
+            value[c]
+        }
+    })
 }
 
-/// Rows per work item of [`windowed_rows`]: each strip slides its column sums down its rows, so
-/// a sample is computed once and summed in twice (in and out) rather than once per row of the
-/// window.
+/// `(I + K⁺)⁻¹ e`, `K⁺` the symmetric `k` with its negative eigenvalues set to 0: each
+/// component of `e` along an eigenvector shrunk by `1 / (1 + max(λ, 0))`. Where `k` is already
+/// positive semi-definite (every pilot covariance; most windows with texture) a Cholesky solve
+/// of `I + K` (eigenvalues ≥ 1: perfectly conditioned) gives the same; elsewhere the eigenvalues
+/// are clamped explicitly.
+fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
+    if positive_semi_definite(k) {
+        if let Some(x) = cholesky_solve(k, e) {
+            return x;
+        }
+    }
+    let (eigenvalues, vectors) = symmetric_eigen(*k);
+    let mut shrunk = [0.0f64; 3];
+    for (j, lambda) in eigenvalues.iter().enumerate() {
+        let along = (0..3).map(|c| vectors[c][j] * e[c]).sum::<f64>() / (1.0 + lambda.max(0.0));
+        for (c, s) in shrunk.iter_mut().enumerate() {
+            *s += vectors[c][j] * along;
+        }
+    }
+    shrunk
+}
+
+/// Whether every principal minor of the symmetric `k` is non-negative (Sylvester's criterion
+/// for semi-definiteness). Rounding may call a barely indefinite matrix semi-definite; `I + K`
+/// is then still positive definite and the solve the same to rounding.
+fn positive_semi_definite(k: &[[f64; 3]; 3]) -> bool {
+    let minor = |a: usize, b: usize| k[a][a] * k[b][b] - k[a][b] * k[a][b];
+    let det = k[0][0] * (k[1][1] * k[2][2] - k[1][2] * k[1][2]) - k[0][1] * (k[0][1] * k[2][2] - k[1][2] * k[0][2])
+        + k[0][2] * (k[0][1] * k[1][2] - k[1][1] * k[0][2]);
+    (0..3).all(|a| k[a][a] >= 0.0) && minor(0, 1) >= 0.0 && minor(0, 2) >= 0.0 && minor(1, 2) >= 0.0 && det >= 0.0
+}
+
+/// Solve `(I + K) x = e` by Cholesky (`None` if a pivot is not positive).
+fn cholesky_solve(k: &[[f64; 3]; 3], e: [f64; 3]) -> Option<[f64; 3]> {
+    let a = |i: usize, j: usize| k[i][j] + if i == j { 1.0 } else { 0.0 };
+    let l00 = a(0, 0).sqrt();
+    let l10 = a(1, 0) / l00;
+    let l20 = a(2, 0) / l00;
+    let l11 = (a(1, 1) - l10 * l10).sqrt();
+    let l21 = (a(2, 1) - l20 * l10) / l11;
+    let l22 = (a(2, 2) - l20 * l20 - l21 * l21).sqrt();
+    if !(l00 > 0.0 && l11 > 0.0 && l22 > 0.0) {
+        return None;
+    }
+    let y0 = e[0] / l00;
+    let y1 = (e[1] - l10 * y0) / l11;
+    let y2 = (e[2] - l20 * y0 - l21 * y1) / l22;
+    let x2 = y2 / l22;
+    let x1 = (y1 - l21 * x2) / l11;
+    let x0 = (y0 - l10 * x1 - l20 * x2) / l00;
+    Some([x0, x1, x2])
+}
+
+/// The eigenvalues of a symmetric 3 × 3 matrix and its eigenvectors (the columns of the
+/// second), by cyclic Jacobi rotations: unconditionally stable, accurate to rounding whatever
+/// the matrix's conditioning.
+#[allow(clippy::needless_range_loop)] // rotations read as the textbook writes them
+fn symmetric_eigen(mut m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    // Converged when what is off the diagonal is rounding of what is on it (quadratic
+    // convergence: 3 to 5 sweeps).
+    let scale = m.iter().flatten().fold(0.0f64, |s, v| s.max(v.abs()));
+    let negligible = 1e-12 * scale;
+    for _sweep in 0..16 {
+        let off = m[0][1].abs() + m[0][2].abs() + m[1][2].abs();
+        if off <= negligible || !off.is_finite() {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if m[p][q].abs() <= negligible {
+                continue;
+            }
+            // The rotation that zeroes m[p][q] (Golub & Van Loan, Algorithm 8.4.1).
+            let theta = (m[q][q] - m[p][p]) / (2.0 * m[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            for k in 0..3 {
+                let (mkp, mkq) = (m[k][p], m[k][q]);
+                m[k][p] = c * mkp - s * mkq;
+                m[k][q] = s * mkp + c * mkq;
+            }
+            for k in 0..3 {
+                let (mpk, mqk) = (m[p][k], m[q][k]);
+                m[p][k] = c * mpk - s * mqk;
+                m[q][k] = s * mpk + c * mqk;
+            }
+            for row in v.iter_mut() {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    ([m[0][0], m[1][1], m[2][2]], v)
+}
+
+/// Rows per work item: each strip reads its own rows and `2 · RADIUS` around them.
 const STRIP: usize = 32;
 
-/// Rows a strip keeps the samples of: the window's, and the one leaving it.
-const RING: usize = 2 * RADIUS + 2;
-
-/// For every row `y` (in parallel strips): `write(y, sums, row)` with, for each pixel of the row,
-/// the sums of `sample` over its window (clipped to the image), and that row of `out`.
-fn windowed_rows<const Q: usize, T: Send>(
+/// For each pixel of `rows`, the sum of `sample` over its window (clipped to the image), summed
+/// directly (columns, then rows), never by a running sum that subtracts what leaves it: a
+/// running sum keeps the rounding residue of every large value it has seen, and next to a
+/// bright edge that residue can outweigh a flat region's whole window.
+fn box_sums<const Q: usize>(
     width: usize,
     height: usize,
-    sample: impl Fn(usize) -> [f64; Q] + Sync,
-    out: &mut [T],
-    write: impl Fn(usize, &[[f64; Q]], &mut [T]) + Sync,
-) {
-    out.par_chunks_mut(width * STRIP).enumerate().for_each(|(strip, rows)| {
-        let first = strip * STRIP;
-        let mut columns = vec![[0.0f64; Q]; width];
-        let mut sums = vec![[0.0f64; Q]; width];
-        // The samples of the rows in the window, by row index modulo RING.
-        let mut ring = vec![[0.0f64; Q]; RING * width];
-        let enter = |columns: &mut [[f64; Q]], ring: &mut [[f64; Q]], row: usize| {
-            let slot = &mut ring[(row % RING) * width..][..width];
-            for (x, (column, kept)) in columns.iter_mut().zip(slot).enumerate() {
-                *kept = sample(row * width + x);
-                for (c, v) in column.iter_mut().zip(kept.iter()) {
-                    *c += v;
-                }
+    rows: Range<usize>,
+    sample: impl Fn(usize) -> [f64; Q],
+) -> Vec<[f64; Q]> {
+    let top = rows.start.saturating_sub(RADIUS);
+    let bottom = (rows.end + RADIUS).min(height);
+    let samples: Vec<[f64; Q]> = (top * width..bottom * width).map(sample).collect();
+    let mut out = Vec::with_capacity(rows.len() * width);
+    let mut columns = vec![[0.0f64; Q]; width];
+    for y in rows {
+        columns.iter_mut().for_each(|c| *c = [0.0; Q]);
+        for v in y.saturating_sub(RADIUS)..(y + RADIUS + 1).min(height) {
+            for (column, s) in columns.iter_mut().zip(&samples[(v - top) * width..][..width]) {
+                add_into(column, s);
             }
-        };
-        let leave = |columns: &mut [[f64; Q]], ring: &[[f64; Q]], row: usize| {
-            let slot = &ring[(row % RING) * width..][..width];
-            for (column, kept) in columns.iter_mut().zip(slot) {
-                for (c, v) in column.iter_mut().zip(kept) {
-                    *c -= v;
-                }
-            }
-        };
-        for row in first.saturating_sub(RADIUS)..(first + RADIUS + 1).min(height) {
-            enter(&mut columns, &mut ring, row);
         }
-        for (dy, row_out) in rows.chunks_mut(width).enumerate() {
-            let y = first + dy;
-            if dy > 0 {
-                if y + RADIUS < height {
-                    enter(&mut columns, &mut ring, y + RADIUS);
-                }
-                if y > RADIUS {
-                    leave(&mut columns, &ring, y - RADIUS - 1);
-                }
+        for x in 0..width {
+            let mut sum = [0.0f64; Q];
+            for column in &columns[x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width)] {
+                add_into(&mut sum, column);
             }
-            slide(&columns, &mut sums);
-            write(y, &sums, row_out);
+            out.push(sum);
         }
-    });
+    }
+    out
 }
 
-/// `sums[x]`: the sum of `columns` over `x ± RADIUS` (clipped to the row).
-fn slide<const Q: usize>(columns: &[[f64; Q]], sums: &mut [[f64; Q]]) {
-    let width = columns.len();
-    let mut running = [0.0f64; Q];
-    let add = |running: &mut [f64; Q], column: &[f64; Q], sign: f64| {
-        for (r, c) in running.iter_mut().zip(column) {
-            *r += sign * c;
-        }
-    };
-    for column in columns.iter().take(RADIUS.min(width)) {
-        add(&mut running, column, 1.0);
-    }
-    for (x, sum) in sums.iter_mut().enumerate() {
-        if x + RADIUS < width {
-            add(&mut running, &columns[x + RADIUS], 1.0);
-        }
-        if x > RADIUS {
-            add(&mut running, &columns[x - RADIUS - 1], -1.0);
-        }
-        *sum = running;
+fn add_into<const Q: usize>(sum: &mut [f64; Q], v: &[f64; Q]) {
+    for (s, v) in sum.iter_mut().zip(v) {
+        *s += v;
     }
 }
 
@@ -225,19 +339,9 @@ fn slide<const Q: usize>(columns: &[[f64; Q]], sums: &mut [[f64; Q]]) {
 /// `unusable` left out).
 pub fn window_counts(width: usize, height: usize, unusable: Option<&[bool]>) -> Vec<f32> {
     let usable = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
-    let mut counts = vec![0.0f32; width * height];
-    windowed_rows(
-        width,
-        height,
-        |p| [usable(p)],
-        &mut counts,
-        |_, sums, row| {
-            for (v, [count]) in row.iter_mut().zip(sums) {
-                *v = *count as f32;
-            }
-        },
-    );
-    counts
+    by_strips(width, height, |rows| {
+        box_sums(width, height, rows, |p| [usable(p)]).iter().map(|[c]| *c as f32).collect()
+    })
 }
 
 /// Every plane's mean over each pixel's window, as [`wiener_rgb`] sees it (the pixels in
@@ -245,58 +349,33 @@ pub fn window_counts(width: usize, height: usize, unusable: Option<&[bool]>) -> 
 pub fn window_means(image: &Image, unusable: Option<&[bool]>) -> Image {
     let (width, height) = (image.width, image.height);
     let usable = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
-    let mut out = Image::zeros(width, height, image.channels.len());
-    for (plane, source) in out.channels.iter_mut().zip(&image.channels) {
-        windowed_rows(
-            width,
-            height,
-            |p| [usable(p), usable(p) * source[p] as f64],
-            plane,
-            |_, sums, row| {
-                for (v, [count, sum]) in row.iter_mut().zip(sums) {
-                    *v = if *count > 0.0 { (sum / count) as f32 } else { 0.0 };
-                }
-            },
-        );
-    }
-    out
+    let channels = image
+        .channels
+        .iter()
+        .map(|source| {
+            by_strips(width, height, |rows| {
+                let sums = box_sums(width, height, rows, |p| [usable(p), usable(p) * f64::from(source[p])]);
+                sums.iter().map(|[count, sum]| if *count > 0.0 { (sum / count) as f32 } else { 0.0 }).collect()
+            })
+        })
+        .collect();
+    Image { width, height, channels }
 }
 
-fn multiply(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
-}
-
-/// The inverse of a 3 × 3 matrix (by cofactors), if it is not singular.
-fn invert(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let cofactor = |i: usize, j: usize| {
-        let (r0, r1) = ((i + 1) % 3, (i + 2) % 3);
-        let (c0, c1) = ((j + 1) % 3, (j + 2) % 3);
-        m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0]
-    };
-    let det = m[0][0] * cofactor(0, 0) + m[0][1] * cofactor(0, 1) + m[0][2] * cofactor(0, 2);
-    if !det.is_normal() {
-        return None;
-    }
-    // inverse[i][j] = cofactor(j, i) / det
-    Some(std::array::from_fn(|i| std::array::from_fn(|j| cofactor(j, i) / det)))
+/// One plane, made strip by strip in parallel by `strip(rows)`.
+fn by_strips(width: usize, height: usize, strip: impl Fn(Range<usize>) -> Vec<f32> + Sync) -> Vec<f32> {
+    let strips: Vec<Vec<f32>> =
+        (0..height.div_ceil(STRIP)).into_par_iter().map(|k| strip(k * STRIP..((k + 1) * STRIP).min(height))).collect();
+    let mut plane = Vec::with_capacity(width * height);
+    strips.into_iter().for_each(|s| plane.extend(s));
+    plane
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // channel × pixel tables read best indexed
 mod tests {
     use super::*;
-    use crate::scene::Rng;
-
-    #[test]
-    fn the_inverse_of_a_matrix_times_it_is_the_identity() {
-        let m = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
-        let product = multiply(&m, &invert(m).unwrap());
-        for (i, row) in product.iter().enumerate() {
-            for (j, v) in row.iter().enumerate() {
-                assert!((v - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12, "{product:?}");
-            }
-        }
-        assert!(invert([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]]).is_none());
-    }
+    use crate::rng::Rng;
 
     #[test]
     fn window_means_match_a_direct_sum_across_strips_edges_and_unusable_pixels() {
@@ -373,5 +452,146 @@ mod tests {
         // The well-lit channel's texture is far above its noise (kept, no worse); the dimly lit
         // channels follow it and lose most of their noise.
         assert!(ratios[0] <= 1.0 && ratios[1] < 0.4 && ratios[2] < 0.4, "RMS error after / before: {ratios:?}");
+    }
+
+    #[test]
+    fn the_eigen_decomposition_rebuilds_the_matrix_with_orthonormal_vectors() {
+        let mut rng = Rng(11);
+        for scale in [1e-30, 1e-12, 1.0, 1e8] {
+            for _ in 0..200 {
+                let mut m = [[0.0f64; 3]; 3];
+                for a in 0..3 {
+                    for b in a..3 {
+                        m[a][b] = scale * f64::from(rng.gaussian());
+                        m[b][a] = m[a][b];
+                    }
+                }
+                let (values, v) = symmetric_eigen(m);
+                for a in 0..3 {
+                    for b in 0..3 {
+                        let rebuilt: f64 = (0..3).map(|j| v[a][j] * values[j] * v[b][j]).sum();
+                        assert!((rebuilt - m[a][b]).abs() <= 1e-10 * scale, "{m:?}");
+                        let dot: f64 = (0..3).map(|k| v[k][a] * v[k][b]).sum();
+                        assert!((dot - if a == b { 1.0 } else { 0.0 }).abs() < 1e-12, "{m:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_cholesky_shortcut_shrinks_as_the_eigenvalues_say() {
+        let mut rng = Rng(13);
+        for _ in 0..500 {
+            // A random positive semi-definite matrix (rank 1 to 3), and one made indefinite.
+            let rank = 1 + (rng.uniform() * 3.0) as usize;
+            let vectors: Vec<[f64; 3]> =
+                (0..rank).map(|_| std::array::from_fn(|_| 3.0 * f64::from(rng.gaussian()))).collect();
+            let psd: [[f64; 3]; 3] =
+                std::array::from_fn(|a| std::array::from_fn(|b| vectors.iter().map(|v| v[a] * v[b]).sum()));
+            let e: [f64; 3] = std::array::from_fn(|_| f64::from(rng.gaussian()));
+            for (k, shortcut) in [
+                (psd, true),
+                (std::array::from_fn(|a| std::array::from_fn(|b| psd[a][b] - if a == b { 2.0 } else { 0.0 })), false),
+            ] {
+                let (values, v) = symmetric_eigen(k);
+                let want: [f64; 3] = std::array::from_fn(|c| {
+                    (0..3)
+                        .map(|j| v[c][j] * (0..3).map(|d| v[d][j] * e[d]).sum::<f64>() / (1.0 + values[j].max(0.0)))
+                        .sum()
+                });
+                let got = shrink(&k, e);
+                for c in 0..3 {
+                    assert!((got[c] - want[c]).abs() < 1e-9 * (1.0 + want[c].abs()), "{k:?}: {got:?} vs {want:?}");
+                }
+                if shortcut {
+                    assert!(values.iter().all(|l| *l > -1e-9), "{values:?}");
+                }
+            }
+        }
+    }
+
+    /// Adversarial images: flat, one colour at many brightnesses (rank 1), one bright pixel in
+    /// a flat field, values near 1e-6 and near 1e4, random texture, and a checker of one colour
+    /// against black; each at an offset.
+    fn adversarial(width: usize, height: usize) -> Vec<(&'static str, Image)> {
+        let mut rng = Rng(17);
+        let field = |f: &mut dyn FnMut(usize, usize, usize) -> f32| {
+            let mut image = Image::zeros(width, height, 3);
+            for y in 0..height {
+                for x in 0..width {
+                    for c in 0..3 {
+                        image.channels[c][y * width + x] = f(x, y, c);
+                    }
+                }
+            }
+            image
+        };
+        let colour = [0.63f32, 0.065, 0.05];
+        vec![
+            ("flat", field(&mut |_, _, c| colour[c])),
+            ("one colour, shaded (rank 1)", field(&mut |x, y, c| colour[c] * (0.2 + 0.05 * (x + 2 * y) as f32))),
+            ("one bright pixel", field(&mut |x, y, c| if (x, y) == (7, 5) { 40.0 } else { colour[c] })),
+            ("near 1e-6", field(&mut |x, _, c| 1e-6 * (1.0 + colour[c] + 0.01 * x as f32))),
+            ("near 1e4", field(&mut |x, _, c| 1e4 * (1.0 + colour[c] + 1e-5 * x as f32))),
+            ("texture", field(&mut |_, _, _| rng.uniform())),
+            ("checker of one colour", field(&mut |x, y, c| if (x + y) % 2 == 0 { colour[c] } else { 0.0 })),
+        ]
+    }
+
+    #[test]
+    fn no_window_moves_a_sample_further_than_its_noise_and_no_noise_moves_nothing() {
+        let (width, height) = (16, 12);
+        let mut rng = Rng(23);
+        let masked: Vec<bool> = (0..width * height).map(|p| p % 5 == 1).collect();
+        for (name, clean) in adversarial(width, height) {
+            let level = clean.channels.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
+            for sigma in [0.0, 1e-9, 1e-6, 1e-4, 5e-4, 1e-3, 5e-3, 1e-2] {
+                // Noise relative to the image's level, and different per channel (green 4×).
+                let sigmas = [sigma * level, 4.0 * sigma * level, sigma * level * 0.5];
+                let mut noisy = clean.clone();
+                for (c, plane) in noisy.channels.iter_mut().enumerate() {
+                    plane.iter_mut().for_each(|v| *v += sigmas[c] * rng.gaussian());
+                }
+                let mut variance = Image::zeros(width, height, 3);
+                for (c, plane) in variance.channels.iter_mut().enumerate() {
+                    plane.fill(sigmas[c] * sigmas[c]);
+                }
+                for unusable in [None, Some(&masked[..])] {
+                    let mut filtered = noisy.clone();
+                    wiener_rgb(&mut filtered, &variance, unusable);
+                    for c in 0..3 {
+                        for p in 0..width * height {
+                            let (before, after) = (noisy.channels[c][p], filtered.channels[c][p]);
+                            assert!(after.is_finite(), "{name}, σ {sigma}: not finite");
+                            let allowed = BOUND as f32 * sigmas[c] * 1.0001 + before.abs() * 1e-6;
+                            assert!(
+                                (after - before).abs() <= allowed,
+                                "{name}, σ {sigma}, channel {c}, pixel {p}: moved {} (bound {allowed})",
+                                after - before
+                            );
+                            if unusable.is_some_and(|u| u[p]) {
+                                assert_eq!(after, before, "{name}: an unusable pixel changed");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_single_coloured_region_under_near_zero_noise_is_left_as_it_is() {
+        // The case that moved S by three orders of magnitude: a region of one colour, a read
+        // noise of 2e-9 (what the estimate said of a noise-free capture).
+        let (width, height) = (24, 16);
+        let clean = &adversarial(width, height)[1].1;
+        let mut variance = Image::zeros(width, height, 3);
+        variance.channels.iter_mut().for_each(|plane| plane.fill(4e-18));
+        let mut filtered = clean.clone();
+        wiener_rgb(&mut filtered, &variance, None);
+        let moved = filtered.channels.iter().flatten().zip(clean.channels.iter().flatten());
+        let largest = moved.fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(largest <= 1e-8, "moved by {largest}");
     }
 }

@@ -26,7 +26,9 @@ pub struct Cli {
 /// How to solve: the flags `solve` and `ingest` share.
 #[derive(Debug, Clone, Args)]
 pub struct SolveFlags {
-    /// The colour space to solve in (default: the config's scene_linear role).
+    /// The working space, recorded in the solved file: what relit files are written in and
+    /// colours are given in (default: the config's scene_linear role). The solve itself runs
+    /// in the capture space, the one the fixture colours were measured in.
     #[arg(long, value_name = "NAME")]
     pub working_space: Option<String>,
     /// Treat NaN or infinite pixels as unlit (counted in the log) instead of failing.
@@ -306,6 +308,11 @@ pub struct RelightArgs {
     /// Exposure gain applied to the preview only.
     #[arg(long, default_value_t = 1.0, value_parser = positive::<f32>)]
     pub preview_exposure: f32,
+    /// The space OUTPUT is written in and --light and looks colours are given in (default:
+    /// the one the solve recorded, else the config's scene_linear). The relight itself runs
+    /// in the capture space.
+    #[arg(long, value_name = "NAME")]
+    pub working_space: Option<String>,
 }
 
 pub fn init_logging(cli: &Cli) {

@@ -142,7 +142,7 @@ fn other_encodings_and_spaces_solve_like_the_linear_original() {
 }
 
 #[test]
-fn ocio_env_chooses_the_working_space() {
+fn ocio_env_chooses_the_working_space_and_the_solve_stays_in_the_capture_space() {
     let dir = temp();
     let scene = render(&SceneSpec::two_fixtures(48, 32, 4));
     let manifest = write_capture(dir.path(), &scene, &swap_pair(), &Default::default());
@@ -153,31 +153,38 @@ fn ocio_env_chooses_the_working_space() {
     let args = [OsStr::new("solve"), manifest.as_os_str(), "-o".as_ref(), out.as_os_str(), "--no-denoise".as_ref()];
     succeeds(&symlight_with_env(args, &[("OCIO", config.as_os_str())]));
     let solved = io::read_solved(&out).unwrap();
-    assert_eq!(solved.manifest.colorspace, "Linear Rec.709 (sRGB)");
-    // Frames and light colours were converted: S = (I1 + I2) / (L1 + L2) per channel, computed
-    // here from the frames and colours converted to Rec.709 independently of the solver.
-    let convert = |name: &str| {
-        let mut image = io::read_rgb(&dir.path().join(name)).unwrap();
-        LinearSpaces.convert_image(&mut image, "ACEScg", "lin_rec709").unwrap();
-        image
-    };
-    let (a, b) = (convert("A.exr"), convert("B.exr"));
-    let key = LinearSpaces.convert_colour(KEY, "ACEScg", "lin_rec709").unwrap();
-    let fill = LinearSpaces.convert_colour(FILL, "ACEScg", "lin_rec709").unwrap();
+    // The colours were measured in ACEScg: the capture is solved there, whatever the working
+    // space; the working space is recorded for what comes after.
+    assert_eq!(solved.manifest.colorspace, "ACEScg");
+    assert_eq!(solved.working_space.as_deref(), Some("Linear Rec.709 (sRGB)"));
+    let header = io::read_exr_channels(&out).unwrap();
+    assert_eq!(header.attribute(io::CAPTURE_COLORSPACE_ATTRIBUTE), Some("ACEScg"));
+    // S = (I1 + I2) / (L1 + L2) per channel, in the frames' own space, computed here.
+    let (a, b) = (io::read_rgb(&dir.path().join("A.exr")).unwrap(), io::read_rgb(&dir.path().join("B.exr")).unwrap());
     for c in 0..3 {
         for p in (0..a.pixel_count()).step_by(37) {
-            let want = (a.channels[c][p] + b.channels[c][p]) / (key[c] + fill[c]);
+            let want = (a.channels[c][p] + b.channels[c][p]) / (KEY[c] + FILL[c]);
             let got = solved.reflectance.channels[c][p];
             assert!((got - want).abs() <= 1e-4 * want.abs().max(0.1), "S[{c}][{p}]: {got} vs {want}");
         }
     }
+    // Relit with no flags: in the recorded working space, frame 0 converted into it.
     let relit = dir.path().join("bare.exr");
     succeeds(&symlight_with_env(
         [OsStr::new("relight"), out.as_os_str(), "-o".as_ref(), relit.as_os_str()],
         &[("OCIO", config.as_os_str())],
     ));
     assert_eq!(io::read_colorspace(&relit).unwrap().as_deref(), Some("Linear Rec.709 (sRGB)"));
-    // --working-space overrides the role.
+    let mut frame0 = a.clone();
+    LinearSpaces.convert_image(&mut frame0, "ACEScg", "lin_rec709").unwrap();
+    let got = io::read_rgb(&relit).unwrap();
+    for c in 0..3 {
+        for p in (0..a.pixel_count()).step_by(37) {
+            let (got, want) = (got.channels[c][p], frame0.channels[c][p]);
+            assert!((got - want).abs() <= 1e-4 * want.abs().max(0.1), "relit[{c}][{p}]: {got} vs {want}");
+        }
+    }
+    // --working-space overrides the role; the capture space does not move.
     let args = [
         OsStr::new("solve"),
         manifest.as_os_str(),
@@ -187,7 +194,10 @@ fn ocio_env_chooses_the_working_space() {
         "ACES2065-1".as_ref(),
     ];
     succeeds(&symlight_with_env(args, &[("OCIO", config.as_os_str())]));
-    assert_eq!(io::read_solved(&out).unwrap().manifest.colorspace, "ACES2065-1");
+    let solved = io::read_solved(&out).unwrap();
+    assert_eq!((solved.manifest.colorspace.as_str(), solved.working_space.as_deref()), ("ACEScg", Some("ACES2065-1")));
+    succeeds(&symlight([OsStr::new("relight"), out.as_os_str(), "-o".as_ref(), relit.as_os_str()]));
+    assert_eq!(io::read_colorspace(&relit).unwrap().as_deref(), Some("ACES2065-1"));
 }
 
 #[test]

@@ -31,7 +31,7 @@ pub fn manifest(data: &[u8]) {
 pub fn looks_and_edits(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else { return };
     let solved = small_solved();
-    let _ = crate::looks::parse(text, Path::new("fuzz/looks.json"), &solved.manifest, &LinearSpaces);
+    let _ = crate::looks::parse(text, Path::new("fuzz/looks.json"), &solved.manifest, &LinearSpaces, "ACEScg");
     let mut specs: Vec<_> = text.lines().filter_map(|line| parse_op(line).ok()).collect();
     if let Ok(list) = parse_edit_list(text, Path::new("fuzz/edits.json")) {
         specs.extend(list);

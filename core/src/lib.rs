@@ -86,6 +86,7 @@ mod denoise;
 pub mod edit;
 pub mod looks;
 mod noise_estimate;
+mod noise_measure;
 mod separate;
 
 // The pipeline.
@@ -105,7 +106,10 @@ pub use manifest::{Capture, Manifest, ResolvedManifest};
 pub use noise::NoiseModel;
 pub use noise_estimate::estimate_noise;
 pub use pipeline::{estimate, solve_capture, EstimateOptions, SolveOptions};
-pub use relight::{fixture_index, relight, relight_pixel, relight_planes, relight_span, Coefficients, Look};
+pub use relight::{
+    fixture_index, relight, relight_into, relight_pixel, relight_planes, relight_span, working_space, Coefficients,
+    Look,
+};
 pub use rng::Rng;
 pub use schedule::Schedule;
 pub use separate::{separate, Separation};

@@ -40,11 +40,17 @@ pub struct NamedLook {
 
 static LOOKS_SCHEMA: Schema = Schema::new(SCHEMA);
 
-/// Read a looks file and resolve it for `manifest` (a solved capture's, in its working space):
-/// colours are converted from the file's `colorspace` to the working space through `system`.
-pub fn load(path: &Path, manifest: &ResolvedManifest, system: &dyn ColourSystem) -> Result<Vec<NamedLook>> {
+/// Read a looks file and resolve it for `manifest` (a solved capture's, in its capture space):
+/// colours are converted from the file's `colorspace` (default: `working`, the working space
+/// people give colours in) into the capture space through `system`.
+pub fn load(
+    path: &Path,
+    manifest: &ResolvedManifest,
+    system: &dyn ColourSystem,
+    working: &str,
+) -> Result<Vec<NamedLook>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    parse(&text, path, manifest, system)
+    parse(&text, path, manifest, system, working)
 }
 
 /// [`load`] on text already read; `path` names the file in errors.
@@ -58,7 +64,7 @@ pub fn load(path: &Path, manifest: &ResolvedManifest, system: &dyn ColourSystem)
 ///                {"image": "B.exr", "emit": {"key": [0.1, 0.2, 0.7], "fill": [0.7, 0.2, 0.1]}}]}"#,
 ///     "doc.json".as_ref())?;
 /// let text = r#"{"symlight": 1, "looks": {"night": {"key": {"gain": 0.2}, "fill": {"colour": [0.2, 0.3, 1.0]}}}}"#;
-/// let night = &looks::parse(text, "looks.json".as_ref(), &manifest, &LinearSpaces)?[0];
+/// let night = &looks::parse(text, "looks.json".as_ref(), &manifest, &LinearSpaces, "ACEScg")?[0];
 /// assert_eq!((night.name.as_str(), night.look.gains[0]), ("night", 0.2));
 /// # Ok::<(), symlight_core::Error>(())
 /// ```
@@ -67,15 +73,16 @@ pub fn parse(
     path: &Path,
     manifest: &ResolvedManifest,
     system: &dyn ColourSystem,
+    working: &str,
 ) -> Result<Vec<NamedLook>> {
     let fail = |message: String| Error::manifest(path, message);
     let value: serde_json::Value = serde_json::from_str(text).map_err(|e| fail(format!("not valid JSON: {e}")))?;
     LOOKS_SCHEMA.check(&value, path)?;
     let file: LooksFile = serde_json::from_value(value).map_err(|e| fail(format!("not a looks file: {e}")))?;
-    let working = &manifest.colorspace;
+    let capture = &manifest.colorspace;
     let space = match &file.colorspace {
         Some(name) => system.canonical(name).map_err(|e| fail(format!("/colorspace: {e}")))?,
-        None => working.clone(),
+        None => working.to_string(),
     };
     let mut looks = Vec::new();
     for (name, settings) in &file.looks {
@@ -84,7 +91,7 @@ pub fn parse(
             let at = |e: String| fail(format!("/looks/{name}/{fixture}: {e}"));
             let i = fixture_index(manifest, fixture).map_err(|e| at(e.to_string()))?;
             if let Some(colour) = setting.colour {
-                look.colours[i] = colour.in_space(system, &space, working).map_err(|e| at(e.to_string()))?;
+                look.colours[i] = colour.in_space(system, &space, capture).map_err(|e| at(e.to_string()))?;
             }
             if let Some(gain) = setting.gain {
                 look.gains[i] = gain;
@@ -111,7 +118,7 @@ mod tests {
     #[test]
     fn looks_resolve_against_the_capture() {
         let text = r#"{"symlight": 1, "looks": {"warm": {"key": {"colour": [1, 0.5, 0.2], "gain": 2}}, "dark": {"fill": {"gain": 0}}}}"#;
-        let looks = parse(text, Path::new("l.json"), &manifest(), &LinearSpaces).unwrap();
+        let looks = parse(text, Path::new("l.json"), &manifest(), &LinearSpaces, "ACEScg").unwrap();
         assert_eq!(looks.len(), 2);
         let warm = &looks.iter().find(|l| l.name == "warm").unwrap().look;
         assert_eq!(warm.colours, vec![[1.0, 0.5, 0.2], [0.1, 0.2, 0.7]]);
@@ -125,6 +132,7 @@ mod tests {
             Path::new("l.json"),
             &manifest(),
             &LinearSpaces,
+            "ACEScg",
         )
         .unwrap_err()
         .to_string();
@@ -134,6 +142,7 @@ mod tests {
             Path::new("l.json"),
             &manifest(),
             &LinearSpaces,
+            "ACEScg",
         )
         .unwrap_err()
         .to_string();

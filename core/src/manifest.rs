@@ -176,6 +176,19 @@ impl Manifest {
             && self.frames.iter().all(|f| f.colorspace.is_none() && f.emit.values().all(|e| matches!(e, Emit::Rgb(_))))
     }
 
+    /// The space the fixture colours were measured in, where the physics is per channel and so
+    /// where the capture is solved: `emit_colorspace`, else `colorspace`, if it is scene-linear;
+    /// `None` if the colours are given in an encoded space (then no space is theirs, and the
+    /// caller picks a linear one). `path` names the manifest in errors.
+    pub fn capture_space(&self, system: &dyn ColourSystem, path: &Path) -> Result<Option<String>> {
+        let (pointer, name) = match &self.emit_colorspace {
+            Some(name) => ("/emit_colorspace", name),
+            None => ("/colorspace", &self.colorspace),
+        };
+        let space = system.canonical(name).map_err(|e| Error::manifest(path, format!("{pointer}: {e}")))?;
+        Ok(system.is_linear(&space).then_some(space))
+    }
+
     /// This manifest with every emit colour converted to RGB in `working` (temperatures through
     /// D65-adapted XYZ), `colorspace` set to `working`, and no per-frame or emit colour spaces:
     /// the form the solver and a solved file hold. `path` names the manifest in errors.
@@ -269,6 +282,12 @@ impl ResolvedManifest {
             // Unreachable by construction; black keeps the API total.
             Some(Emit::Temperature { .. }) | None => [0.0; 3],
         }
+    }
+
+    /// The same manifest recording the noise model a solve used (a solved file says which).
+    pub fn with_noise(mut self, noise: NoiseModel) -> ResolvedManifest {
+        self.0.noise = Some(noise);
+        self
     }
 
     /// The manifest itself.

@@ -119,10 +119,39 @@ fn median(values: &mut [f32]) -> Option<f32> {
 /// `d` depends on the schedule, β and S (the β fit absorbs part of it), so it is calibrated
 /// on the same pixels: known noises are added to the sampled frames, the sample re-solved,
 /// and `median |d|²` is fitted by the probes' `median |Δd|²`.
+///
+/// Measured twice, on neighbours one and three pixels apart: a demosaic or a resampling
+/// correlates the noise of adjacent pixels, which a one-pixel difference then cancels (a
+/// bilinear demosaic hid 90% of the variance), while three pixels apart the samples no longer
+/// share a source. The larger of the two is taken: an underestimate lets amplified noise
+/// through; an overestimate costs only the separation of deviations near the noise.
 pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
-    let schedule = view.schedule;
     let lit = lit_floor(view);
-    let samples = sample_triples(view, exclude, lit);
+    let mean = |samples: &[usize]| if samples.is_empty() { 0.0 } else { mean_level(view, samples) };
+    let at = |lag: usize| {
+        let samples = sample_triples(view, exclude, lit, lag);
+        let model = measure_at(view, &samples, lit);
+        let level = mean(&samples);
+        (model.read * model.read + model.shot * level, model)
+    };
+    let (near, far) = (at(1), at(3));
+    // Correlated noise hides most of itself from the near difference (the demosaic: 3× in σ);
+    // a smooth deviation leaks a little more into the far one. Far only where it is clear.
+    if far.0 > CORRELATED * near.0 {
+        far.1
+    } else {
+        near.1
+    }
+}
+
+/// How much more variance the far difference must see to take the noise for correlated (1.5×
+/// in σ).
+const CORRELATED: f32 = 2.25;
+
+/// [`measure`] on the triples `samples`.
+fn measure_at(view: &View, samples: &[usize], lit: f32) -> NoiseModel {
+    let schedule = view.schedule;
+    let samples = samples.to_vec();
     if samples.is_empty() {
         return NoiseModel::default();
     }
@@ -157,8 +186,7 @@ pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
     // Per separable channel and fixture, over all samples and over bands of brightness:
     // `median |d|²` against the same of each probe's response.
     let m = samples.len();
-    let mut overall = Vec::new();
-    let mut bands: Vec<[f64; 3]> = Vec::new();
+    let (mut overall, mut bands) = (Vec::new(), Vec::new());
     for c in (0..3).filter(|&c| schedule.separable[c]) {
         for i in 0..schedule.fixtures {
             let deviation = |view: &View, j: usize, p: usize| {
@@ -196,18 +224,19 @@ pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
     fit_sensor_noise(&bands).unwrap_or(NoiseModel { read, shot: 0.0 })
 }
 
-/// The pixels the noise is measured at, in rows of three (p − 1, p, p + 1): the noise is
-/// measured on the deviation's second difference `d(p) − (d(p − 1) + d(p + 1)) / 2`, which a
+/// The pixels the noise is measured at, in rows of three (p − lag, p, p + lag): the noise is
+/// measured on the deviation's second difference `d(p) − (d(p − lag) + d(p + lag)) / 2`, which a
 /// highlight or any other deviation that spans pixels barely shows, and white noise passes (the
 /// same for the probes, so the ratios still measure the frames' noise). Clipped (`exclude`) and
 /// unlit pixels are left out.
-fn sample_triples(view: &View, exclude: Option<&[bool]>, lit: f32) -> Vec<usize> {
+fn sample_triples(view: &View, exclude: Option<&[bool]>, lit: f32, lag: usize) -> Vec<usize> {
     let width = view.reflectance.width;
     let usable = |p: usize| exclude.is_none_or(|e| !e[p]) && (0..3).any(|c| view.reflectance.channels[c][p] > lit);
     (0..view.reflectance.pixel_count())
         .step_by(SAMPLE)
-        .filter(|&p| width >= 3 && (1..width - 1).contains(&(p % width)) && (p - 1..=p + 1).all(usable))
-        .flat_map(|p| [p - 1, p, p + 1])
+        .filter(|&p| width > 2 * lag && (lag..width - lag).contains(&(p % width)))
+        .filter(|&p| [p - lag, p, p + lag].into_iter().all(usable))
+        .flat_map(|p| [p - lag, p, p + lag])
         .collect()
 }
 

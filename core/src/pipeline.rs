@@ -23,6 +23,7 @@ use crate::io;
 use crate::manifest::{Capture, ResolvedManifest};
 use crate::noise::NoiseModel;
 use crate::noise_estimate;
+use crate::noise_measure::{self, NoiseSource};
 use crate::schedule::Schedule;
 use crate::separate::{separate_scaled, Separation};
 use crate::solve::solve;
@@ -41,7 +42,10 @@ const LIGHTS_MATTER: f32 = 1e-4;
 pub struct SolveOptions {
     /// Treat NaN/infinite pixels as unlit (counted and logged) instead of refusing the frame.
     pub allow_non_finite: bool,
-    /// The space to solve in; default: the colour system's working space (scene_linear role).
+    /// The working space, recorded in the solved capture for what comes after it: relit files
+    /// are written in it and colours given by people are in it (default: the colour system's
+    /// scene_linear role). The solve itself always runs in the capture space (see
+    /// [`solve_capture`]).
     pub working_space: Option<String>,
     /// Keep the separated lights even where they add nothing to β and `S`.
     pub lights: bool,
@@ -69,6 +73,8 @@ pub struct EstimateOptions {
     pub frame_variance: Vec<f32>,
     /// Pixels clipped in some frame (`crate::clip`).
     pub clipped: Option<Vec<bool>>,
+    /// The read noise a dark frame measured: the estimate's read noise is at least this.
+    pub dark_read_noise: Option<f32>,
     /// Per frame, the variance its alignment's resampling may have added, per pixel and channel
     /// (`crate::align::undo_with_uncertainty`); `None` (or missing) for a frame not resampled.
     pub resampling: Vec<Option<Image>>,
@@ -90,9 +96,18 @@ struct Frames {
     eight_bit: Vec<bool>,
     /// Per pixel, the channels clipped in some frame (bit `c`), if the frames clip.
     clipped_channels: Option<Vec<u8>>,
+    /// The noise measured from repeated frames or the dark frame, and where it came from.
+    measured_noise: Option<(NoiseModel, NoiseSource)>,
 }
 
-/// Read a capture's frames from disk, convert them to the working space and solve.
+/// Read a capture's frames from disk, convert them into the capture space and solve.
+///
+/// The capture space is the one the fixture colours were measured in (the manifest's
+/// `emit_colorspace`, else its `colorspace`): the light a pixel receives is per sensor channel
+/// `β·L1 + (1 − β)·L2` only in that space's channels, so a capture solved in any other space is
+/// inexact. β, `S` and the separated lights are in it (`solved.manifest.colorspace`); the working
+/// space is recorded beside them ([`Solved::working_space`]). Colours given in an encoded space
+/// (a log or display encoding, which no light is measured in) solve in the working space.
 ///
 /// ```no_run
 /// use symlight_core::{colour::default_system, io, solve_capture, Capture, SolveOptions};
@@ -106,10 +121,15 @@ struct Frames {
 /// ```
 pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &SolveOptions) -> Result<Solved> {
     let (working, resolved) = resolve(capture, system, options)?;
+    let capture_space = resolved.colorspace.clone();
     let schedule = Schedule::compile(&resolved).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
     let mut frames = read_frames(capture, options)?;
     let frame_masks = clip_masks(capture, &frames);
-    let mixes_channels = to_working_space(capture, system, &working, &mut frames)?;
+    let mixes_channels = to_capture_space(capture, system, &capture_space, &mut frames)?;
+    if capture.manifest.noise.is_none() {
+        let white = frame_masks.as_ref().filter(|_| !mixes_channels).map(|(level, _)| *level);
+        frames.measured_noise = measure_noise(&resolved, &frames, white);
+    }
     if options.align && frames.images.len() >= 2 {
         align_frames(&schedule, &mut frames);
         undo_flicker(&schedule, &resolved, &mut frames);
@@ -122,6 +142,7 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         frames.clipped_channels = Some(merged);
     }
     let mut solved = solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())?;
+    solved.working_space = Some(working);
     let separation = estimate(
         &schedule,
         &frames.images,
@@ -138,6 +159,7 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         lights = used || options.lights,
         "per-channel separation"
     );
+    solved.manifest = solved.manifest.clone().with_noise(separation.noise);
     let Separation { mut lights, mut beta_sigma, unusable, .. } = separation;
     if unusable.iter().any(|m| *m) {
         measure_unusable(&schedule, &frames, &unusable, &mut solved);
@@ -150,7 +172,7 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
     Ok(solved)
 }
 
-/// The working space and the manifest with every colour in it.
+/// The working space, and the manifest with every colour in the capture space.
 fn resolve(capture: &Capture, system: &dyn ColourSystem, options: &SolveOptions) -> Result<(String, ResolvedManifest)> {
     let manifest = &capture.manifest;
     let working = match &options.working_space {
@@ -159,7 +181,15 @@ fn resolve(capture: &Capture, system: &dyn ColourSystem, options: &SolveOptions)
             .default_working_space(&manifest.colorspace)
             .map_err(|e| Error::manifest(&capture.path, format!("/colorspace: {e}")))?,
     };
-    let resolved = manifest.in_working_space(system, &working, &capture.path)?;
+    let capture_space = match manifest.capture_space(system, &capture.path)? {
+        Some(space) => space,
+        None => {
+            tracing::warn!(working = %working,
+                "the fixture colours are given in an encoded colour space; solving in the working space (give emit_colorspace, the linear space they were measured in, for an exact solve)");
+            working.clone()
+        }
+    };
+    let resolved = manifest.in_working_space(system, &capture_space, &capture.path)?;
     Ok((working, resolved))
 }
 
@@ -177,6 +207,7 @@ fn read_frames(capture: &Capture, options: &SolveOptions) -> Result<Frames> {
         resampling: vec![None; count],
         eight_bit: read.formats.iter().map(|f| f == "uint8").collect(),
         clipped_channels: None,
+        measured_noise: None,
     };
     let mut invalid = 0;
     for (image, path) in frames.images.iter().chain(frames.ambient.as_ref()).zip(&frames.paths) {
@@ -214,9 +245,9 @@ fn clip_masks(capture: &Capture, frames: &Frames) -> Option<(f32, Vec<Vec<u8>>)>
     Some((level, stored.iter().map(|f| clip::clipped_channels(&[f], level)).collect()))
 }
 
-/// Convert every frame into the working space; returns whether any conversion mixed channels
+/// Convert every frame into the capture space; returns whether any conversion mixed channels
 /// (then one clipped channel taints all).
-fn to_working_space(capture: &Capture, system: &dyn ColourSystem, working: &str, frames: &mut Frames) -> Result<bool> {
+fn to_capture_space(capture: &Capture, system: &dyn ColourSystem, target: &str, frames: &mut Frames) -> Result<bool> {
     let manifest = &capture.manifest;
     let at_manifest = |pointer: &str, e: ColourError| Error::manifest(&capture.path, format!("{pointer}: {e}"));
     let mut mixes_channels = false;
@@ -231,13 +262,38 @@ fn to_working_space(capture: &Capture, system: &dyn ColourSystem, working: &str,
             tracing::warn!(file = %path.display(), colorspace = %space,
                 "an 8-bit frame declared scene-linear ({pointer}): 8-bit files are almost always display-encoded (e.g. srgb_tx), and linear 8-bit bands in the shadows");
         }
-        mixes_channels |= space != working;
+        mixes_channels |= space != target;
         system
-            .convert_image(image, &space, working)
-            .map_err(|e| Error::image(path, format!("{space} → {working}: {e}")))?;
+            .convert_image(image, &space, target)
+            .map_err(|e| Error::image(path, format!("{space} → {target}: {e}")))?;
     }
-    tracing::info!(working = %working, colour = %system.describe(), "frames in the working space");
+    tracing::info!(capture_space = %target, colour = %system.describe(), "frames in the capture space");
     Ok(mixes_channels)
+}
+
+/// The noise, where the capture holds a witness of it: two frames under the same colours and
+/// exposure, else the dark frame (see `crate::noise_measure`). On the frames in the capture
+/// space, before alignment resamples them; `white` is the clip level where it still applies.
+fn measure_noise(
+    resolved: &ResolvedManifest,
+    frames: &Frames,
+    white: Option<f32>,
+) -> Option<(NoiseModel, NoiseSource)> {
+    let same = |j: usize, k: usize| {
+        let (a, b) = (&resolved.frames[j], &resolved.frames[k]);
+        a.exposure == b.exposure && (0..resolved.fixtures.len()).all(|i| resolved.emit(j, i) == resolved.emit(k, i))
+    };
+    let count = frames.images.len();
+    let repeat = (0..count).flat_map(|j| (j + 1..count).map(move |k| (j, k))).find(|&(j, k)| same(j, k));
+    if let Some((j, k)) = repeat {
+        if let Some(noise) = noise_measure::from_repeat(&frames.images[j], &frames.images[k], white) {
+            tracing::info!(frames = ?(j, k), "frames {j} and {k} are under the same colours: the noise is measured from their difference");
+            return Some((noise, NoiseSource::RepeatedFrames));
+        }
+    }
+    let dark = frames.ambient.as_ref()?;
+    let read = noise_measure::read_noise_from_dark(dark, white)?;
+    Some((NoiseModel { read, shot: 0.0 }, NoiseSource::DarkFrame))
 }
 
 /// Undo each frame's translation against frame 0, keeping what resampling added to its noise.
@@ -282,8 +338,20 @@ fn merge_clip_masks(masks: &[Vec<u8>], frames: &Frames, mixes_channels: bool) ->
 fn estimate_options(capture: &Capture, frames: &Frames, options: &SolveOptions) -> EstimateOptions {
     let frame_variance =
         frames.shifts.iter().zip(&frames.gains).map(|(shift, gain)| shift.noise_variance() / (gain * gain)).collect();
+    let measured = frames.measured_noise.filter(|(_, source)| *source == NoiseSource::RepeatedFrames);
+    let source = match (capture.manifest.noise, &measured, &frames.measured_noise) {
+        (Some(_), _, _) => NoiseSource::Manifest,
+        (None, Some(_), _) => NoiseSource::RepeatedFrames,
+        (None, None, Some((_, source))) => *source,
+        (None, None, None) => NoiseSource::Estimated,
+    };
+    tracing::info!(source = source.describe(), "the noise model");
     EstimateOptions {
-        noise: capture.manifest.noise,
+        noise: capture.manifest.noise.or(measured.map(|(noise, _)| noise)),
+        dark_read_noise: frames
+            .measured_noise
+            .filter(|(_, source)| *source == NoiseSource::DarkFrame)
+            .map(|(noise, _)| noise.read),
         filter_reflectance: options.denoise,
         frame_variance,
         clipped: frames.clipped_channels.as_ref().map(|bits| bits.iter().map(|b| *b != 0).collect()),
@@ -419,7 +487,13 @@ pub fn estimate(
             beta,
             reflectance,
         };
-        let noise = options.noise.unwrap_or_else(|| noise_estimate::measure(&view, options.clipped.as_deref()));
+        let noise = options.noise.unwrap_or_else(|| {
+            let estimated = noise_estimate::measure(&view, options.clipped.as_deref());
+            match options.dark_read_noise {
+                Some(read) => NoiseModel { read: estimated.read.max(read), ..estimated },
+                None => estimated,
+            }
+        });
         (noise, options.filter_reflectance.then(|| reflectance_variance(&view, &noise)))
     };
     // Pixels without a usable measurement: clipped in some frame, or no light above the noise.

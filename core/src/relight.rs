@@ -6,6 +6,7 @@
 
 use rayon::prelude::*;
 
+use crate::colour::{ColourResult, ColourSystem};
 use crate::image::{chunk_planes_mut, window};
 use crate::manifest::{Manifest, ResolvedManifest};
 use crate::{Error, Image, Result, Solved};
@@ -90,6 +91,25 @@ pub fn relight(solved: &Solved, look: &Look) -> Image {
     }
     relight_planes(&coefficients, &beta, &reflectance, ambient.as_deref(), &mut out.channels);
     out
+}
+
+/// The working space of a solved capture: `asked` (a flag), else the one its solve recorded,
+/// else the colour system's scene_linear. Relit files are written in it, and colours people
+/// give (`--light`, looks files) are in it.
+pub fn working_space(solved: &Solved, system: &dyn ColourSystem, asked: Option<&str>) -> ColourResult<String> {
+    match asked.or(solved.working_space.as_deref()) {
+        Some(name) => system.canonical(name),
+        None => system.default_working_space(&solved.manifest.colorspace),
+    }
+}
+
+/// [`relight`] in the capture space (where the physics is per channel), the result converted
+/// into `working`. `look`'s colours are in the capture space (see [`working_space`] for
+/// colours given in the working space: convert them with `system.convert_colour` first).
+pub fn relight_into(solved: &Solved, look: &Look, system: &dyn ColourSystem, working: &str) -> ColourResult<Image> {
+    let mut image = relight(solved, look);
+    system.convert_image(&mut image, &solved.manifest.colorspace, working)?;
+    Ok(image)
 }
 
 /// A look folded into per-channel multipliers, computed once per frame rendered.

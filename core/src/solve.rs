@@ -53,6 +53,7 @@ pub fn solve(
     let ambient_planes: Option<Vec<&[f32]>> = ambient.map(|a| a.channels.iter().map(Vec::as_slice).collect());
     solve_planes(schedule, &inputs, ambient_planes.as_deref(), &mut beta.channels, &mut reflectance.channels);
     Ok(Solved {
+        working_space: None,
         manifest: manifest.clone(),
         beta,
         reflectance,

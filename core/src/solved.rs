@@ -22,6 +22,10 @@ pub struct Solved {
     /// certain; 1 where unlit or unmeasured). Stored in the solved EXR's `confidence` channel
     /// ([`crate::io::BETA_SIGMA_CHANNEL`]).
     pub beta_sigma: Option<Image>,
+    /// The working space relit files are written in and people's colours are given in, as the
+    /// solve was asked for (`None`: whatever the reader's colour system calls scene_linear).
+    /// The planes above are in the capture space, `manifest.colorspace`.
+    pub working_space: Option<String>,
 }
 
 impl Solved {

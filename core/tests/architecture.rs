@@ -16,7 +16,10 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("data", &["noise", "manifest", "schedule", "solved"]),
     ("edges", &["io", "eval"]),
     ("kernels", &["solve", "relight", "unmix"]),
-    ("stages", &["align", "clip", "denoise", "noise_estimate", "separate", "edit", "looks", "calibrate"]),
+    (
+        "stages",
+        &["align", "clip", "denoise", "noise_estimate", "noise_measure", "separate", "edit", "looks", "calibrate"],
+    ),
     ("pipeline", &["pipeline"]),
     ("tools", &["scene", "bench", "fuzz"]),
 ];

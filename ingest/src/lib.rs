@@ -97,7 +97,9 @@ pub fn ingest_into(manifest: &Path, dir: &Path, options: &IngestOptions, system:
     let name = solved.manifest.name.clone();
     let mut looks = vec![NamedLook { name: symlight_usd::CAPTURED.into(), look: Look::captured(&solved.manifest) }];
     if let Some(file) = &options.looks {
-        looks.extend(looks::load(file, &solved.manifest, system)?);
+        let working = symlight_core::working_space(&solved, system, None)
+            .map_err(|source| symlight_core::Error::Invalid(format!("the working space: {source}")))?;
+        looks.extend(looks::load(file, &solved.manifest, system, &working)?);
     }
     std::fs::create_dir_all(dir).map_err(|e| symlight_core::Error::Io { path: dir.to_path_buf(), source: e })?;
 

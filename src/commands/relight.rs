@@ -6,7 +6,7 @@ use anyhow::{bail, Context};
 use symlight_core::colour::{default_system, ColourSystem};
 use symlight_core::io::{self, Tag};
 use symlight_core::looks;
-use symlight_core::{relight, Look, Solved};
+use symlight_core::{relight_into, working_space, Look, Solved};
 
 pub use crate::cli::RelightArgs as Args;
 
@@ -14,6 +14,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let solved = io::read_solved(&args.solved)?;
     let system = default_system()?;
     let manifest = &solved.manifest;
+    let working = working_space(&solved, system.as_ref(), args.working_space.as_deref())
+        .map_err(|e| anyhow::anyhow!("--working-space: {e}"))?;
     if args.frame >= manifest.frames.len() {
         bail!("--frame {}: the capture has {} frames", args.frame, manifest.frames.len());
     }
@@ -21,7 +23,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     let mut jobs: Vec<(PathBuf, Look)> = match &args.looks {
         None => vec![(args.output.clone(), Look::frame(manifest, args.frame))],
         Some(file) => {
-            let named = looks::load(file, manifest, system.as_ref())?;
+            let named = looks::load(file, manifest, system.as_ref(), &working)?;
             match &args.look {
                 Some(name) => {
                     let found = named
@@ -34,13 +36,14 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             }
         }
     };
+    let spaces = Spaces { system: system.as_ref(), working: &working };
     for (_, look) in &mut jobs {
-        apply_overrides(&solved, args, look)?;
+        apply_overrides(&solved, args, &spaces, look)?;
     }
     // All or nothing: a failed preview or look leaves every earlier output as it was.
     let mut outputs = io::Outputs::new();
     for (output, look) in &jobs {
-        stage_relit(&mut outputs, &solved, look, output, system.as_ref(), args)?;
+        stage_relit(&mut outputs, &solved, look, output, &spaces, args)?;
     }
     outputs.commit()?;
     for (output, _) in &jobs {
@@ -55,16 +58,23 @@ fn beside(output: &Path, look: &str) -> PathBuf {
     output.with_file_name(format!("{stem}.{look}.exr"))
 }
 
+/// The colour system and the working space relit files are written in.
+struct Spaces<'a> {
+    system: &'a dyn ColourSystem,
+    working: &'a str,
+}
+
 fn stage_relit(
     outputs: &mut io::Outputs,
     solved: &Solved,
     look: &Look,
     output: &Path,
-    system: &dyn ColourSystem,
+    spaces: &Spaces,
     args: &Args,
 ) -> anyhow::Result<()> {
-    let image = relight(solved, look);
-    let space = &solved.manifest.colorspace;
+    let (system, space) = (spaces.system, spaces.working);
+    let image = relight_into(solved, look, system, space)
+        .with_context(|| format!("{}: {} → {space}", output.display(), solved.manifest.colorspace))?;
     outputs.rgb(output, &image, &Tag::for_space(system, space))?;
     if let Some(preview) = &args.preview {
         let preview =
@@ -79,7 +89,8 @@ fn beside_png(preview: &Path, output: &Path) -> PathBuf {
     preview.with_file_name(format!("{stem}.png"))
 }
 
-fn apply_overrides(solved: &Solved, args: &Args, look: &mut Look) -> anyhow::Result<()> {
+/// The flags' colours (in the working space, converted into the capture space) and gains.
+fn apply_overrides(solved: &Solved, args: &Args, spaces: &Spaces, look: &mut Look) -> anyhow::Result<()> {
     let manifest = &solved.manifest;
     look.ambient = !args.no_ambient;
     for spec in &args.lights {
@@ -94,6 +105,11 @@ fn apply_overrides(solved: &Solved, args: &Args, look: &mut Look) -> anyhow::Res
         if colour.iter().any(|v| !v.is_finite() || *v < 0.0) {
             bail!("--light {spec}: colours must be finite and non-negative");
         }
+        let capture = &manifest.colorspace;
+        let colour = spaces
+            .system
+            .convert_colour(colour, spaces.working, capture)
+            .with_context(|| format!("--light {spec}: {} → {capture}", spaces.working))?;
         look.set_colour(manifest, name, colour).with_context(|| format!("--light {spec}"))?;
     }
     for spec in &args.gains {

@@ -40,6 +40,12 @@ pub const COLORSPACE_ATTRIBUTE: &str = "symlight:colorspace";
 pub const VERSION_ATTRIBUTE: &str = "symlight:version";
 /// Header attribute naming the (data) colour space of the β channels.
 pub const BETA_COLORSPACE_ATTRIBUTE: &str = "symlight:betaColorspace";
+/// The space `reflectance`, `ambient` and `light.*` are in: the one the fixture colours were
+/// measured in, where the physics is per channel (also `symlight:colorspace`, for older readers).
+pub const CAPTURE_COLORSPACE_ATTRIBUTE: &str = "symlight:captureColorspace";
+/// The working space the solve was asked for: what `relight` writes in and reads colours in
+/// unless told otherwise.
+pub const WORKING_COLORSPACE_ATTRIBUTE: &str = "symlight:workingColorspace";
 /// Layout version of the solved EXR this build writes.
 pub const SOLVED_VERSION: &str = "1";
 
@@ -456,7 +462,10 @@ fn solved_into(sink: &mut dyn Sink, path: &Path, solved: &Solved, tag: &Tag, bet
         (COLORSPACE_ATTRIBUTE, tag.colorspace.clone()),
         (BETA_COLORSPACE_ATTRIBUTE, beta_space.to_string()),
         (VERSION_ATTRIBUTE, SOLVED_VERSION.to_string()),
+        (CAPTURE_COLORSPACE_ATTRIBUTE, solved.manifest.colorspace.clone()),
     ];
+    let working = solved.working_space.iter().map(|w| (WORKING_COLORSPACE_ATTRIBUTE, w.clone()));
+    let attributes: Vec<(&str, String)> = attributes.into_iter().chain(working).collect();
     write_channels(sink, path, solved.width(), solved.height(), channels, tag, &attributes)
 }
 
@@ -551,7 +560,8 @@ pub fn read_solved(path: &Path) -> Result<Solved> {
         Some(_) => Some(planes(vec![BETA_SIGMA_CHANNEL.into()])?),
         None => None,
     };
-    Ok(Solved { manifest, beta, reflectance, ambient, lights, beta_sigma })
+    let working_space = exr.attribute(WORKING_COLORSPACE_ATTRIBUTE).map(str::to_string);
+    Ok(Solved { manifest, beta, reflectance, ambient, lights, beta_sigma, working_space })
 }
 
 /// Write a preview PNG of a linear image in `space`: scaled by `exposure`, then through the

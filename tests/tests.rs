@@ -12,6 +12,7 @@ mod fidelity;
 mod hostile;
 mod interop;
 mod ofx;
+mod path_traced;
 mod physics;
 mod usd;
 mod watch;

@@ -6,7 +6,8 @@ use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use symlight_core::scene::{render, SceneSpec};
+use symlight_core::colour::{ColourSystem, LinearSpace, LinearSpaces};
+use symlight_core::scene::{compose, render, SceneSpec};
 use symlight_core::{io, Image};
 
 use crate::util::{solve, succeeds, swap_pair, symlight, temp, write_capture, CaptureOptions, FILL, KEY};
@@ -167,11 +168,16 @@ impl Fixture {
 
     /// Arguments for `org.symlight.Relight` on the pair with the CLI's look.
     fn relight_args(&self, output: u32) -> Vec<String> {
+        self.relight_args_in(self.dir.path(), output)
+    }
+
+    /// [`Self::relight_args`] with the pair's raw files from `dir`.
+    fn relight_args_in(&self, dir: &Path, output: u32) -> Vec<String> {
         let mut args = vec!["--effect".into(), "org.symlight.Relight".into()];
         args.extend(self.size_args());
         for (flag, value) in [
-            ("--input", format!("CaptureA={}", self.path("A.raw").display())),
-            ("--input", format!("CaptureB={}", self.path("B.raw").display())),
+            ("--input", format!("CaptureA={}", dir.join("A.raw").display())),
+            ("--input", format!("CaptureB={}", dir.join("B.raw").display())),
             ("--param", format!("capturedColour1={}", rgb(KEY))),
             ("--param", format!("capturedColour2={}", rgb(FILL))),
             ("--param", format!("colour1={}", rgb(NEW_KEY))),
@@ -199,6 +205,57 @@ fn relight_renders_tiles_on_four_threads_and_matches_the_cli() {
         assert!(d <= 1e-5, "channel {c}: the plugin differs from `symlight relight` by {d}");
     }
     assert!(planes[3].iter().all(|&a| a == 1.0), "relit alpha is 1");
+}
+
+/// A capture measured in Linear Rec.709 in a comp whose working space is ACEScg: with
+/// `capturePrimaries` the plugin solves where the colours were measured, as the CLI does by
+/// default, and the two agree; without it the plugin solves in ACEScg and does not.
+#[test]
+fn relight_with_capture_primaries_solves_in_the_capture_space_and_matches_the_cli() {
+    let f = Fixture::new();
+    let dir = f.path("rec709");
+    std::fs::create_dir(&dir).unwrap();
+    let scene = render(&SceneSpec::two_fixtures(SIZE.0, SIZE.1, 5));
+    for (name, colours) in [("A", [KEY, FILL]), ("B", [FILL, KEY])] {
+        let mut image = compose(&scene, &colours, false, 1.0);
+        LinearSpaces.convert_image(&mut image, "lin_rec709", "ACEScg").unwrap();
+        io::write_rgb(&dir.join(format!("{name}.exr")), &image, &io::Tag::linear(LinearSpace::AcesCg)).unwrap();
+        write_raw(&dir.join(format!("{name}.raw")), &image, None);
+    }
+    let manifest = serde_json::json!({"symlight": 1, "name": "rec709", "colorspace": "ACEScg",
+        "emit_colorspace": "lin_rec709", "fixtures": ["key", "fill"],
+        "frames": [{"image": "A.exr", "emit": {"key": KEY, "fill": FILL}},
+                   {"image": "B.exr", "emit": {"key": FILL, "fill": KEY}}]});
+    let manifest_path = dir.join("capture.json");
+    std::fs::write(&manifest_path, manifest.to_string()).unwrap();
+    let solved = solve(&manifest_path);
+    let relit = dir.join("relit.exr");
+    let light = |name: &str, c: [f32; 3]| format!("{name}={}", rgb(c));
+    let args = ["relight".to_string(), solved.display().to_string(), "-o".into(), relit.display().to_string()];
+    let looks = ["--light".to_string(), light("key", NEW_KEY), "--light".into(), light("fill", NEW_FILL)];
+    succeeds(&symlight(args.iter().chain(&looks).chain(&["--gain".to_string(), "fill=1.5".into()])));
+    let cli = io::read_rgb(&relit).unwrap();
+    let render_with = |capture: u32| {
+        let out = dir.join(format!("ofx{capture}.raw"));
+        let mut args = f.relight_args_in(&dir, 0);
+        let primaries = ["workingPrimaries=1".to_string(), format!("capturePrimaries={capture}")];
+        for p in primaries {
+            args.extend(["--param".to_string(), p]);
+        }
+        args.extend(["--threads", "2", "--tile", "32", "--out"].map(String::from));
+        args.push(out.display().to_string());
+        host_succeeds(&host(&args));
+        read_raw(&out)
+    };
+    // Option 1 of capturePrimaries: Linear Rec.709 (0 is "same as working space").
+    let planes = render_with(1);
+    for (c, (plane, cli)) in planes.iter().zip(&cli.channels).enumerate() {
+        let d = max_difference(plane, cli);
+        assert!(d <= 1e-5, "channel {c}: the plugin differs from `symlight relight` by {d}");
+    }
+    let solved_in_working = render_with(0);
+    let d = (0..3).map(|c| max_difference(&solved_in_working[c], &cli.channels[c])).fold(0.0f32, f32::max);
+    assert!(d > 1e-3, "solved in the working space, the plugin should miss: it differs by only {d}");
 }
 
 #[test]

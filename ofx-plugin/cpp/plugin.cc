@@ -294,7 +294,9 @@ public:
           captured2_(fetchRGBParam("capturedColour2")),
           light1_(*this, 1),
           light2_(*this, 2),
-          mode_(fetchChoiceParam("output")) {}
+          mode_(fetchChoiceParam("output")),
+          working_(fetchChoiceParam("workingPrimaries")),
+          capture_(fetchChoiceParam("capturePrimaries")) {}
 
     void render(const RenderArguments& args) override {
         guarded(*this, [&] {
@@ -311,6 +313,11 @@ public:
             int mode = 0;
             mode_->getValueAtTime(args.time, mode);
             params.output = uint32_t(mode);
+            int working = 0, capture = 0;
+            working_->getValueAtTime(args.time, working);
+            capture_->getValueAtTime(args.time, capture);
+            params.working_primaries = uint32_t(working);
+            params.capture_primaries = uint32_t(capture);
             const InView va = inView(a.get()), vb = inView(b.get()), vambient = inView(ambient.get());
             OutView vout = outView(out.get());
             sl::render_relight(params, windowOf(args.renderWindow), va.desc, va.bytes, vb.desc, vb.bytes,
@@ -345,6 +352,7 @@ private:
     RGBParam *captured1_, *captured2_;
     LightParams light1_, light2_;
     ChoiceParam* mode_;
+    ChoiceParam *working_, *capture_;
 };
 
 class RelightFactory : public PluginFactoryHelper<RelightFactory> {
@@ -376,7 +384,7 @@ public:
             RGBParamDescriptor* captured = desc.defineRGBParam("capturedColour" + n);
             captured->setLabels("Captured colour " + n, "Captured " + n, "Captured colour of fixture " + n);
             captured->setHint("The colour fixture " + n + " had in CaptureA (CaptureB has the two swapped), in the "
-                              "working space.");
+                              "capture primaries (the working space unless Capture primaries says otherwise).");
             captured->setDefault(defaults[i - 1][0], defaults[i - 1][1], defaults[i - 1][2]);
             page->addChild(*captured);
         }
@@ -392,6 +400,23 @@ public:
         output->setDefault(0);
         output->setAnimates(false);
         page->addChild(*output);
+        // The physics is per sensor channel: solve where the captured colours were measured.
+        ChoiceParamDescriptor* working = desc.defineChoiceParam("workingPrimaries");
+        working->setLabels("Working primaries", "Working", "Working primaries");
+        working->setHint("The comp's scene-linear working space (the inputs, the new colours and the output are in it).");
+        for (const rust::String& option : sl::working_primaries_options()) working->appendOption(std::string(option));
+        working->setDefault(0);
+        working->setAnimates(false);
+        page->addChild(*working);
+        ChoiceParamDescriptor* capture = desc.defineChoiceParam("capturePrimaries");
+        capture->setLabels("Capture primaries", "Capture", "Capture primaries");
+        capture->setHint("The linear space the captured colours were measured in, usually the camera's native gamut: "
+                         "the pair is solved and relit there (matrices from the spaces' primaries), the result "
+                         "converted back. The reflectance output stays in it.");
+        for (const rust::String& option : sl::capture_primaries_options()) capture->appendOption(std::string(option));
+        capture->setDefault(0);
+        capture->setAnimates(false);
+        page->addChild(*capture);
     }
 
     ImageEffect* createInstance(OfxImageEffectHandle handle, ContextEnum) override { return new RelightEffect(handle); }

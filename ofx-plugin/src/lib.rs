@@ -18,6 +18,7 @@ pub mod fused;
 #[cfg(any(test, feature = "fuzz"))]
 pub mod fuzz;
 pub mod pixels;
+pub mod primaries;
 pub mod render;
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -83,9 +84,20 @@ pub mod ffi {
         light2: Light,
         /// 0 relit, 1 beta, 2 reflectance (see [`crate::render::Output`]).
         output: u32,
+        /// The host's working space: an index into [`crate::primaries::working_options`].
+        working_primaries: u32,
+        /// The space the captured colours were measured in: 0 the working space, else an
+        /// index into [`crate::primaries::capture_options`].
+        capture_primaries: u32,
     }
 
     extern "Rust" {
+        /// The option labels of the `workingPrimaries` choice.
+        fn working_primaries_options() -> Vec<String>;
+
+        /// The option labels of the `capturePrimaries` choice.
+        fn capture_primaries_options() -> Vec<String>;
+
         /// Solve the pair and relight the render window of `out` (errors: clip named, then why).
         #[allow(clippy::too_many_arguments)]
         fn render_relight(
@@ -132,6 +144,14 @@ pub mod ffi {
 
 use ffi::{ImageDesc, Light, RelightParams, Window};
 use pixels::{Pixels, PixelsMut};
+
+fn working_primaries_options() -> Vec<String> {
+    primaries::working_options()
+}
+
+fn capture_primaries_options() -> Vec<String> {
+    primaries::capture_options()
+}
 
 #[allow(clippy::too_many_arguments)]
 fn render_relight(

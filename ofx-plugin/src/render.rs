@@ -10,6 +10,7 @@ use symlight_core::{relight_span, solve_span, Coefficients, FixedSchedule, Look,
 use crate::ffi::{Light, RelightParams, Window};
 use crate::fused::{self, AMBIENT_GAIN};
 use crate::pixels::{Pixels, PixelsMut, RowMut};
+use crate::primaries::{self, Conversion};
 
 /// What `org.symlight.Relight` writes (its `output` choice).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,6 +37,12 @@ impl Output {
 
 /// `org.symlight.Relight`: solve the swapped pair (minus the ambient frame, if connected) and
 /// write `params.output` over `window`.
+///
+/// With `capturePrimaries` set to a space other than the working one, the frames are converted
+/// into it, solved and relit there (the captured colours are in it; the new colours, given in
+/// the working space, are converted into it), and the relit result converted back; β needs no
+/// conversion, and the reflectance output stays in the capture space (as `symlight solve`
+/// writes it).
 pub fn relight(
     params: &RelightParams,
     window: Window,
@@ -46,11 +53,15 @@ pub fn relight(
 ) -> Result<(), String> {
     let output = Output::from_choice(params.output)?;
     let width = checked_width(window)?;
+    let conversion = Conversion::from_choices(params.working_primaries, params.capture_primaries)?;
     let schedule = pair_schedule(params.captured1, params.captured2)?;
     let mut look = Look { colours: vec![params.captured1, params.captured2], gains: vec![1.0; 2], ambient: true };
     look.ambient = ambient.is_some();
     for (i, light) in [params.light1, params.light2].iter().enumerate() {
-        look.colours[i] = light.colour;
+        look.colours[i] = match &conversion {
+            Some(c) => primaries::apply(&c.to_capture, light.colour),
+            None => light.colour,
+        };
         look.gains[i] = if light.mute { 0.0 } else { light.gain };
     }
     let coefficients = Coefficients::new(&look, AMBIENT_GAIN);
@@ -58,7 +69,7 @@ pub fn relight(
     let k = coefficients.fixed::<2>();
     let mut rows = out.rows(window)?;
     in_bands(&mut rows, width, |s, row| {
-        if fused_relight(&fixed, &k, output, a, b, ambient, row) {
+        if conversion.is_none() && fused_relight(&fixed, &k, output, a, b, ambient, row) {
             return Ok(());
         }
         let y = row.y;
@@ -67,6 +78,11 @@ pub fn relight(
         b.read_row(y, row.x1, &mut rows_mut(b_planes), &[0.0; 3])?;
         if let Some(ambient) = ambient {
             ambient.read_row(y, row.x1, &mut rows_mut(&mut s.ambient), &[0.0; 3])?;
+        }
+        if let Some(c) = &conversion {
+            for planes in s.frames.iter_mut().chain(ambient.map(|_| &mut s.ambient)) {
+                primaries::apply_rows(&c.to_capture, planes);
+            }
         }
         let frames: Vec<&[f32]> = s.frames.iter().flatten().map(Vec::as_slice).collect();
         let ambient_planes: Vec<&[f32]> = s.ambient.iter().map(Vec::as_slice).collect();
@@ -82,6 +98,9 @@ pub fn relight(
         match output {
             Output::Relit => {
                 relight_into(&coefficients, &s.beta, &s.reflectance, ambient_planes, &mut s.out);
+                if let Some(c) = &conversion {
+                    primaries::apply_rows(&c.to_working, &mut s.out);
+                }
                 s.out[3].fill(1.0);
             }
             Output::Beta => {
@@ -339,6 +358,8 @@ mod tests {
                 light1: light([1.0, 0.6, 0.3], 1.0),
                 light2: light([0.2, 0.45, 1.0], 1.5),
                 output,
+                working_primaries: 0,
+                capture_primaries: 0,
             };
             let render = |input_width: usize| {
                 let mut out = vec![0u8; w * h * 16];

@@ -1,4 +1,5 @@
-//! Linear colour spaces known without OpenColorIO, and the sRGB encoding used for previews.
+//! Linear colour spaces known without OpenColorIO (Rec.709, the ACES spaces, and the camera
+//! gamuts of ARRI, Sony and RED), and the sRGB encoding used for previews.
 //!
 //! The solve is colour-space agnostic (it works in the frames' own linear space); colour matters
 //! where we measure (CIEDE2000 needs XYZ) and where we tag files (EXR `chromaticities`). Each
@@ -24,6 +25,18 @@ pub enum LinearSpace {
     Rec709,
     /// ACES AP1 primaries, ACES white (`ACEScg`).
     AcesCg,
+    /// ACES AP0 primaries, ACES white (`ACES2065-1`).
+    Aces2065,
+    /// ARRI Wide Gamut 3 (ALEXA, LogC3 cameras), linear, D65.
+    ArriWideGamut3,
+    /// ARRI Wide Gamut 4 (ALEXA 35, LogC4), linear, D65.
+    ArriWideGamut4,
+    /// Sony S-Gamut3, linear, D65.
+    SGamut3,
+    /// Sony S-Gamut3.Cine, linear, D65.
+    SGamut3Cine,
+    /// RED Wide Gamut RGB, linear, D65.
+    RedWideGamut,
 }
 
 impl LinearSpace {
@@ -34,6 +47,33 @@ impl LinearSpace {
         ("Linear Rec.709 (sRGB)", LinearSpace::Rec709),
         ("ACEScg", LinearSpace::AcesCg),
         ("acescg", LinearSpace::AcesCg),
+        ("ACES2065-1", LinearSpace::Aces2065),
+        ("aces2065_1", LinearSpace::Aces2065),
+        ("Linear ARRI Wide Gamut 3", LinearSpace::ArriWideGamut3),
+        ("lin_arri_wide_gamut_3", LinearSpace::ArriWideGamut3),
+        ("lin_awg3", LinearSpace::ArriWideGamut3),
+        ("Linear ARRI Wide Gamut 4", LinearSpace::ArriWideGamut4),
+        ("lin_arri_wide_gamut_4", LinearSpace::ArriWideGamut4),
+        ("lin_awg4", LinearSpace::ArriWideGamut4),
+        ("Linear S-Gamut3", LinearSpace::SGamut3),
+        ("lin_sgamut3", LinearSpace::SGamut3),
+        ("Linear S-Gamut3.Cine", LinearSpace::SGamut3Cine),
+        ("lin_sgamut3cine", LinearSpace::SGamut3Cine),
+        ("Linear REDWideGamutRGB", LinearSpace::RedWideGamut),
+        ("lin_rwg", LinearSpace::RedWideGamut),
+        ("lin_redwidegamutrgb", LinearSpace::RedWideGamut),
+    ];
+
+    /// Every space, in the order the OpenFX plugin's primaries choices list them.
+    pub const ALL: [LinearSpace; 8] = [
+        LinearSpace::Rec709,
+        LinearSpace::AcesCg,
+        LinearSpace::Aces2065,
+        LinearSpace::ArriWideGamut3,
+        LinearSpace::ArriWideGamut4,
+        LinearSpace::SGamut3,
+        LinearSpace::SGamut3Cine,
+        LinearSpace::RedWideGamut,
     ];
 
     /// Look a space up by a name or alias from [`Self::NAMES`].
@@ -46,6 +86,12 @@ impl LinearSpace {
         match self {
             LinearSpace::Rec709 => "lin_rec709",
             LinearSpace::AcesCg => "ACEScg",
+            LinearSpace::Aces2065 => "ACES2065-1",
+            LinearSpace::ArriWideGamut3 => "Linear ARRI Wide Gamut 3",
+            LinearSpace::ArriWideGamut4 => "Linear ARRI Wide Gamut 4",
+            LinearSpace::SGamut3 => "Linear S-Gamut3",
+            LinearSpace::SGamut3Cine => "Linear S-Gamut3.Cine",
+            LinearSpace::RedWideGamut => "Linear REDWideGamutRGB",
         }
     }
 
@@ -61,6 +107,18 @@ impl LinearSpace {
                 blue: [0.128, 0.044],
                 white: [0.32168, 0.33767],
             },
+            LinearSpace::Aces2065 => Chromaticities {
+                red: [0.7347, 0.2653],
+                green: [0.0, 1.0],
+                blue: [0.0001, -0.077],
+                white: [0.32168, 0.33767],
+            },
+            // The vendors' published primaries (ARRI, Sony, RED white papers), all D65.
+            LinearSpace::ArriWideGamut3 => d65([0.6840, 0.3130], [0.2210, 0.8480], [0.0861, -0.1020]),
+            LinearSpace::ArriWideGamut4 => d65([0.7347, 0.2653], [0.1424, 0.8576], [0.0991, -0.0308]),
+            LinearSpace::SGamut3 => d65([0.730, 0.280], [0.140, 0.855], [0.100, -0.050]),
+            LinearSpace::SGamut3Cine => d65([0.766, 0.275], [0.225, 0.800], [0.089, -0.087]),
+            LinearSpace::RedWideGamut => d65([0.780308, 0.304253], [0.121595, 1.493994], [0.095612, -0.084589]),
         }
     }
 
@@ -69,6 +127,11 @@ impl LinearSpace {
     pub fn rgb_to_xyz(self) -> [[f64; 3]; 3] {
         rgb_to_xyz(&self.chromaticities())
     }
+}
+
+/// Chromaticities with a D65 white.
+const fn d65(red: [f64; 2], green: [f64; 2], blue: [f64; 2]) -> Chromaticities {
+    Chromaticities { red, green, blue, white: [0.3127, 0.3290] }
 }
 
 fn xy_to_xyz([x, y]: [f64; 2]) -> [f64; 3] {
@@ -170,6 +233,37 @@ mod tests {
             for c in 0..3 {
                 assert!((m[r][c] - want[r][c]).abs() < 1e-6, "[{r}][{c}] {} vs {}", m[r][c], want[r][c]);
             }
+        }
+    }
+
+    #[test]
+    fn camera_gamuts_match_the_vendors_published_matrices() {
+        // RGB → XYZ as ARRI (ALEXA LogC white paper, AWG3) and Sony (S-Gamut3 / S-Log3 technical
+        // summary) publish them.
+        let published = [
+            (
+                LinearSpace::ArriWideGamut3,
+                [[0.638008, 0.214704, 0.097744], [0.291954, 0.823841, -0.115795], [0.002798, -0.067034, 1.153294]],
+            ),
+            (
+                LinearSpace::SGamut3,
+                [
+                    [0.7064827132, 0.1288010498, 0.1151721641],
+                    [0.2709796708, 0.7866064112, -0.0575860820],
+                    [-0.0096778454, 0.0046000375, 1.0941355587],
+                ],
+            ),
+        ];
+        for (space, want) in published {
+            let m = space.rgb_to_xyz();
+            for r in 0..3 {
+                for c in 0..3 {
+                    assert!((m[r][c] - want[r][c]).abs() < 2e-6, "{space:?} [{r}][{c}] {} vs {}", m[r][c], want[r][c]);
+                }
+            }
+        }
+        for space in LinearSpace::ALL {
+            assert_eq!(LinearSpace::from_name(space.name()), Some(space), "{space:?} is found by its name");
         }
     }
 

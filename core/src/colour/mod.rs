@@ -15,7 +15,7 @@ mod linear;
 pub mod ocio;
 
 pub use kelvin::kelvin_to_xyz;
-pub use linear::{invert3, mul_vec, rgb_to_xyz, srgb_encode, Chromaticities, LinearSpace};
+pub use linear::{conversion, invert3, mul_vec, rgb_to_xyz, srgb_encode, Chromaticities, LinearSpace};
 
 use crate::Image;
 

@@ -213,6 +213,26 @@ mod tests {
         assert!(config.is_data("Raw") && !config.is_data("ACEScg"));
     }
 
+    /// The OpenFX plugin converts between these spaces with [`super::super::LinearSpaces`]
+    /// (no OpenColorIO in a host); the CLI through this config. They must agree for the two to
+    /// give the same relight.
+    #[test]
+    fn builtin_camera_gamuts_convert_as_the_linear_spaces_do() {
+        use super::super::linear::LinearSpace;
+        let config = Config::builtin().unwrap();
+        let colour = [0.3f32, 0.12, 0.05];
+        for from in LinearSpace::ALL {
+            for to in ["ACEScg", "lin_rec709", "ACES2065-1"] {
+                let ocio = config.convert_colour(colour, from.name(), to).unwrap();
+                let ours = super::super::LinearSpaces.convert_colour(colour, from.name(), to).unwrap();
+                assert!(
+                    ocio.iter().zip(ours).all(|(a, b)| (a - b).abs() < 2e-5),
+                    "{from:?} → {to}: {ocio:?} vs {ours:?}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn builtin_matrices_agree_with_the_linear_spaces() {
         let config = Config::builtin().unwrap();

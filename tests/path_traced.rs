@@ -161,8 +161,11 @@ fn noise_free(schedule: &[Vec<[f32; 3]>], capture_space: &str, frame_space: &str
     let mut worst = 0.0f64;
     for (j, look) in looks(n).iter().enumerate() {
         let relit = relight_default(&solved, look, &dir.path().join(format!("look{j}.exr")));
-        let (mean, _) = score(&relit, &truth(&fixtures[..n], capture_space, look));
-        eprintln!("{n} fixtures, measured in {capture_space}, frames in {frame_space}: look {j} mean ΔE00 {mean:.5}");
+        let truth = truth(&fixtures[..n], capture_space, look);
+        let (mean, _) = score(&relit, &truth);
+        let in_capture: Vec<Image> = schedule.iter().map(|colours| compose(&fixtures[..n], colours)).collect();
+        let paper = score(&papers_formula(schedule, &in_capture, capture_space, look), &truth).0;
+        eprintln!("{n} fixtures, measured in {capture_space}, frames in {frame_space}: look {j} mean ΔE00 {mean:.5} (the paper's formula {paper:.4})");
         worst = worst.max(mean);
     }
     // Frame 0 relit with its own colours, given in the working space.
@@ -190,6 +193,17 @@ fn noise_free_captures_measured_in_rec709_relight_exactly_in_acescg_with_no_flag
 fn noise_free_frames_encoded_acescct_relight_exactly() {
     let (worst, p999) = noise_free(&schedule_with_repeat(2), "lin_rec709", "ACEScct");
     assert!(worst <= 0.01 && p999 <= 0.01, "worst look {worst:.4}, frame 0 p99.9 {p999:.4}");
+}
+
+#[test]
+fn noise_free_captures_measured_in_camera_gamuts_relight_exactly_in_acescg() {
+    for (space, frames) in [("Linear ARRI Wide Gamut 4", "Linear ARRI Wide Gamut 4"), ("Linear S-Gamut3", "ACEScct")] {
+        let (worst, p999) = noise_free(&schedule_with_repeat(2), space, frames);
+        assert!(
+            worst <= 0.01 && p999 <= 0.01,
+            "{space}, frames in {frames}: worst look {worst:.4}, frame 0 p99.9 {p999:.4}"
+        );
+    }
 }
 
 /// A lone pair has no witness of its noise: the estimate cannot tell the renderer's per-fixture

@@ -166,8 +166,12 @@ pub enum Command {
         manifest: PathBuf,
         /// A calibration frame: fixture FIXTURE alone, in its colour of schedule frame K, on the
         /// grey card (repeatable).
-        #[arg(long = "frame", value_name = "K:FIXTURE=FILE", value_parser = crate::commands::calibrate::parse_measurement, required = true)]
+        #[arg(long = "frame", value_name = "K:FIXTURE=FILE", value_parser = crate::commands::calibrate::parse_measurement, required_unless_present = "noise")]
         frames: Vec<symlight_core::calibrate::Measurement>,
+        /// Two frames of the same light (the same shot taken twice, nothing changed), whose
+        /// difference measures the sensor's noise: written as the manifest's `noise`.
+        #[arg(long, value_name = "A,B", value_parser = crate::commands::calibrate::parse_pair)]
+        noise: Option<[PathBuf; 2]>,
         /// A dark frame (every fixture off) to take off each calibration frame.
         #[arg(long, value_name = "FILE")]
         dark: Option<PathBuf>,

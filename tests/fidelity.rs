@@ -8,7 +8,7 @@ use std::ffi::OsStr;
 
 use symlight_core::colour::LinearSpaces;
 use symlight_core::eval::compare;
-use symlight_core::scene::{add_noise, compose, render, PointLight, Scene, SceneSpec};
+use symlight_core::scene::{add_noise, add_sensor_noise, compose, render, PointLight, Scene, SceneSpec};
 use symlight_core::{
     estimate, estimate_noise, io, relight, solve, EstimateOptions, Image, Look, NoiseModel, ResolvedManifest, Schedule,
     Solved,
@@ -339,6 +339,44 @@ fn eval_writes_a_heat_map_and_a_json_report_with_a_histogram() {
     let rgb = |x: usize, y: usize| &pixels[(y * 96 + x) * 3..(y * 96 + x) * 3 + 3];
     assert_eq!(rgb(5, 5), [255, 0, 0], "far off is red");
     assert_eq!(rgb(50, 40), [0, 0, 0], "identical is black");
+}
+
+/// `calibrate --noise A,B`: the same shot twice (the set, textured, under the capture's light)
+/// measures read and shot noise into the manifest, which the solve then uses.
+#[test]
+fn calibrate_measures_the_noise_from_the_same_shot_taken_twice() {
+    let dir = temp();
+    let scene = scene(2, 0.0);
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let manifest = dir.path().join("capture.json");
+    let frames = serde_json::json!([{"image": "A.exr", "emit": {"key": key, "fill": fill}},
+                                    {"image": "B.exr", "emit": {"key": fill, "fill": key}}]);
+    let text = serde_json::json!({"symlight": 1, "name": "noise", "colorspace": "ACEScg", "fixtures": ["key", "fill"], "frames": frames});
+    std::fs::write(&manifest, text.to_string()).unwrap();
+    let (read, shot) = (0.002f32, 4e-5f32);
+    let mut files = Vec::new();
+    for seed in [1, 2] {
+        let mut image = compose(&scene, &[[1.0; 3], [1.0; 3]], false, 1.0);
+        add_sensor_noise(&mut image, read, shot, seed);
+        let file = dir.path().join(format!("same{seed}.exr"));
+        io::write_rgb(&file, &image, &crate::util::tag()).unwrap();
+        files.push(file.display().to_string());
+    }
+    let out = dir.path().join("calibrated.json");
+    let args = [
+        "calibrate".to_string(),
+        manifest.display().to_string(),
+        "--noise".into(),
+        files.join(","),
+        "-o".into(),
+        out.display().to_string(),
+    ];
+    succeeds(&symlight(&args));
+    let calibrated: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let noise: NoiseModel = serde_json::from_value(calibrated["noise"].clone()).unwrap();
+    let (want, got) = (read * read + shot * 0.3, noise.read * noise.read + noise.shot * 0.3);
+    assert!((got / want - 1.0).abs() < 0.15, "measured {noise:?}: variance at 0.3 {got} vs {want}");
+    assert_eq!(calibrated["frames"], text["frames"], "the colours are left as they were");
 }
 
 #[test]

@@ -14,6 +14,8 @@ use crate::error::{Error, Result};
 use crate::image::Image;
 use crate::io;
 use crate::manifest::{Capture, Emit, Manifest};
+use crate::noise::NoiseModel;
+use crate::noise_measure;
 
 /// One calibration frame: fixture `fixture` alone, in its colour of schedule frame `frame`.
 #[derive(Debug, Clone, PartialEq)]
@@ -90,6 +92,59 @@ pub fn calibrate(
         }
     }
     Ok(manifest)
+}
+
+/// The sensor's noise, from two frames of the same light (the same shot taken twice, with
+/// nothing changed: a flat patch, or the set): their difference over `region` (default: the
+/// whole frame) is noise alone (see `crate::noise_measure`), measured in the capture space, as
+/// the solve uses it. For the manifest's `noise`.
+pub fn measure_noise(
+    capture: &Capture,
+    files: [&Path; 2],
+    region: Option<[usize; 4]>,
+    system: &dyn ColourSystem,
+) -> Result<NoiseModel> {
+    let manifest = &capture.manifest;
+    let at_manifest = |e: ColourError| Error::manifest(&capture.path, e.to_string());
+    let frames_space = system.canonical(&manifest.colorspace).map_err(at_manifest)?;
+    let capture_space = manifest.capture_space(system, &capture.path)?.unwrap_or_else(|| frames_space.clone());
+    let [a, b] = files.map(|file| -> Result<Image> {
+        let mut image = crop(file, io::read_frame(file, None)?.image, region)?;
+        system
+            .convert_image(&mut image, &frames_space, &capture_space)
+            .map_err(|e| Error::image(file, format!("{frames_space} → {capture_space}: {e}")))?;
+        Ok(image)
+    });
+    let (a, b) = (a?, b?);
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(Error::image(
+            files[1],
+            format!("is {}×{}, the other noise frame {}×{}", b.width, b.height, a.width, a.height),
+        ));
+    }
+    let white = manifest.white_level;
+    let noise = noise_measure::from_repeat(&a, &b, white).ok_or_else(|| {
+        Error::image(files[0], "too few samples above black and below white to measure the noise (a larger --region?)")
+    })?;
+    tracing::info!(read = noise.read, shot = noise.shot, "the noise, from two frames of the same light");
+    Ok(noise)
+}
+
+/// The `region` of `image` (read from `path`, named in the error).
+fn crop(path: &Path, image: Image, region: Option<[usize; 4]>) -> Result<Image> {
+    let Some([x, y, w, h]) = region else { return Ok(image) };
+    if w == 0 || h == 0 || x + w > image.width || y + h > image.height {
+        return Err(Error::image(
+            path,
+            format!("the region {x},{y},{w},{h} is not inside the {}×{} frame", image.width, image.height),
+        ));
+    }
+    let channels = image
+        .channels
+        .iter()
+        .map(|plane| (y..y + h).flat_map(|row| plane[row * image.width + x..][..w].iter().copied()).collect())
+        .collect();
+    Ok(Image { width: w, height: h, channels })
 }
 
 /// A measurement must name a frame of the schedule and one of its fixtures.

@@ -32,8 +32,9 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Bench { size, runs, json, scipy, ofx } => {
             bench::run(&size, runs, json, scipy.as_deref(), ofx.as_deref())
         }
-        Command::Calibrate { manifest, frames, dark, region, card_reflectance, output } => {
-            calibrate::run(&manifest, &frames, dark.as_deref(), region, card_reflectance, &output)
+        Command::Calibrate { manifest, frames, noise, dark, region, card_reflectance, output } => {
+            let card = symlight_core::calibrate::Card { region, reflectance: card_reflectance };
+            calibrate::run(&manifest, &frames, noise.as_ref(), dark.as_deref(), card, &output)
         }
         Command::Demo { out } => demo::run(&out),
     }

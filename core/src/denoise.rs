@@ -40,6 +40,7 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
+use crate::numeric::jacobi;
 use crate::Image;
 
 /// The window is `2 · RADIUS + 1` pixels square (5 × 5: measured best of 3, 5 and 7 on the
@@ -250,46 +251,10 @@ fn cholesky_solve(k: &[[f64; 3]; 3], e: [f64; 3]) -> Option<[f64; 3]> {
 }
 
 /// The eigenvalues of a symmetric 3 × 3 matrix and its eigenvectors (the columns of the
-/// second), by cyclic Jacobi rotations: unconditionally stable, accurate to rounding whatever
-/// the matrix's conditioning.
-#[allow(clippy::needless_range_loop)] // rotations read as the textbook writes them
+/// second), by Jacobi rotations ([`crate::numeric::jacobi`]).
 fn symmetric_eigen(mut m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
     let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    // Converged when what is off the diagonal is rounding of what is on it (quadratic
-    // convergence: 3 to 5 sweeps).
-    let scale = m.iter().flatten().fold(0.0f64, |s, v| s.max(v.abs()));
-    let negligible = 1e-12 * scale;
-    for _sweep in 0..16 {
-        let off = m[0][1].abs() + m[0][2].abs() + m[1][2].abs();
-        if off <= negligible || !off.is_finite() {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if m[p][q].abs() <= negligible {
-                continue;
-            }
-            // The rotation that zeroes m[p][q] (Golub & Van Loan, Algorithm 8.4.1).
-            let theta = (m[q][q] - m[p][p]) / (2.0 * m[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            for k in 0..3 {
-                let (mkp, mkq) = (m[k][p], m[k][q]);
-                m[k][p] = c * mkp - s * mkq;
-                m[k][q] = s * mkp + c * mkq;
-            }
-            for k in 0..3 {
-                let (mpk, mqk) = (m[p][k], m[q][k]);
-                m[p][k] = c * mpk - s * mqk;
-                m[q][k] = s * mpk + c * mqk;
-            }
-            for row in v.iter_mut() {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
+    jacobi(&mut m, &mut v);
     ([m[0][0], m[1][1], m[2][2]], v)
 }
 

@@ -63,6 +63,7 @@ mod error;
 mod image;
 pub mod manifest;
 mod noise;
+mod numeric;
 mod rng;
 mod schedule;
 mod schema;

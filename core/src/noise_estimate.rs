@@ -17,6 +17,7 @@
 
 use crate::image::Image;
 use crate::noise::NoiseModel;
+use crate::numeric::median;
 use crate::rng::Rng;
 use crate::schedule::Schedule;
 use crate::solve::solve_span;
@@ -102,16 +103,6 @@ impl Perturbed {
         let frames = self.frames.iter().map(Vec::as_slice).collect();
         (frames, self.ambient.as_ref().map(|d| d.iter().map(Vec::as_slice).collect()))
     }
-}
-
-/// The median of some values (reordering them), if any.
-fn median(values: &mut [f32]) -> Option<f32> {
-    if values.is_empty() {
-        return None;
-    }
-    let middle = values.len() / 2;
-    let (_, m, _) = values.select_nth_unstable_by(middle, f32::total_cmp);
-    Some(*m)
 }
 
 /// The read and shot noise that explain the deviations from the β model (see the module

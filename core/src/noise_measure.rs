@@ -17,6 +17,7 @@
 
 use crate::image::Image;
 use crate::noise::NoiseModel;
+use crate::numeric::median;
 
 /// Bands of brightness the shot noise is fitted over, and the fewest samples a band needs.
 const BANDS: usize = 8;
@@ -117,15 +118,6 @@ fn fit_bands(mut points: Vec<(f32, f32)>) -> Option<NoiseModel> {
         }
     }
     Some(NoiseModel { read: overall as f32, shot: 0.0 })
-}
-
-fn median(values: &mut [f32]) -> Option<f32> {
-    if values.is_empty() {
-        return None;
-    }
-    let middle = values.len() / 2;
-    let (_, m, _) = values.select_nth_unstable_by(middle, f32::total_cmp);
-    Some(*m)
 }
 
 #[cfg(test)]

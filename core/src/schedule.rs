@@ -10,6 +10,7 @@
 //! least-squares formula; a channel where the colours agree gets weight 0.
 
 use crate::manifest::ResolvedManifest;
+use crate::numeric::jacobi;
 use crate::{Error, Result};
 
 /// A channel whose relative Gram determinant is below this tells the fixtures nothing.
@@ -187,48 +188,13 @@ fn compile_channel(design: &[Vec<f64>]) -> std::result::Result<CompiledChannel, 
     Ok(CompiledChannel { pinv, det, independence: (det / norm2.powi(n as i32)).max(0.0), confused })
 }
 
-/// Eigen-decomposition of a small symmetric matrix by cyclic Jacobi rotations:
-/// returns (eigenvalues, eigenvectors as columns).
-#[allow(clippy::needless_range_loop)] // index notation mirrors the rotation formulas
+/// Eigen-decomposition of a small symmetric positive semi-definite matrix by Jacobi rotations
+/// ([`crate::numeric::jacobi`]): returns (eigenvalues, at least 0, eigenvectors as columns).
 pub(crate) fn symmetric_eigen(matrix: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
     let n = matrix.len();
     let mut a = matrix.to_vec();
     let mut v: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect()).collect();
-    for _sweep in 0..64 {
-        let off: f64 = (0..n)
-            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| a[i][j] * a[i][j])
-            .sum();
-        if off < 1e-30 {
-            break;
-        }
-        for p in 0..n {
-            for q in p + 1..n {
-                if a[p][q].abs() < 1e-300 {
-                    continue;
-                }
-                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let (c, s) = (1.0 / (t * t + 1.0).sqrt(), t / (t * t + 1.0).sqrt());
-                for row in a.iter_mut() {
-                    let (x, y) = (row[p], row[q]);
-                    row[p] = c * x - s * y;
-                    row[q] = s * x + c * y;
-                }
-                for m in 0..n {
-                    let (x, y) = (a[p][m], a[q][m]);
-                    a[p][m] = c * x - s * y;
-                    a[q][m] = s * x + c * y;
-                }
-                for row in v.iter_mut() {
-                    let (x, y) = (row[p], row[q]);
-                    row[p] = c * x - s * y;
-                    row[q] = s * x + c * y;
-                }
-            }
-        }
-    }
+    jacobi(&mut a, &mut v);
     ((0..n).map(|i| a[i][i].max(0.0)).collect(), v)
 }
 

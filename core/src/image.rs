@@ -44,17 +44,21 @@ impl Image {
 
     /// How many samples are NaN or infinite, and the first such pixel `(x, y)` in scanline order.
     pub fn non_finite(&self) -> (usize, Option<(usize, usize)>) {
+        self.count_where(|v| !v.is_finite())
+    }
+
+    /// How many samples `matches`, and the first such pixel `(x, y)` in scanline order.
+    pub fn count_where(&self, matches: impl Fn(f32) -> bool) -> (usize, Option<(usize, usize)>) {
         let mut count = 0;
         let mut first: Option<usize> = None;
         for plane in &self.channels {
-            for (i, v) in plane.iter().enumerate() {
-                if !v.is_finite() {
-                    count += 1;
-                    first = Some(first.map_or(i, |f| f.min(i)));
-                }
+            for (i, _) in plane.iter().enumerate().filter(|(_, v)| matches(**v)) {
+                count += 1;
+                first = Some(first.map_or(i, |f| f.min(i)));
             }
         }
-        (count, first.map(|i| (i % self.width, i / self.width)))
+        let width = self.width.max(1);
+        (count, first.map(|i| (i % width, i / width)))
     }
 }
 

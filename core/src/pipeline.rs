@@ -219,7 +219,7 @@ fn read_frames(capture: &Capture, options: &SolveOptions) -> Result<Frames> {
                 format!("{count} samples are NaN or infinite (first at pixel {x},{y}); fix the frame or pass --allow-non-finite to treat them as unlit"),
             ));
         }
-        let (huge, first) = out_of_range(image);
+        let (huge, first) = image.count_where(|v| v.is_finite() && v.abs() > MAX_SAMPLE);
         if huge > 0 && !options.allow_non_finite {
             let (x, y) = first.unwrap_or_default();
             return Err(Error::image(
@@ -401,19 +401,6 @@ const MAX_SAMPLE: f32 = 1e9;
 /// A sample no frame can hold: NaN, infinite, or beyond [`MAX_SAMPLE`].
 fn implausible(v: f32) -> bool {
     !v.is_finite() || v.abs() > MAX_SAMPLE
-}
-
-/// How many finite samples are beyond [`MAX_SAMPLE`], and the first such pixel `(x, y)`.
-fn out_of_range(image: &Image) -> (usize, Option<(usize, usize)>) {
-    let mut count = 0;
-    let mut first: Option<usize> = None;
-    for plane in &image.channels {
-        for (i, _) in plane.iter().enumerate().filter(|(_, v)| v.is_finite() && v.abs() > MAX_SAMPLE) {
-            count += 1;
-            first = Some(first.map_or(i, |f| f.min(i)));
-        }
-    }
-    (count, first.map(|i| (i % image.width.max(1), i / image.width.max(1))))
 }
 
 /// Set every sample of a pixel to 0 in every image where any image has an implausible sample

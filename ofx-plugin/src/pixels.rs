@@ -405,47 +405,29 @@ mod tests {
                 (r >> 16) as i32 % small
             }
         };
+        // Headers of the fuzz harness's layout (`crate::fuzz`) with values near the extremes,
+        // which random bytes would rarely hit, over pixel memory of random length.
         for case in 0..20_000 {
-            let depth = [Depth::Byte, Depth::Short, Depth::Half, Depth::Float][next(&mut state) as usize % 4];
-            let components = [0u32, 1, 3, 4, 5][next(&mut state) as usize % 5];
-            let (x1, y1) = (pick(&mut state, 8), pick(&mut state, 8));
-            let (x2, y2) = (x1.saturating_add(pick(&mut state, 9)), y1.saturating_add(pick(&mut state, 9)));
+            let mut data = vec![next(&mut state) as u8, next(&mut state) as u8];
+            for _ in 0..4 {
+                data.extend(pick(&mut state, 9).to_le_bytes());
+            }
             let row_bytes = match next(&mut state) % 6 {
                 0 => i64::MIN,
                 1 => i64::MAX,
                 _ => i64::from(pick(&mut state, 200)),
             };
-            let origin = (next(&mut state) % 512) as usize * usize::from(!next(&mut state).is_multiple_of(3));
-            let d = ImageDesc { present: true, x1, y1, x2, y2, origin, row_bytes, components, depth };
-            let mut bytes = vec![0x3fu8; (next(&mut state) % 1024) as usize];
-            let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                if let Ok(Some(input)) = Pixels::new("Source", &d, &bytes) {
-                    let len = (next(&mut state) % 12) as usize;
-                    let mut planes = vec![vec![0.0f32; len]; 4];
-                    let mut refs: Vec<&mut [f32]> = planes.iter_mut().map(Vec::as_mut_slice).collect();
-                    let (y, x) = (pick(&mut state, 10), pick(&mut state, 10));
-                    if len > 0 {
-                        let _ = input.read_row(y, x, &mut refs, &[0.0; 4]);
-                    }
-                    let _ = input.float_row(y, x, len);
-                }
-                let window = Window {
-                    x1: pick(&mut state, 8),
-                    y1: pick(&mut state, 8),
-                    x2: pick(&mut state, 12),
-                    y2: pick(&mut state, 12),
-                };
-                if let Ok(output) = PixelsMut::new("Output", &d, &mut bytes) {
-                    if let Ok(mut rows) = output.rows(window) {
-                        for row in rows.iter_mut() {
-                            let planes: Vec<Vec<f32>> = (0..4).map(|_| vec![0.5; row.pixels()]).collect();
-                            let planes: Vec<&[f32]> = planes.iter().map(Vec::as_slice).collect();
-                            row.write(&planes);
-                        }
-                    }
-                }
-            }));
-            assert!(caught.is_ok(), "case {case}: {d:?} over {} bytes panicked", bytes.len());
+            data.extend(row_bytes.to_le_bytes());
+            let origin = (next(&mut state) % 512) as u32 * u32::from(!next(&mut state).is_multiple_of(3));
+            data.extend(origin.to_le_bytes());
+            for small in [8, 8, 12, 12] {
+                data.extend(pick(&mut state, small).to_le_bytes());
+            }
+            data.extend((pick(&mut state, 10) as i16).to_le_bytes());
+            data.extend((pick(&mut state, 10) as i16).to_le_bytes());
+            data.resize(data.len() + (next(&mut state) % 1024) as usize, 0x3f);
+            let caught = std::panic::catch_unwind(|| crate::fuzz::pixels(&data));
+            assert!(caught.is_ok(), "case {case}: {:?} panicked", &data[..50]);
         }
     }
 

@@ -123,21 +123,27 @@ pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
         let samples = sample_triples(view, exclude, lit, lag);
         let model = measure_at(view, &samples, lit);
         let level = mean(&samples);
-        (model.read * model.read + model.shot * level, model)
+        (model.read * model.read + model.shot * level, level, model)
     };
     let (near, far) = (at(1), at(3));
-    // Correlated noise hides most of itself from the near difference (the demosaic: 3× in σ);
-    // a smooth deviation leaks a little more into the far one. Far only where it is clear.
-    if far.0 > CORRELATED * near.0 {
-        far.1
+    // Correlated noise hides most of itself from the near difference (the demosaic: 3× in σ),
+    // not all of it; a smooth deviation (a highlight) leaks more into the far one. Far only
+    // where it is clearly more and the near one already sees noise.
+    let noisy = near.0 > (NEGLIGIBLE * near.1).powi(2);
+    if noisy && far.0 > CORRELATED * near.0 {
+        far.2
     } else {
-        near.1
+        near.2
     }
 }
 
 /// How much more variance the far difference must see to take the noise for correlated (1.5×
 /// in σ).
 const CORRELATED: f32 = 2.25;
+
+/// A noise under this share of the mean level is none a camera has (16-bit quantisation alone
+/// is 1.5e-5 of white): what the near difference sees there is the scene, not noise.
+const NEGLIGIBLE: f32 = 1e-4;
 
 /// [`measure`] on the triples `samples`.
 fn measure_at(view: &View, samples: &[usize], lit: f32) -> NoiseModel {

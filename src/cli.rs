@@ -286,9 +286,10 @@ pub struct RelightArgs {
     /// The RGB EXR to write.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// A fixture's new linear RGB colour, NAME=R,G,B (repeatable; 0,0,0 removes the light).
-    /// Fixtures not named keep their frame colour.
-    #[arg(long = "light", value_name = "NAME=R,G,B")]
+    /// A fixture's new colour, NAME=R,G,B (linear, in the working space; 0,0,0 removes the
+    /// light) or NAME=3200K[,TINT] (a black body, Δuv tint); repeatable. Fixtures not named keep
+    /// their frame colour.
+    #[arg(long = "light", value_name = "NAME=R,G,B|NAME=3200K")]
     pub lights: Vec<String>,
     /// A fixture's intensity gain, NAME=GAIN (repeatable).
     #[arg(long = "gain", value_name = "NAME=GAIN")]

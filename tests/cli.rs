@@ -93,3 +93,63 @@ fn demo_writes_the_whole_job() {
         solved.as_os_str(),
     ]));
 }
+
+/// `--light NAME=3200K[,TINT]` is the black body the manifest's `{"kelvin": …}` is (computed
+/// here through the config's XYZ); whole numbers above 2 are warned about as 8-bit values; an
+/// unknown `--look` lists the file's looks and the closest.
+#[test]
+fn relight_takes_temperatures_warns_of_8_bit_colours_and_lists_the_looks() {
+    use symlight_core::colour::{default_system, kelvin_to_xyz};
+    let dir = temp();
+    let scene = symlight_core::scene::render(&symlight_core::scene::SceneSpec::two_fixtures(32, 24, 3));
+    let solved = solve(&write_capture(dir.path(), &scene, &swap_pair(), &Default::default()));
+    let relight = |light: &str, out: &str| {
+        let out = dir.path().join(out);
+        let args = [
+            OsStr::new("relight"),
+            solved.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "--light".as_ref(),
+            light.as_ref(),
+        ];
+        (symlight(args), out)
+    };
+    let xyz = kelvin_to_xyz(3200.0, 0.003).unwrap();
+    let rgb = default_system().unwrap().xyz_to(xyz, "ACEScg").unwrap();
+    let (by_temperature, a) = relight("key=3200K,0.003", "a.exr");
+    succeeds(&by_temperature);
+    let (by_rgb, b) = relight(&format!("key={:.9},{:.9},{:.9}", rgb[0], rgb[1], rgb[2]), "b.exr");
+    succeeds(&by_rgb);
+    let (a, b) = (io::read_rgb(&a).unwrap(), io::read_rgb(&b).unwrap());
+    let largest =
+        a.channels.iter().flatten().zip(b.channels.iter().flatten()).fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+    assert!(largest <= 1e-6, "3200K differs from its RGB by {largest}");
+    let (eight_bit, _) = relight("key=255,128,50", "c.exr");
+    succeeds(&eight_bit);
+    assert!(String::from_utf8_lossy(&eight_bit.stderr).contains("look like 8-bit values"), "no warning");
+    let (hot, _) = relight("key=40000K", "d.exr");
+    assert!(fails(&hot).contains("--light key=40000K: the temperature must be 1667–25000 K"));
+    let looks = dir.path().join("looks.json");
+    std::fs::write(
+        &looks,
+        r#"{"symlight": 1, "looks": {"warm": {"key": {"gain": 2}}, "night": {"fill": {"gain": 0.2}}}}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("e.exr");
+    let args = [
+        OsStr::new("relight"),
+        solved.as_os_str(),
+        "--looks".as_ref(),
+        looks.as_os_str(),
+        "--look".as_ref(),
+        "Warm".as_ref(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ];
+    let err = fails(&symlight(args));
+    assert!(
+        err.contains("--look Warm: not in") && err.contains("(its looks: night, warm); did you mean warm?"),
+        "{err}"
+    );
+}

@@ -3,9 +3,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use symlight_core::colour::{default_system, ColourSystem};
+use symlight_core::colour::{closest, default_system, ColourSystem};
 use symlight_core::io::{self, Tag};
 use symlight_core::looks;
+use symlight_core::manifest::Emit;
 use symlight_core::{relight_into, working_space, Look, Solved};
 
 pub use crate::cli::RelightArgs as Args;
@@ -26,10 +27,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             let named = looks::load(file, manifest, system.as_ref(), &working)?;
             match &args.look {
                 Some(name) => {
-                    let found = named
-                        .into_iter()
-                        .find(|l| &l.name == name)
-                        .with_context(|| format!("--look {name}: not in {}", file.display()))?;
+                    let names: Vec<String> = named.iter().map(|l| l.name.clone()).collect();
+                    let found = named.into_iter().find(|l| &l.name == name).with_context(|| {
+                        let suggestion = closest(name, names.iter().map(String::as_str))
+                            .first()
+                            .map(|c| format!("; did you mean {c}?"))
+                            .unwrap_or_default();
+                        format!(
+                            "--look {name}: not in {} (its looks: {}){suggestion}",
+                            file.display(),
+                            names.join(", ")
+                        )
+                    })?;
                     vec![(args.output.clone(), found.look)]
                 }
                 None => named.into_iter().map(|l| (beside(&args.output, &l.name), l.look)).collect(),
@@ -94,21 +103,11 @@ fn apply_overrides(solved: &Solved, args: &Args, spaces: &Spaces, look: &mut Loo
     let manifest = &solved.manifest;
     look.ambient = !args.no_ambient;
     for spec in &args.lights {
-        let (name, value) = split_assignment(spec, "--light", "NAME=R,G,B")?;
-        let parts: Vec<f32> = value
-            .split(',')
-            .map(|v| v.trim().parse::<f32>())
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("--light {spec}: colours are three numbers, NAME=R,G,B"))?;
-        let colour: [f32; 3] =
-            parts.try_into().map_err(|_| anyhow::anyhow!("--light {spec}: give three numbers, NAME=R,G,B"))?;
-        if colour.iter().any(|v| !v.is_finite() || *v < 0.0) {
-            bail!("--light {spec}: colours must be finite and non-negative");
-        }
+        let (name, value) = split_assignment(spec, "--light", "NAME=R,G,B or NAME=KELVINK[,TINT]")?;
+        let emit = parse_light(value).with_context(|| format!("--light {spec}"))?;
         let capture = &manifest.colorspace;
-        let colour = spaces
-            .system
-            .convert_colour(colour, spaces.working, capture)
+        let colour = emit
+            .in_space(spaces.system, spaces.working, capture)
             .with_context(|| format!("--light {spec}: {} → {capture}", spaces.working))?;
         look.set_colour(manifest, name, colour).with_context(|| format!("--light {spec}"))?;
     }
@@ -121,6 +120,36 @@ fn apply_overrides(solved: &Solved, args: &Args, spaces: &Spaces, look: &mut Loo
         look.set_gain(manifest, name, gain).with_context(|| format!("--gain {spec}"))?;
     }
     Ok(())
+}
+
+/// `R,G,B` (linear, in the working space) or `KELVINK[,TINT]` (a black body, Δuv off the locus).
+fn parse_light(value: &str) -> anyhow::Result<Emit> {
+    let parts: Vec<&str> = value.split(',').map(str::trim).collect();
+    if let Some(kelvin) = parts[0].strip_suffix(['K', 'k']) {
+        let kelvin: f32 = kelvin.parse().with_context(|| format!("{:?} is not a temperature like 3200K", parts[0]))?;
+        let tint: f32 = match parts.get(1..) {
+            Some([]) | None => 0.0,
+            Some([tint]) => tint.parse().with_context(|| format!("the tint {tint:?} is not a number"))?,
+            Some(_) => bail!("a temperature takes at most a tint: KELVINK[,TINT]"),
+        };
+        if !(1667.0..=25000.0).contains(&kelvin) || !tint.is_finite() {
+            bail!("the temperature must be 1667–25000 K with a finite tint");
+        }
+        return Ok(Emit::Temperature { kelvin, tint, intensity: 1.0 });
+    }
+    let numbers: Vec<f32> = parts
+        .iter()
+        .map(|v| v.parse::<f32>())
+        .collect::<Result<_, _>>()
+        .context("colours are three numbers, R,G,B, or a temperature, 3200K")?;
+    let colour: [f32; 3] = numbers.try_into().map_err(|_| anyhow::anyhow!("give three numbers, R,G,B"))?;
+    if colour.iter().any(|v| !v.is_finite() || *v < 0.0) {
+        bail!("colours must be finite and non-negative");
+    }
+    if colour.iter().any(|v| *v > 2.0) && colour.iter().all(|v| v.fract() == 0.0) {
+        tracing::warn!(?colour, "whole numbers above 2 look like 8-bit values; --light takes linear colours, about 0–1 (255,128,50 is 1,0.5,0.2 at 8 bits before linearising)");
+    }
+    Ok(Emit::Rgb(colour))
 }
 
 fn split_assignment<'a>(spec: &'a str, flag: &str, form: &str) -> anyhow::Result<(&'a str, &'a str)> {

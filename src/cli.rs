@@ -287,7 +287,7 @@ pub struct RelightArgs {
     #[arg(short, long)]
     pub output: PathBuf,
     /// A fixture's new colour, NAME=R,G,B (linear, in the working space; 0,0,0 removes the
-    /// light) or NAME=3200K[,TINT] (a black body, Δuv tint); repeatable. Fixtures not named keep
+    /// light), or NAME=3200K or NAME=3200K,TINT (a black body, Δuv tint); repeatable. Fixtures not named keep
     /// their frame colour.
     #[arg(long = "light", value_name = "NAME=R,G,B|NAME=3200K")]
     pub lights: Vec<String>,

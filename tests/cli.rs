@@ -95,7 +95,7 @@ fn demo_writes_the_whole_job() {
 }
 
 /// `--light NAME=3200K[,TINT]` is the black body the manifest's `{"kelvin": …}` is (computed
-/// here through the config's XYZ); whole numbers above 2 are warned about as 8-bit values; an
+/// here through the config's XYZ); whole numbers from 3 to 255 are warned about as 8-bit values; an
 /// unknown `--look` lists the file's looks and the closest.
 #[test]
 fn relight_takes_temperatures_warns_of_8_bit_colours_and_lists_the_looks() {

@@ -146,8 +146,8 @@ fn parse_light(value: &str) -> anyhow::Result<Emit> {
     if colour.iter().any(|v| !v.is_finite() || *v < 0.0) {
         bail!("colours must be finite and non-negative");
     }
-    if colour.iter().any(|v| *v > 2.0) && colour.iter().all(|v| v.fract() == 0.0) {
-        tracing::warn!(?colour, "whole numbers above 2 look like 8-bit values; --light takes linear colours, about 0–1 (255,128,50 is 1,0.5,0.2 at 8 bits before linearising)");
+    if colour.iter().any(|v| *v > 2.0) && colour.iter().all(|v| v.fract() == 0.0 && *v <= 255.0) {
+        tracing::warn!(?colour, "whole numbers from 3 to 255 look like 8-bit values; --light takes linear colours, about 0–1 (255,128,50 is 1,0.5,0.2 at 8 bits before linearising)");
     }
     Ok(Emit::Rgb(colour))
 }

@@ -56,6 +56,44 @@ impl SolveFlags {
     }
 }
 
+/// What `ingest` and `watch` share: how to solve and which looks to add.
+#[derive(Debug, Clone, Args)]
+pub struct IngestFlags {
+    /// Looks to add as USD variants and previews (schemas/looks.schema.json). For `watch`: the
+    /// looks of every set that holds no looks.json of its own beside its manifest.
+    #[arg(long, value_name = "LOOKS.json")]
+    pub looks: Option<PathBuf>,
+    #[command(flatten)]
+    pub solve: SolveFlags,
+}
+
+impl IngestFlags {
+    /// The library's options these flags ask for.
+    pub fn options(&self) -> symlight_ingest::IngestOptions {
+        symlight_ingest::IngestOptions { solve: self.solve.options(false), looks: self.looks.clone() }
+    }
+}
+
+impl SolveFlags {
+    /// These flags as `symlight ingest` arguments (what a farm job runs).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        if let Some(space) = &self.working_space {
+            args.extend(["--working-space".to_string(), space.clone()]);
+        }
+        for (set, flag) in [
+            (self.allow_non_finite, "--allow-non-finite"),
+            (self.no_align, "--no-align"),
+            (self.no_denoise, "--no-denoise"),
+        ] {
+            if set {
+                args.push(flag.to_string());
+            }
+        }
+        args
+    }
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Solve a capture: frames → β per fixture and the reflectance image, in one EXR.
@@ -76,14 +114,12 @@ pub enum Command {
     Ingest {
         /// The capture manifest.
         manifest: PathBuf,
-        /// The folder that receives NAME/NAME.exr, NAME.usda and previews.
+        /// The folder that receives NAME/NAME.exr, NAME.usda and previews (NAME/ is replaced
+        /// as a whole).
         #[arg(long)]
         out: PathBuf,
-        /// Looks to add as USD variants and previews (schemas/looks.schema.json).
-        #[arg(long, value_name = "LOOKS.json")]
-        looks: Option<PathBuf>,
         #[command(flatten)]
-        solve: SolveFlags,
+        ingest: IngestFlags,
     },
     /// Watch set storage and ingest every capture set exactly once per content (into OUT/NAME/).
     Watch(WatchArgs),
@@ -91,7 +127,9 @@ pub enum Command {
     Status {
         /// The watcher's output folder.
         out: PathBuf,
-        /// Print JSON: {"sets": [{"name", "hash", "state", "attempts", "completed", "job", "job_state"}, ...]}.
+        /// Print JSON: {"watcher": {"pid", "alive", "last_scan_at", "version", ...}, "sets": [{"name",
+        /// "hash", "state", "source", "queued_at", "started_at", "finished_at", "duration_s",
+        /// "attempts", "completed", "job", "job_state"}, ...]}.
         #[arg(long)]
         json: bool,
     },
@@ -210,6 +248,8 @@ pub struct WatchArgs {
     /// Where outputs, the journal and the status go.
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub ingest: IngestFlags,
     /// Poll every SECS seconds instead of using file events (default 1 s when given bare;
     /// automatic on NFS, SMB/CIFS and FUSE).
     #[arg(long, value_name = "SECS", num_args = 0..=1, default_missing_value = "1")]
@@ -320,16 +360,27 @@ pub struct RelightArgs {
     pub working_space: Option<String>,
 }
 
+/// Logs on stderr: warnings and errors, plus the watcher's one line per finished set, by
+/// default; colour only when stderr is a terminal and `NO_COLOR` is unset (no escape codes in a
+/// log file or the journal of a systemd unit).
 pub fn init_logging(cli: &Cli) {
+    use std::io::IsTerminal;
+    let sets = symlight_watcher::SETS_TARGET;
     let level = match (cli.quiet, cli.verbose) {
-        (true, _) => "error",
-        (false, 0) => "warn",
-        (false, 1) => "info",
-        (false, _) => "debug",
+        (true, _) => "error".to_string(),
+        (false, 0) => format!("warn,{sets}=info"),
+        (false, 1) => "info".to_string(),
+        (false, _) => "debug".to_string(),
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+    let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(colour)
+        .with_target(false)
+        .init();
 }
 
 /// A finite number above 0 (`--white`, exposures, reflectances): 0, NaN, `inf` and overflowing

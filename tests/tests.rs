@@ -16,3 +16,4 @@ mod path_traced;
 mod physics;
 mod usd;
 mod watch;
+mod watch_policy;

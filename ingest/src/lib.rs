@@ -8,8 +8,8 @@
 //!
 //! Writes `DIR/`: `<name>.exr` (solved), `<name>.capture.json` (the manifest as given),
 //! `<name>.png` (the captured look), `<name>.<look>.png` per look, `<name>.beta.png`, and last
-//! `<name>.usda` (the light rig), so a rig on disk means a complete ingest. Every file is written
-//! to a temporary name and renamed into place.
+//! `<name>.usda` (the light rig), so a rig on disk means a complete ingest. [`ingest`] writes
+//! the whole folder beside its place and swaps it in; the watcher stages and commits its own.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -75,6 +75,11 @@ pub struct IngestOptions {
 
 /// Ingest `manifest` into `out/<name>/`, with the default colour system; returns that folder.
 ///
+/// The folder is replaced as a unit: the job writes into a hidden staging folder beside it,
+/// which is renamed into place only when every output is written, so no file of an earlier run
+/// (a look no longer in the looks file) survives beside the new rig, and a failed ingest leaves
+/// the earlier one untouched.
+///
 /// ```no_run
 /// use symlight_ingest::{ingest, IngestOptions};
 ///
@@ -85,9 +90,37 @@ pub struct IngestOptions {
 /// ```
 pub fn ingest(manifest: &Path, out: &Path, options: &IngestOptions) -> Result<PathBuf> {
     let capture = Capture::load(manifest)?;
-    let dir = out.join(&capture.manifest.name);
-    ingest_into(manifest, &dir, options, default_system()?.as_ref())?;
+    let name = &capture.manifest.name;
+    let dir = out.join(name);
+    let io_error = |path: &Path, e| symlight_core::Error::Io { path: path.to_path_buf(), source: e };
+    std::fs::create_dir_all(out).map_err(|e| io_error(out, e))?;
+    let staging = out.join(format!(".{name}.staging-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&staging);
+    if let Err(e) = ingest_into(manifest, &staging, options, default_system()?.as_ref()) {
+        let _ = std::fs::remove_dir_all(&staging);
+        return Err(e);
+    }
+    swap_in(&staging, &dir).map_err(|e| io_error(&dir, e))?;
     Ok(dir)
+}
+
+/// Put the folder `staging` in the place of `dir` (two renames: the old folder aside, the new
+/// one in; the old one is then removed): a reader sees the old folder, for an instant none, or
+/// the new one, never a mix of the two.
+fn swap_in(staging: &Path, dir: &Path) -> std::io::Result<()> {
+    if !dir.exists() {
+        return std::fs::rename(staging, dir);
+    }
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let old = dir.with_file_name(format!(".{name}.old-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&old);
+    std::fs::rename(dir, &old)?;
+    if let Err(e) = std::fs::rename(staging, dir) {
+        let _ = std::fs::rename(&old, dir);
+        let _ = std::fs::remove_dir_all(staging);
+        return Err(e);
+    }
+    std::fs::remove_dir_all(&old)
 }
 
 /// The per-capture job, writing every output into `dir` (the watcher's staging folder, or

@@ -10,16 +10,12 @@ mod relight;
 mod solve;
 mod watch;
 
-use symlight_ingest::IngestOptions;
-
 use crate::cli::Command;
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Solve { manifest, output, lights, solve } => solve::run(&manifest, &output, &solve.options(lights)),
-        Command::Ingest { manifest, out, looks, solve } => {
-            ingest::run(&manifest, &out, &IngestOptions { solve: solve.options(false), looks })
-        }
+        Command::Ingest { manifest, out, ingest } => ingest::run(&manifest, &out, &ingest.options()),
         Command::Relight(args) => relight::run(&args),
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {
             edit::run(&solved, &ops, edits.as_deref(), import_beta.as_deref(), fixture.as_deref(), &output)

@@ -7,13 +7,13 @@
 //! transition is journaled before it is acted on, so a crash between any two steps resumes.
 
 use std::collections::{HashSet, VecDeque};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
 use crate::executor::{Executor, Polled, Submission};
 use crate::journal::{Entry, JobId, JobState, Journal, Record, State};
-use crate::outputs::{clean_staging, commit, fail, prepare_staging, recover, submission};
+use crate::outputs::{clean_staging, commit, fail, prepare_staging, recover, submission, supersede, SETS_TARGET};
 use crate::scan::{Found, Scanner};
 use crate::{Config, Progress, Result};
 
@@ -22,6 +22,8 @@ struct Ready {
     name: String,
     hash: String,
     manifest: PathBuf,
+    /// The looks file it is ingested with.
+    looks: Option<PathBuf>,
     /// Not before (a retry's backoff).
     after: Option<Instant>,
 }
@@ -107,34 +109,50 @@ impl<'a> Dispatcher<'a> {
     fn decide(&mut self, found: Found) -> Result<()> {
         match found {
             Found::Waiting => Ok(()),
-            Found::Ready { name, hash, manifest } => {
+            Found::Ready { name, hash, manifest, looks } => {
                 let key = (name.clone(), hash.clone());
                 if self.active.contains(&key) {
                     return Ok(());
                 }
+                let looks = looks.or_else(|| self.config.looks.clone());
                 match self.journal.get(&name, &hash).cloned() {
-                    Some(Entry { state: State::Done | State::Failed, .. }) => {}
+                    Some(Entry { state: State::Done | State::Failed | State::Superseded, .. }) => {}
                     Some(entry) if entry.state == State::Running && self.farm => {
-                        self.follow_earlier(Ready { name, hash, manifest, after: None }, &entry);
+                        self.follow_earlier(Ready { name, hash, manifest, looks, after: None }, &entry);
                         self.active.insert(key);
                     }
                     _ => {
-                        self.journal.record(Record::new(&name, &hash, State::Queued))?;
+                        if let Some(owner) = self.owner_elsewhere(&name, &manifest) {
+                            let reason = collision(&name, &owner, &manifest);
+                            return fail(&mut self.journal, &self.config.out, (&name, &hash, &manifest), &reason);
+                        }
+                        self.journal.record(Record::new(&name, &hash, State::Queued).from_source(&manifest))?;
                         self.active.insert(key);
-                        self.queue.push_back(Ready { name, hash, manifest, after: None });
+                        self.queue.push_back(Ready { name, hash, manifest, looks, after: None });
                     }
                 }
                 Ok(())
             }
-            Found::Bad { name, hash, reason } => {
+            Found::Bad { name, hash, reason, manifest } => {
                 let known = self.journal.get(&name, &hash).map(|e| e.state);
-                let settled = matches!(known, Some(State::Failed | State::Done));
+                let settled = matches!(known, Some(State::Failed | State::Done | State::Superseded));
                 if settled || self.active.contains(&(name.clone(), hash.clone())) {
                     return Ok(());
                 }
-                fail(&mut self.journal, &self.config.out, &name, &hash, &reason)
+                fail(&mut self.journal, &self.config.out, (&name, &hash, &manifest), &reason)
             }
         }
+    }
+
+    /// The manifest of another folder that already owns `name`: a version of it is done, queued
+    /// or running, and that manifest still exists (a set moved away frees its name).
+    fn owner_elsewhere(&self, name: &str, manifest: &Path) -> Option<PathBuf> {
+        let folder = manifest.parent();
+        self.journal
+            .entries()
+            .filter(|e| e.name == name && matches!(e.state, State::Done | State::Queued | State::Running))
+            .filter_map(|e| e.source.clone())
+            .find(|source| source.parent() != folder && source.exists())
     }
 
     /// A version an earlier run of the watcher submitted to the farm: follow its job (or, if
@@ -146,7 +164,14 @@ impl<'a> Dispatcher<'a> {
             return;
         };
         tracing::info!(set = %ready.name, job = %job.id, "following a job submitted before a restart");
-        let submission = submission(&self.staging_root, &ready.name, &ready.hash, &ready.manifest, entry.attempts);
+        let submission = submission(
+            &self.staging_root,
+            &ready.name,
+            &ready.hash,
+            &ready.manifest,
+            ready.looks.as_deref(),
+            entry.attempts,
+        );
         self.in_flight.push(InFlight { hash: ready.hash, id: job.id.clone(), submission, state: entry.job_state });
     }
 
@@ -164,7 +189,8 @@ impl<'a> Dispatcher<'a> {
 
     fn submit_one(&mut self, ready: Ready) -> Result<()> {
         let attempt = self.journal.get(&ready.name, &ready.hash).map_or(0, |e| e.attempts) + 1;
-        let job = submission(&self.staging_root, &ready.name, &ready.hash, &ready.manifest, attempt);
+        let job =
+            submission(&self.staging_root, &ready.name, &ready.hash, &ready.manifest, ready.looks.as_deref(), attempt);
         // A job submitted under this tag just before a crash is followed, not submitted twice.
         let found = if self.farm { self.executor.find(&job.tag) } else { None };
         let submitted = match found {
@@ -176,7 +202,7 @@ impl<'a> Dispatcher<'a> {
                 self.journal.record(Record {
                     job: Some(JobId::new(self.executor.name(), &id)),
                     job_state: Some(JobState::Submitted),
-                    ..Record::new(&ready.name, &ready.hash, State::Running)
+                    ..Record::new(&ready.name, &ready.hash, State::Running).from_source(&ready.manifest)
                 })?;
                 tracing::info!(set = %ready.name, hash = %ready.hash, job = %id, executor = self.executor.name(), "submitted");
                 let state = Some(JobState::Submitted);
@@ -205,7 +231,8 @@ impl<'a> Dispatcher<'a> {
                 Polled::Failed(reason) => {
                     let name = job.submission.name;
                     let attempt = self.journal.get(&name, &job.hash).map_or(1, |e| e.attempts);
-                    let ready = Ready { name, hash: job.hash, manifest: job.submission.manifest, after: None };
+                    let (manifest, looks) = (job.submission.manifest, job.submission.looks);
+                    let ready = Ready { name, hash: job.hash, manifest, looks, after: None };
                     self.retry_or_fail(ready, attempt, reason)?;
                 }
             }
@@ -231,15 +258,19 @@ impl<'a> Dispatcher<'a> {
     fn commit_job(&mut self, job: InFlight) -> Result<()> {
         let name = job.submission.name.clone();
         self.active.remove(&(name.clone(), job.hash.clone()));
+        let source = job.submission.manifest.as_path();
         match commit(&job.submission.staging, &self.config.out, &name, &job.hash) {
             Ok(()) => {
-                tracing::info!(set = %name, hash = %job.hash, "ingested");
                 self.journal.record(Record {
                     job_state: Some(JobState::Succeeded),
-                    ..Record::new(&name, &job.hash, State::Done)
-                })
+                    ..Record::new(&name, &job.hash, State::Done).from_source(source)
+                })?;
+                let seconds = self.journal.get(&name, &job.hash).and_then(|e| e.duration_s).unwrap_or(0.0);
+                tracing::info!(target: SETS_TARGET, set = %name, hash = %job.hash, source = %source.display(),
+                    seconds, "ingested");
+                supersede(&mut self.journal, &self.config.out, &name, source)
             }
-            Err(reason) => fail(&mut self.journal, &self.config.out, &name, &job.hash, &reason.to_string()),
+            Err(reason) => fail(&mut self.journal, &self.config.out, (&name, &job.hash, source), &reason.to_string()),
         }
     }
 
@@ -253,7 +284,7 @@ impl<'a> Dispatcher<'a> {
             self.journal.record(Record {
                 error: Some(reason),
                 job_state: Some(JobState::Retrying),
-                ..Record::new(&ready.name, &ready.hash, State::Queued)
+                ..Record::new(&ready.name, &ready.hash, State::Queued).from_source(&ready.manifest)
             })?;
             ready.after = Some(Instant::now() + wait);
             self.queue.push_back(ready);
@@ -261,6 +292,19 @@ impl<'a> Dispatcher<'a> {
         }
         self.active.remove(&(ready.name.clone(), ready.hash.clone()));
         let reason = if self.farm { format!("{reason}\n(failed {attempt} time(s); no retries left)") } else { reason };
-        fail(&mut self.journal, &config.out, &ready.name, &ready.hash, &reason)
+        fail(&mut self.journal, &config.out, (&ready.name, &ready.hash, &ready.manifest), &reason)
     }
+}
+
+/// Why a set naming a capture another folder owns is refused.
+fn collision(name: &str, owner: &Path, manifest: &Path) -> String {
+    let folder = |m: &Path| m.parent().map_or_else(|| m.display().to_string(), |d| d.display().to_string());
+    format!(
+        "the name {name:?} (in {}) is already ingested from {}: a set's name belongs to one folder, \
+         and a new version of it must come from there. Give this set its own \"name\", or remove \
+         {} from the watched folder first.",
+        manifest.display(),
+        folder(owner),
+        folder(owner)
+    )
 }

@@ -88,6 +88,8 @@ pub struct Submission {
     pub manifest: PathBuf,
     /// An empty folder for the outputs (`staging/<name>/`), on storage the executor's hosts see.
     pub staging: PathBuf,
+    /// The looks file to ingest with: the set's own `looks.json`, else the watcher's default.
+    pub looks: Option<PathBuf>,
 }
 
 /// Starts ingests and reports their states.
@@ -128,7 +130,7 @@ impl Executor for Local {
         self.states.lock().expect("job states").insert(id.clone(), Polled::Running);
         let (runner, states, submission, key) = (self.job.clone(), self.states.clone(), job.clone(), id.clone());
         std::thread::spawn(move || {
-            let state = match runner.run(&submission.manifest, &submission.staging) {
+            let state = match runner.run(&submission) {
                 Ok(()) => Polled::Succeeded,
                 Err(e) => Polled::Failed(error_chain(e.as_ref())),
             };
@@ -204,6 +206,9 @@ impl FarmFiles {
             "--out".into(),
             staging_parent.to_string_lossy().into_owned(),
         ]);
+        if let Some(looks) = &job.looks {
+            command.extend(["--looks".into(), looks.to_string_lossy().into_owned()]);
+        }
         let mut text = String::from("#!/bin/sh\n");
         for line in header {
             text.push_str(line);

@@ -23,6 +23,9 @@ pub enum State {
     Done,
     /// Ingest failed; ERROR.txt says why.
     Failed,
+    /// Failed once, then a later version of the same set (same name or source folder) was
+    /// ingested: the failure no longer stands.
+    Superseded,
 }
 
 /// A job as the journal names it: which executor ran it, and that executor's id for it.
@@ -114,12 +117,32 @@ pub struct Record {
     /// Where that job is.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub job_state: Option<JobState>,
+    /// The manifest the version was found at (journals before 0.1 do not have it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<PathBuf>,
+    /// When it was journaled, RFC 3339 UTC ([`crate::clock`]); stamped by [`Journal::record`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub at: Option<String>,
 }
 
 impl Record {
     /// A record with no job details.
     pub fn new(name: &str, hash: &str, state: State) -> Self {
-        Record { name: name.into(), hash: hash.into(), state, error: None, job: None, job_state: None }
+        Record {
+            name: name.into(),
+            hash: hash.into(),
+            state,
+            error: None,
+            job: None,
+            job_state: None,
+            source: None,
+            at: None,
+        }
+    }
+
+    /// This record, naming the manifest it is about.
+    pub fn from_source(self, source: &Path) -> Self {
+        Record { source: Some(source.to_path_buf()), ..self }
     }
 }
 
@@ -145,6 +168,16 @@ pub struct Entry {
     /// That job's latest state.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub job_state: Option<JobState>,
+    /// The manifest it was found at.
+    pub source: Option<PathBuf>,
+    /// When it was first queued (or failed without being queued).
+    pub queued_at: Option<String>,
+    /// When its latest attempt started.
+    pub started_at: Option<String>,
+    /// When it last finished (done or failed).
+    pub finished_at: Option<String>,
+    /// Seconds from the latest start to that finish.
+    pub duration_s: Option<f64>,
 }
 
 /// The journal of one output folder.
@@ -197,8 +230,9 @@ impl Journal {
         Ok(entries)
     }
 
-    /// Append a record durably (write + fsync) and apply it.
-    pub fn record(&mut self, record: Record) -> Result<()> {
+    /// Append a record durably (write + fsync) and apply it, stamped with the time.
+    pub fn record(&mut self, mut record: Record) -> Result<()> {
+        record.at.get_or_insert_with(crate::clock::now);
         let mut line = serde_json::to_string(&record).expect("records serialise");
         line.push('\n');
         self.file.write_all(line.as_bytes()).map_err(|e| Error::io(&self.path, e))?;
@@ -240,8 +274,19 @@ fn apply(entries: &mut BTreeMap<(String, String), Entry>, record: &Record) {
         error: None,
         job: None,
         job_state: None,
+        source: None,
+        queued_at: None,
+        started_at: None,
+        finished_at: None,
+        duration_s: None,
     });
     entry.state = record.state;
+    if record.source.is_some() {
+        entry.source = record.source.clone();
+    }
+    if entry.queued_at.is_none() {
+        entry.queued_at = record.at.clone();
+    }
     // A start is a Running record for a new job (local runs before job ids: every Running).
     let new_job = record.job.is_none() || record.job != entry.job;
     if record.job.is_some() {
@@ -251,13 +296,27 @@ fn apply(entries: &mut BTreeMap<(String, String), Entry>, record: &Record) {
         entry.job_state = record.job_state;
     }
     match record.state {
-        State::Running if new_job => entry.attempts += 1,
-        State::Running => {}
-        State::Done => {
-            entry.completed += 1;
-            entry.error = None;
+        State::Running if new_job => {
+            entry.attempts += 1;
+            entry.started_at = record.at.clone();
+            entry.finished_at = None;
+            entry.duration_s = None;
         }
-        State::Failed => entry.error = record.error.clone(),
+        State::Running => {}
+        State::Done | State::Failed => {
+            if record.state == State::Done {
+                entry.completed += 1;
+                entry.error = None;
+            } else {
+                entry.error = record.error.clone();
+            }
+            entry.finished_at = record.at.clone();
+            let seconds = |t: &Option<String>| t.as_deref().and_then(crate::clock::parse);
+            entry.duration_s = seconds(&entry.started_at)
+                .zip(seconds(&entry.finished_at))
+                .map(|(start, end)| ((end - start).max(0.0) * 1000.0).round() / 1000.0);
+        }
+        State::Superseded => {}
         State::Queued => {
             if record.error.is_some() {
                 entry.error = record.error.clone();

@@ -30,12 +30,14 @@
 //! The loop itself is [`watch`]: each tick runs the dispatcher's steps (scan and decide,
 //! submit, follow and commit) and reports [`Progress`] to the caller, which renders it.
 
+pub mod clock;
 mod discovery;
 mod dispatcher;
 pub mod executor;
 pub mod journal;
 pub mod opencue;
 mod outputs;
+pub mod presence;
 pub mod scan;
 pub mod slurm;
 
@@ -49,6 +51,7 @@ use std::time::Duration;
 use discovery::{network_filesystem, start_watching};
 use dispatcher::Dispatcher;
 use executor::Executor;
+pub use outputs::SETS_TARGET;
 
 /// What can go wrong running the watcher (a set's own failure is not an error: it is journaled).
 #[derive(Debug, thiserror::Error)]
@@ -89,9 +92,10 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// The work done per ready set version, by the [`executor::Local`] executor.
 pub trait Job: Send + Sync {
-    /// Ingest `manifest`, writing every output into `staging` (an empty folder). The error
-    /// and its causes become the set's failure ([`executor::error_chain`]).
-    fn run(&self, manifest: &Path, staging: &Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>>;
+    /// Ingest `job.manifest` (with `job.looks`), writing every output into `job.staging` (an
+    /// empty folder). The error and its causes become the set's failure
+    /// ([`executor::error_chain`]).
+    fn run(&self, job: &executor::Submission) -> Result<(), Box<dyn std::error::Error + Send + Sync>>;
 }
 
 /// How to watch.
@@ -115,6 +119,8 @@ pub struct Config {
     pub retries: u32,
     /// The wait before the first resubmission; it doubles for each further one.
     pub retry_backoff: Duration,
+    /// The looks file for sets that hold none of their own ([`scan::LOOKS_FILE`]).
+    pub looks: Option<PathBuf>,
 }
 
 /// The file in an output folder that names the version it holds.
@@ -154,6 +160,7 @@ pub fn watch(
 ) -> Result<()> {
     fs::create_dir_all(&config.out).map_err(|e| Error::io(&config.out, e))?;
     let mut dispatcher = Dispatcher::open(config, executor.clone())?;
+    let mut heartbeat = presence::Heartbeat::start(&config.out, &config.root);
     let (events_tx, events) = mpsc::channel::<()>();
     let poll = config.poll.or_else(|| network_filesystem(&config.root).then_some(Duration::from_millis(500)));
     let _watcher = start_watching(&config.root, poll, events_tx)?;
@@ -164,6 +171,7 @@ pub fn watch(
         let stopping = stop.load(Ordering::SeqCst);
         if !stopping {
             dispatcher.scan()?;
+            heartbeat.scanned();
             dispatcher.submit()?;
         }
         dispatcher.follow()?;
@@ -178,6 +186,7 @@ pub fn watch(
         while events.try_recv().is_ok() {}
         progress(&dispatcher.progress());
     }
+    heartbeat.stopped();
     tracing::info!(in_flight = dispatcher.in_flight(), "stopped");
     Ok(())
 }

@@ -10,7 +10,14 @@ use crate::journal::{Journal, Record, State};
 use crate::{Error, Result, HASH_FILE};
 
 /// The job for attempt `attempt` of a set version: its tag and staging folder.
-pub(crate) fn submission(staging_root: &Path, name: &str, hash: &str, manifest: &Path, attempt: u32) -> Submission {
+pub(crate) fn submission(
+    staging_root: &Path,
+    name: &str,
+    hash: &str,
+    manifest: &Path,
+    looks: Option<&Path>,
+    attempt: u32,
+) -> Submission {
     let tag: String = format!("symlight-{name}-{hash}-{attempt}")
         .chars()
         .map(|c| if c.is_ascii_alphanumeric() || "._-".contains(c) { c } else { '_' })
@@ -20,6 +27,7 @@ pub(crate) fn submission(staging_root: &Path, name: &str, hash: &str, manifest: 
         name: name.to_string(),
         manifest: manifest.to_path_buf(),
         staging: staging_root.join(format!("{name}-{hash}")).join(name),
+        looks: looks.map(Path::to_path_buf),
     }
 }
 
@@ -30,15 +38,54 @@ pub(crate) fn prepare_staging(staging: &Path) -> Result<(), ExecutorError> {
     fs::create_dir_all(staging).map_err(|e| ExecutorError::io(staging, e))
 }
 
-/// Fail a set version: `OUT/<name>/ERROR.txt` says why, and the journal records it.
-pub(crate) fn fail(journal: &mut Journal, out: &Path, name: &str, hash: &str, reason: &str) -> Result<()> {
-    tracing::warn!(set = %name, reason = %reason, "set failed");
+/// Fail a set version found at `source`: `OUT/<name>/ERROR.txt` says why, and the journal
+/// records it.
+pub(crate) fn fail(
+    journal: &mut Journal,
+    out: &Path,
+    (name, hash, source): (&str, &str, &Path),
+    reason: &str,
+) -> Result<()> {
+    tracing::warn!(target: SETS_TARGET, set = %name, source = %source.display(), reason = %reason, "set failed");
     let dir = out.join(name);
     fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let error_file = dir.join("ERROR.txt");
-    symlight_core::io::write_text(&error_file, &format!("{name} (version {hash}) failed:\n{reason}\n"))
+    let text = format!("{name} (version {hash}, from {}) failed:\n{reason}\n", source.display());
+    symlight_core::io::write_text(&error_file, &text)
         .map_err(|e| Error::io(&error_file, std::io::Error::other(e.to_string())))?;
-    journal.record(Record { error: Some(reason.into()), ..Record::new(name, hash, State::Failed) })
+    journal.record(Record { error: Some(reason.into()), ..Record::new(name, hash, State::Failed).from_source(source) })
+}
+
+/// The tracing target of the one line per finished set the watcher logs by default.
+pub const SETS_TARGET: &str = "symlight_watcher::sets";
+
+/// After `source`'s version was committed as `name`: earlier failures of the same set (the
+/// same source, or the same name from an unknown or the same source) no longer stand. They are
+/// journaled superseded, and an `ERROR.txt` they left under another name is removed when it
+/// is about `source` (a manifest that did not parse is filed under its folder's name; a refused
+/// set under the name it asked for).
+pub(crate) fn supersede(journal: &mut Journal, out: &Path, name: &str, source: &Path) -> Result<()> {
+    let stale: Vec<(String, String)> = journal
+        .entries()
+        .filter(|e| e.state == State::Failed)
+        .filter(|e| match &e.source {
+            Some(s) => s == source,
+            None => e.name == name,
+        })
+        .map(|e| (e.name.clone(), e.hash.clone()))
+        .collect();
+    let from = format!("from {})", source.display());
+    for (other, hash) in stale {
+        journal.record(Record::new(&other, &hash, State::Superseded).from_source(source))?;
+        let dir = out.join(&other);
+        let error = dir.join("ERROR.txt");
+        let ours = fs::read_to_string(&error).is_ok_and(|t| t.lines().next().is_some_and(|l| l.contains(&from)));
+        if other != name && ours {
+            let _ = fs::remove_file(&error);
+            let _ = fs::remove_dir(&dir); // only if nothing else is there
+        }
+    }
+    Ok(())
 }
 
 /// Move a finished job's outputs (`staging`) into place as `OUT/<name>/`, keeping any previous
@@ -52,6 +99,10 @@ pub(crate) fn commit(staging: &Path, out: &Path, name: &str, hash: &str) -> Resu
     fs::write(&hash_file, hash).map_err(|e| Error::io(&hash_file, e))?;
     sync_dir(staging);
     let target = out.join(name);
+    if only_an_error(&target) {
+        // A failure's ERROR.txt and nothing else: not a version worth keeping.
+        fs::remove_dir_all(&target).map_err(|e| Error::io(&target, e))?;
+    }
     if target.exists() {
         let versions = out.join(".symlight").join("versions").join(name);
         fs::create_dir_all(&versions).map_err(|e| Error::io(&versions, e))?;
@@ -66,6 +117,13 @@ pub(crate) fn commit(staging: &Path, out: &Path, name: &str, hash: &str) -> Resu
         let _ = fs::remove_dir_all(parent);
     }
     Ok(())
+}
+
+/// Whether `dir` is a folder holding only a failure's `ERROR.txt`.
+fn only_an_error(dir: &Path) -> bool {
+    let Ok(entries) = fs::read_dir(dir) else { return false };
+    let names: Vec<_> = entries.flatten().map(|e| e.file_name()).collect();
+    names.len() == 1 && names[0] == "ERROR.txt"
 }
 
 fn sync_dir(dir: &Path) {

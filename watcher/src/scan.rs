@@ -14,10 +14,10 @@ use symlight_core::manifest::Capture;
 /// What a scan found about one manifest.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Found {
-    /// Stable and complete: ingest this version.
-    Ready { name: String, hash: String, manifest: PathBuf },
+    /// Stable and complete: ingest this version (with the set's own looks file, if it has one).
+    Ready { name: String, hash: String, manifest: PathBuf, looks: Option<PathBuf> },
     /// Stable but unusable: fail it with this reason (retried when it changes).
-    Bad { name: String, hash: String, reason: String },
+    Bad { name: String, hash: String, reason: String, manifest: PathBuf },
     /// Still arriving.
     Waiting,
 }
@@ -60,7 +60,10 @@ impl Scanner {
                     if exclude.as_ref().is_none_or(|x| path.canonicalize().ok().as_ref() != Some(x)) {
                         stack.push(path);
                     }
-                } else if path.extension().is_some_and(|e| e == "json") && looks_like_manifest(&path) {
+                } else if path.extension().is_some_and(|e| e == "json")
+                    && path.file_name().is_some_and(|n| n != LOOKS_FILE)
+                    && looks_like_manifest(&path)
+                {
                     found.push(path);
                 }
             }
@@ -72,16 +75,12 @@ impl Scanner {
     /// Look at one manifest; `quiet` is how long it and its frames must be unchanged, `give_up`
     /// how long an incomplete set may stay unchanged before it is failed.
     pub fn check(&mut self, root: &Path, manifest: &Path, quiet: Duration, give_up: Duration) -> Found {
-        // A manifest too broken to name its set is reported under its folder's name.
-        let fallback_name = manifest
-            .parent()
-            .and_then(|d| d.file_name())
-            .or_else(|| manifest.file_stem())
-            .and_then(|s| s.to_str())
-            .unwrap_or("capture")
-            .to_string();
         let loaded = Capture::load(manifest);
+        // The set's looks file is part of the set: a change to it is a new version.
+        let looks = manifest.with_file_name(LOOKS_FILE);
+        let looks = looks.is_file().then_some(looks);
         let mut files = vec![manifest.to_path_buf()];
+        files.extend(looks.clone());
         let mut missing = Vec::new();
         if let Ok(capture) = &loaded {
             for k in 0..capture.manifest.frames.len() {
@@ -111,12 +110,12 @@ impl Scanner {
             return Found::Waiting;
         }
         let hash = seen.hash.get_or_insert_with(|| content_hash(&files)).clone();
-        let name = loaded.as_ref().map_or(fallback_name, |c| c.manifest.name.clone());
+        let name = loaded.as_ref().map_or_else(|_| fallback_name(manifest), |c| c.manifest.name.clone());
         if let Err(e) = escapes(root, manifest) {
-            return Found::Bad { name, hash, reason: e };
+            return Found::Bad { name, hash, reason: e, manifest: manifest.to_path_buf() };
         }
         match loaded {
-            Err(e) => Found::Bad { name, hash, reason: e.to_string() },
+            Err(e) => Found::Bad { name, hash, reason: e.to_string(), manifest: manifest.to_path_buf() },
             Ok(_) if !missing.is_empty() => {
                 if stable_for < give_up {
                     return Found::Waiting;
@@ -126,11 +125,42 @@ impl Scanner {
                     name,
                     hash,
                     reason: format!("frames still missing after {give_up:?}: {}", list.join(", ")),
+                    manifest: manifest.to_path_buf(),
                 }
             }
-            Ok(_) => Found::Ready { name, hash, manifest: manifest.to_path_buf() },
+            Ok(_) => Found::Ready { name, hash, manifest: manifest.to_path_buf(), looks },
         }
     }
+}
+
+/// The looks file a capture set may hold beside its manifest: its looks become the rig's
+/// variants and previews (instead of the watcher's `--looks`).
+pub const LOOKS_FILE: &str = "looks.json";
+
+/// The name a manifest that does not load is filed under: its `"name"` when the JSON parses
+/// and the name is one an output folder may have, else its folder's name.
+fn fallback_name(manifest: &Path) -> String {
+    let declared = fs::read(manifest)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| v.get("name")?.as_str().map(str::to_string))
+        .filter(|n| usable_name(n));
+    declared.unwrap_or_else(|| {
+        manifest
+            .parent()
+            .and_then(|d| d.file_name())
+            .or_else(|| manifest.file_stem())
+            .and_then(|s| s.to_str())
+            .unwrap_or("capture")
+            .to_string()
+    })
+}
+
+/// The capture schema's rule for names (`^[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}$`).
+fn usable_name(name: &str) -> bool {
+    let mut chars = name.chars();
+    let first = chars.next().is_some_and(|c| c.is_ascii_alphanumeric() || c == '_');
+    first && name.len() <= 128 && chars.all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c))
 }
 
 fn looks_like_manifest(path: &Path) -> bool {

@@ -41,6 +41,10 @@ pub struct SolveFlags {
     /// noise model (which takes out the noise the light colours amplify).
     #[arg(long)]
     pub no_denoise: bool,
+    /// Where a frame's own colour tags (EXR symlight:colorspace or chromaticities) contradict
+    /// the manifest's colour space, warn and read it in the manifest's space instead of failing.
+    #[arg(long)]
+    pub trust_manifest: bool,
 }
 
 impl SolveFlags {
@@ -52,6 +56,7 @@ impl SolveFlags {
             lights,
             align: !self.no_align,
             denoise: !self.no_denoise,
+            trust_manifest: self.trust_manifest,
         }
     }
 }
@@ -85,6 +90,7 @@ impl SolveFlags {
             (self.allow_non_finite, "--allow-non-finite"),
             (self.no_align, "--no-align"),
             (self.no_denoise, "--no-denoise"),
+            (self.trust_manifest, "--trust-manifest"),
         ] {
             if set {
                 args.push(flag.to_string());

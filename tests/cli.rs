@@ -153,3 +153,49 @@ fn relight_takes_temperatures_warns_of_8_bit_colours_and_lists_the_looks() {
         "{err}"
     );
 }
+
+/// #18 item 8: each mistake is answered with the name that was meant.
+#[test]
+fn errors_suggest_the_name_that_was_meant() {
+    let dir = temp();
+    let scene = symlight_core::scene::render(&symlight_core::scene::SceneSpec::two_fixtures(24, 16, 3));
+    let manifest = write_capture(dir.path(), &scene, &swap_pair(), &Default::default());
+    let solved = solve(&manifest);
+    let relight_with = |looks_text: &str| {
+        let looks = dir.path().join("looks.json");
+        std::fs::write(&looks, looks_text).unwrap();
+        let out = dir.path().join("out.exr");
+        fails(&symlight([
+            OsStr::new("relight"),
+            solved.as_os_str(),
+            "--looks".as_ref(),
+            looks.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+        ]))
+    };
+    let err = relight_with(r#"{"symlight": 1, "looks": {"warm": {"key": {"color": [1, 0.5, 0.2]}}}}"#);
+    assert!(err.contains(r#"did you mean "colour" for "color"?"#), "{err}");
+    let err = relight_with(r#"{"symlight": 1, "looks": {"warm": {"key": {"colour": "1,0.5,0.2"}}}}"#);
+    assert!(
+        err.contains("is a string, expected an array of 3 numbers or {\"kelvin\": …}") && err.contains("new colour"),
+        "{err}"
+    );
+    let text = std::fs::read_to_string(&manifest).unwrap().replacen("\"colorspace\"", "\"colourspace\"", 1);
+    std::fs::write(&manifest, text).unwrap();
+    let err = fails(&symlight([OsStr::new("solve"), manifest.as_os_str(), "-o".as_ref(), "x.exr".as_ref()]));
+    assert!(err.contains(r#"did you mean "colorspace" for "colourspace"?"#), "{err}");
+    for (alias, meant) in [("linear", "Linear Rec.709 (sRGB) or ACEScg"), ("srgb", "sRGB - Texture")] {
+        let out = dir.path().join("relit.exr");
+        let args = [
+            "relight".as_ref(),
+            solved.as_os_str(),
+            "--working-space".as_ref(),
+            alias.as_ref(),
+            "-o".as_ref(),
+            out.as_os_str(),
+        ];
+        let err = fails(&symlight(args));
+        assert!(err.contains(&format!("did you mean {meant}")), "{alias}: {err}");
+    }
+}

@@ -222,7 +222,7 @@ fn colour_errors_say_what_and_where() {
     fs::write(&manifest, text).unwrap();
     let stderr = fails(&symlight(solve_args));
     assert!(stderr.contains("capture.json: /colorspace: unknown colour space \"ACEScgg\""), "{stderr}");
-    assert!(stderr.contains("closest: ACEScg"), "{stderr}");
+    assert!(stderr.contains("closest by spelling: ACEScg"), "{stderr}");
     assert!(!out.exists());
 }
 
@@ -300,4 +300,45 @@ fn builtin_config_passes_ociocheck() {
     assert!(output.status.success(), "{stdout}{}", String::from_utf8_lossy(&output.stderr));
     assert!(stdout.contains("** Validation **\npassed"), "{stdout}");
     assert!(!stdout.contains("ERROR") && !stdout.contains("WARNING"), "{stdout}");
+}
+
+/// #18 item 1: frames tagged ACEScg under a manifest saying lin_rec709 are refused naming both
+/// (a warning with --trust-manifest), and `eval` compares files tagged in different spaces in
+/// the reference's space instead of comparing raw numbers.
+#[test]
+fn a_frame_tagged_against_its_manifest_is_refused_and_eval_converts_between_tagged_spaces() {
+    let dir = temp();
+    let scene = render(&SceneSpec::two_fixtures(32, 24, 9));
+    let manifest = write_capture(dir.path(), &scene, &swap_pair(), &Default::default());
+    let text = std::fs::read_to_string(&manifest).unwrap().replace("\"ACEScg\"", "\"lin_rec709\"");
+    std::fs::write(&manifest, text).unwrap();
+    let out = dir.path().join("solved.exr");
+    let solve = |extra: &[&str]| {
+        let mut args = vec!["solve".as_ref(), manifest.as_os_str(), "-o".as_ref(), out.as_os_str()];
+        args.extend(extra.iter().map(|a| std::ffi::OsStr::new(*a)));
+        symlight(args)
+    };
+    let error = fails(&solve(&[]));
+    assert!(error.contains("A.exr") && error.contains("ACEScg") && error.contains("Linear Rec.709"), "{error}");
+    assert!(error.contains("--trust-manifest") && error.contains("/colorspace"), "{error}");
+    assert!(!out.exists(), "no output after a refusal");
+    let trusted = solve(&["--trust-manifest"]);
+    succeeds(&trusted);
+    let stderr = String::from_utf8_lossy(&trusted.stderr);
+    assert!(stderr.contains("WARN") && stderr.contains("ACEScg"), "{stderr}");
+
+    // The same picture in two tagged spaces: converted, they agree; as raw numbers they do not.
+    let mut rec709 = scene.fixtures[0].clone();
+    LinearSpaces.convert_image(&mut rec709, "ACEScg", "lin_rec709").unwrap();
+    let (a, b) = (dir.path().join("acescg.exr"), dir.path().join("rec709.exr"));
+    io::write_rgb(&a, &scene.fixtures[0], &tag()).unwrap();
+    io::write_rgb(&b, &rec709, &Tag::linear(LinearSpace::Rec709)).unwrap();
+    let mean = |extra: &[&str]| {
+        let mut args = vec!["eval".as_ref(), a.as_os_str(), b.as_os_str(), "--json".as_ref()];
+        args.extend(extra.iter().map(|a| std::ffi::OsStr::new(*a)));
+        let stats: serde_json::Value = serde_json::from_str(&succeeds(&symlight(args))).unwrap();
+        stats["mean"].as_f64().unwrap()
+    };
+    assert!(mean(&[]) < 1e-3, "converted: {}", mean(&[]));
+    assert!(mean(&["--colorspace", "lin_rec709"]) > 1.0, "raw numbers: {}", mean(&["--colorspace", "lin_rec709"]));
 }

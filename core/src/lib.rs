@@ -89,6 +89,7 @@ pub mod looks;
 mod noise_estimate;
 mod noise_measure;
 mod separate;
+mod tags;
 
 // The pipeline.
 pub mod pipeline;

@@ -28,6 +28,7 @@ use crate::schedule::Schedule;
 use crate::separate::{separate_scaled, Separation};
 use crate::solve::solve;
 use crate::solved::Solved;
+use crate::tags;
 use crate::unmix::{planes, reflectance_variance, FrameNoise, View};
 
 /// Flicker gains closer to 1 than this are left alone.
@@ -53,11 +54,21 @@ pub struct SolveOptions {
     pub align: bool,
     /// Filter `S` by the noise model (`crate::denoise`) instead of keeping each pixel's solve.
     pub denoise: bool,
+    /// Where a frame's own colour tags (EXR `symlight:colorspace`, `chromaticities`) contradict
+    /// the space the manifest declares for it, warn and use the manifest's, instead of refusing.
+    pub trust_manifest: bool,
 }
 
 impl Default for SolveOptions {
     fn default() -> Self {
-        SolveOptions { allow_non_finite: false, working_space: None, lights: false, align: true, denoise: true }
+        SolveOptions {
+            allow_non_finite: false,
+            working_space: None,
+            lights: false,
+            align: true,
+            denoise: true,
+            trust_manifest: false,
+        }
     }
 }
 
@@ -125,7 +136,7 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
     let schedule = Schedule::compile(&resolved).map_err(|e| Error::manifest(&capture.path, e.to_string()))?;
     let mut frames = read_frames(capture, options)?;
     let frame_masks = clip_masks(capture, &frames);
-    let mixes_channels = to_capture_space(capture, system, &capture_space, &mut frames)?;
+    let mixes_channels = to_capture_space(capture, system, (&capture_space, options.trust_manifest), &mut frames)?;
     if capture.manifest.noise.is_none() {
         let white = frame_masks.as_ref().filter(|_| !mixes_channels).map(|(level, _)| *level);
         frames.measured_noise = measure_noise(&resolved, &frames, white);
@@ -247,7 +258,12 @@ fn clip_masks(capture: &Capture, frames: &Frames) -> Option<(f32, Vec<Vec<u8>>)>
 
 /// Convert every frame into the capture space; returns whether any conversion mixed channels
 /// (then one clipped channel taints all).
-fn to_capture_space(capture: &Capture, system: &dyn ColourSystem, target: &str, frames: &mut Frames) -> Result<bool> {
+fn to_capture_space(
+    capture: &Capture,
+    system: &dyn ColourSystem,
+    (target, trust_manifest): (&str, bool),
+    frames: &mut Frames,
+) -> Result<bool> {
     let manifest = &capture.manifest;
     let at_manifest = |pointer: &str, e: ColourError| Error::manifest(&capture.path, format!("{pointer}: {e}"));
     let mut mixes_channels = false;
@@ -258,6 +274,7 @@ fn to_capture_space(capture: &Capture, system: &dyn ColourSystem, target: &str, 
             None => ("/colorspace".to_string(), manifest.colorspace.as_str()),
         };
         let space = system.canonical(name).map_err(|e| at_manifest(&pointer, e))?;
+        tags::check_frame(path, &space, (&capture.path, &pointer), system, trust_manifest)?;
         if *eight_bit && system.is_linear(&space) {
             tracing::warn!(file = %path.display(), colorspace = %space,
                 "an 8-bit frame declared scene-linear ({pointer}): 8-bit files are almost always display-encoded (e.g. srgb_tx), and linear 8-bit bands in the shadows");

@@ -18,6 +18,15 @@ pub struct Chromaticities {
     pub white: [f64; 2],
 }
 
+impl Chromaticities {
+    /// Whether every primary and the white are within `tolerance` of `other`'s in x and y.
+    pub fn close_to(&self, other: &Chromaticities, tolerance: f64) -> bool {
+        [(self.red, other.red), (self.green, other.green), (self.blue, other.blue), (self.white, other.white)]
+            .iter()
+            .all(|(p, q)| (p[0] - q[0]).abs() < tolerance && (p[1] - q[1]).abs() < tolerance)
+    }
+}
+
 /// A scene-linear RGB space the core understands without OpenColorIO.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LinearSpace {
@@ -79,6 +88,12 @@ impl LinearSpace {
     /// Look a space up by a name or alias from [`Self::NAMES`].
     pub fn from_name(name: &str) -> Option<Self> {
         Self::NAMES.iter().find(|(n, _)| *n == name).map(|(_, s)| *s)
+    }
+
+    /// The space whose primaries and white are `c` (within 2e-3 in CIE xy: EXR stores them as
+    /// 32-bit floats, and writers round published values differently).
+    pub fn from_chromaticities(c: &Chromaticities) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.chromaticities().close_to(c, 2e-3))
     }
 
     /// The canonical name written into output files.

@@ -80,7 +80,54 @@ pub fn closest<'a>(name: &str, known: impl IntoIterator<Item = &'a str>) -> Vec<
     scored.into_iter().take(3).map(|(_, k)| k).collect()
 }
 
-fn edit_distance(a: &str, b: &str) -> usize {
+/// Names people write for a colour space that no config spells that way (normalised: lower
+/// case, letters and digits only), and the names of what they usually mean, likeliest first.
+const INFORMAL: &[(&[&str], &[&str])] = &[
+    (&["linear", "lin", "linearsrgb", "linear709", "linearrec709", "scenelinear709"], &["lin_rec709", "ACEScg"]),
+    (&["rec709", "bt709", "709", "itu709", "video"], &["lin_rec709", "srgb_tx"]),
+    (&["srgb", "srgbencoded", "srgbgamma"], &["srgb_tx", "lin_rec709"]),
+    (&["aces", "ap0", "linearap0"], &["ACES2065-1", "ACEScg"]),
+    (&["ap1", "linearap1"], &["ACEScg"]),
+    (&["awg", "awg3", "alexawidegamut", "arriwidegamut", "arri"], &["lin_awg3", "lin_awg4"]),
+    (&["awg4", "arriwidegamut4"], &["lin_awg4"]),
+    (&["sgamut3", "sgamut", "sony"], &["lin_sgamut3", "lin_sgamut3cine"]),
+    (&["rwg", "redwidegamut", "red"], &["lin_rwg"]),
+    (&["log", "acescc", "aceslog"], &["ACEScct"]),
+];
+
+/// The spaces an informal name (`linear`, `rec709`, `srgb`, ...) usually means, as names to
+/// look up; empty for any other name.
+pub fn informal_meanings(name: &str) -> &'static [&'static str] {
+    let key: String = name.chars().filter(char::is_ascii_alphanumeric).map(|c| c.to_ascii_lowercase()).collect();
+    INFORMAL.iter().find(|(keys, _)| keys.contains(&key.as_str())).map_or(&[], |(_, meant)| meant)
+}
+
+/// The error for a name no space, alias or role has: `meant` (what an informal name means,
+/// resolved to this system's names) first as "did you mean", then the closest by spelling
+/// among `known`; `source` says where it was looked up.
+pub(crate) fn unknown_space<'a>(
+    name: &str,
+    source: &str,
+    meant: Vec<String>,
+    known: impl IntoIterator<Item = &'a str>,
+) -> ColourError {
+    let near: Vec<String> = closest(name, known).into_iter().map(String::from).collect();
+    let hint = match meant.as_slice() {
+        [] => String::new(),
+        [one] => format!("; did you mean {one}?"),
+        [first @ .., last] => format!("; did you mean {} or {last}?", first.join(", ")),
+    };
+    let mut all = meant;
+    all.extend(near.iter().filter(|n| !all.contains(n)).cloned().collect::<Vec<_>>());
+    ColourError::UnknownSpace {
+        name: name.into(),
+        context: format!("{hint} {source}; closest by spelling: {}", near.join(", ")),
+        closest: all,
+    }
+}
+
+/// Levenshtein distance in characters.
+pub(crate) fn edit_distance(a: &str, b: &str) -> usize {
     let b: Vec<char> = b.chars().collect();
     let mut row: Vec<usize> = (0..=b.len()).collect();
     for (i, ca) in a.chars().enumerate() {
@@ -105,11 +152,12 @@ impl LinearSpaces {
     fn space(&self, name: &str) -> ColourResult<LinearSpace> {
         LinearSpace::from_name(name).ok_or_else(|| {
             let names: Vec<&str> = LinearSpace::NAMES.iter().map(|(n, _)| *n).collect();
-            ColourError::UnknownSpace {
-                name: name.into(),
-                context: format!("; without OpenColorIO the known linear spaces are {}", names.join(", ")),
-                closest: closest(name, names.iter().copied()).into_iter().map(String::from).collect(),
-            }
+            let meant = informal_meanings(name)
+                .iter()
+                .filter_map(|m| LinearSpace::from_name(m).map(|s| s.name().to_string()))
+                .collect();
+            let source = format!("(without OpenColorIO the known linear spaces are {})", names.join(", "));
+            unknown_space(name, &source, meant, names.iter().copied())
         })
     }
 }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::{closest, ColourError, ColourResult, ColourSystem};
+use super::{informal_meanings, unknown_space, ColourError, ColourResult, ColourSystem};
 use crate::{Error, Image, Result};
 
 /// The config symlight writes for itself (used when `$OCIO` is not set).
@@ -137,12 +137,14 @@ impl ColourSystem for Config {
         if !found.is_empty() {
             return Ok(found);
         }
-        let near = closest(name, self.spaces.iter().map(String::as_str));
-        Err(ColourError::UnknownSpace {
-            name: name.into(),
-            context: format!(" in {}; closest: {}", self.source, near.join(", ")),
-            closest: near.into_iter().map(String::from).collect(),
-        })
+        let mut meant: Vec<String> = Vec::new();
+        for candidate in informal_meanings(name) {
+            let found = ffi::ocio_canonical_name(&self.inner, candidate).unwrap_or_default();
+            if !found.is_empty() && !meant.contains(&found) {
+                meant.push(found);
+            }
+        }
+        Err(unknown_space(name, &format!("in {}", self.source), meant, self.spaces.iter().map(String::as_str)))
     }
 
     fn default_working_space(&self, _capture_space: &str) -> ColourResult<String> {
@@ -258,7 +260,28 @@ mod tests {
         let ColourError::UnknownSpace { closest, .. } = &err else { panic!("{err:?}") };
         assert_eq!(closest.first().map(String::as_str), Some("ACEScg"), "{err}");
         let err = err.to_string();
-        assert!(err.contains("unknown colour space \"ACEScgg\"") && err.contains("closest: ACEScg"), "{err}");
+        assert!(
+            err.contains("unknown colour space \"ACEScgg\"") && err.contains("closest by spelling: ACEScg"),
+            "{err}"
+        );
+    }
+
+    /// Informal names no config spells that way get what they usually mean, not the names
+    /// nearest by spelling (`linear` was offered Raw, ACEScg, ACEScct).
+    #[test]
+    fn informal_names_suggest_what_they_mean() {
+        let config = Config::builtin().unwrap();
+        for (name, meant) in [
+            ("linear", "did you mean Linear Rec.709 (sRGB) or ACEScg?"),
+            ("rec709", "did you mean Linear Rec.709 (sRGB) or sRGB - Texture?"),
+            ("sRGB", "did you mean sRGB - Texture or Linear Rec.709 (sRGB)?"),
+            ("AWG4", "did you mean Linear ARRI Wide Gamut 4?"),
+        ] {
+            let err = config.canonical(name).unwrap_err().to_string();
+            assert!(err.contains(meant), "{name}: {err}");
+        }
+        let without = crate::colour::LinearSpaces.canonical("linear").unwrap_err().to_string();
+        assert!(without.contains("did you mean lin_rec709 or ACEScg?"), "{without}");
     }
 
     #[test]

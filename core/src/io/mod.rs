@@ -617,17 +617,41 @@ fn png_into(sink: &mut dyn Sink, path: &Path, display: &Image) -> Result<()> {
     })
 }
 
-/// The `symlight:colorspace` attribute of an EXR, reading the header only.
-pub fn read_colorspace(path: &Path) -> Result<Option<String>> {
+/// What an EXR's header says of its colour: `symlight:colorspace` and the standard
+/// `chromaticities`, each only when present.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ColourTags {
+    /// The `symlight:colorspace` attribute.
+    pub colorspace: Option<String>,
+    /// The `chromaticities` attribute.
+    pub chromaticities: Option<Chromaticities>,
+}
+
+/// The colour tags of an EXR, reading the header only (none for other formats).
+pub fn read_colour_tags(path: &Path) -> Result<ColourTags> {
     if !path.exists() {
         return Err(Error::image(path, "file not found"));
     }
-    if !path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
-        return Ok(None);
+    if !is_exr(path) {
+        return Ok(ColourTags::default());
     }
     let meta = guarded(path, || exr::meta::MetaData::read_from_file(path, false))?;
-    Ok(meta.headers.first().and_then(|h| match h.own_attributes.other.get(&x::Text::from(COLORSPACE_ATTRIBUTE)) {
+    let Some(header) = meta.headers.first() else { return Ok(ColourTags::default()) };
+    let colorspace = match header.own_attributes.other.get(&x::Text::from(COLORSPACE_ATTRIBUTE)) {
         Some(x::AttributeValue::Text(t)) => Some(t.to_string()),
         _ => None,
-    }))
+    };
+    let xy = |v: x::Vec2<f32>| [f64::from(v.0), f64::from(v.1)];
+    let chromaticities = header.shared_attributes.chromaticities.map(|c| Chromaticities {
+        red: xy(c.red),
+        green: xy(c.green),
+        blue: xy(c.blue),
+        white: xy(c.white),
+    });
+    Ok(ColourTags { colorspace, chromaticities })
+}
+
+/// The `symlight:colorspace` attribute of an EXR, reading the header only.
+pub fn read_colorspace(path: &Path) -> Result<Option<String>> {
+    Ok(read_colour_tags(path)?.colorspace)
 }

@@ -229,6 +229,16 @@ pub enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// What a solved or relit EXR, a capture manifest, a looks file or a light rig holds:
+    /// fixtures, captured colours, capture and working spaces, layers, looks and provenance.
+    Info {
+        /// The file (.exr, .json or .usda).
+        file: PathBuf,
+        /// Print JSON: {"kind", "file", "fixtures", "captured", "capture_colorspace",
+        /// "working_colorspace", "layers", "looks", "provenance", ...}.
+        #[arg(long)]
+        json: bool,
+    },
     /// Run the whole job on a built-in sample scene, checked against its ground truth.
     Demo {
         /// Where to write the sample capture and the results.
@@ -324,6 +334,24 @@ pub enum ExecutorKind {
     Opencue,
 }
 
+/// An EXR's sample type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PixelTypeArg {
+    /// 16-bit half float (Nuke's default; values beyond ±65504 are refused).
+    Half,
+    /// 32-bit float (exact: a frame relit with its own colours comes back to the bit).
+    Float,
+}
+
+impl From<PixelTypeArg> for symlight_core::io::PixelType {
+    fn from(arg: PixelTypeArg) -> Self {
+        match arg {
+            PixelTypeArg::Half => symlight_core::io::PixelType::Half,
+            PixelTypeArg::Float => symlight_core::io::PixelType::Float,
+        }
+    }
+}
+
 /// `symlight relight`'s arguments.
 #[derive(Debug, clap::Args)]
 pub struct RelightArgs {
@@ -359,6 +387,12 @@ pub struct RelightArgs {
     /// Exposure gain applied to the preview only.
     #[arg(long, default_value_t = 1.0, value_parser = positive::<f32>)]
     pub preview_exposure: f32,
+    /// Add an alpha channel (A = 1: the relit image covers the frame), as a comp's Read expects.
+    #[arg(long)]
+    pub alpha: bool,
+    /// The sample type of OUTPUT's channels.
+    #[arg(long, value_enum, default_value_t = PixelTypeArg::Float)]
+    pub pixel_type: PixelTypeArg,
     /// The space OUTPUT is written in and --light and looks colours are given in (default:
     /// the one the solve recorded, else the config's scene_linear). The relight itself runs
     /// in the capture space.

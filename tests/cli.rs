@@ -199,3 +199,80 @@ fn errors_suggest_the_name_that_was_meant() {
         assert!(err.contains(&format!("did you mean {meant}")), "{alias}: {err}");
     }
 }
+
+/// #18 item 9: a relit EXR records its look, colours and gains; `--alpha` and `--pixel-type
+/// half` write what a comp's Read expects; `symlight info` lists what each file holds.
+#[test]
+fn relit_files_record_how_they_were_made_and_info_reads_every_kind_of_file() {
+    let dir = temp();
+    let scene = symlight_core::scene::render(&symlight_core::scene::SceneSpec::two_fixtures(32, 24, 3));
+    let manifest = write_capture(dir.path(), &scene, &swap_pair(), &Default::default());
+    let solved = solve(&manifest);
+    let relight = |out: &str, extra: &[&str]| {
+        let out = dir.path().join(out);
+        let mut args = vec![OsStr::new("relight"), solved.as_os_str(), "-o".as_ref(), out.as_os_str()];
+        args.extend(["--light", "key=1,0.5,0.25", "--gain", "fill=0.5"].map(OsStr::new));
+        args.extend(extra.iter().map(OsStr::new));
+        succeeds(&symlight(args));
+        out
+    };
+    let (float, half) = (relight("float.exr", &[]), relight("half.exr", &["--alpha", "--pixel-type", "half"]));
+    let header = io::read_header(&half).unwrap();
+    let channels: Vec<(&str, &str)> = header.channels.iter().map(|(n, t)| (n.as_str(), t.as_str())).collect();
+    assert_eq!(channels, [("A", "half"), ("B", "half"), ("G", "half"), ("R", "half")]);
+    let attribute = |name: &str| header.text_attributes.iter().find(|(k, _)| k == name).map(|(_, v)| v.clone());
+    assert_eq!(attribute("symlight:look").as_deref(), Some("frame 0"));
+    let lights: serde_json::Value = serde_json::from_str(&attribute("symlight:lights").unwrap()).unwrap();
+    assert_eq!(lights["key"], serde_json::json!({"colour": [1.0, 0.5, 0.25], "gain": 1.0}), "{lights}");
+    assert_eq!(lights["fill"]["gain"], 0.5);
+    assert_eq!(lights["fill"]["colour"], serde_json::json!(FILL.map(|v| format!("{v}").parse::<f64>().unwrap())));
+    let exact = io::read_exr_channels(&half).unwrap();
+    assert!(exact.channel("A").unwrap().iter().all(|a| *a == 1.0));
+    let (f, h) = (io::read_rgb(&float).unwrap(), io::read_rgb(&half).unwrap());
+    for (a, b) in f.channels.iter().flatten().zip(h.channels.iter().flatten()) {
+        assert!((a - b).abs() <= a.abs() / 1024.0 + 1e-7, "half {b} is not float {a} rounded");
+    }
+
+    let info = |file: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&succeeds(&symlight([OsStr::new("info"), file.as_os_str(), "--json".as_ref()]))).unwrap()
+    };
+    let of_solved = info(&solved);
+    assert_eq!(of_solved["kind"], "solved");
+    assert_eq!(of_solved["fixtures"], serde_json::json!(["key", "fill"]));
+    assert_eq!(
+        of_solved["captured"][0]["emit"]["key"],
+        serde_json::json!(KEY.map(|v| format!("{v}").parse::<f64>().unwrap()))
+    );
+    assert_eq!(
+        (of_solved["capture_colorspace"].as_str(), of_solved["working_colorspace"].as_str()),
+        (Some("ACEScg"), Some("ACEScg"))
+    );
+    let layers: Vec<&str> =
+        of_solved["layers"].as_array().unwrap().iter().filter_map(|l| l["layer"].as_str()).collect();
+    assert!(layers.contains(&"beta") && layers.contains(&"reflectance"), "{layers:?}");
+    let of_relit = info(&half);
+    assert_eq!((of_relit["kind"].as_str(), of_relit["look"].as_str()), (Some("relit"), Some("frame 0")));
+    assert_eq!(of_relit["lights"], lights);
+    let of_manifest = info(&manifest);
+    assert_eq!((of_manifest["kind"].as_str(), of_manifest["name"].as_str()), (Some("manifest"), Some("test_shot")));
+    let looks = dir.path().join("looks.json");
+    std::fs::write(&looks, r#"{"symlight": 1, "looks": {"warm": {"key": {"gain": 2}}}}"#).unwrap();
+    let out = dir.path().join("ingested");
+    succeeds(&symlight([
+        OsStr::new("ingest"),
+        manifest.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--looks".as_ref(),
+        looks.as_os_str(),
+    ]));
+    let of_rig = info(&out.join("test_shot/test_shot.usda"));
+    assert_eq!(of_rig["kind"], "rig");
+    assert_eq!(of_rig["fixtures"], serde_json::json!(["key", "fill"]));
+    let variants: Vec<&String> = of_rig["looks"].as_object().unwrap().keys().collect();
+    assert_eq!(variants, ["captured", "warm"]);
+    assert_eq!(info(&looks)["kind"], "looks");
+    let table = succeeds(&symlight([OsStr::new("info"), solved.as_os_str()]));
+    assert!(table.contains("kind: solved") && table.contains("fixtures: key, fill"), "{table}");
+    assert!(fails(&symlight([OsStr::new("info"), "nothing.exr".as_ref()])).contains("nothing.exr"));
+}

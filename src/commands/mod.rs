@@ -5,6 +5,7 @@ pub mod calibrate;
 mod demo;
 mod edit;
 mod eval;
+mod info;
 mod ingest;
 mod relight;
 mod solve;
@@ -32,6 +33,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             let card = symlight_core::calibrate::Card { region, reflectance: card_reflectance };
             calibrate::run(&manifest, &frames, noise.as_ref(), dark.as_deref(), card, &output)
         }
+        Command::Info { file, json } => info::run(&file, json),
         Command::Demo { out } => demo::run(&out),
     }
 }

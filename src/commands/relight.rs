@@ -20,9 +20,9 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if args.frame >= manifest.frames.len() {
         bail!("--frame {}: the capture has {} frames", args.frame, manifest.frames.len());
     }
-    // (output, starting look) pairs: one, or one per look of the file.
-    let mut jobs: Vec<(PathBuf, Look)> = match &args.looks {
-        None => vec![(args.output.clone(), Look::frame(manifest, args.frame))],
+    // (output, look name, starting look): one, or one per look of the file.
+    let mut jobs: Vec<(PathBuf, String, Look)> = match &args.looks {
+        None => vec![(args.output.clone(), format!("frame {}", args.frame), Look::frame(manifest, args.frame))],
         Some(file) => {
             let named = looks::load(file, manifest, system.as_ref(), &working)?;
             match &args.look {
@@ -39,23 +39,23 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                             names.join(", ")
                         )
                     })?;
-                    vec![(args.output.clone(), found.look)]
+                    vec![(args.output.clone(), found.name, found.look)]
                 }
-                None => named.into_iter().map(|l| (beside(&args.output, &l.name), l.look)).collect(),
+                None => named.into_iter().map(|l| (beside(&args.output, &l.name), l.name, l.look)).collect(),
             }
         }
     };
     let spaces = Spaces { system: system.as_ref(), working: &working };
-    for (_, look) in &mut jobs {
+    for (_, _, look) in &mut jobs {
         apply_overrides(&solved, args, &spaces, look)?;
     }
     // All or nothing: a failed preview or look leaves every earlier output as it was.
     let mut outputs = io::Outputs::new();
-    for (output, look) in &jobs {
-        stage_relit(&mut outputs, &solved, look, output, &spaces, args)?;
+    for (output, name, look) in &jobs {
+        stage_relit(&mut outputs, &solved, (name, look), output, &spaces, args)?;
     }
     outputs.commit()?;
-    for (output, _) in &jobs {
+    for (output, _, _) in &jobs {
         println!("{}", output.display());
     }
     Ok(())
@@ -76,7 +76,7 @@ struct Spaces<'a> {
 fn stage_relit(
     outputs: &mut io::Outputs,
     solved: &Solved,
-    look: &Look,
+    (name, look): (&str, &Look),
     output: &Path,
     spaces: &Spaces,
     args: &Args,
@@ -84,13 +84,50 @@ fn stage_relit(
     let (system, space) = (spaces.system, spaces.working);
     let image = relight_into(solved, look, system, space)
         .with_context(|| format!("{}: {} → {space}", output.display(), solved.manifest.colorspace))?;
-    outputs.rgb(output, &image, &Tag::for_space(system, space))?;
+    let file = io::RelitFile {
+        pixel: args.pixel_type.into(),
+        alpha: args.alpha,
+        attributes: provenance(solved, (name, look), spaces, &args.solved)?,
+    };
+    outputs.relit(output, &image, &Tag::for_space(system, space), &file)?;
     if let Some(preview) = &args.preview {
         let preview =
             if args.looks.is_some() && args.look.is_none() { beside_png(preview, output) } else { preview.clone() };
         outputs.preview_png(&preview, &image, args.preview_exposure, system, space)?;
     }
     Ok(())
+}
+
+/// What a relit file's header records of how it was made: `symlight:look` (the look's name,
+/// or `frame K`), `symlight:lights` (JSON: per fixture its colour in the working space and its
+/// gain, the shape `--light`/`--gain` and the looks file take), `symlight:ambient`,
+/// `symlight:solved` (the solved file relit) and `symlight:workingColorspace`.
+fn provenance(
+    solved: &Solved,
+    (name, look): (&str, &Look),
+    spaces: &Spaces,
+    source: &Path,
+) -> anyhow::Result<Vec<(String, String)>> {
+    let manifest = &solved.manifest;
+    let mut lights = serde_json::Map::new();
+    for ((fixture, colour), gain) in manifest.fixtures.iter().zip(&look.colours).zip(&look.gains) {
+        let working = spaces
+            .system
+            .convert_colour(*colour, &manifest.colorspace, spaces.working)
+            .with_context(|| format!("{} → {}", manifest.colorspace, spaces.working))?;
+        lights.insert(
+            fixture.clone(),
+            serde_json::json!({ "colour": working.map(super::info::tidy), "gain": super::info::tidy(*gain) }),
+        );
+    }
+    let source = source.file_name().map_or_else(|| source.display().to_string(), |n| n.to_string_lossy().into_owned());
+    Ok(vec![
+        ("symlight:look".into(), name.to_string()),
+        ("symlight:lights".into(), serde_json::Value::Object(lights).to_string()),
+        ("symlight:ambient".into(), look.ambient.to_string()),
+        ("symlight:solved".into(), source),
+        (io::WORKING_COLORSPACE_ATTRIBUTE.into(), spaces.working.to_string()),
+    ])
 }
 
 fn beside_png(preview: &Path, output: &Path) -> PathBuf {

@@ -266,6 +266,12 @@ impl Outputs {
         rgb_into(self, path, image, tag)
     }
 
+    /// Stage a relit EXR: RGB (and an opaque alpha) in `file.pixel`, tagged, with `file`'s
+    /// attributes.
+    pub fn relit(&mut self, path: &Path, image: &Image, tag: &Tag, file: &RelitFile) -> Result<()> {
+        relit_into(self, path, image, tag, file)
+    }
+
     /// Stage a solved EXR (see [`write_solved`]).
     pub fn solved(&mut self, path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -> Result<()> {
         solved_into(self, path, solved, tag, beta_space)
@@ -365,20 +371,42 @@ fn exr_chromaticities(c: &Chromaticities) -> x::attribute::Chromaticities {
     x::attribute::Chromaticities { red: v(c.red), green: v(c.green), blue: v(c.blue), white: v(c.white) }
 }
 
+/// The sample type of an EXR's channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PixelType {
+    /// 16-bit half float: what Nuke and the OpenEXR tools write by default.
+    Half,
+    /// 32-bit float.
+    #[default]
+    Float,
+}
+
+/// Image planes to write: each channel's name and samples, and the sample type in the file.
+struct Planes<'a> {
+    width: usize,
+    height: usize,
+    channels: Vec<(String, &'a [f32])>,
+    pixel: PixelType,
+}
+
 fn write_channels(
     sink: &mut dyn Sink,
     path: &Path,
-    width: usize,
-    height: usize,
-    channels: Vec<(String, &[f32])>,
+    planes: Planes,
     tag: &Tag,
     attributes: &[(&str, String)],
 ) -> Result<()> {
+    let Planes { width, height, channels, pixel } = planes;
     refuse_non_finite(path, width, &channels)?;
-    let list: Vec<x::AnyChannel<x::FlatSamples>> = channels
-        .into_iter()
-        .map(|(name, data)| x::AnyChannel::new(text(&name), x::FlatSamples::F32(data.to_vec())))
-        .collect();
+    if pixel == PixelType::Half {
+        refuse_beyond_half(path, &channels)?;
+    }
+    let samples = |data: &[f32]| match pixel {
+        PixelType::Float => x::FlatSamples::F32(data.to_vec()),
+        PixelType::Half => x::FlatSamples::F16(data.iter().map(|v| x::f16::from_f32(*v)).collect()),
+    };
+    let list: Vec<x::AnyChannel<x::FlatSamples>> =
+        channels.into_iter().map(|(name, data)| x::AnyChannel::new(text(&name), samples(data))).collect();
     let encoding = x::Encoding {
         compression: x::Compression::ZIP16,
         blocks: x::Blocks::ScanLines,
@@ -416,6 +444,22 @@ fn refuse_non_finite(path: &Path, width: usize, channels: &[(String, &[f32])]) -
     Ok(())
 }
 
+/// The largest finite half float.
+const HALF_MAX: f32 = 65504.0;
+
+/// A half-float file cannot hold what float computed: refused rather than written as infinity.
+fn refuse_beyond_half(path: &Path, channels: &[(String, &[f32])]) -> Result<()> {
+    for (name, plane) in channels {
+        if let Some(v) = plane.iter().find(|v| v.abs() > HALF_MAX) {
+            return Err(Error::image(
+                path,
+                format!("not written: channel {name} holds {v:e}, beyond the half-float range (±{HALF_MAX}); write it as float"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Write an RGB float EXR tagged with its colour space.
 pub fn write_rgb(path: &Path, image: &Image, tag: &Tag) -> Result<()> {
     rgb_into(&mut Immediate, path, image, tag)
@@ -424,7 +468,33 @@ pub fn write_rgb(path: &Path, image: &Image, tag: &Tag) -> Result<()> {
 fn rgb_into(sink: &mut dyn Sink, path: &Path, image: &Image, tag: &Tag) -> Result<()> {
     let channels = RGB.iter().zip(&image.channels).map(|(n, p)| (n.to_string(), p.as_slice())).collect();
     let attributes = [(COLORSPACE_ATTRIBUTE, tag.colorspace.clone())];
-    write_channels(sink, path, image.width, image.height, channels, tag, &attributes)
+    let planes = Planes { width: image.width, height: image.height, channels, pixel: PixelType::Float };
+    write_channels(sink, path, planes, tag, &attributes)
+}
+
+/// How a relit image is written: its sample type, an opaque alpha or not, and the header
+/// attributes recording how it was made (look, colours, gains).
+#[derive(Debug, Clone, Default)]
+pub struct RelitFile {
+    /// The sample type of every channel.
+    pub pixel: PixelType,
+    /// Add an `A` channel of 1 (the relit image covers the frame).
+    pub alpha: bool,
+    /// Extra `symlight:*` string attributes, name and value.
+    pub attributes: Vec<(String, String)>,
+}
+
+fn relit_into(sink: &mut dyn Sink, path: &Path, image: &Image, tag: &Tag, file: &RelitFile) -> Result<()> {
+    let opaque = if file.alpha { vec![1.0f32; image.pixel_count()] } else { Vec::new() };
+    let mut channels: Vec<(String, &[f32])> =
+        RGB.iter().zip(&image.channels).map(|(n, p)| (n.to_string(), p.as_slice())).collect();
+    if file.alpha {
+        channels.push(("A".into(), &opaque));
+    }
+    let mut attributes = vec![(COLORSPACE_ATTRIBUTE, tag.colorspace.clone())];
+    attributes.extend(file.attributes.iter().map(|(k, v)| (k.as_str(), v.clone())));
+    let planes = Planes { width: image.width, height: image.height, channels, pixel: file.pixel };
+    write_channels(sink, path, planes, tag, &attributes)
 }
 
 /// Write a solved capture (layout in the module docs); `tag` is the working space
@@ -466,7 +536,8 @@ fn solved_into(sink: &mut dyn Sink, path: &Path, solved: &Solved, tag: &Tag, bet
     ];
     let working = solved.working_space.iter().map(|w| (WORKING_COLORSPACE_ATTRIBUTE, w.clone()));
     let attributes: Vec<(&str, String)> = attributes.into_iter().chain(working).collect();
-    write_channels(sink, path, solved.width(), solved.height(), channels, tag, &attributes)
+    let planes = Planes { width: solved.width(), height: solved.height(), channels, pixel: PixelType::Float };
+    write_channels(sink, path, planes, tag, &attributes)
 }
 
 /// Every channel of an EXR's first layer as float planes, with its text attributes.
@@ -649,6 +720,63 @@ pub fn read_colour_tags(path: &Path) -> Result<ColourTags> {
         white: xy(c.white),
     });
     Ok(ColourTags { colorspace, chromaticities })
+}
+
+/// An EXR's first header: what `symlight info` shows without decoding a pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExrHeader {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Every channel's name and sample type (`half`, `float`, `uint`), in the file's order.
+    pub channels: Vec<(String, String)>,
+    /// The compression.
+    pub compression: String,
+    /// The text attributes (`symlight:*` among them), sorted by name.
+    pub text_attributes: Vec<(String, String)>,
+    /// The colour tags.
+    pub tags: ColourTags,
+}
+
+/// Read an EXR's header only.
+pub fn read_header(path: &Path) -> Result<ExrHeader> {
+    if !path.exists() {
+        return Err(Error::image(path, "file not found"));
+    }
+    let meta = guarded(path, || exr::meta::MetaData::read_from_file(path, false))?;
+    let header = meta.headers.first().ok_or_else(|| Error::image(path, "an EXR without a header"))?;
+    let channels = header
+        .channels
+        .list
+        .iter()
+        .map(|c| {
+            let kind = match c.sample_type {
+                x::SampleType::F16 => "half",
+                x::SampleType::F32 => "float",
+                x::SampleType::U32 => "uint",
+            };
+            (c.name.to_string(), kind.to_string())
+        })
+        .collect();
+    let mut text_attributes: Vec<(String, String)> = header
+        .own_attributes
+        .other
+        .iter()
+        .filter_map(|(k, v)| match v {
+            x::AttributeValue::Text(t) => Some((k.to_string(), t.to_string())),
+            _ => None,
+        })
+        .collect();
+    text_attributes.sort();
+    Ok(ExrHeader {
+        width: header.layer_size.width(),
+        height: header.layer_size.height(),
+        channels,
+        compression: format!("{:?}", header.compression),
+        text_attributes,
+        tags: read_colour_tags(path)?,
+    })
 }
 
 /// The `symlight:colorspace` attribute of an EXR, reading the header only.

@@ -431,3 +431,87 @@ fn the_bundle_exports_only_the_ofx_entry_points_and_links_no_colour_libraries() 
         assert!(!libraries.contains(forbidden), "the bundle links {forbidden}:\n{libraries}");
     }
 }
+
+/// #18: `RelightSolved` with the Betas and Ambient clips relights 3 and 5 fixtures and adds the
+/// dark frame back as `symlight relight` does (to 1e-5), from the solved EXR's layers shuffled as
+/// `symlight nuke` wires them: Source = reflectance + β₁, Betas = β₁..β₄, Ambient = ambient.
+#[test]
+fn relight_solved_with_betas_and_ambient_matches_the_cli_for_3_and_5_fixtures() {
+    use crate::util::FrameSpec;
+    use symlight_core::scene::PointLight;
+    const PALETTE: [[f32; 3]; 5] = [KEY, FILL, [0.2, 0.6, 0.1], [0.5, 0.4, 0.05], [0.1, 0.3, 0.6]];
+    const NEW: [[f32; 3]; 5] = [[1.0, 0.6, 0.3], [0.2, 0.45, 1.0], [0.9, 0.9, 0.8], [0.3, 1.0, 0.4], [0.7, 0.2, 0.9]];
+    const FRAMES: [&str; 5] = ["F0.exr", "F1.exr", "F2.exr", "F3.exr", "F4.exr"];
+    const NAMES: [&str; 5] = ["key", "fill", "rim", "back", "light5"];
+    for n in [3usize, 5] {
+        let dir = temp();
+        let mut spec = SceneSpec::two_fixtures(SIZE.0, SIZE.1, 11);
+        spec.ambient = 0.15;
+        let extra = [[0.5, 0.1, 0.5], [0.15, 0.85, 0.6], [0.9, 0.3, 0.35]];
+        for position in extra.iter().take(n - 2) {
+            spec.lights.push(PointLight { position: [position[0] * 1.5, position[1], position[2]], intensity: 0.3 });
+        }
+        let scene = render(&spec);
+        let frames: Vec<FrameSpec> = (0..n)
+            .map(|k| FrameSpec::new(FRAMES[k], &(0..n).map(|i| PALETTE[(i + k) % n]).collect::<Vec<_>>()))
+            .collect();
+        let manifest = write_capture(dir.path(), &scene, &frames, &CaptureOptions { ambient: true, noise: 0.0 });
+        let solved_path = solve(&manifest);
+        let solved = io::read_solved(&solved_path).unwrap();
+        assert!(solved.lights.is_none(), "a diffuse scene: the β model holds, no separated lights");
+        let relit_path = dir.path().join("relit.exr");
+        let mut args = vec!["relight".to_string(), solved_path.display().to_string(), "-o".into()];
+        args.push(relit_path.display().to_string());
+        for i in 0..n {
+            args.extend(["--light".to_string(), format!("{}={}", NAMES[i], rgb(NEW[i]))]);
+            args.extend(["--gain".to_string(), format!("{}={}", NAMES[i], 0.5 + 0.25 * i as f32)]);
+        }
+        succeeds(&symlight(&args));
+        let cli = io::read_rgb(&relit_path).unwrap();
+
+        let beta = &solved.beta.channels;
+        write_raw(&dir.path().join("source.raw"), &solved.reflectance, Some(&beta[0]));
+        let betas = Image { width: SIZE.0, height: SIZE.1, channels: beta[..3].to_vec() };
+        let fourth = if n >= 4 { beta[3].clone() } else { vec![0.0; SIZE.0 * SIZE.1] };
+        write_raw(&dir.path().join("betas.raw"), &betas, Some(&fourth));
+        write_raw(
+            &dir.path().join("ambient.raw"),
+            solved.ambient.as_ref().expect("the capture has a dark frame"),
+            None,
+        );
+        let out = dir.path().join("out.raw");
+        let mut args: Vec<String> =
+            ["--effect", "org.symlight.RelightSolved", "--context", "filter"].map(String::from).into();
+        args.extend(["--size".to_string(), SIZE.0.to_string(), SIZE.1.to_string()]);
+        for (clip, file) in [("Source", "source.raw"), ("Betas", "betas.raw"), ("Ambient", "ambient.raw")] {
+            args.extend(["--input".to_string(), format!("{clip}={}", dir.path().join(file).display())]);
+        }
+        args.extend(["--param".to_string(), format!("fixtures={}", n - 2)]);
+        for i in 0..n {
+            args.extend(["--param".to_string(), format!("colour{}={}", i + 1, rgb(NEW[i]))]);
+            args.extend(["--param".to_string(), format!("gain{}={}", i + 1, 0.5 + 0.25 * i as f32)]);
+        }
+        args.extend(["--threads", "3", "--tile", "24", "--out"].map(String::from));
+        args.push(out.display().to_string());
+        host_succeeds(&host(&args));
+        let planes = read_raw(&out);
+        for c in 0..3 {
+            let d = max_difference(&planes[c], &cli.channels[c]);
+            assert!(d <= 1e-5, "{n} fixtures, channel {c}: RelightSolved differs from `symlight relight` by {d}");
+        }
+        // Without the Ambient clip the dark frame is missing: the comp must wire it.
+        let without: Vec<String> = {
+            let at = args.iter().position(|a| a.starts_with("Ambient=")).unwrap();
+            args.iter().enumerate().filter(|(i, _)| *i + 1 != at && *i != at).map(|(_, a)| a.clone()).collect()
+        };
+        host_succeeds(&host(&without));
+        let missing = (0..3).map(|c| max_difference(&read_raw(&out)[c], &cli.channels[c])).fold(0.0f32, f32::max);
+        assert!(missing > 1e-3, "{n} fixtures without Ambient should miss the dark frame: {missing}");
+    }
+    // More than two fixtures without Betas is refused, naming the clip.
+    let f = Fixture::new();
+    let mut args = f.relight_solved_args(&["Source"], 1, 0, &f.path("refused.raw"));
+    args.extend(["--param".to_string(), "fixtures=1".to_string()]);
+    let stderr = host_fails(&host(&args));
+    assert!(stderr.contains("3 fixtures need the Betas clip"), "{stderr}");
+}

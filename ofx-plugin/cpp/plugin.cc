@@ -15,6 +15,8 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <vector>
+#include <algorithm>
 
 #include "ofxsImageEffect.h"
 #include "rust/cxx.h"
@@ -425,42 +427,63 @@ public:
 // ---------------------------------------------------------------------------------------------
 // org.symlight.RelightSolved: Source (reflectance RGB, β₁ alpha) → relit.
 
+constexpr int kMaxSolvedFixtures = 5;
+const double kNeutral[3] = {1.0, 1.0, 1.0};
+
+const double* defaultColour(int fixture) { return fixture == 1 ? kWarm : fixture == 2 ? kCool : kNeutral; }
+
 class RelightSolvedEffect : public ImageEffect {
 public:
     explicit RelightSolvedEffect(OfxImageEffectHandle handle)
         : ImageEffect(handle),
           output_(fetchClip(kOfxImageEffectOutputClipName)),
           source_(fetchClip(kOfxImageEffectSimpleSourceClipName)),
+          betas_(fetchClip("Betas")),
+          ambient_(fetchClip("Ambient")),
           separated1_(fetchClip("Light1")),
           separated2_(fetchClip("Light2")),
-          light1_(*this, 1),
-          light2_(*this, 2) {}
+          fixtures_(fetchChoiceParam("fixtures")),
+          ambientGain_(fetchDoubleParam("ambientGain")) {
+        for (int i = 1; i <= kMaxSolvedFixtures; ++i) lights_.emplace_back(*this, i);
+        showFixtures();
+    }
 
     void render(const RenderArguments& args) override {
         guarded(*this, [&] {
-            const sl::Light l1 = light1_.at(args.time), l2 = light2_.at(args.time);
+            const int n = fixtureCount(args.time);
+            std::vector<sl::Light> lights;
+            for (int i = 0; i < n; ++i) lights.push_back(lights_[i].at(args.time));
             if (separated1_->isConnected() != separated2_->isConnected()) {
                 fail(*this, "connect both Light1 and Light2 (the solved EXR's light.<fixture> layers), or neither");
             }
             if (separated1_->isConnected()) {
+                if (n != 2) fail(*this, "Light1 and Light2 relight two fixtures: set Fixtures to 2, or disconnect them");
                 // The separated lights carry everything: Source is not read.
                 std::unique_ptr<Image> x1 = fetch(*this, separated1_, args, true);
                 std::unique_ptr<Image> x2 = fetch(*this, separated2_, args, true);
                 std::unique_ptr<Image> out = fetchOutput(*this, output_, args);
                 const InView v1 = inView(x1.get()), v2 = inView(x2.get());
                 OutView vout = outView(out.get());
-                sl::render_relight_lights(l1, l2, windowOf(args.renderWindow), v1.desc, v1.bytes, v2.desc, v2.bytes,
-                                          vout.desc, vout.bytes);
+                sl::render_relight_lights(lights[0], lights[1], windowOf(args.renderWindow), v1.desc, v1.bytes,
+                                          v2.desc, v2.bytes, vout.desc, vout.bytes);
             } else {
                 std::unique_ptr<Image> source = fetch(*this, source_, args, true);
+                std::unique_ptr<Image> betas = fetch(*this, betas_, args, false);
+                std::unique_ptr<Image> ambient = fetch(*this, ambient_, args, false);
                 std::unique_ptr<Image> out = fetchOutput(*this, output_, args);
-                const InView vs = inView(source.get());
+                const InView vs = inView(source.get()), vb = inView(betas.get()), va = inView(ambient.get());
                 OutView vout = outView(out.get());
-                sl::render_relight_solved(l1, l2, windowOf(args.renderWindow), vs.desc, vs.bytes, vout.desc,
-                                          vout.bytes);
+                const float gain = float(ambientGain_->getValueAtTime(args.time));
+                sl::render_relight_solved(rust::Slice<const sl::Light>(lights.data(), lights.size()), gain,
+                                          windowOf(args.renderWindow), vs.desc, vs.bytes, vb.desc, vb.bytes, va.desc,
+                                          va.bytes, vout.desc, vout.bytes);
             }
             clearMessage(*this);
         });
+    }
+
+    void changedParam(const InstanceChangedArgs&, const std::string& name) override {
+        if (name == "fixtures") showFixtures();
     }
 
     void getClipPreferences(ClipPreferencesSetter& prefs) override {
@@ -469,8 +492,30 @@ public:
     }
 
 private:
-    Clip *output_, *source_, *separated1_, *separated2_;
-    LightParams light1_, light2_;
+    int fixtureCount(double time) const {
+        int choice = 0;
+        fixtures_->getValueAtTime(time, choice);
+        return std::min(std::max(choice + 2, 2), kMaxSolvedFixtures);
+    }
+
+    // Only the fixtures present show their colour, gain and mute (a host that cannot hide
+    // parameters shows them all).
+    void showFixtures() {
+        const int n = fixtureCount(0.0);
+        for (int i = 0; i < kMaxSolvedFixtures; ++i) {
+            try {
+                lights_[i].colour->setIsSecret(i >= n);
+                lights_[i].gain->setIsSecret(i >= n);
+                lights_[i].mute->setIsSecret(i >= n);
+            } catch (...) {
+            }
+        }
+    }
+
+    Clip *output_, *source_, *betas_, *ambient_, *separated1_, *separated2_;
+    ChoiceParam* fixtures_;
+    DoubleParam* ambientGain_;
+    std::vector<LightParams> lights_;
 };
 
 class RelightSolvedFactory : public PluginFactoryHelper<RelightSolvedFactory> {
@@ -479,17 +524,22 @@ public:
 
     void describe(ImageEffectDescriptor& desc) override {
         describeCommon(desc, "RelightSolved (symlight)",
-                       "Relight a solved symmetric-lighting capture: Source holds the reflectance in RGB and fixture "
-                       "1's share of the light (beta) in alpha, e.g. a Shuffle of the solved EXR's reflectance.R/G/B "
-                       "and beta.<fixture1> layers, or the 'reflectance' output of Relight. Where the solve kept each "
-                       "fixture's separated light (its light.<fixture>.R/G/B layers: highlights and inter-reflections "
-                       "the beta model cannot hold), connect them to Light1 and Light2 and they are relit instead.");
+                       "Relight a solved symmetric-lighting capture (2 to 5 fixtures). Source holds the reflectance "
+                       "in RGB (the solved EXR's reflectance layer) and, for two fixtures, fixture 1's share of the "
+                       "light (beta) in alpha. For more fixtures connect Betas: beta of fixtures 1-4 in its RGBA "
+                       "(a fifth fixture takes the rest). Connect Ambient (the solved EXR's ambient layer) to add the "
+                       "dark frame back as `symlight relight` does. `symlight nuke SOLVED.exr` writes this wiring with "
+                       "the captured colours filled in. Where the solve kept each fixture's separated light "
+                       "(light.<fixture>.R/G/B), connect them to Light1 and Light2 (two fixtures) instead.");
         desc.addSupportedContext(eContextFilter);
+        desc.addSupportedContext(eContextGeneral);
     }
 
     void describeInContext(ImageEffectDescriptor& desc, ContextEnum) override {
         ClipDescriptor* source = defineImageClip(desc, kOfxImageEffectSimpleSourceClipName, false);
         source->setOptional(false);
+        defineImageClip(desc, "Betas", true);
+        defineImageClip(desc, "Ambient", true);
         defineImageClip(desc, "Light1", true);
         defineImageClip(desc, "Light2", true);
         ClipDescriptor* out = desc.defineClip(kOfxImageEffectOutputClipName);
@@ -497,8 +547,22 @@ public:
         out->addSupportedComponent(ePixelComponentRGB);
         out->setSupportsTiles(true);
         PageParamDescriptor* page = desc.definePageParam("Controls");
-        defineLightParams(desc, 1, kWarm, page);
-        defineLightParams(desc, 2, kCool, page);
+        ChoiceParamDescriptor* fixtures = desc.defineChoiceParam("fixtures");
+        fixtures->setLabels("Fixtures", "Fixtures", "Fixtures");
+        fixtures->setHint("How many fixtures the capture has: 2 (beta of fixture 1 in Source's alpha), or 3 to 5 "
+                          "(beta of fixtures 1-4 in the Betas clip's RGBA).");
+        for (int i = 2; i <= kMaxSolvedFixtures; ++i) fixtures->appendOption(std::to_string(i));
+        fixtures->setDefault(0);
+        fixtures->setAnimates(false);
+        page->addChild(*fixtures);
+        for (int i = 1; i <= kMaxSolvedFixtures; ++i) defineLightParams(desc, i, defaultColour(i), page);
+        DoubleParamDescriptor* ambient = desc.defineDoubleParam("ambientGain");
+        ambient->setLabels("Ambient gain", "Ambient", "Ambient gain");
+        ambient->setHint("A multiplier on the Ambient clip (the dark frame) added back; 0 leaves it out.");
+        ambient->setDefault(1.0);
+        ambient->setRange(0.0, 1e6);
+        ambient->setDisplayRange(0.0, 4.0);
+        page->addChild(*ambient);
     }
 
     ImageEffect* createInstance(OfxImageEffectHandle handle, ContextEnum) override {

@@ -128,14 +128,20 @@ pub mod ffi {
             out_pixels: &mut [u8],
         ) -> Result<()>;
 
-        /// Relight a solved source (reflectance in RGB, β of fixture 1 in alpha).
+        /// Relight a solved source: reflectance in RGB with β of fixture 1 in alpha, or with
+        /// betas connected, β of fixtures 1 to 4 in its RGBA (the last of 5 takes the rest);
+        /// the ambient layer added back times the ambient gain.
         #[allow(clippy::too_many_arguments)]
         fn render_relight_solved(
-            light1: &Light,
-            light2: &Light,
+            lights: &[Light],
+            ambient_gain: f32,
             window: &Window,
             source: &ImageDesc,
             source_pixels: &[u8],
+            betas: &ImageDesc,
+            betas_pixels: &[u8],
+            ambient: &ImageDesc,
+            ambient_pixels: &[u8],
             out: &ImageDesc,
             out_pixels: &mut [u8],
         ) -> Result<()>;
@@ -175,19 +181,27 @@ fn render_relight(
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn render_relight_solved(
-    light1: &Light,
-    light2: &Light,
+    lights: &[Light],
+    ambient_gain: f32,
     window: &Window,
     source: &ImageDesc,
     source_pixels: &[u8],
+    betas: &ImageDesc,
+    betas_pixels: &[u8],
+    ambient: &ImageDesc,
+    ambient_pixels: &[u8],
     out: &ImageDesc,
     out_pixels: &mut [u8],
 ) -> Result<(), String> {
     guarded(|| {
         let source = required("Source", source, source_pixels)?;
+        let betas = Pixels::new("Betas", betas, betas_pixels)?;
+        let ambient = Pixels::new("Ambient", ambient, ambient_pixels)?;
         let out = PixelsMut::new("Output", out, out_pixels)?;
-        render::relight_solved([*light1, *light2], *window, &source, out)
+        let inputs = render::SolvedInputs { source: &source, betas: betas.as_ref(), ambient: ambient.as_ref() };
+        render::relight_solved(lights, ambient_gain, *window, inputs, out)
     })
 }
 

@@ -121,40 +121,100 @@ pub fn relight(
     })
 }
 
-/// `org.symlight.RelightSolved`: reflectance in the source's RGB, β of fixture 1 in its alpha
-/// (fixture 2 has the rest), relit under `lights` over `window`.
-pub fn relight_solved(lights: [Light; 2], window: Window, source: &Pixels, out: PixelsMut) -> Result<(), String> {
+/// The most fixtures `org.symlight.RelightSolved` relights: β of four in the Betas clip's RGBA,
+/// the fifth the rest.
+pub const MAX_SOLVED_FIXTURES: usize = 5;
+
+/// `org.symlight.RelightSolved`'s input images.
+#[derive(Clone, Copy)]
+pub struct SolvedInputs<'a> {
+    /// Reflectance in RGB, β of fixture 1 in alpha (read when `betas` is absent).
+    pub source: &'a Pixels<'a>,
+    /// β of fixtures 1–4 in R, G, B, A.
+    pub betas: Option<&'a Pixels<'a>>,
+    /// The solved ambient layer, added back.
+    pub ambient: Option<&'a Pixels<'a>>,
+}
+
+/// `org.symlight.RelightSolved`: the reflectance in the source's RGB relit under `lights` (2 to
+/// [`MAX_SOLVED_FIXTURES`]) over `window`, with each fixture's β from the source's alpha
+/// (fixture 1 of 2; fixture 2 has the rest) or from the Betas clip, plus `ambient_gain` times
+/// the ambient clip: `Σ_i gain_i · colour_i ⊙ β_i · S + g_a · ambient`, as `symlight relight`.
+pub fn relight_solved(
+    lights: &[Light],
+    ambient_gain: f32,
+    window: Window,
+    inputs: SolvedInputs,
+    out: PixelsMut,
+) -> Result<(), String> {
     let width = checked_width(window)?;
-    if source.components() != 4 {
-        return Err("the Source clip must be RGBA: reflectance in RGB and fixture 1's β in alpha".into());
+    let (n, source) = (lights.len(), inputs.source);
+    if !(2..=MAX_SOLVED_FIXTURES).contains(&n) {
+        return Err(format!("RelightSolved relights 2 to {MAX_SOLVED_FIXTURES} fixtures, not {n}"));
+    }
+    if n > 2 && inputs.betas.is_none() {
+        return Err(format!(
+            "{n} fixtures need the Betas clip: β of fixtures 1–4 in its RGBA (a Shuffle of the solved EXR's beta.* channels)"
+        ));
+    }
+    if inputs.betas.is_none() && source.components() != 4 {
+        return Err(
+            "the Source clip must be RGBA: reflectance in RGB and fixture 1's β in alpha (or connect Betas)".into()
+        );
+    }
+    if !ambient_gain.is_finite() || ambient_gain < 0.0 {
+        return Err(format!("the ambient gain {ambient_gain} must be finite and non-negative"));
     }
     let look = Look {
         colours: lights.iter().map(|l| l.colour).collect(),
         gains: lights.iter().map(|l| if l.mute { 0.0 } else { l.gain }).collect(),
-        ambient: false,
+        ambient: inputs.ambient.is_some(),
     };
-    let coefficients = Coefficients::new(&look, AMBIENT_GAIN);
+    let mut coefficients = Coefficients::new(&look, AMBIENT_GAIN);
+    coefficients.ambient = ambient_gain;
+    let two_from_alpha = n == 2 && inputs.betas.is_none() && inputs.ambient.is_none();
     let k = coefficients.fixed::<2>();
     let mut rows = out.rows(window)?;
     in_bands(&mut rows, width, |s, row| {
-        let source_row = source.float_row(row.y, row.x1, row.pixels());
-        if let (Some(src), Some(out)) = (source_row, row.float_samples()) {
-            let clean = match row_channels(out, src.len() / 4) {
-                3 => fused::relight_solved_row::<3>(&k, src, out),
-                _ => fused::relight_solved_row::<4>(&k, src, out),
-            };
-            if clean {
-                return Ok(());
+        if two_from_alpha {
+            if let (Some(src), Some(out)) = (source.float_row(row.y, row.x1, row.pixels()), row.float_samples()) {
+                let clean = match row_channels(out, src.len() / 4) {
+                    3 => fused::relight_solved_row::<3>(&k, src, out),
+                    _ => fused::relight_solved_row::<4>(&k, src, out),
+                };
+                if clean {
+                    return Ok(());
+                }
             }
         }
         let [r, g, b] = &mut s.reflectance;
-        let [beta1, beta2] = &mut s.beta;
-        source.read_row(row.y, row.x1, &mut [&mut r[..], &mut g[..], &mut b[..], &mut beta1[..]], &[0.0; 4])?;
-        for (b1, b2) in beta1.iter_mut().zip(beta2.iter_mut()) {
-            *b1 = b1.clamp(0.0, 1.0);
-            *b2 = 1.0 - *b1;
+        let betas = &mut s.betas;
+        match inputs.betas {
+            None => {
+                let [beta1, beta2, ..] = betas;
+                source.read_row(row.y, row.x1, &mut [&mut r[..], &mut g[..], &mut b[..], &mut beta1[..]], &[0.0; 4])?;
+                for (b1, b2) in beta1.iter_mut().zip(beta2.iter_mut()) {
+                    *b1 = b1.clamp(0.0, 1.0);
+                    *b2 = 1.0 - *b1;
+                }
+            }
+            Some(clip) => {
+                source.read_row(row.y, row.x1, &mut [&mut r[..], &mut g[..], &mut b[..]], &[0.0; 3])?;
+                let [b1, b2, b3, b4, b5] = betas;
+                clip.read_row(row.y, row.x1, &mut [&mut b1[..], &mut b2[..], &mut b3[..], &mut b4[..]], &[0.0; 4])?;
+                if n == MAX_SOLVED_FIXTURES {
+                    for (p, rest) in b5.iter_mut().enumerate() {
+                        *rest = 1.0 - (b1[p] + b2[p] + b3[p] + b4[p]);
+                    }
+                }
+            }
         }
-        relight_into(&coefficients, &s.beta, &s.reflectance, None, &mut s.out);
+        if let Some(ambient) = inputs.ambient {
+            ambient.read_row(row.y, row.x1, &mut rows_mut(&mut s.ambient), &[0.0; 3])?;
+        }
+        let ambient_planes: Vec<&[f32]> = s.ambient.iter().map(Vec::as_slice).collect();
+        let ambient_planes = inputs.ambient.map(|_| &ambient_planes[..]);
+        relight_into(&coefficients, &s.betas[..n], &s.reflectance, ambient_planes, &mut s.out);
         s.out[3].fill(1.0);
         write(row, &s.out);
         Ok(())
@@ -278,6 +338,8 @@ struct Scratch {
     frames: [[Vec<f32>; 3]; 2],
     ambient: [Vec<f32>; 3],
     beta: [Vec<f32>; 2],
+    /// RelightSolved's β of up to five fixtures.
+    betas: [Vec<f32>; MAX_SOLVED_FIXTURES],
     reflectance: [Vec<f32>; 3],
     out: [Vec<f32>; 4],
     spare: Vec<f32>,
@@ -290,6 +352,7 @@ impl Scratch {
             frames: std::array::from_fn(|_| std::array::from_fn(|_| row())),
             ambient: std::array::from_fn(|_| row()),
             beta: std::array::from_fn(|_| row()),
+            betas: std::array::from_fn(|_| row()),
             reflectance: std::array::from_fn(|_| row()),
             out: std::array::from_fn(|_| row()),
             spare: Vec::new(),
@@ -380,7 +443,9 @@ mod tests {
         let render = |input_width: usize| {
             let mut out = vec![0u8; w * h * 16];
             let s = Pixels::new("Source", &desc(w, h, input_width), source).unwrap().unwrap();
-            relight_solved(lights, window, &s, PixelsMut::new("Output", &desc(w, h, w), &mut out).unwrap()).unwrap();
+            let inputs = SolvedInputs { source: &s, betas: None, ambient: None };
+            relight_solved(&lights, 1.0, window, inputs, PixelsMut::new("Output", &desc(w, h, w), &mut out).unwrap())
+                .unwrap();
             bytemuck::cast_slice::<u8, f32>(&out).to_vec()
         };
         let (fused, general) = (render(w), render(w - 1));

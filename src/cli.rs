@@ -239,6 +239,16 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write a Nuke script that relights a solved capture with the OpenFX plugin: Read, the
+    /// Shuffles of each layer, RelightSolved with the fixtures and captured colours filled in,
+    /// the ambient added back, and the conversion into the working space.
+    Nuke {
+        /// A solved EXR from `symlight solve` or `ingest`.
+        solved: PathBuf,
+        /// The Nuke script to write.
+        #[arg(short, long, value_name = "SCRIPT.nk")]
+        output: PathBuf,
+    },
     /// Run the whole job on a built-in sample scene, checked against its ground truth.
     Demo {
         /// Where to write the sample capture and the results.

@@ -487,16 +487,16 @@ fn relight_solved_with_betas_and_ambient_matches_the_cli_for_3_and_5_fixtures() 
             args.extend(["--input".to_string(), format!("{clip}={}", dir.path().join(file).display())]);
         }
         args.extend(["--param".to_string(), format!("fixtures={}", n - 2)]);
-        for i in 0..n {
-            args.extend(["--param".to_string(), format!("colour{}={}", i + 1, rgb(NEW[i]))]);
+        for (i, colour) in NEW.iter().enumerate().take(n) {
+            args.extend(["--param".to_string(), format!("colour{}={}", i + 1, rgb(*colour))]);
             args.extend(["--param".to_string(), format!("gain{}={}", i + 1, 0.5 + 0.25 * i as f32)]);
         }
         args.extend(["--threads", "3", "--tile", "24", "--out"].map(String::from));
         args.push(out.display().to_string());
         host_succeeds(&host(&args));
         let planes = read_raw(&out);
-        for c in 0..3 {
-            let d = max_difference(&planes[c], &cli.channels[c]);
+        for (c, (plane, cli)) in planes.iter().zip(&cli.channels).enumerate() {
+            let d = max_difference(plane, cli);
             assert!(d <= 1e-5, "{n} fixtures, channel {c}: RelightSolved differs from `symlight relight` by {d}");
         }
         // Without the Ambient clip the dark frame is missing: the comp must wire it.
@@ -514,4 +514,214 @@ fn relight_solved_with_betas_and_ambient_matches_the_cli_for_3_and_5_fixtures() 
     args.extend(["--param".to_string(), "fixtures=1".to_string()]);
     let stderr = host_fails(&host(&args));
     assert!(stderr.contains("3 fixtures need the Betas clip"), "{stderr}");
+}
+
+/// A Nuke script as `symlight nuke` writes it, parsed back: each node's class, knobs and inputs
+/// (Nuke's stack: a node with `inputs k` takes the top k entries, input 0 the topmost).
+struct NukeGraph {
+    layers: std::collections::HashMap<String, Vec<String>>,
+    nodes: Vec<NukeNode>,
+}
+
+struct NukeNode {
+    class: String,
+    knobs: std::collections::HashMap<String, String>,
+    inputs: Vec<Option<usize>>,
+}
+
+impl NukeGraph {
+    fn parse(text: &str) -> NukeGraph {
+        let (mut layers, mut nodes, mut stack, mut vars) = (
+            std::collections::HashMap::new(),
+            Vec::new(),
+            Vec::<Option<usize>>::new(),
+            std::collections::HashMap::new(),
+        );
+        let mut lines = text.lines();
+        while let Some(line) = lines.next() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') || line.starts_with("version ") {
+                continue;
+            }
+            if let Some(rest) = line.strip_prefix("add_layer {") {
+                let words: Vec<String> = rest.trim_end_matches('}').split_whitespace().map(String::from).collect();
+                layers.insert(words[0].clone(), words[1..].to_vec());
+            } else if let Some(var) = line.strip_prefix("set ") {
+                let (name, rest) = var.split_once(' ').unwrap();
+                assert_eq!(rest, "[stack 0]", "{line}");
+                vars.insert(name.to_string(), *stack.last().unwrap());
+            } else if let Some(what) = line.strip_prefix("push ") {
+                stack.push(if what == "0" { None } else { vars[what.trim_start_matches('$')] });
+            } else if let Some(class) = line.strip_suffix(" {") {
+                let mut knobs = std::collections::HashMap::new();
+                for knob in lines.by_ref() {
+                    if knob == "}" {
+                        break;
+                    }
+                    let (key, value) = knob.trim().split_once(' ').unwrap_or_else(|| panic!("knob line {knob:?}"));
+                    knobs.insert(key.to_string(), value.trim_matches('"').to_string());
+                }
+                let count: usize = knobs.get("inputs").map_or(1, |v| v.parse().unwrap());
+                let inputs: Vec<Option<usize>> =
+                    (0..count).map(|_| stack.pop().expect("an input on the stack")).collect();
+                if class != "Root" {
+                    stack.push(Some(nodes.len()));
+                }
+                nodes.push(NukeNode { class: class.to_string(), knobs, inputs });
+            } else {
+                panic!("a line this parser does not know: {line:?}");
+            }
+        }
+        NukeGraph { layers, nodes }
+    }
+
+    fn find(&self, class: &str) -> usize {
+        self.nodes.iter().position(|n| n.class == class).unwrap_or_else(|| panic!("no {class} node"))
+    }
+}
+
+/// The EXR's channel names as Nuke calls them (`reflectance.R` → `reflectance.red`).
+fn nuke_channel(exr: &str) -> String {
+    match exr.rsplit_once('.') {
+        Some((layer, c)) => {
+            let c = match c {
+                "R" => "red",
+                "G" => "green",
+                "B" => "blue",
+                "A" => "alpha",
+                other => other,
+            };
+            format!("{layer}.{c}")
+        }
+        None => exr.to_string(),
+    }
+}
+
+/// #18: `symlight nuke` writes a script that, parsed back and evaluated node by node (Read,
+/// Shuffles, Copy, the plugin in the test host, OCIOColorSpace), reproduces `symlight relight`
+/// with no flags: a 3-fixture capture with a dark frame, measured in Linear Rec.709, working in
+/// ACEScg.
+#[test]
+fn the_nuke_script_round_trips_and_relights_as_the_cli_does() {
+    use crate::util::FrameSpec;
+    use std::collections::HashMap;
+    use symlight_core::scene::PointLight;
+    let dir = temp();
+    let mut spec = SceneSpec::two_fixtures(SIZE.0, SIZE.1, 21);
+    spec.ambient = 0.1;
+    spec.lights.push(PointLight { position: [0.7, 0.15, 0.5], intensity: 0.3 });
+    let scene = render(&spec);
+    let palette = [KEY, FILL, [0.2, 0.6, 0.1]];
+    let frames: Vec<FrameSpec> = ["F0.exr", "F1.exr", "F2.exr"]
+        .iter()
+        .enumerate()
+        .map(|(k, name)| FrameSpec::new(name, &(0..3).map(|i| palette[(i + k) % 3]).collect::<Vec<_>>()))
+        .collect();
+    let manifest = write_capture(dir.path(), &scene, &frames, &CaptureOptions { ambient: true, noise: 0.0 });
+    // Measured in Linear Rec.709: the frames (tagged ACEScg) are Rec.709 renders converted.
+    let mut text: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&manifest).unwrap()).unwrap();
+    text["emit_colorspace"] = "lin_rec709".into();
+    for name in ["F0.exr", "F1.exr", "F2.exr", "dark.exr"] {
+        let path = dir.path().join(name);
+        let mut image = io::read_rgb(&path).unwrap();
+        LinearSpaces.convert_image(&mut image, "lin_rec709", "ACEScg").unwrap();
+        io::write_rgb(&path, &image, &io::Tag::linear(LinearSpace::AcesCg)).unwrap();
+    }
+    std::fs::write(&manifest, text.to_string()).unwrap();
+    let solved = solve(&manifest);
+    let (relit, script) = (dir.path().join("relit.exr"), dir.path().join("relight.nk"));
+    succeeds(&symlight([OsStr::new("relight"), solved.as_os_str(), "-o".as_ref(), relit.as_os_str()]));
+    succeeds(&symlight([OsStr::new("nuke"), solved.as_os_str(), "-o".as_ref(), script.as_os_str()]));
+    let graph = NukeGraph::parse(&std::fs::read_to_string(&script).unwrap());
+    assert_eq!(graph.layers["beta"], ["beta.key", "beta.fill", "beta.rim"], "β in the manifest's order");
+
+    // Evaluate the graph: every node to its channels.
+    let exr = io::read_exr_channels(&solved).unwrap();
+    let file: HashMap<String, Vec<f32>> = exr.channels.iter().map(|(n, p)| (nuke_channel(n), p.clone())).collect();
+    let pixels = SIZE.0 * SIZE.1;
+    let rgba = ["rgba.red", "rgba.green", "rgba.blue", "rgba.alpha"];
+    let mut values: Vec<HashMap<String, Vec<f32>>> = Vec::new();
+    for (index, node) in graph.nodes.iter().enumerate() {
+        let input = |i: usize| &values[node.inputs[i].expect("connected")];
+        let result = match node.class.as_str() {
+            "Root" => HashMap::new(),
+            "Read" => {
+                assert_eq!(Path::new(&node.knobs["file"]), solved.canonicalize().unwrap());
+                assert_eq!(node.knobs["raw"], "true", "the layers are in the capture space: no conversion");
+                file.clone()
+            }
+            "Shuffle" => {
+                let layer = &graph.layers[&node.knobs["in"]];
+                let mut out = input(0).clone();
+                for (c, target) in rgba.iter().enumerate() {
+                    let plane = layer.get(c).map_or_else(|| vec![0.0; pixels], |ch| input(0)[ch].clone());
+                    out.insert(target.to_string(), plane);
+                }
+                out
+            }
+            "Copy" => {
+                let mut out = input(0).clone();
+                out.insert(node.knobs["to0"].clone(), input(1)[&node.knobs["from0"]].clone());
+                out
+            }
+            "OCIOColorSpace" => {
+                let mut image = Image {
+                    width: SIZE.0,
+                    height: SIZE.1,
+                    channels: rgba[..3].iter().map(|c| input(0)[*c].clone()).collect(),
+                };
+                LinearSpaces
+                    .convert_image(&mut image, &node.knobs["in_colorspace"], &node.knobs["out_colorspace"])
+                    .unwrap();
+                let mut out = input(0).clone();
+                for (c, plane) in image.channels.into_iter().enumerate() {
+                    out.insert(rgba[c].to_string(), plane);
+                }
+                out
+            }
+            "OFXorg.symlight.RelightSolved_v1" => {
+                let mut args: Vec<String> =
+                    ["--effect", "org.symlight.RelightSolved", "--context", "filter"].map(String::from).into();
+                args.extend(["--size".to_string(), SIZE.0.to_string(), SIZE.1.to_string()]);
+                for (i, clip) in ["Source", "Betas", "Ambient"].iter().enumerate() {
+                    let Some(from) = node.inputs[i] else { continue };
+                    let planes = &values[from];
+                    let raw = dir.path().join(format!("{clip}.raw"));
+                    let image = Image {
+                        width: SIZE.0,
+                        height: SIZE.1,
+                        channels: rgba[..3].iter().map(|c| planes[*c].clone()).collect(),
+                    };
+                    write_raw(&raw, &image, Some(&planes[rgba[3]]));
+                    args.extend(["--input".to_string(), format!("{clip}={}", raw.display())]);
+                }
+                let count: usize = node.knobs["fixtures"].split(' ').next().unwrap().parse().unwrap();
+                args.extend(["--param".to_string(), format!("fixtures={}", count - 2)]);
+                for (key, value) in &node.knobs {
+                    if key.starts_with("colour") || key.starts_with("gain") || key == "ambientGain" {
+                        let numbers = value.trim_matches(['{', '}']).split_whitespace().collect::<Vec<_>>().join(",");
+                        args.extend(["--param".to_string(), format!("{key}={numbers}")]);
+                    }
+                }
+                let out = dir.path().join(format!("node{index}.raw"));
+                args.extend(["--out".to_string(), out.display().to_string()]);
+                host_succeeds(&host(&args));
+                read_raw(&out).into_iter().enumerate().map(|(c, p)| (rgba[c].to_string(), p)).collect()
+            }
+            other => panic!("a node class the script should not hold: {other}"),
+        };
+        values.push(result);
+    }
+    let plugin = graph.find("OFXorg.symlight.RelightSolved_v1");
+    assert!(graph.nodes[plugin].inputs.iter().all(Option::is_some), "Source, Betas and Ambient connected");
+    assert!(
+        graph.nodes[plugin].knobs["label"].contains("1 key") && graph.nodes[plugin].knobs["label"].contains("3 rim")
+    );
+    let last = values.last().unwrap();
+    let cli = io::read_rgb(&relit).unwrap();
+    for c in 0..3 {
+        let d = max_difference(&last[rgba[c]], &cli.channels[c]);
+        assert!(d <= 1e-4, "channel {c}: the script's result differs from `symlight relight` by {d}");
+    }
+    assert_eq!(graph.nodes.last().unwrap().class, "OCIOColorSpace", "capture → working space last");
 }

@@ -551,7 +551,7 @@ public:
         fixtures->setLabels("Fixtures", "Fixtures", "Fixtures");
         fixtures->setHint("How many fixtures the capture has: 2 (beta of fixture 1 in Source's alpha), or 3 to 5 "
                           "(beta of fixtures 1-4 in the Betas clip's RGBA).");
-        for (int i = 2; i <= kMaxSolvedFixtures; ++i) fixtures->appendOption(std::to_string(i));
+        for (int i = 2; i <= kMaxSolvedFixtures; ++i) fixtures->appendOption(std::to_string(i) + " fixtures");
         fixtures->setDefault(0);
         fixtures->setAnimates(false);
         page->addChild(*fixtures);

@@ -7,6 +7,7 @@ mod edit;
 mod eval;
 mod info;
 mod ingest;
+mod nuke;
 mod relight;
 mod solve;
 mod watch;
@@ -34,6 +35,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             calibrate::run(&manifest, &frames, noise.as_ref(), dark.as_deref(), card, &output)
         }
         Command::Info { file, json } => info::run(&file, json),
+        Command::Nuke { solved, output } => nuke::run(&solved, &output),
         Command::Demo { out } => demo::run(&out),
     }
 }

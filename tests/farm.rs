@@ -204,7 +204,13 @@ fn opencue_job_specs_hold_the_ingest_command_one_frame_and_the_resources() {
     let python = crate::usd::python();
     let (template, root, out) = (template(), temp(), temp());
     write_sets(root.path(), template.path(), "cue", 2);
+    // One set with its own looks: its job ingests with them; both get the watcher's solve flags.
+    fs::write(root.path().join("cue000/looks.json"), r#"{"symlight": 1, "looks": {"warm": {"key": {"gain": 2}}}}"#)
+        .unwrap();
     let flags = [
+        "--working-space",
+        "ACEScg",
+        "--no-align",
         "--executor",
         "opencue",
         "--opencue-python",
@@ -247,8 +253,15 @@ fn opencue_job_specs_hold_the_ingest_command_one_frame_and_the_resources() {
         let text = fs::read_to_string(&script).unwrap();
         let manifest = root.path().canonicalize().unwrap().join(name).join("capture.json");
         let staging = out.path().canonicalize().unwrap().join(".symlight/staging").join(format!("{name}-{hash}"));
-        let command =
-            format!("{} ingest {} --out {}", env!("CARGO_BIN_EXE_symlight"), manifest.display(), staging.display());
-        assert!(text.contains(&command), "{text}\nshould run: {command}");
+        let mut command = format!(
+            "{} ingest --working-space ACEScg --no-align {} --out {}",
+            env!("CARGO_BIN_EXE_symlight"),
+            manifest.display(),
+            staging.display()
+        );
+        if name == "cue000" {
+            command += &format!(" --looks {}", manifest.with_file_name("looks.json").display());
+        }
+        assert!(text.contains(&format!("{command}\n")), "{text}\nshould run: {command}");
     }
 }

@@ -68,6 +68,7 @@ mod rng;
 mod schedule;
 mod schema;
 mod solved;
+mod spelling;
 
 // Edges: colour management, files, evaluation.
 pub mod colour;

@@ -78,7 +78,7 @@ fn explain(
             let hints: Vec<String> = unexpected
                 .iter()
                 .filter_map(|key| {
-                    let best = *crate::colour::closest(key, allowed.iter().copied()).first()?;
+                    let best = *crate::spelling::closest(key, allowed.iter().copied()).first()?;
                     similar(key, best).then(|| format!("did you mean {best:?} for {key:?}?"))
                 })
                 .collect();
@@ -106,7 +106,7 @@ fn explain(
 
 /// Whether `typed` is plausibly a misspelling of `known` (a few edits, relative to its length).
 fn similar(typed: &str, known: &str) -> bool {
-    let distance = crate::colour::edit_distance(&typed.to_lowercase(), &known.to_lowercase());
+    let distance = crate::spelling::edit_distance(&typed.to_lowercase(), &known.to_lowercase());
     distance <= 2.max(known.len() / 3)
 }
 

@@ -25,7 +25,7 @@ pub fn format(time: SystemTime) -> String {
     )
 }
 
-/// Seconds since the Unix epoch of a time [`format`] wrote (`None` for any other text).
+/// Seconds since the Unix epoch of a time [`format()`] wrote (`None` for any other text).
 pub fn parse(text: &str) -> Option<f64> {
     let b = text.as_bytes();
     if b.len() != 24 || b[4] != b'-' || b[7] != b'-' || b[10] != b'T' || b[19] != b'.' || b[23] != b'Z' {

@@ -8,9 +8,10 @@ DEMO_OUT ?= symlight-demo
 # Debian/Ubuntu packages: the C++ libraries the CLI links (OpenColorIO, OpenImageIO) and the
 # tools the tests check our files with (ociocheck, exrheader, oiiotool).
 APT_PACKAGES := g++ pkg-config libopencolorio-dev libopenimageio-dev opencolorio-tools openexr openimageio-tools python3-venv \
-	libclang-dev libexpat1-dev slurm-wlm munge
+	libclang-dev libexpat1-dev slurm-wlm munge chromium chromium-driver
 # (libclang-dev: openfx-sys's build script runs bindgen; libexpat1-dev: the OFX test host's HostSupport;
-# slurm-wlm, munge: the single-node Slurm cluster the farm tests start on loopback.)
+# slurm-wlm, munge: the single-node Slurm cluster the farm tests start on loopback; chromium,
+# chromium-driver: the headless browser the preview page is tested in, over WebDriver.)
 # Python packages of the test venv: Pixar's USD, to validate the rigs we write; OpenCue's client
 # libraries, which build the OpenCue executor's job specs.
 VENV := .venv

@@ -249,6 +249,20 @@ pub enum Command {
         #[arg(short, long, value_name = "SCRIPT.nk")]
         output: PathBuf,
     },
+    /// Serve the on-set preview: a web page that relights a capture in the browser, saves looks
+    /// into its looks file and USD rig, and paints local light edits.
+    Preview {
+        /// An ingest folder (OUT/NAME/), an ingest root (OUT/: every finished capture) or a
+        /// solved EXR.
+        path: PathBuf,
+        /// The address to listen on; any but loopback requires the token.
+        #[arg(long, default_value = "127.0.0.1:8750", value_name = "ADDR:PORT")]
+        bind: std::net::SocketAddr,
+        /// The token every request must carry (generated and printed in the URL when binding
+        /// beyond loopback without one).
+        #[arg(long)]
+        token: Option<String>,
+    },
     /// Run the whole job on a built-in sample scene, checked against its ground truth.
     Demo {
         /// Where to write the sample capture and the results.

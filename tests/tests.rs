@@ -14,6 +14,8 @@ mod interop;
 mod ofx;
 mod path_traced;
 mod physics;
+mod preview;
 mod usd;
 mod watch;
 mod watch_policy;
+mod webdriver;

@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 
 use symlight_core::colour::{default_system, ColourSystem};
 use symlight_core::looks::{self, NamedLook};
-use symlight_core::{io, Capture, Look, SolveOptions};
+use symlight_core::{io, Capture, Look, SolveOptions, Solved};
 
 pub use job::IngestJob;
 pub use previews::preview_exposure;
@@ -121,6 +121,16 @@ fn swap_in(staging: &Path, dir: &Path) -> std::io::Result<()> {
         return Err(e);
     }
     std::fs::remove_dir_all(&old)
+}
+
+/// Write the light rig of `solved` to `path`: the captured look and `looks` as its variants (how
+/// the on-set preview adds the looks chosen on set to an ingested rig).
+pub fn write_rig(path: &Path, solved: &Solved, looks: &[NamedLook], system: &dyn ColourSystem) -> Result<()> {
+    let mut all = vec![NamedLook { name: symlight_usd::CAPTURED.into(), look: Look::captured(&solved.manifest) }];
+    all.extend(looks.iter().filter(|l| l.name != symlight_usd::CAPTURED).cloned());
+    let rig = rig::rig(solved, &all, system)?;
+    io::write_bytes(path, &symlight_usd::rig_usda(&rig)?)?;
+    Ok(())
 }
 
 /// The per-capture job, writing every output into `dir` (the watcher's staging folder, or

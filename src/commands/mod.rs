@@ -36,6 +36,9 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         }
         Command::Info { file, json } => info::run(&file, json),
         Command::Nuke { solved, output } => nuke::run(&solved, &output),
+        Command::Preview { path, bind, token } => {
+            symlight_preview::serve(symlight_preview::Options { path, bind, token })
+        }
         Command::Demo { out } => demo::run(&out),
     }
 }

@@ -19,4 +19,4 @@ pub mod poisson;
 mod spec;
 
 pub use ops::{apply, forget_unedited, restore_shares, Edit, Operation};
-pub use spec::{import_beta, load_edit_list, parse_edit_list, parse_op, resolve, EditSpec, EDIT_SCHEMA};
+pub use spec::{import_beta, load_edit_list, parse_edit_list, parse_op, resolve, resolve_with, EditSpec, EDIT_SCHEMA};

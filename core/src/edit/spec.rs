@@ -96,6 +96,12 @@ pub fn parse_edit_list(text: &str, path: &Path) -> Result<Vec<EditSpec>> {
 
 /// Turn specs into edits for `solved`: fixtures looked up, masks read, checked and feathered.
 pub fn resolve(specs: &[EditSpec], solved: &Solved) -> Result<Vec<Edit>> {
+    resolve_with(specs, solved, &|path| Ok(io::read_frame(path, None)?.image))
+}
+
+/// [`resolve`] with each edit's mask image given by `mask` (its `mask` path as the edit names
+/// it): the on-set preview's masks are painted in the browser, not files.
+pub fn resolve_with(specs: &[EditSpec], solved: &Solved, mask: &dyn Fn(&Path) -> Result<Image>) -> Result<Vec<Edit>> {
     let (w, h) = (solved.width(), solved.height());
     specs
         .iter()
@@ -104,7 +110,7 @@ pub fn resolve(specs: &[EditSpec], solved: &Solved) -> Result<Vec<Edit>> {
             let mask = match &spec.mask {
                 None => None,
                 Some(path) => {
-                    let image = io::read_frame(path, None)?.image;
+                    let image = mask(path)?;
                     if (image.width, image.height) != (w, h) {
                         return Err(Error::image(
                             path,
@@ -116,6 +122,7 @@ pub fn resolve(specs: &[EditSpec], solved: &Solved) -> Result<Vec<Edit>> {
                         "B" => 2,
                         _ => 0,
                     };
+                    let c = c.min(image.channels.len().saturating_sub(1));
                     let plane: Vec<f32> =
                         image.channels[c].iter().map(|v| if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 }).collect();
                     Some(feather_mask(&plane, w, h, spec.feather))

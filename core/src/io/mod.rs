@@ -581,15 +581,7 @@ pub fn read_exr_channels(path: &Path) -> Result<ExrChannels> {
             .from_file(path)
     })?;
     let layer = image.layer_data;
-    let text_attributes = layer
-        .attributes
-        .other
-        .iter()
-        .filter_map(|(k, v)| match v {
-            x::AttributeValue::Text(t) => Some((k.to_string(), t.to_string())),
-            _ => None,
-        })
-        .collect();
+    let text_attributes = text_attributes(&layer.attributes);
     let channels =
         layer.channel_data.list.iter().map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect())).collect();
     Ok(ExrChannels { width: layer.size.width(), height: layer.size.height(), channels, text_attributes })
@@ -722,6 +714,15 @@ pub fn read_colour_tags(path: &Path) -> Result<ColourTags> {
     Ok(ColourTags { colorspace, chromaticities })
 }
 
+/// A layer header's text attributes, name and value.
+fn text_attributes(attributes: &x::LayerAttributes) -> Vec<(String, String)> {
+    let text = |(k, v): (&x::Text, &x::AttributeValue)| match v {
+        x::AttributeValue::Text(t) => Some((k.to_string(), t.to_string())),
+        _ => None,
+    };
+    attributes.other.iter().filter_map(text).collect()
+}
+
 /// An EXR's first header: what `symlight info` shows without decoding a pixel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExrHeader {
@@ -759,15 +760,7 @@ pub fn read_header(path: &Path) -> Result<ExrHeader> {
             (c.name.to_string(), kind.to_string())
         })
         .collect();
-    let mut text_attributes: Vec<(String, String)> = header
-        .own_attributes
-        .other
-        .iter()
-        .filter_map(|(k, v)| match v {
-            x::AttributeValue::Text(t) => Some((k.to_string(), t.to_string())),
-            _ => None,
-        })
-        .collect();
+    let mut text_attributes = text_attributes(&header.own_attributes);
     text_attributes.sort();
     Ok(ExrHeader {
         width: header.layer_size.width(),

@@ -242,6 +242,13 @@ fn the_page_relights_edits_and_saves_looks_as_the_cli_does() {
         browser.run("return Array.from(document.getElementById('looks').options).map(o => o.value)", json!([]));
     assert_eq!(listed, json!(["onset"]));
 
+    // Without WebGL2 the page shows the server's PNG of the same lights.
+    browser.goto(&format!("{url}?nowebgl"));
+    browser.wait_for("return !!window.symlight && window.symlight.ready()", 60, "the page loads without WebGL2");
+    assert_eq!(browser.run("return window.symlight.webgl()", json!([])), false);
+    let shown = browser.run("const i = document.getElementById('fallback'); return i.style.display === 'block' && i.src.startsWith('blob:')", json!([]));
+    assert_eq!(shown, true, "the server-rendered PNG is shown");
+
     if std::env::var_os("SYMLIGHT_BLESS").is_some() {
         fs::write(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/preview.png"), browser.screenshot()).unwrap();
     }
@@ -338,4 +345,38 @@ fn a_wrong_token_is_refused_and_no_path_escapes() {
     }
     let saved: Value = serde_json::from_str(&fs::read_to_string(folder.join("test_shot.looks.json")).unwrap()).unwrap();
     assert_eq!(saved["looks"].as_object().unwrap().len(), 6, "{saved}");
+}
+
+/// The numbers in docs/preview.md (not a pass/fail test: `cargo test --release --test tests --
+/// --ignored preview::speed --nocapture`): frames per second at 1080p, the time from a slider
+/// move to its frame, and the time to the first frame at 1080p and 4K, in headless Chromium on
+/// SwiftShader (CPU). With SYMLIGHT_BLESS it also writes the README's screenshot.
+#[test]
+#[ignore]
+fn speed() {
+    let dir = temp();
+    for (w, h) in [(1920usize, 1080usize), (3840, 2160)] {
+        let mut spec = SceneSpec::two_fixtures(w, h, 7);
+        spec.ambient = 0.1;
+        let scene = render(&spec);
+        let capture = dir.path().join(format!("c{w}"));
+        fs::create_dir_all(&capture).unwrap();
+        let manifest = write_capture(&capture, &scene, &swap_pair(), &CaptureOptions { ambient: true, noise: 0.0 });
+        let solved = capture.join("solved.exr");
+        succeeds(&symlight([OsStr::new("solve"), manifest.as_os_str(), "-o".as_ref(), solved.as_os_str(), "--no-align".as_ref()]));
+        let (_server, url, _) = serve(&solved, &[]);
+        let browser = Browser::start();
+        browser.goto(&url);
+        browser.wait_for("return !!window.symlight && window.symlight.ready()", 300, "the page loads");
+        let first = browser.run("return window.symlight.firstFrameMs()", json!([]));
+        let fps = browser.run("return window.symlight.benchmark(30)", json!([]));
+        let mut latencies: Vec<f64> = (0..9)
+            .map(|_| browser.run_async("window.symlight.latency('fill').then(arguments[0])", json!([])).as_f64().unwrap())
+            .collect();
+        latencies.sort_by(f64::total_cmp);
+        eprintln!("preview {w}x{h}: first frame {first} ms, {fps} fps, slider to frame median {:.1} ms", latencies[4]);
+        if w == 1920 && std::env::var_os("SYMLIGHT_BLESS").is_some() {
+            fs::write(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/preview.png"), browser.screenshot()).unwrap();
+        }
+    }
 }

@@ -32,5 +32,8 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     for look in &demo.looks {
         ensure!(look.mean <= LOOK_TOLERANCE, "look {}: mean ΔE00 {:.4} exceeds {LOOK_TOLERANCE}", look.name, look.mean);
     }
+    let exe = std::env::current_exe().map_or_else(|_| "symlight".into(), |p| p.display().to_string());
+    println!("  relight it in a browser (on-set preview, http://127.0.0.1:8750/):");
+    println!("    {exe} preview {}", demo.solved.display());
     Ok(())
 }

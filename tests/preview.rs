@@ -363,7 +363,13 @@ fn speed() {
         fs::create_dir_all(&capture).unwrap();
         let manifest = write_capture(&capture, &scene, &swap_pair(), &CaptureOptions { ambient: true, noise: 0.0 });
         let solved = capture.join("solved.exr");
-        succeeds(&symlight([OsStr::new("solve"), manifest.as_os_str(), "-o".as_ref(), solved.as_os_str(), "--no-align".as_ref()]));
+        succeeds(&symlight([
+            OsStr::new("solve"),
+            manifest.as_os_str(),
+            "-o".as_ref(),
+            solved.as_os_str(),
+            "--no-align".as_ref(),
+        ]));
         let (_server, url, _) = serve(&solved, &[]);
         let browser = Browser::start();
         browser.goto(&url);
@@ -371,7 +377,9 @@ fn speed() {
         let first = browser.run("return window.symlight.firstFrameMs()", json!([]));
         let fps = browser.run("return window.symlight.benchmark(30)", json!([]));
         let mut latencies: Vec<f64> = (0..9)
-            .map(|_| browser.run_async("window.symlight.latency('fill').then(arguments[0])", json!([])).as_f64().unwrap())
+            .map(|_| {
+                browser.run_async("window.symlight.latency('fill').then(arguments[0])", json!([])).as_f64().unwrap()
+            })
             .collect();
         latencies.sort_by(f64::total_cmp);
         eprintln!("preview {w}x{h}: first frame {first} ms, {fps} fps, slider to frame median {:.1} ms", latencies[4]);

@@ -172,6 +172,7 @@ fn the_page_relights_edits_and_saves_looks_as_the_cli_does() {
     browser.run(
         "document.getElementById('brush-fixture').value = 'key'; document.getElementById('brush-op').value = 'scale';
          const a = document.getElementById('brush-amount'); a.value = '2'; a.dispatchEvent(new Event('input'));
+         const s = document.getElementById('brush-strength'); s.value = '0.8'; s.dispatchEvent(new Event('input'));
          document.getElementById('brush-apply').click();",
         json!([]),
     );
@@ -183,6 +184,7 @@ fn the_page_relights_edits_and_saves_looks_as_the_cli_does() {
     settle(&browser);
     let edited_canvas = canvas(&browser);
     let document = browser.run("return window.symlight.edits()", json!([]));
+    assert_eq!(document["edits"][0]["strength"], 0.8, "{}", document["edits"][0]);
     let edited = reproduce_edit(&document, &solved, dir.path());
     let (share, largest) =
         disagreement(&edited_canvas, &cli_preview(&edited, &light_flags(&lights), dir.path(), "edited"));
@@ -387,4 +389,28 @@ fn speed() {
             fs::write(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/preview.png"), browser.screenshot()).unwrap();
         }
     }
+}
+
+/// A capture the watcher (here: a second `ingest`) rewrites is read again on the next request.
+#[test]
+fn a_rewritten_capture_is_served_anew() {
+    let dir = temp();
+    let (folder, _) = ingest_sample(dir.path());
+    let (_server, _, port) = serve(folder.parent().unwrap(), &[]);
+    let header = || {
+        let (status, body) = http(port, "GET", "/api/captures/test_shot/layers", &[], b"");
+        assert_eq!(status, 200);
+        let length = u32::from_le_bytes(body[..4].try_into().unwrap()) as usize;
+        serde_json::from_slice::<Value>(&body[4..4 + length]).unwrap()
+    };
+    let before = header();
+    let manifest = dir.path().join("capture/capture.json");
+    let mut text: Value = serde_json::from_str(&fs::read_to_string(&manifest).unwrap()).unwrap();
+    text["frames"][0]["emit"]["key"][0] = json!(0.7);
+    text["frames"][1]["emit"]["fill"][0] = json!(0.7);
+    fs::write(&manifest, text.to_string()).unwrap();
+    let out = dir.path().join("out");
+    succeeds(&symlight([OsStr::new("ingest"), manifest.as_os_str(), "--out".as_ref(), out.as_os_str()]));
+    let after = header();
+    assert_ne!(before["captured"], after["captured"], "the new version is served: {after}");
 }

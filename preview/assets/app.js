@@ -295,7 +295,7 @@
     $("brush-clear").addEventListener("click", () => { ctx.clearRect(0, 0, info.width, info.height); brush.dirty = false; });
     $("brush-apply").addEventListener("click", () => applyBrush().catch((e) => status(String(e))));
     $("undo").addEventListener("click", () => undo().catch((e) => status(String(e))));
-    for (const id of ["brush-amount", "brush-size", "brush-feather"]) {
+    for (const id of ["brush-amount", "brush-strength", "brush-size", "brush-feather"]) {
       $(id).addEventListener("input", (e) => { $(`${id}-value`).textContent = e.target.value; });
     }
   }
@@ -318,7 +318,10 @@
     const info = state.info;
     const name = `m${state.edits.length + 1}`;
     const op = $("brush-op").value;
-    const edit = { op, fixture: $("brush-fixture").value, mask: name, feather: parseFloat($("brush-feather").value) };
+    const edit = {
+      op, fixture: $("brush-fixture").value, mask: name,
+      feather: parseFloat($("brush-feather").value), strength: parseFloat($("brush-strength").value),
+    };
     if (op === "scale") edit.amount = parseFloat($("brush-amount").value);
     else edit.radius = Math.max(0.5, 8 * parseFloat($("brush-amount").value));
     state.masks[name] = { width: info.width, height: info.height, data: base64(maskBytes()) };

@@ -220,7 +220,7 @@ fn relit_files_record_how_they_were_made_and_info_reads_every_kind_of_file() {
     let header = io::read_header(&half).unwrap();
     let channels: Vec<(&str, &str)> = header.channels.iter().map(|(n, t)| (n.as_str(), t.as_str())).collect();
     assert_eq!(channels, [("A", "half"), ("B", "half"), ("G", "half"), ("R", "half")]);
-    let attribute = |name: &str| header.text_attributes.iter().find(|(k, _)| k == name).map(|(_, v)| v.clone());
+    let attribute = |name: &str| header.attribute(name).map(str::to_string);
     assert_eq!(attribute("symlight:look").as_deref(), Some("frame 0"));
     let lights: serde_json::Value = serde_json::from_str(&attribute("symlight:lights").unwrap()).unwrap();
     assert_eq!(lights["key"], serde_json::json!({"colour": [1.0, 0.5, 0.25], "gain": 1.0}), "{lights}");

@@ -155,7 +155,7 @@ fn folder_entry(dir: &Path) -> Option<Entry> {
 /// The capture name a solved EXR's header records (its manifest's `name`), read cheaply.
 fn capture_name(file: &Path) -> Option<String> {
     let header = io::read_header(file).ok()?;
-    let (_, text) = header.text_attributes.iter().find(|(k, _)| k == io::MANIFEST_ATTRIBUTE)?;
+    let text = header.attribute(io::MANIFEST_ATTRIBUTE)?;
     let manifest: serde_json::Value = serde_json::from_str(text).ok()?;
     Some(manifest.get("name")?.as_str()?.to_string())
 }

@@ -35,7 +35,7 @@ fn describe(file: &Path) -> anyhow::Result<Value> {
 
 fn exr(file: &Path) -> anyhow::Result<Map<String, Value>> {
     let header = io::read_header(file)?;
-    let attribute = |name: &str| header.text_attributes.iter().find(|(k, _)| k == name).map(|(_, v)| v.clone());
+    let attribute = |name: &str| header.attribute(name).map(str::to_string);
     let mut info = Map::new();
     info.insert("width".into(), header.width.into());
     info.insert("height".into(), header.height.into());

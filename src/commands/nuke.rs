@@ -25,7 +25,7 @@ const MAX_FIXTURES: usize = 5;
 pub fn run(solved_path: &Path, output: &Path) -> anyhow::Result<()> {
     let solved = io::read_solved(solved_path)?;
     let header = io::read_header(solved_path)?;
-    let attribute = |name: &str| header.text_attributes.iter().find(|(k, _)| k == name).map(|(_, v)| v.clone());
+    let attribute = |name: &str| header.attribute(name).map(str::to_string);
     let manifest = &solved.manifest;
     let n = manifest.fixtures.len();
     if n > MAX_FIXTURES {

@@ -560,7 +560,7 @@ impl ExrChannels {
 
     /// The text attribute called `name`.
     pub fn attribute(&self, name: &str) -> Option<&str> {
-        self.text_attributes.iter().find(|(n, _)| n == name).map(|(_, v)| v.as_str())
+        text_attribute(&self.text_attributes, name)
     }
 }
 
@@ -714,6 +714,11 @@ pub fn read_colour_tags(path: &Path) -> Result<ColourTags> {
     Ok(ColourTags { colorspace, chromaticities })
 }
 
+/// The value of text attribute `name` in a list read by [`text_attributes`].
+fn text_attribute<'a>(list: &'a [(String, String)], name: &str) -> Option<&'a str> {
+    list.iter().find(|(n, _)| n == name).map(|(_, v)| v.as_str())
+}
+
 /// A layer header's text attributes, name and value.
 fn text_attributes(attributes: &x::LayerAttributes) -> Vec<(String, String)> {
     let text = |(k, v): (&x::Text, &x::AttributeValue)| match v {
@@ -738,6 +743,13 @@ pub struct ExrHeader {
     pub text_attributes: Vec<(String, String)>,
     /// The colour tags.
     pub tags: ColourTags,
+}
+
+impl ExrHeader {
+    /// The text attribute called `name`.
+    pub fn attribute(&self, name: &str) -> Option<&str> {
+        text_attribute(&self.text_attributes, name)
+    }
 }
 
 /// Read an EXR's header only.

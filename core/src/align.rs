@@ -26,6 +26,10 @@ pub const NEGLIGIBLE: f32 = 0.1;
 /// A shift is taken only if it leaves less than this share of the unshifted residual.
 const SIGNIFICANT: f64 = 0.8;
 
+/// The detector's threshold (pixels): a frame whose whole-pixel residuals put their minimum
+/// nearer than this to no shift is taken as not moved, and the search is skipped.
+const DETECTED: f32 = 0.2;
+
 /// The side of the central window the residual is measured on.
 const WINDOW: usize = 384;
 
@@ -82,6 +86,11 @@ pub fn estimate(schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) 
     for k in 1..frames.len() {
         lights.remove(k, &windows[k]);
         let cost = |s: Shift| lights.residual_with(k, &crop(&frames[k], s));
+        if let Some(offset) = detect(&cost) {
+            tracing::debug!(frame = k, dx = offset.dx, dy = offset.dy, "no camera movement (whole-pixel detector)");
+            lights.add(k, &windows[k]);
+            continue;
+        }
         let best = search(&cost);
         // A shift must explain the frames clearly better than none: where the β model does not
         // hold everywhere (highlights), the residual's floor is not zero and flat around it.
@@ -91,6 +100,31 @@ pub fn estimate(schedule: &Schedule, frames: &[Image], ambient: Option<&Image>) 
         lights.add(k, &crop(&frames[k], shift));
     }
     shifts
+}
+
+/// The fast shift detector, run before the search: the residual at no shift and one whole pixel
+/// either way on each axis, and the vertex of the parabola through each axis' three. Whole-pixel
+/// shifts resample nothing, so the noise adds the same to all five and cannot pull the vertex;
+/// a sub-pixel search can be fooled by noise (interpolation averages it away, which lowers the
+/// residual at half a pixel on a locked-off camera). `Some(vertex)` when no shift is at no
+/// shift's minimum and the vertex is within [`DETECTED`] of it: the camera did not move.
+fn detect(cost: &(impl Fn(Shift) -> f64 + Sync)) -> Option<Shift> {
+    let probes = [(0.0, 0.0), (-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)];
+    let costs: Vec<f64> = probes.par_iter().map(|&(dx, dy)| cost(Shift { dx, dy })).collect();
+    let [centre, left, right, up, down] = costs[..] else { unreachable!("five probes") };
+    if centre > left.min(right).min(up).min(down) {
+        return None;
+    }
+    let vertex = |minus: f64, plus: f64| {
+        let curvature = minus - 2.0 * centre + plus;
+        if curvature > 0.0 {
+            (0.5 * (minus - plus) / curvature) as f32
+        } else {
+            0.0
+        }
+    };
+    let offset = Shift { dx: vertex(left, right), dy: vertex(up, down) };
+    (offset.dx.abs().max(offset.dy.abs()) < DETECTED).then_some(offset)
 }
 
 /// The shift of least `cost`: the whole pixels within [`REACH`] (in parallel), then a pattern
@@ -481,5 +515,36 @@ mod tests {
             );
         }
         assert!(!estimate(&schedule, &[a, b0], None)[1].matters(), "no shift where there is none");
+    }
+
+    /// Interpolation averages noise away, so on a locked-off camera a sub-pixel shift lowers the
+    /// noise part of the residual: the search alone took half a pixel on such a capture. The
+    /// whole-pixel detector sees through it, and still lets real sub-pixel shifts through.
+    #[test]
+    fn noise_does_not_fake_a_shift_and_a_third_of_a_pixel_is_still_found() {
+        let scene = render(&SceneSpec::two_fixtures(640, 400, 9));
+        let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+        let text = serde_json::json!({"symlight": 1, "name": "a", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}}, {"image": "B.exr", "emit": {"key": fill, "fill": key}}]});
+        let schedule =
+            Schedule::compile(&ResolvedManifest::parse(&text.to_string(), "a.json".as_ref()).unwrap()).unwrap();
+        let noisy = |mut image: Image, seed| {
+            crate::scene::add_sensor_noise(&mut image, 0.002, 0.001, seed);
+            image
+        };
+        let a = compose(&scene, &[key, fill], false, 1.0);
+        let b = compose(&scene, &[fill, key], false, 1.0);
+        for seed in 0..4 {
+            let found = estimate(&schedule, &[noisy(a.clone(), 2 * seed), noisy(b.clone(), 2 * seed + 1)], None)[1];
+            assert!(!found.matters(), "seed {seed}: a locked-off noisy pair was given a shift {found:?}");
+        }
+        let shift = Shift { dx: 0.375, dy: -0.25 };
+        let mut moved = b.clone();
+        undo(&mut moved, Shift { dx: -shift.dx, dy: -shift.dy });
+        let found = estimate(&schedule, &[noisy(a, 100), noisy(moved, 101)], None)[1];
+        assert!(
+            (found.dx - shift.dx).abs() <= 0.13 && (found.dy - shift.dy).abs() <= 0.13,
+            "found {found:?} for {shift:?}"
+        );
     }
 }

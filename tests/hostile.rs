@@ -173,9 +173,15 @@ fn non_finite_results_are_refused_not_written() {
     let mut broken = io::read_solved(&solved).unwrap();
     broken.reflectance.channels[1][7] = f32::NAN;
     let bad = dir.path().join("bad.exr");
-    let err = io::write_solved(&bad, &broken, &io::Tag::linear(symlight_core::colour::LinearSpace::AcesCg), "Raw")
-        .unwrap_err()
-        .to_string();
+    let err = io::write_solved(
+        &bad,
+        &broken,
+        &io::Tag::linear(symlight_core::colour::LinearSpace::AcesCg),
+        "Raw",
+        &Default::default(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(err.contains("reflectance.G") && err.contains("pixel 7,0"), "{err}");
     assert!(!bad.exists());
 }

@@ -27,7 +27,7 @@ fn solved_exr_is_read_by_exrheader_and_oiiotool() {
     for channel in ["beta.key", "beta.fill", "reflectance.R", "reflectance.G", "reflectance.B"] {
         assert!(header.contains(&format!("{channel}, 32-bit floating-point")), "{channel} missing:\n{header}");
     }
-    assert!(header.contains("compression (type compression): zip"), "{header}");
+    assert!(header.contains("compression (type compression): piz"), "{header}");
     assert!(header.contains("symlight:manifest (type string)"), "{header}");
     assert!(header.contains("symlight:colorspace (type string): \"ACEScg\""), "{header}");
     assert!(header.contains("symlight:betaColorspace (type string): \"Raw\""), "{header}");
@@ -56,4 +56,36 @@ fn relit_exr_is_tagged_rgb() {
         "{info}"
     );
     assert!(info.contains("channel list: R, G, B"), "{info}");
+}
+
+/// `--pixel-type half --compression zip` writes what it says, and OpenImageIO reads the half β
+/// back as ours to half precision.
+#[test]
+fn a_half_zip_solved_exr_is_read_by_exrheader_and_oiiotool() {
+    let dir = temp();
+    let scene = render(&SceneSpec::two_fixtures(64, 40, 2));
+    let manifest = write_capture(dir.path(), &scene, &swap_pair(), &Default::default());
+    let half = dir.path().join("half.exr");
+    let args: [&std::ffi::OsStr; 8] = [
+        "solve".as_ref(),
+        manifest.as_os_str(),
+        "-o".as_ref(),
+        half.as_os_str(),
+        "--pixel-type".as_ref(),
+        "half".as_ref(),
+        "--compression".as_ref(),
+        "zip".as_ref(),
+    ];
+    succeeds(&symlight(args));
+    let header = tool("exrheader", &[half.as_os_str()]);
+    for channel in ["beta.key", "beta.fill", "reflectance.R", "confidence"] {
+        assert!(header.contains(&format!("{channel}, 16-bit floating-point")), "{channel} not half:\n{header}");
+    }
+    assert!(header.contains("compression (type compression): zip"), "{header}");
+    let ours = io::read_solved(&half).unwrap();
+    let mean: f64 = ours.beta.channels[0].iter().map(|&v| f64::from(v)).sum::<f64>() / ours.beta.pixel_count() as f64;
+    let stats = tool("oiiotool", &[half.as_os_str(), "--ch".as_ref(), "beta.key".as_ref(), "--printstats".as_ref()]);
+    let avg_line = stats.lines().find(|l| l.trim_start().starts_with("Stats Avg:")).expect("oiiotool printed stats");
+    let theirs: f64 = avg_line.split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert!((theirs - mean).abs() < 1e-5, "oiiotool mean {theirs} vs ours {mean}");
 }

@@ -127,7 +127,7 @@ struct Frames {
 /// let system = default_system()?;
 /// let solved = solve_capture(&capture, system.as_ref(), &SolveOptions::default())?;
 /// let tag = io::Tag::for_space(system.as_ref(), &solved.manifest.colorspace);
-/// io::write_solved("shot010.solved.exr".as_ref(), &solved, &tag, "Raw")?;
+/// io::write_solved("shot010.solved.exr".as_ref(), &solved, &tag, "Raw", &io::SolvedFile::default())?;
 /// # Ok::<(), symlight_core::Error>(())
 /// ```
 pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &SolveOptions) -> Result<Solved> {

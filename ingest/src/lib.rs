@@ -71,6 +71,8 @@ pub struct IngestOptions {
     pub solve: SolveOptions,
     /// A looks file: a preview and a rig variant per look, besides `captured`.
     pub looks: Option<PathBuf>,
+    /// How the solved EXR is encoded.
+    pub file: io::SolvedFile,
 }
 
 /// Ingest `manifest` into `out/<name>/`, with the default colour system; returns that folder.
@@ -149,7 +151,7 @@ pub fn ingest_into(manifest: &Path, dir: &Path, options: &IngestOptions, system:
     // All or nothing: every file is staged, and renamed into place (the rig last) only once
     // all of them were written.
     let mut outputs = io::Outputs::new();
-    stage_solved(&mut outputs, &dir.join(format!("{name}.exr")), &solved, system)?;
+    stage_solved(&mut outputs, &dir.join(format!("{name}.exr")), &solved, system, &options.file)?;
     let text =
         std::fs::read(manifest).map_err(|e| symlight_core::Error::Io { path: manifest.to_path_buf(), source: e })?;
     outputs.bytes(&dir.join(format!("{name}.capture.json")), &text)?;

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use symlight_core::colour::{ColourSystem, DATA_SPACE};
-use symlight_core::io::{self, Tag};
+use symlight_core::io::{self, SolvedFile, Tag};
 use symlight_core::{solve_capture, Capture, SolveOptions, Solved};
 
 use crate::{Error, Result};
@@ -24,10 +24,10 @@ pub fn solve_manifest(manifest: &Path, system: &dyn ColourSystem, options: &Solv
     Ok(solved)
 }
 
-/// Write a solved capture tagged with its working space (β tagged as data).
-pub fn write_solved(output: &Path, solved: &Solved, system: &dyn ColourSystem) -> Result<()> {
+/// Write a solved capture tagged with its working space (β tagged as data), encoded as `file` says.
+pub fn write_solved(output: &Path, solved: &Solved, system: &dyn ColourSystem, file: &SolvedFile) -> Result<()> {
     let mut outputs = io::Outputs::new();
-    stage_solved(&mut outputs, output, solved, system)?;
+    stage_solved(&mut outputs, output, solved, system, file)?;
     outputs.commit()?;
     Ok(())
 }
@@ -38,8 +38,9 @@ pub fn stage_solved(
     output: &Path,
     solved: &Solved,
     system: &dyn ColourSystem,
+    file: &SolvedFile,
 ) -> Result<()> {
     let beta_space = system.canonical(DATA_SPACE).unwrap_or_else(|_| DATA_SPACE.to_string());
-    outputs.solved(output, solved, &Tag::for_space(system, &solved.manifest.colorspace), &beta_space)?;
+    outputs.solved(output, solved, &Tag::for_space(system, &solved.manifest.colorspace), &beta_space, file)?;
     Ok(())
 }

@@ -34,7 +34,7 @@ pub fn run(
     let resolved = edit::resolve(&specs, &solved)?;
     // Drops the separated lights and β's uncertainty too: they describe the unedited capture.
     edit::apply(&mut solved, &resolved).with_context(|| format!("could not edit {}", solved_path.display()))?;
-    symlight_ingest::write_solved(output, &solved, default_system()?.as_ref())?;
+    symlight_ingest::write_solved(output, &solved, default_system()?.as_ref(), &Default::default())?;
     println!("{}", output.display());
     Ok(())
 }

@@ -86,6 +86,7 @@ fn stage_relit(
         .with_context(|| format!("{}: {} → {space}", output.display(), solved.manifest.colorspace))?;
     let file = io::RelitFile {
         pixel: args.pixel_type.into(),
+        compression: args.compression.into(),
         alpha: args.alpha,
         attributes: provenance(solved, (name, look), spaces, &args.solved)?,
     };

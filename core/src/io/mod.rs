@@ -3,8 +3,9 @@
 //! Every write goes to a temporary file in the destination folder, is synced, and is renamed
 //! into place only when complete: a failed or interrupted command leaves no partial output.
 //!
-//! The solved EXR (one scanline part, ZIP) holds `beta.<fixture>` per fixture,
-//! `reflectance.R/G/B`, `ambient.R/G/B` when the capture had a dark frame, all float, and header
+//! The solved EXR (one scanline part, PIZ unless asked otherwise) holds `beta.<fixture>` per
+//! fixture, `reflectance.R/G/B`, `ambient.R/G/B` when the capture had a dark frame, float unless
+//! asked for half ([`SolvedFile`]), and header
 //! attributes `symlight:manifest` (the capture manifest as JSON), `symlight:colorspace` and
 //! `symlight:version`, plus standard `chromaticities`.
 
@@ -14,11 +15,14 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
 use exr::prelude::{self as x, ReadChannels, ReadLayers, ReadSpecificChannel, WritableImage};
+use rayon::prelude::*;
 
+mod encoding;
 mod limits;
 #[cfg(feature = "oiio")]
 pub mod oiio;
 
+pub use encoding::{Compression, PixelType, SolvedFile};
 pub use limits::{limits, set_max_pixels, Limits};
 
 use crate::colour::{Chromaticities, ColourSystem, LinearSpace};
@@ -166,14 +170,19 @@ pub fn read_capture_frames(capture: &Capture) -> Result<CaptureFrames> {
         (0..capture.manifest.frames.len()).map(|k| capture.frame_path(k)).collect::<Result<_>>()?;
     let ambient_path = capture.ambient_path()?;
     paths.extend(ambient_path.clone());
-    let mut images = Vec::with_capacity(paths.len());
+    // Read concurrently (each decoder also parallelises its blocks); errors as the first
+    // failing file in schedule order.
+    let frames: Vec<Result<Frame>> = paths
+        .par_iter()
+        .enumerate()
+        .map(|(k, path)| read_frame(path, capture.manifest.frames.get(k).and_then(|f| f.layer.as_deref())))
+        .collect();
+    let mut images: Vec<Image> = Vec::with_capacity(paths.len());
     let mut formats = Vec::with_capacity(paths.len());
-    for (k, path) in paths.iter().enumerate() {
-        let layer = capture.manifest.frames.get(k).and_then(|f| f.layer.as_deref());
-        let Frame { image, format } = read_frame(path, layer)?;
+    for (path, frame) in paths.iter().zip(frames) {
+        let Frame { image, format } = frame?;
         formats.push(format);
         if let Some(first) = images.first() {
-            let first: &Image = first;
             if (image.width, image.height) != (first.width, first.height) {
                 return Err(Error::Invalid(format!(
                     "{} is {}x{} but {} is {}x{} (frames of one capture must match)",
@@ -273,8 +282,15 @@ impl Outputs {
     }
 
     /// Stage a solved EXR (see [`write_solved`]).
-    pub fn solved(&mut self, path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -> Result<()> {
-        solved_into(self, path, solved, tag, beta_space)
+    pub fn solved(
+        &mut self,
+        path: &Path,
+        solved: &Solved,
+        tag: &Tag,
+        beta_space: &str,
+        file: &SolvedFile,
+    ) -> Result<()> {
+        solved_into(self, path, solved, tag, beta_space, file)
     }
 
     /// Stage a preview PNG (see [`write_preview_png`]).
@@ -371,22 +387,21 @@ fn exr_chromaticities(c: &Chromaticities) -> x::attribute::Chromaticities {
     x::attribute::Chromaticities { red: v(c.red), green: v(c.green), blue: v(c.blue), white: v(c.white) }
 }
 
-/// The sample type of an EXR's channels.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum PixelType {
-    /// 16-bit half float: what Nuke and the OpenEXR tools write by default.
-    Half,
-    /// 32-bit float.
-    #[default]
-    Float,
-}
-
-/// Image planes to write: each channel's name and samples, and the sample type in the file.
+/// Image planes to write: each channel's name, samples and sample type in the file, and the
+/// file's compression.
 struct Planes<'a> {
     width: usize,
     height: usize,
-    channels: Vec<(String, &'a [f32])>,
-    pixel: PixelType,
+    channels: Vec<(String, &'a [f32], PixelType)>,
+    compression: Compression,
+}
+
+impl<'a> Planes<'a> {
+    /// Every channel of one sample type.
+    fn uniform(image: &Image, channels: Vec<(String, &'a [f32])>, pixel: PixelType, compression: Compression) -> Self {
+        let channels = channels.into_iter().map(|(name, plane)| (name, plane, pixel)).collect();
+        Planes { width: image.width, height: image.height, channels, compression }
+    }
 }
 
 fn write_channels(
@@ -396,19 +411,17 @@ fn write_channels(
     tag: &Tag,
     attributes: &[(&str, String)],
 ) -> Result<()> {
-    let Planes { width, height, channels, pixel } = planes;
+    let Planes { width, height, channels, compression } = planes;
     refuse_non_finite(path, width, &channels)?;
-    if pixel == PixelType::Half {
-        refuse_beyond_half(path, &channels)?;
-    }
-    let samples = |data: &[f32]| match pixel {
+    refuse_beyond_half(path, &channels)?;
+    let samples = |data: &[f32], pixel| match pixel {
         PixelType::Float => x::FlatSamples::F32(data.to_vec()),
-        PixelType::Half => x::FlatSamples::F16(data.iter().map(|v| x::f16::from_f32(*v)).collect()),
+        PixelType::Half => x::FlatSamples::F16(data.par_iter().map(|v| x::f16::from_f32(*v)).collect()),
     };
     let list: Vec<x::AnyChannel<x::FlatSamples>> =
-        channels.into_iter().map(|(name, data)| x::AnyChannel::new(text(&name), samples(data))).collect();
+        channels.into_iter().map(|(name, data, pixel)| x::AnyChannel::new(text(&name), samples(data, pixel))).collect();
     let encoding = x::Encoding {
-        compression: x::Compression::ZIP16,
+        compression: compression.exr(),
         blocks: x::Blocks::ScanLines,
         line_order: x::LineOrder::Increasing,
     };
@@ -427,8 +440,8 @@ fn write_channels(
 
 /// No file is written with a NaN or infinite sample: its inputs were out of range (colours near
 /// the float maximum, a gain of 1e308), and a compositor would find the hole much later.
-fn refuse_non_finite(path: &Path, width: usize, channels: &[(String, &[f32])]) -> Result<()> {
-    for (name, plane) in channels {
+fn refuse_non_finite(path: &Path, width: usize, channels: &[(String, &[f32], PixelType)]) -> Result<()> {
+    for (name, plane, _) in channels {
         if let Some(p) = plane.iter().position(|v| !v.is_finite()) {
             let count = plane.iter().filter(|v| !v.is_finite()).count();
             return Err(Error::image(
@@ -444,16 +457,16 @@ fn refuse_non_finite(path: &Path, width: usize, channels: &[(String, &[f32])]) -
     Ok(())
 }
 
-/// The largest finite half float.
-const HALF_MAX: f32 = 65504.0;
-
-/// A half-float file cannot hold what float computed: refused rather than written as infinity.
-fn refuse_beyond_half(path: &Path, channels: &[(String, &[f32])]) -> Result<()> {
-    for (name, plane) in channels {
-        if let Some(v) = plane.iter().find(|v| v.abs() > HALF_MAX) {
+/// A half-float channel cannot hold what float computed: refused rather than written as infinity.
+fn refuse_beyond_half(path: &Path, channels: &[(String, &[f32], PixelType)]) -> Result<()> {
+    for (name, plane, _) in channels.iter().filter(|(_, _, pixel)| *pixel == PixelType::Half) {
+        if let Some(v) = plane.iter().find(|v| v.abs() > encoding::HALF_MAX) {
             return Err(Error::image(
                 path,
-                format!("not written: channel {name} holds {v:e}, beyond the half-float range (±{HALF_MAX}); write it as float"),
+                format!(
+                    "not written: channel {name} holds {v:e}, beyond the half-float range (±{}); write it as float",
+                    encoding::HALF_MAX
+                ),
             ));
         }
     }
@@ -468,7 +481,7 @@ pub fn write_rgb(path: &Path, image: &Image, tag: &Tag) -> Result<()> {
 fn rgb_into(sink: &mut dyn Sink, path: &Path, image: &Image, tag: &Tag) -> Result<()> {
     let channels = RGB.iter().zip(&image.channels).map(|(n, p)| (n.to_string(), p.as_slice())).collect();
     let attributes = [(COLORSPACE_ATTRIBUTE, tag.colorspace.clone())];
-    let planes = Planes { width: image.width, height: image.height, channels, pixel: PixelType::Float };
+    let planes = Planes::uniform(image, channels, PixelType::Float, Compression::default());
     write_channels(sink, path, planes, tag, &attributes)
 }
 
@@ -482,6 +495,8 @@ pub struct RelitFile {
     pub alpha: bool,
     /// Extra `symlight:*` string attributes, name and value.
     pub attributes: Vec<(String, String)>,
+    /// The compression.
+    pub compression: Compression,
 }
 
 fn relit_into(sink: &mut dyn Sink, path: &Path, image: &Image, tag: &Tag, file: &RelitFile) -> Result<()> {
@@ -493,38 +508,43 @@ fn relit_into(sink: &mut dyn Sink, path: &Path, image: &Image, tag: &Tag, file: 
     }
     let mut attributes = vec![(COLORSPACE_ATTRIBUTE, tag.colorspace.clone())];
     attributes.extend(file.attributes.iter().map(|(k, v)| (k.as_str(), v.clone())));
-    let planes = Planes { width: image.width, height: image.height, channels, pixel: file.pixel };
+    let planes = Planes::uniform(image, channels, file.pixel, file.compression);
     write_channels(sink, path, planes, tag, &attributes)
 }
 
 /// Write a solved capture (layout in the module docs); `tag` is the working space
 /// (`solved.manifest.colorspace`), `beta_space` the data space β is tagged with.
-pub fn write_solved(path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -> Result<()> {
-    solved_into(&mut Immediate, path, solved, tag, beta_space)
+pub fn write_solved(path: &Path, solved: &Solved, tag: &Tag, beta_space: &str, file: &SolvedFile) -> Result<()> {
+    solved_into(&mut Immediate, path, solved, tag, beta_space, file)
 }
 
-fn solved_into(sink: &mut dyn Sink, path: &Path, solved: &Solved, tag: &Tag, beta_space: &str) -> Result<()> {
-    let mut channels: Vec<(String, &[f32])> = Vec::new();
+fn solved_into(
+    sink: &mut dyn Sink,
+    path: &Path,
+    solved: &Solved,
+    tag: &Tag,
+    beta_space: &str,
+    file: &SolvedFile,
+) -> Result<()> {
+    let pixel = file.pixel;
+    let mut channels: Vec<(String, &[f32], PixelType)> = Vec::new();
     for (fixture, plane) in solved.manifest.fixtures.iter().zip(&solved.beta.channels) {
-        channels.push((beta_channel(fixture), plane));
+        channels.push((beta_channel(fixture), plane, pixel));
     }
-    for (n, plane) in RGB.iter().zip(&solved.reflectance.channels) {
-        channels.push((format!("reflectance.{n}"), plane));
+    fn named<'a>(prefix: &str, planes: &'a [Vec<f32>], pixel: PixelType) -> Vec<(String, &'a [f32], PixelType)> {
+        RGB.iter().zip(planes).map(|(n, plane)| (format!("{prefix}.{n}"), plane.as_slice(), pixel)).collect()
     }
+    channels.extend(named("reflectance", &solved.reflectance.channels, pixel));
     if let Some(ambient) = &solved.ambient {
-        for (n, plane) in RGB.iter().zip(&ambient.channels) {
-            channels.push((format!("ambient.{n}"), plane));
-        }
+        channels.extend(named("ambient", &ambient.channels, pixel));
     }
     if let Some(lights) = &solved.lights {
-        for (i, fixture) in solved.manifest.fixtures.iter().enumerate() {
-            for (c, n) in RGB.iter().enumerate() {
-                channels.push((format!("light.{fixture}.{n}"), &lights.channels[3 * i + c]));
-            }
+        for (fixture, planes) in solved.manifest.fixtures.iter().zip(lights.channels.chunks(3)) {
+            channels.extend(named(&format!("light.{fixture}"), planes, pixel));
         }
     }
     if let Some(beta_sigma) = &solved.beta_sigma {
-        channels.push((BETA_SIGMA_CHANNEL.into(), &beta_sigma.channels[0]));
+        channels.push((BETA_SIGMA_CHANNEL.into(), &beta_sigma.channels[0], pixel));
     }
     let manifest = serde_json::to_string(&solved.manifest).map_err(|e| Error::Invalid(e.to_string()))?;
     let attributes = [
@@ -536,7 +556,7 @@ fn solved_into(sink: &mut dyn Sink, path: &Path, solved: &Solved, tag: &Tag, bet
     ];
     let working = solved.working_space.iter().map(|w| (WORKING_COLORSPACE_ATTRIBUTE, w.clone()));
     let attributes: Vec<(&str, String)> = attributes.into_iter().chain(working).collect();
-    let planes = Planes { width: solved.width(), height: solved.height(), channels, pixel: PixelType::Float };
+    let planes = Planes { width: solved.width(), height: solved.height(), channels, compression: file.compression };
     write_channels(sink, path, planes, tag, &attributes)
 }
 

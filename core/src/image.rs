@@ -81,6 +81,6 @@ pub(crate) fn chunk_planes_mut<'a>(
 }
 
 /// The pixels `start..start + len` of each plane.
-pub(crate) fn window<'a>(planes: &[&'a [f32]], start: usize, len: usize) -> Vec<&'a [f32]> {
+pub(crate) fn window<'a, T>(planes: &[&'a [T]], start: usize, len: usize) -> Vec<&'a [T]> {
     planes.iter().map(|p| &p[start..start + len]).collect()
 }

@@ -53,9 +53,10 @@
 //! assert!(stats.mean < 0.01);
 //! # Ok::<(), symlight_core::Error>(())
 //! ```
-// Unsafe code is forbidden except in the cxx bridges (`colour::ocio`, `io::oiio`), which allow it.
-#![cfg_attr(not(any(feature = "ocio", feature = "oiio")), forbid(unsafe_code))]
-#![cfg_attr(any(feature = "ocio", feature = "oiio"), deny(unsafe_code))]
+// Unsafe code is denied except where a module allows it: the cxx bridges (`colour::ocio`,
+// `io::oiio`) and the F16C conversions of the half-float relight (`relight_half`: two
+// intrinsics and the one call that checks the CPU has them).
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 // Data.
@@ -77,6 +78,7 @@ pub mod io;
 
 // Kernels.
 mod relight;
+mod relight_half;
 mod solve;
 mod unmix;
 
@@ -104,6 +106,8 @@ pub mod fuzz;
 pub mod scene;
 
 pub use error::{Error, Result};
+/// The half-float type the half kernels take (the `half` crate's, as the `exr` crate's is).
+pub use half::f16;
 pub use image::Image;
 pub use manifest::{Capture, Manifest, ResolvedManifest};
 pub use noise::NoiseModel;
@@ -113,6 +117,7 @@ pub use relight::{
     fixture_index, relight, relight_into, relight_pixel, relight_planes, relight_span, working_space, Coefficients,
     Look,
 };
+pub use relight_half::{relight_half_planes, relight_half_span, OutputSample};
 pub use rng::Rng;
 pub use schedule::Schedule;
 pub use separate::{separate, Separation};

@@ -15,7 +15,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("foundation", &["error", "spelling", "schema", "image", "rng", "numeric", "colour"]),
     ("data", &["noise", "manifest", "schedule", "solved"]),
     ("edges", &["io", "eval"]),
-    ("kernels", &["solve", "relight", "unmix"]),
+    ("kernels", &["solve", "relight", "relight_half", "unmix"]),
     (
         "stages",
         &[
@@ -40,7 +40,7 @@ const LAYERS: &[(&str, &[&str])] = &[
 const LONGEST_FUNCTION: usize = 80;
 
 /// Modules whose functions may be longer: the per-pixel kernels.
-const KERNELS: &[&str] = &["solve", "relight", "unmix"];
+const KERNELS: &[&str] = &["solve", "relight", "relight_half", "unmix"];
 
 const BEGIN: &str = "<!-- module graph: begin -->";
 const END: &str = "<!-- module graph: end -->";

@@ -1,0 +1,374 @@
+//! The relight kernel on half-float planes: β and `S` as a solved EXR and an OpenFX host hold
+//! them (16 bits a sample), relit into half or float.
+//!
+//! Each span of pixels is widened into small f32 buffers, relit by [`relight_span`], the float
+//! kernel, and narrowed into the output: every layout does the same arithmetic, and the buffers
+//! stay in L1, so what streams through memory is the half planes alone (16 bytes a pixel for two
+//! fixtures, against 32 for float). The conversions are branch-free bit arithmetic that the
+//! compiler vectorises: the `half` crate's slice conversions call F16C eight samples at a time
+//! through a function pointer, which measured 2× slower here, and intrinsics would need
+//! `unsafe`, which this crate forbids.
+
+use half::f16;
+use rayon::prelude::*;
+
+use crate::image::window;
+use crate::relight::{relight_span, Coefficients};
+
+/// Pixels per widened span: the f32 buffers of a four-fixture span (4 β, 3 `S`, 3 ambient,
+/// 3 out) take 26 KiB, inside a 32 KiB L1.
+const SPAN: usize = 512;
+
+/// Pixels per parallel task.
+const CHUNK: usize = 16 * SPAN;
+
+/// Fixtures whose span buffers are referenced from the stack (more take a small allocation per
+/// span).
+const STACK_FIXTURES: usize = 8;
+
+/// A sample type the half kernel writes: half (as the file and the host hold it) or float.
+pub trait OutputSample: Copy + Default + Send + Sync {
+    /// Narrow (by `C`) or copy `src` into `dst`, of equal length.
+    fn store<C: Conversions>(dst: &mut [Self], src: &[f32]);
+}
+
+impl OutputSample for f32 {
+    #[inline(always)]
+    fn store<C: Conversions>(dst: &mut [f32], src: &[f32]) {
+        dst.copy_from_slice(src);
+    }
+}
+
+impl OutputSample for f16 {
+    #[inline(always)]
+    fn store<C: Conversions>(dst: &mut [f16], src: &[f32]) {
+        C::narrow(src, dst);
+    }
+}
+
+/// F16C conversions, eight samples an instruction (x86-64 with AVX and F16C).
+/// A half's bits as the float it is, exactly (normals, subnormals, infinities, NaN).
+#[inline(always)]
+pub fn widen(h: u16) -> f32 {
+    let h = u32::from(h);
+    let (sign, magnitude) = ((h & 0x8000) << 16, h & 0x7fff);
+    // Exponent and mantissa shifted into a float's places, rebiased by 2¹¹² (exact, subnormals too).
+    let finite = (f32::from_bits(magnitude << 13) * f32::from_bits(0x7780_0000)).to_bits();
+    let special = 0x7f80_0000 | (magnitude << 13);
+    f32::from_bits(sign | if magnitude >= 0x7c00 { special } else { finite })
+}
+
+/// A float rounded to the nearest half, ties to even (as `half::f16::from_f32`; beyond the half
+/// range, infinity; NaN stays NaN).
+#[inline(always)]
+pub fn narrow(f: f32) -> u16 {
+    // F. Giesen's float_to_half_fast3_rtne.
+    const F16_MAX: u32 = (127 + 16) << 23;
+    const F32_INFINITY: u32 = 255 << 23;
+    const SUBNORMAL_MAGIC: u32 = ((127 - 15) + (23 - 10) + 1) << 23;
+    let bits = f.to_bits();
+    let sign = bits & 0x8000_0000;
+    let magnitude = bits ^ sign;
+    let out = if magnitude >= F16_MAX {
+        if magnitude > F32_INFINITY {
+            0x7e00
+        } else {
+            0x7c00
+        }
+    } else if magnitude < 113 << 23 {
+        (f32::from_bits(magnitude) + f32::from_bits(SUBNORMAL_MAGIC)).to_bits().wrapping_sub(SUBNORMAL_MAGIC)
+    } else {
+        let odd = (magnitude >> 13) & 1;
+        magnitude.wrapping_add((15u32.wrapping_sub(127) << 23).wrapping_add(0xfff)).wrapping_add(odd) >> 13
+    };
+    (out | (sign >> 16)) as u16
+}
+
+fn widen_slice(src: &[f16], dst: &mut [f32]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = widen(s.to_bits());
+    }
+}
+
+fn narrow_slice(src: &[f32], dst: &mut [f16]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = f16::from_bits(narrow(*s));
+    }
+}
+
+/// How a span's samples are widened and narrowed.
+pub trait Conversions {
+    /// Halves to floats, exactly.
+    fn widen(src: &[f16], dst: &mut [f32]);
+    /// Floats to the nearest halves, ties to even.
+    fn narrow(src: &[f32], dst: &mut [f16]);
+}
+
+/// The bit arithmetic of [`widen`] and [`narrow`], on any CPU.
+pub struct Portable;
+
+impl Conversions for Portable {
+    fn widen(src: &[f16], dst: &mut [f32]) {
+        widen_slice(src, dst);
+    }
+
+    fn narrow(src: &[f32], dst: &mut [f16]) {
+        narrow_slice(src, dst);
+    }
+}
+
+/// [`crate::relight::relight_planes`] on half planes (`beta[i]`, `reflectance[c]`, `ambient[c]`),
+/// into `out[c]` of half or float.
+pub fn relight_half_planes<O: OutputSample>(
+    coefficients: &Coefficients,
+    beta: &[&[f16]],
+    reflectance: &[&[f16]],
+    ambient: Option<&[&[f16]]>,
+    out: &mut [Vec<O>],
+) {
+    let [r, g, b] = out else { panic!("relight writes three planes, got {}", out.len()) };
+    let spans = r.par_chunks_mut(CHUNK).zip(g.par_chunks_mut(CHUNK)).zip(b.par_chunks_mut(CHUNK));
+    spans.enumerate().for_each(|(chunk, ((r, g), b))| {
+        let (start, len) = (chunk * CHUNK, r.len());
+        let beta = window(beta, start, len);
+        let reflectance = window(reflectance, start, len);
+        let ambient = ambient.map(|a| window(a, start, len));
+        relight_half_span(coefficients, &beta, &reflectance, ambient.as_deref(), [r, g, b]);
+    });
+}
+
+/// The half kernel on one span of pixels, serially (callers parallelise over spans; the OpenFX
+/// plugin calls it on the rows of a render window). F16C where the CPU has it.
+pub fn relight_half_span<O: OutputSample>(
+    coefficients: &Coefficients,
+    beta: &[&[f16]],
+    reflectance: &[&[f16]],
+    ambient: Option<&[&[f16]]>,
+    out: [&mut [O]; 3],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if f16c::available() {
+        // SAFETY: the CPU has AVX and F16C, all that `span_f16c` asks of it beyond safe code.
+        #[allow(unsafe_code)]
+        unsafe {
+            span_f16c(coefficients, beta, reflectance, ambient, out)
+        };
+        return;
+    }
+    span::<O, Portable>(coefficients, beta, reflectance, ambient, out);
+}
+
+/// [`span`] compiled for AVX and F16C: conversions eight samples an instruction.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,f16c")]
+fn span_f16c<O: OutputSample>(
+    coefficients: &Coefficients,
+    beta: &[&[f16]],
+    reflectance: &[&[f16]],
+    ambient: Option<&[&[f16]]>,
+    out: [&mut [O]; 3],
+) {
+    span::<O, f16c::F16c>(coefficients, beta, reflectance, ambient, out);
+}
+
+#[inline(always)]
+fn span<O: OutputSample, C: Conversions>(
+    coefficients: &Coefficients,
+    beta: &[&[f16]],
+    reflectance: &[&[f16]],
+    ambient: Option<&[&[f16]]>,
+    out: [&mut [O]; 3],
+) {
+    let n = beta.len();
+    let inputs = n + 3 + if ambient.is_some() { 3 } else { 0 };
+    let mut wide = vec![0.0f32; (inputs + 3) * SPAN];
+    let [out_r, out_g, out_b] = out;
+    let len = out_r.len();
+    for start in (0..len).step_by(SPAN) {
+        let end = (start + SPAN).min(len);
+        let span = end - start;
+        let (input, output) = wide.split_at_mut(inputs * SPAN);
+        let sources = beta.iter().chain(reflectance).chain(ambient.into_iter().flatten());
+        for (buffer, source) in input.chunks_exact_mut(SPAN).zip(sources) {
+            C::widen(&source[start..end], &mut buffer[..span]);
+        }
+        let planes: Vec<&[f32]>;
+        let stacked: [&[f32]; STACK_FIXTURES + 6];
+        let widened: &[&[f32]] = if inputs <= STACK_FIXTURES + 6 {
+            stacked = std::array::from_fn(|i| if i < inputs { &input[i * SPAN..i * SPAN + span] } else { &[] });
+            &stacked[..inputs]
+        } else {
+            planes = input.chunks_exact(SPAN).map(|b| &b[..span]).collect();
+            &planes
+        };
+        let (beta_wide, rest) = widened.split_at(n);
+        let (reflectance_wide, ambient_wide) = rest.split_at(3);
+        let ambient_wide = ambient.map(|_| ambient_wide);
+        let [o_r, o_g, o_b] = {
+            let mut planes = output.chunks_exact_mut(SPAN);
+            let mut next = || &mut planes.next().expect("three output buffers")[..span];
+            [next(), next(), next()]
+        };
+        relight_span(coefficients, beta_wide, reflectance_wide, ambient_wide, [&mut *o_r, &mut *o_g, &mut *o_b]);
+        O::store::<C>(&mut out_r[start..end], o_r);
+        O::store::<C>(&mut out_g[start..end], o_g);
+        O::store::<C>(&mut out_b[start..end], o_b);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod f16c {
+    use std::arch::x86_64::{
+        __m128i, _mm256_cvtph_ps, _mm256_cvtps_ph, _mm256_loadu_ps, _mm256_storeu_ps, _mm_loadu_si128, _mm_storeu_si128,
+    };
+
+    use half::f16;
+
+    /// Whether this CPU has AVX and F16C.
+    pub fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("f16c")
+    }
+
+    /// The F16C conversions: only ever instantiated inside `span_f16c`, compiled for AVX and
+    /// F16C and called only after [`available`].
+    pub struct F16c;
+
+    impl super::Conversions for F16c {
+        #[inline(always)]
+        fn widen(src: &[f16], dst: &mut [f32]) {
+            // SAFETY: reached only through `span_f16c`, which runs only where `available()`.
+            unsafe { widen(src, dst) }
+        }
+
+        #[inline(always)]
+        fn narrow(src: &[f32], dst: &mut [f16]) {
+            // SAFETY: as for `widen`.
+            unsafe { narrow(src, dst) }
+        }
+    }
+
+    /// Halves to floats, exactly.
+    #[target_feature(enable = "avx,f16c")]
+    unsafe fn widen(src: &[f16], dst: &mut [f32]) {
+        let len = src.len().min(dst.len());
+        let whole = len - len % 8;
+        for i in (0..whole).step_by(8) {
+            // SAFETY: `i + 8 <= len` for both slices (unaligned loads and stores are allowed).
+            unsafe {
+                let halves = _mm_loadu_si128(src.as_ptr().add(i).cast::<__m128i>());
+                _mm256_storeu_ps(dst.as_mut_ptr().add(i), _mm256_cvtph_ps(halves));
+            }
+        }
+        super::widen_slice(&src[whole..len], &mut dst[whole..len]);
+    }
+
+    /// Floats to the nearest halves, ties to even.
+    #[target_feature(enable = "avx,f16c")]
+    unsafe fn narrow(src: &[f32], dst: &mut [f16]) {
+        let len = src.len().min(dst.len());
+        let whole = len - len % 8;
+        for i in (0..whole).step_by(8) {
+            // SAFETY: as in `widen`; rounding mode 0 is round to nearest even.
+            unsafe {
+                let floats = _mm256_loadu_ps(src.as_ptr().add(i));
+                _mm_storeu_si128(dst.as_mut_ptr().add(i).cast::<__m128i>(), _mm256_cvtps_ph::<0>(floats));
+            }
+        }
+        super::narrow_slice(&src[whole..len], &mut dst[whole..len]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::relight::relight_planes;
+    use crate::rng::Rng;
+    use crate::Look;
+
+    /// Every half widens as `half` widens it, and narrows back to itself; floats between halves
+    /// round as `half::f16::from_f32` rounds them (ties to even, subnormals, overflow).
+    #[test]
+    fn the_bit_conversions_agree_with_the_half_crate() {
+        for bits in 0..=u16::MAX {
+            let h = f16::from_bits(bits);
+            let wide = widen(bits);
+            if h.is_nan() {
+                assert!(wide.is_nan());
+                continue;
+            }
+            assert_eq!(wide.to_bits(), h.to_f32().to_bits(), "widen {bits:#06x}");
+            assert_eq!(narrow(wide), bits, "narrow {bits:#06x}");
+        }
+        let mut rng = Rng(3);
+        for _ in 0..200_000 {
+            let f = (rng.uniform() - 0.5) * 10f32.powf(rng.uniform() * 16.0 - 10.0);
+            assert_eq!(narrow(f), f16::from_f32(f).to_bits(), "narrow {f:e}");
+        }
+        for f in [65504.0f32, 65519.9, 65520.0, 1e9, f32::INFINITY, -0.0, 5.9604645e-8, 2.9802322e-8, 2.9802326e-8] {
+            assert_eq!(narrow(f), f16::from_f32(f).to_bits(), "narrow {f:e}");
+        }
+    }
+
+    fn half_plane(len: usize, rng: &mut Rng, scale: f32) -> Vec<f16> {
+        (0..len).map(|_| f16::from_f32(scale * rng.uniform())).collect()
+    }
+
+    /// The half kernel does the float kernel's arithmetic on the widened samples, for the
+    /// fixed-size rigs and the general kernel, with and without ambient, at lengths that end
+    /// mid-span and mid-chunk.
+    #[test]
+    fn half_planes_relight_as_the_float_kernel_on_the_same_samples() {
+        let mut rng = Rng(7);
+        for (n, len, with_ambient) in
+            [(2, CHUNK + 3 * SPAN + 17, true), (3, 999, false), (5, 2 * SPAN + 1, true), (11, 700, true)]
+        {
+            let beta: Vec<Vec<f16>> = (0..n).map(|_| half_plane(len, &mut rng, 1.0)).collect();
+            let reflectance: Vec<Vec<f16>> = (0..3).map(|_| half_plane(len, &mut rng, 4.0)).collect();
+            let ambient: Vec<Vec<f16>> = (0..3).map(|_| half_plane(len, &mut rng, 0.1)).collect();
+            let look = Look {
+                colours: (0..n).map(|i| [0.2 + 0.1 * i as f32, 0.5, 0.9 - 0.05 * i as f32]).collect(),
+                gains: (0..n).map(|i| 1.0 + 0.25 * i as f32).collect(),
+                ambient: true,
+            };
+            let coefficients = Coefficients::new(&look, 1.5);
+            fn refs<T>(planes: &[Vec<T>]) -> Vec<&[T]> {
+                planes.iter().map(Vec::as_slice).collect()
+            }
+            let wide = |planes: &[Vec<f16>]| {
+                planes.iter().map(|p| p.iter().map(|v| v.to_f32()).collect()).collect::<Vec<Vec<f32>>>()
+            };
+            let (beta_f, reflectance_f, ambient_f) = (wide(&beta), wide(&reflectance), wide(&ambient));
+            let ambient_refs = refs(&ambient);
+            let ambient_f_refs = refs(&ambient_f);
+            let mut expected = vec![vec![0.0f32; len]; 3];
+            relight_planes(
+                &coefficients,
+                &refs(&beta_f),
+                &refs(&reflectance_f),
+                with_ambient.then_some(&ambient_f_refs[..]),
+                &mut expected,
+            );
+            let mut float_out = vec![vec![0.0f32; len]; 3];
+            relight_half_planes(
+                &coefficients,
+                &refs(&beta),
+                &refs(&reflectance),
+                with_ambient.then_some(&ambient_refs[..]),
+                &mut float_out,
+            );
+            assert_eq!(float_out, expected, "{n} fixtures, {len} pixels: float out");
+            let mut half_out = vec![vec![f16::ZERO; len]; 3];
+            relight_half_planes(
+                &coefficients,
+                &refs(&beta),
+                &refs(&reflectance),
+                with_ambient.then_some(&ambient_refs[..]),
+                &mut half_out,
+            );
+            for (h, f) in half_out.iter().flatten().zip(expected.iter().flatten()) {
+                assert_eq!(*h, f16::from_f32(*f), "{n} fixtures: half out is the float result rounded");
+            }
+        }
+    }
+}

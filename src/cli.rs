@@ -45,9 +45,21 @@ pub struct SolveFlags {
     /// the manifest's colour space, warn and read it in the manifest's space instead of failing.
     #[arg(long)]
     pub trust_manifest: bool,
+    /// The sample type of the solved EXR's channels (half: under 40% of the size, and relit
+    /// looks within about 0.005 mean ΔE00 of float's; values beyond ±65504 are refused).
+    #[arg(long, value_enum, default_value_t = PixelTypeArg::Float)]
+    pub pixel_type: PixelTypeArg,
+    /// The solved EXR's compression.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Piz)]
+    pub compression: CompressionArg,
 }
 
 impl SolveFlags {
+    /// How these flags ask the solved EXR to be written.
+    pub fn file(&self) -> symlight_core::io::SolvedFile {
+        symlight_core::io::SolvedFile { pixel: self.pixel_type.into(), compression: self.compression.into() }
+    }
+
     /// The library's options these flags ask for.
     pub fn options(&self, lights: bool) -> SolveOptions {
         SolveOptions {
@@ -75,7 +87,11 @@ pub struct IngestFlags {
 impl IngestFlags {
     /// The library's options these flags ask for.
     pub fn options(&self) -> symlight_ingest::IngestOptions {
-        symlight_ingest::IngestOptions { solve: self.solve.options(false), looks: self.looks.clone() }
+        symlight_ingest::IngestOptions {
+            solve: self.solve.options(false),
+            looks: self.looks.clone(),
+            file: self.solve.file(),
+        }
     }
 }
 
@@ -95,6 +111,13 @@ impl SolveFlags {
             if set {
                 args.push(flag.to_string());
             }
+        }
+        let file = self.file();
+        if file.pixel != symlight_core::io::PixelType::default() {
+            args.extend(["--pixel-type".to_string(), file.pixel.name().to_string()]);
+        }
+        if file.compression != symlight_core::io::Compression::default() {
+            args.extend(["--compression".to_string(), file.compression.name().to_string()]);
         }
         args
     }
@@ -202,6 +225,13 @@ pub enum Command {
         /// `make ofx` builds (target/ofx: symlight-ofx-host and symlight.ofx.bundle).
         #[arg(long, value_name = "DIR")]
         ofx: Option<PathBuf>,
+        /// Also time a whole `symlight ingest` of a sample capture set (swap pair and dark frame)
+        /// and, when `oiiotool` is on PATH, OpenImageIO doing the same reads and writes.
+        #[arg(long)]
+        ingest: bool,
+        /// The sample set's size for `--ingest`, WIDTHxHEIGHT.
+        #[arg(long, value_name = "SIZE", default_value = "1920x1080", requires = "ingest")]
+        ingest_size: String,
     },
     /// Measure the fixtures' colours from calibration frames (each fixture alone on a grey card,
     /// or an OLAT set) and write them into a manifest as emit values.
@@ -376,6 +406,34 @@ impl From<PixelTypeArg> for symlight_core::io::PixelType {
     }
 }
 
+/// An EXR compression (OpenEXR's names; all lossless).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CompressionArg {
+    /// None: the largest files.
+    None,
+    /// Run-length.
+    Rle,
+    /// Deflate, one scanline per block.
+    Zips,
+    /// Deflate, 16 scanlines per block.
+    Zip,
+    /// Wavelet + Huffman (OpenEXR's choice for grainy images; the fastest to write here).
+    Piz,
+}
+
+impl From<CompressionArg> for symlight_core::io::Compression {
+    fn from(arg: CompressionArg) -> Self {
+        use symlight_core::io::Compression;
+        match arg {
+            CompressionArg::None => Compression::None,
+            CompressionArg::Rle => Compression::Rle,
+            CompressionArg::Zips => Compression::Zips,
+            CompressionArg::Zip => Compression::Zip,
+            CompressionArg::Piz => Compression::Piz,
+        }
+    }
+}
+
 /// `symlight relight`'s arguments.
 #[derive(Debug, clap::Args)]
 pub struct RelightArgs {
@@ -417,6 +475,9 @@ pub struct RelightArgs {
     /// The sample type of OUTPUT's channels.
     #[arg(long, value_enum, default_value_t = PixelTypeArg::Float)]
     pub pixel_type: PixelTypeArg,
+    /// OUTPUT's compression.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Piz)]
+    pub compression: CompressionArg,
     /// The space OUTPUT is written in and --light and looks colours are given in (default:
     /// the one the solve recorded, else the config's scene_linear). The relight itself runs
     /// in the capture space.

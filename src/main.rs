@@ -15,7 +15,9 @@ fn main() -> ExitCode {
     if let Some(max) = cli.max_pixels {
         symlight_core::io::set_max_pixels(usize::try_from(max).unwrap_or(usize::MAX));
     }
-    match commands::run(cli.command) {
+    let result = commands::run(cli.command);
+    commands::report_peak_rss();
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {

@@ -13,6 +13,7 @@ use serde::Serialize;
 
 use crate::manifest::ResolvedManifest;
 use crate::relight::{relight_planes, Coefficients, Look};
+use crate::relight_half::relight_half_planes;
 use crate::schedule::Schedule;
 use crate::solve::solve_planes;
 use crate::Image;
@@ -49,6 +50,8 @@ pub struct Report {
     pub runs: usize,
     /// Relight of two fixtures (5 planes in, 3 out).
     pub relight: Timing,
+    /// The same relight on half-float planes, half out (16 bytes a pixel against 32).
+    pub relight_half: Timing,
     /// Solve of a two-frame swap (6 planes in, 5 out).
     pub solve: Timing,
     /// Solve of three fixtures under a three-frame cyclic schedule (9 planes in, 6 out).
@@ -167,6 +170,29 @@ fn solve_three_fixtures(width: usize, height: usize, runs: usize, step: &mut imp
     Timing::new(seconds, floor(bytes / 2, runs), bytes)
 }
 
+/// The half-float relight (β and `S` narrowed from the float solve, half out) against its floor.
+fn relight_half(
+    coefficients: &Coefficients,
+    beta: &Image,
+    reflectance: &Image,
+    runs: usize,
+    step: &mut impl FnMut(&str),
+) -> Timing {
+    step("relight, half floats");
+    let narrow = |image: &Image| -> Vec<Vec<half::f16>> {
+        image.channels.iter().map(|p| p.par_iter().map(|v| half::f16::from_f32(*v)).collect()).collect()
+    };
+    let (beta, reflectance) = (narrow(beta), narrow(reflectance));
+    let beta_refs: Vec<&[half::f16]> = beta.iter().map(Vec::as_slice).collect();
+    let reflectance_refs: Vec<&[half::f16]> = reflectance.iter().map(Vec::as_slice).collect();
+    let len = beta[0].len();
+    let mut out = vec![vec![half::f16::ZERO; len]; 3];
+    let seconds = time(runs, || relight_half_planes(coefficients, &beta_refs, &reflectance_refs, None, &mut out));
+    let bytes = (5 + 3) * len * 2;
+    step("relight, half floats, floor");
+    Timing::new(seconds, floor(bytes / 2, runs), bytes)
+}
+
 /// Time every kernel at `width`×`height` (the median of `runs`), each against the copy floor of
 /// its bytes; `step` names each stage as it starts, for a progress display.
 pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str)) -> Report {
@@ -201,6 +227,7 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
     let relight_bytes = (5 + 3) * plane_bytes;
     step("relight floor");
     let relight_floor = floor(relight_bytes / 2, runs);
+    let relight_half = relight_half(&coefficients, &beta, &reflectance, runs, &mut step);
 
     step("noise-aware estimate");
     let images: Vec<Image> =
@@ -230,6 +257,7 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
         threads: rayon::current_num_threads(),
         runs,
         relight: timing(relight_seconds, relight_floor, relight_bytes),
+        relight_half,
         solve: timing(solve_seconds, solve_floor, solve_bytes),
         solve3,
         estimate: timing(estimate_seconds, estimate_floor, estimate_bytes),

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use symlight_core::colour::{default_system, ColourSystem};
 use symlight_core::eval::compare;
 use symlight_core::io::{self, Tag};
-use symlight_core::scene::{compose, render, Scene, SceneSpec};
+use symlight_core::scene::{add_sensor_noise, compose, render, Scene, SceneSpec};
 use symlight_core::{relight, Image, Look, SolveOptions, Solved};
 
 use crate::{preview_exposure, solve_manifest, write_solved, Result};
@@ -99,7 +99,7 @@ pub fn run(out: &Path, mut step: impl FnMut(&str)) -> Result<Demo> {
     let options = SolveOptions { working_space: Some(SPACE.into()), ..Default::default() };
     let solved = solve_manifest(&manifest, system, &options)?;
     let solved_path = out.join("solved.exr");
-    write_solved(&solved_path, &solved, system)?;
+    write_solved(&solved_path, &solved, system, &Default::default())?;
     let mut sheet = vec![frames[0].clone(), frames[1].clone(), solved.beta.clone(), solved.reflectance.clone()];
     let mut looks = Vec::new();
     for look in &LOOKS {
@@ -114,13 +114,41 @@ pub fn run(out: &Path, mut step: impl FnMut(&str)) -> Result<Demo> {
     Ok(Demo { manifest, solved: solved_path, previews: folders.previews, contact, looks })
 }
 
+/// A sample capture set of any size for benchmarks: the demo's scene at `width × height`, with a
+/// camera's noise (read 0.002, shot 0.001) so the noise-aware estimate runs as on a photograph;
+/// returns the manifest's path.
+pub fn write_sample_capture(dir: &Path, width: usize, height: usize, system: &dyn ColourSystem) -> Result<PathBuf> {
+    std::fs::create_dir_all(dir).map_err(|e| symlight_core::Error::Io { path: dir.to_path_buf(), source: e })?;
+    let mut spec = SceneSpec::two_fixtures(width, height, 2014);
+    spec.ambient = 0.04;
+    let scene = render(&spec);
+    let noisy = |mut image: Image, seed| {
+        add_sensor_noise(&mut image, 0.002, 0.001, seed);
+        image
+    };
+    let frames = [
+        noisy(compose(&scene, &[KEY, FILL], true, 1.0), 1),
+        noisy(compose(&scene, &[FILL, KEY], true, 1.0), 2),
+        noisy(scene.ambient.clone().expect("the demo scene has ambient"), 3),
+    ];
+    write_frames(&frames, dir, system)
+}
+
 /// The swapped pair and the dark frame, and their manifest; returns frames A and B.
 fn write_capture(scene: &Scene, dir: &Path, system: &dyn ColourSystem) -> Result<([Image; 2], PathBuf)> {
     let frame_a = compose(scene, &[KEY, FILL], true, 1.0);
     let frame_b = compose(scene, &[FILL, KEY], true, 1.0);
     let dark = scene.ambient.clone().expect("the demo scene has ambient");
+    let frames = [frame_a, frame_b, dark];
+    let manifest_path = write_frames(&frames, dir, system)?;
+    let [frame_a, frame_b, _] = frames;
+    Ok(([frame_a, frame_b], manifest_path))
+}
+
+/// Frames A, B and the dark frame as float EXRs, and the demo's manifest; returns its path.
+fn write_frames(frames: &[Image; 3], dir: &Path, system: &dyn ColourSystem) -> Result<PathBuf> {
     let tag = Tag::for_space(system, SPACE);
-    for (name, image) in [("A.exr", &frame_a), ("B.exr", &frame_b), ("dark.exr", &dark)] {
+    for (name, image) in ["A.exr", "B.exr", "dark.exr"].into_iter().zip(frames) {
         io::write_rgb(&dir.join(name), image, &tag)?;
     }
     let manifest_path = dir.join("capture.json");
@@ -132,7 +160,7 @@ fn write_capture(scene: &Scene, dir: &Path, system: &dyn ColourSystem) -> Result
         "ambient": "dark.exr" });
     let text = serde_json::to_string_pretty(&manifest).expect("a JSON value serialises") + "\n";
     io::write_text(&manifest_path, &text)?;
-    Ok(([frame_a, frame_b], manifest_path))
+    Ok(manifest_path)
 }
 
 /// Relight one look, write it, its truth and its preview; returns its score and the relit

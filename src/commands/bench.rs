@@ -1,4 +1,4 @@
-//! `symlight bench [--size 3840x2160] [--json] [--scipy PYTHON] [--ofx DIR]`
+//! `symlight bench [--size 3840x2160] [--json] [--scipy PYTHON] [--ofx DIR] [--ingest [--ingest-size 1920x1080]]`
 
 use std::path::Path;
 use std::process::Command;
@@ -7,17 +7,40 @@ use anyhow::{bail, Context};
 use indicatif::ProgressBar;
 use symlight_core::bench;
 
+use super::bench_ingest;
+
 /// The scipy reference of the Poisson timing (run with `--scipy PYTHON`).
 const SCIPY_SCRIPT: &str = "tests/reference/poisson_scipy.py";
 
-pub fn run(size: &str, runs: usize, json: bool, scipy: Option<&Path>, ofx: Option<&Path>) -> anyhow::Result<()> {
-    let (w, h) = size
-        .split_once('x')
+/// What `bench` times besides the core kernels.
+pub struct Extras<'a> {
+    /// scipy's Poisson solve, with this Python.
+    pub scipy: Option<&'a Path>,
+    /// The OpenFX effects, with the folder `make ofx` builds.
+    pub ofx: Option<&'a Path>,
+    /// A whole ingest of a sample set of this size (`WIDTHxHEIGHT`).
+    pub ingest: Option<&'a str>,
+}
+
+fn parse_size(flag: &str, size: &str) -> anyhow::Result<(usize, usize)> {
+    size.split_once('x')
         .and_then(|(w, h)| Some((w.parse::<usize>().ok()?, h.parse::<usize>().ok()?)))
         .filter(|(w, h)| *w > 0 && *h > 0)
-        .with_context(|| format!("--size {size}: expected WIDTHxHEIGHT, e.g. 3840x2160"))?;
+        .with_context(|| format!("{flag} {size}: expected WIDTHxHEIGHT, e.g. 3840x2160"))
+}
+
+pub fn run(size: &str, runs: usize, json: bool, extras: Extras) -> anyhow::Result<()> {
+    let Extras { scipy, ofx, ingest } = extras;
+    let (w, h) = parse_size("--size", size)?;
+    let ingest_size = ingest.map(|size| parse_size("--ingest-size", size)).transpose()?;
     let bar = ProgressBar::new_spinner();
     let report = bench::run(w, h, runs.max(1), |step| bar.set_message(step.to_string()));
+    let ingest = match ingest_size {
+        Some((iw, ih)) => {
+            Some(bench_ingest::run(iw, ih, runs.clamp(1, 3), &mut |step| bar.set_message(step.to_string()))?)
+        }
+        None => None,
+    };
     let reference = match scipy {
         Some(python) => {
             bar.set_message("scipy poisson");
@@ -43,6 +66,9 @@ pub fn run(size: &str, runs: usize, json: bool, scipy: Option<&Path>, ofx: Optio
     if let Some(plugin) = &plugin {
         value["ofx"] = serde_json::to_value(plugin)?;
     }
+    if let Some(ingest) = &ingest {
+        value["ingest"] = serde_json::to_value(ingest)?;
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&value)?);
         return Ok(());
@@ -51,6 +77,7 @@ pub fn run(size: &str, runs: usize, json: bool, scipy: Option<&Path>, ofx: Optio
     println!("{:<10} {:>8} {:>12} {:>8} {:>10}", "kernel", "ms", "floor ms", "ratio", "fps");
     for (name, t) in [
         ("relight", report.relight),
+        ("relight16", report.relight_half),
         ("solve", report.solve),
         ("solve N=3", report.solve3),
         ("estimate", report.estimate),
@@ -66,6 +93,9 @@ pub fn run(size: &str, runs: usize, json: bool, scipy: Option<&Path>, ofx: Optio
             value["poisson"]["scipy_seconds"].as_f64().unwrap_or(0.0) * 1e3
         ),
         None => println!(),
+    }
+    if let Some(i) = &ingest {
+        print_ingest(i);
     }
     if let Some(p) = plugin {
         println!("OpenFX, one {w}x{h} render in the test host (rows in parallel inside the plugin):");
@@ -85,6 +115,22 @@ pub fn run(size: &str, runs: usize, json: bool, scipy: Option<&Path>, ofx: Optio
         );
     }
     Ok(())
+}
+
+fn print_ingest(i: &bench_ingest::IngestTiming) {
+    let mib = |bytes: u64| bytes as f64 / (1 << 20) as f64;
+    print!("ingest {}x{} {:>8.2} s", i.width, i.height, i.seconds);
+    match (i.codec_seconds, i.ratio) {
+        (Some(codec), Some(ratio)) => println!("  oiiotool, same I/O: {codec:.2} s, ratio {ratio:.2}"),
+        _ => println!("  (no oiiotool on PATH: no codec reference)"),
+    }
+    println!(
+        "  peak RSS {:.0} MiB = {:.2}× the decoded frames ({:.0} MiB); solved EXR {:.1} MiB",
+        mib(i.peak_rss_bytes),
+        i.rss_ratio,
+        mib(i.decoded_frames_bytes),
+        mib(i.solved_bytes)
+    );
 }
 
 /// One OpenFX effect's render time in the test host, against the floor and the core kernels.

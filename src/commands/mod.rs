@@ -1,6 +1,9 @@
 //! One module per command; each parses its arguments into library calls and prints the result.
 
 mod bench;
+mod bench_ingest;
+
+pub use bench_ingest::report_peak_rss;
 pub mod calibrate;
 mod demo;
 mod edit;
@@ -16,7 +19,9 @@ use crate::cli::Command;
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Solve { manifest, output, lights, solve } => solve::run(&manifest, &output, &solve.options(lights)),
+        Command::Solve { manifest, output, lights, solve } => {
+            solve::run(&manifest, &output, &solve.options(lights), &solve.file())
+        }
         Command::Ingest { manifest, out, ingest } => ingest::run(&manifest, &out, &ingest.options()),
         Command::Relight(args) => relight::run(&args),
         Command::Edit { solved, ops, edits, import_beta, fixture, output } => {
@@ -27,8 +32,13 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Eval { relit, truth, json, white, colorspace, heatmap, report } => {
             eval::run(&relit, &truth, json, white, colorspace.as_deref(), heatmap.as_deref(), report.as_deref())
         }
-        Command::Bench { size, runs, json, scipy, ofx } => {
-            bench::run(&size, runs, json, scipy.as_deref(), ofx.as_deref())
+        Command::Bench { size, runs, json, scipy, ofx, ingest, ingest_size } => {
+            let extras = bench::Extras {
+                scipy: scipy.as_deref(),
+                ofx: ofx.as_deref(),
+                ingest: ingest.then_some(ingest_size.as_str()),
+            };
+            bench::run(&size, runs, json, extras)
         }
         Command::Calibrate { manifest, frames, noise, dark, region, card_reflectance, output } => {
             let card = symlight_core::calibrate::Card { region, reflectance: card_reflectance };

@@ -58,9 +58,27 @@ fn eval_reproduces_a_sharma_pair_end_to_end() {
 
 #[test]
 fn bench_prints_its_json_contract() {
-    let json = succeeds(&symlight(["bench", "--size", "256x128", "--runs", "3", "--json"]));
+    let json = succeeds(&symlight([
+        "bench",
+        "--size",
+        "256x128",
+        "--runs",
+        "3",
+        "--json",
+        "--ingest",
+        "--ingest-size",
+        "160x96",
+    ]));
     let report: serde_json::Value = serde_json::from_str(&json).unwrap();
-    for kernel in ["relight", "solve", "solve3", "estimate"] {
+    let ingest = &report["ingest"];
+    for key in ["seconds", "codec_seconds", "ratio", "peak_rss_bytes"] {
+        let v = ingest[key].as_f64().unwrap_or_else(|| panic!("ingest.{key} missing: {json}"));
+        assert!(v > 0.0 && v.is_finite(), "ingest.{key} = {v}");
+    }
+    // A real process's peak: more than its frames, far less than the benchmark's buffers.
+    let rss = ingest["peak_rss_bytes"].as_f64().unwrap();
+    assert!(rss > ingest["decoded_frames_bytes"].as_f64().unwrap() && rss < 2e9, "peak RSS {rss}");
+    for kernel in ["relight", "relight_half", "solve", "solve3", "estimate"] {
         for key in ["seconds", "floor_seconds", "ratio"] {
             let v = report[kernel][key].as_f64().unwrap_or_else(|| panic!("{kernel}.{key} missing: {json}"));
             assert!(v > 0.0 && v.is_finite(), "{kernel}.{key} = {v}");

@@ -4,10 +4,11 @@
 //! Each span of pixels is widened into small f32 buffers, relit by [`relight_span`], the float
 //! kernel, and narrowed into the output: every layout does the same arithmetic, and the buffers
 //! stay in L1, so what streams through memory is the half planes alone (16 bytes a pixel for two
-//! fixtures, against 32 for float). The conversions are branch-free bit arithmetic that the
-//! compiler vectorises: the `half` crate's slice conversions call F16C eight samples at a time
-//! through a function pointer, which measured 2× slower here, and intrinsics would need
-//! `unsafe`, which this crate forbids.
+//! fixtures, against 32 for float). The conversions are F16C, eight samples an instruction, where
+//! the CPU has it (checked at run time; the only `unsafe` outside the cxx bridges), else
+//! branch-free bit arithmetic ([`widen`], [`narrow`]). Measured at 4K: 9.1 ms with F16C; the
+//! `half` crate's slice conversions (F16C through a function pointer per eight samples) 14 ms;
+//! the bit arithmetic alone 16–24 ms.
 
 use half::f16;
 use rayon::prelude::*;

@@ -5,12 +5,12 @@
 //! kernel, and narrowed into the output: every layout does the same arithmetic, and the buffers
 //! stay in L1, so what streams through memory is the half planes alone (16 bytes a pixel for two
 //! fixtures, against 32 for float). The conversions are F16C, eight samples an instruction, where
-//! the CPU has it (checked at run time; the only `unsafe` outside the cxx bridges), else
-//! branch-free bit arithmetic ([`widen`], [`narrow`]). Measured at 4K: 9.1 ms with F16C; the
-//! `half` crate's slice conversions (F16C through a function pointer per eight samples) 14 ms;
-//! the bit arithmetic alone 16–24 ms.
+//! the CPU has it (checked at run time; the only `unsafe` outside the cxx bridges), else the
+//! `half` crate's slice conversions ([`Portable`]). Measured at 4K: 9.1 ms with F16C inlined
+//! into the span loop; 14 ms through the `half` crate (F16C through a call per eight samples).
 
 use half::f16;
+use half::slice::HalfFloatSliceExt;
 use rayon::prelude::*;
 
 use crate::image::window;
@@ -47,56 +47,6 @@ impl OutputSample for f16 {
     }
 }
 
-/// F16C conversions, eight samples an instruction (x86-64 with AVX and F16C).
-/// A half's bits as the float it is, exactly (normals, subnormals, infinities, NaN).
-#[inline(always)]
-pub fn widen(h: u16) -> f32 {
-    let h = u32::from(h);
-    let (sign, magnitude) = ((h & 0x8000) << 16, h & 0x7fff);
-    // Exponent and mantissa shifted into a float's places, rebiased by 2¹¹² (exact, subnormals too).
-    let finite = (f32::from_bits(magnitude << 13) * f32::from_bits(0x7780_0000)).to_bits();
-    let special = 0x7f80_0000 | (magnitude << 13);
-    f32::from_bits(sign | if magnitude >= 0x7c00 { special } else { finite })
-}
-
-/// A float rounded to the nearest half, ties to even (as `half::f16::from_f32`; beyond the half
-/// range, infinity; NaN stays NaN).
-#[inline(always)]
-pub fn narrow(f: f32) -> u16 {
-    // F. Giesen's float_to_half_fast3_rtne.
-    const F16_MAX: u32 = (127 + 16) << 23;
-    const F32_INFINITY: u32 = 255 << 23;
-    const SUBNORMAL_MAGIC: u32 = ((127 - 15) + (23 - 10) + 1) << 23;
-    let bits = f.to_bits();
-    let sign = bits & 0x8000_0000;
-    let magnitude = bits ^ sign;
-    let out = if magnitude >= F16_MAX {
-        if magnitude > F32_INFINITY {
-            0x7e00
-        } else {
-            0x7c00
-        }
-    } else if magnitude < 113 << 23 {
-        (f32::from_bits(magnitude) + f32::from_bits(SUBNORMAL_MAGIC)).to_bits().wrapping_sub(SUBNORMAL_MAGIC)
-    } else {
-        let odd = (magnitude >> 13) & 1;
-        magnitude.wrapping_add((15u32.wrapping_sub(127) << 23).wrapping_add(0xfff)).wrapping_add(odd) >> 13
-    };
-    (out | (sign >> 16)) as u16
-}
-
-fn widen_slice(src: &[f16], dst: &mut [f32]) {
-    for (d, s) in dst.iter_mut().zip(src) {
-        *d = widen(s.to_bits());
-    }
-}
-
-fn narrow_slice(src: &[f32], dst: &mut [f16]) {
-    for (d, s) in dst.iter_mut().zip(src) {
-        *d = f16::from_bits(narrow(*s));
-    }
-}
-
 /// How a span's samples are widened and narrowed.
 pub trait Conversions {
     /// Halves to floats, exactly.
@@ -105,16 +55,17 @@ pub trait Conversions {
     fn narrow(src: &[f32], dst: &mut [f16]);
 }
 
-/// The bit arithmetic of [`widen`] and [`narrow`], on any CPU.
+/// The `half` crate's slice conversions, on any CPU (they pick F16C themselves where they can,
+/// through a call per eight samples).
 pub struct Portable;
 
 impl Conversions for Portable {
     fn widen(src: &[f16], dst: &mut [f32]) {
-        widen_slice(src, dst);
+        src.convert_to_f32_slice(dst);
     }
 
     fn narrow(src: &[f32], dst: &mut [f16]) {
-        narrow_slice(src, dst);
+        dst.convert_from_f32_slice(src);
     }
 }
 
@@ -225,25 +176,28 @@ mod f16c {
     };
 
     use half::f16;
+    use half::slice::HalfFloatSliceExt;
 
     /// Whether this CPU has AVX and F16C.
     pub fn available() -> bool {
         std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("f16c")
     }
 
-    /// The F16C conversions: only ever instantiated inside `span_f16c`, compiled for AVX and
-    /// F16C and called only after [`available`].
+    /// The F16C conversions. Each call checks the CPU (a cached flag); inlined into
+    /// `span_f16c`, compiled for AVX and F16C, the intrinsics inline with it.
     pub struct F16c;
 
     impl super::Conversions for F16c {
         #[inline(always)]
         fn widen(src: &[f16], dst: &mut [f32]) {
-            // SAFETY: reached only through `span_f16c`, which runs only where `available()`.
+            assert!(available(), "F16C conversions on a CPU without AVX and F16C");
+            // SAFETY: the CPU has AVX and F16C (asserted above).
             unsafe { widen(src, dst) }
         }
 
         #[inline(always)]
         fn narrow(src: &[f32], dst: &mut [f16]) {
+            assert!(available(), "F16C conversions on a CPU without AVX and F16C");
             // SAFETY: as for `widen`.
             unsafe { narrow(src, dst) }
         }
@@ -261,7 +215,7 @@ mod f16c {
                 _mm256_storeu_ps(dst.as_mut_ptr().add(i), _mm256_cvtph_ps(halves));
             }
         }
-        super::widen_slice(&src[whole..len], &mut dst[whole..len]);
+        src[whole..len].convert_to_f32_slice(&mut dst[whole..len]);
     }
 
     /// Floats to the nearest halves, ties to even.
@@ -276,7 +230,7 @@ mod f16c {
                 _mm_storeu_si128(dst.as_mut_ptr().add(i).cast::<__m128i>(), _mm256_cvtps_ph::<0>(floats));
             }
         }
-        super::narrow_slice(&src[whole..len], &mut dst[whole..len]);
+        dst[whole..len].convert_from_f32_slice(&src[whole..len]);
     }
 }
 
@@ -287,27 +241,52 @@ mod tests {
     use crate::rng::Rng;
     use crate::Look;
 
-    /// Every half widens as `half` widens it, and narrows back to itself; floats between halves
-    /// round as `half::f16::from_f32` rounds them (ties to even, subnormals, overflow).
-    #[test]
-    fn the_bit_conversions_agree_with_the_half_crate() {
-        for bits in 0..=u16::MAX {
-            let h = f16::from_bits(bits);
-            let wide = widen(bits);
-            if h.is_nan() {
-                assert!(wide.is_nan());
-                continue;
-            }
-            assert_eq!(wide.to_bits(), h.to_f32().to_bits(), "widen {bits:#06x}");
-            assert_eq!(narrow(wide), bits, "narrow {bits:#06x}");
+    /// Both conversions widen every half as `half::f16::to_f32` does and narrow it back to
+    /// itself, and round floats between halves as `half::f16::from_f32` (ties to even,
+    /// subnormals, overflow to infinity), at lengths that end mid-vector.
+    fn conversions_agree_with_the_half_crate<C: Conversions>() {
+        let halves: Vec<f16> = (0..=u16::MAX).map(f16::from_bits).filter(|h| !h.is_nan()).collect();
+        let mut wide = vec![0.0f32; halves.len()];
+        C::widen(&halves, &mut wide);
+        let mut back = vec![f16::ZERO; halves.len()];
+        C::narrow(&wide, &mut back);
+        for ((h, w), b) in halves.iter().zip(&wide).zip(&back) {
+            assert_eq!(w.to_bits(), h.to_f32().to_bits(), "widen {:#06x}", h.to_bits());
+            assert_eq!(b.to_bits(), h.to_bits(), "narrow {:#06x}", h.to_bits());
         }
         let mut rng = Rng(3);
-        for _ in 0..200_000 {
-            let f = (rng.uniform() - 0.5) * 10f32.powf(rng.uniform() * 16.0 - 10.0);
-            assert_eq!(narrow(f), f16::from_f32(f).to_bits(), "narrow {f:e}");
+        let mut floats: Vec<f32> =
+            (0..200_001).map(|_| (rng.uniform() - 0.5) * 10f32.powf(rng.uniform() * 16.0 - 10.0)).collect();
+        floats.extend([
+            65504.0f32,
+            65519.9,
+            65520.0,
+            1e9,
+            f32::INFINITY,
+            -0.0,
+            5.9604645e-8,
+            2.9802322e-8,
+            2.9802326e-8,
+        ]);
+        let mut narrowed = vec![f16::ZERO; floats.len()];
+        C::narrow(&floats, &mut narrowed);
+        for (f, n) in floats.iter().zip(&narrowed) {
+            assert_eq!(n.to_bits(), f16::from_f32(*f).to_bits(), "narrow {f:e}");
         }
-        for f in [65504.0f32, 65519.9, 65520.0, 1e9, f32::INFINITY, -0.0, 5.9604645e-8, 2.9802322e-8, 2.9802326e-8] {
-            assert_eq!(narrow(f), f16::from_f32(f).to_bits(), "narrow {f:e}");
+    }
+
+    #[test]
+    fn the_portable_conversions_agree_with_the_half_crate() {
+        conversions_agree_with_the_half_crate::<Portable>();
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_f16c_conversions_agree_with_the_half_crate() {
+        if f16c::available() {
+            conversions_agree_with_the_half_crate::<f16c::F16c>();
+        } else {
+            eprintln!("skipped: this CPU has no F16C");
         }
     }
 

@@ -86,6 +86,9 @@ fn bench_prints_its_json_contract() {
     }
     let stderr = fails(&symlight(["bench", "--size", "4k"]));
     assert!(stderr.contains("expected WIDTHxHEIGHT"), "{stderr}");
+    // A size the readers would refuse is refused before anything is allocated.
+    let stderr = fails(&symlight(["bench", "--size", "64x64", "--ingest", "--ingest-size", "100000x100000"]));
+    assert!(stderr.contains("--ingest-size 100000x100000: more than the limit"), "{stderr}");
 }
 
 #[test]

@@ -22,11 +22,19 @@ pub struct Extras<'a> {
     pub ingest: Option<&'a str>,
 }
 
+/// `WIDTHxHEIGHT`, no larger than the readers' pixel limit (`--max-pixels`): the benchmark
+/// allocates a dozen planes of it, and the ingest's own reader would refuse the frames.
 fn parse_size(flag: &str, size: &str) -> anyhow::Result<(usize, usize)> {
-    size.split_once('x')
+    let (w, h) = size
+        .split_once('x')
         .and_then(|(w, h)| Some((w.parse::<usize>().ok()?, h.parse::<usize>().ok()?)))
         .filter(|(w, h)| *w > 0 && *h > 0)
-        .with_context(|| format!("{flag} {size}: expected WIDTHxHEIGHT, e.g. 3840x2160"))
+        .with_context(|| format!("{flag} {size}: expected WIDTHxHEIGHT, e.g. 3840x2160"))?;
+    let limit = symlight_core::io::limits().max_pixels;
+    if w.checked_mul(h).is_none_or(|pixels| pixels > limit) {
+        bail!("{flag} {size}: more than the limit of {limit} pixels (raise it with --max-pixels)");
+    }
+    Ok((w, h))
 }
 
 pub fn run(size: &str, runs: usize, json: bool, extras: Extras) -> anyhow::Result<()> {

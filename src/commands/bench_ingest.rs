@@ -62,7 +62,8 @@ pub fn run(width: usize, height: usize, runs: usize, step: &mut dyn FnMut(&str))
         times.push(seconds);
         peak = peak.max(rss);
     }
-    let solved = out.join("demo_shot010_take01").join("demo_shot010_take01.exr");
+    let name = symlight_core::Capture::load(&manifest)?.manifest.name;
+    let solved = out.join(&name).join(format!("{name}.exr"));
     let header = io::read_header(&solved)?;
     let solved_bytes = std::fs::metadata(&solved).with_context(|| format!("{}", solved.display()))?.len();
     let codec_seconds = if on_path("oiiotool") {
@@ -105,24 +106,12 @@ fn oiiotool_command(frames: &[PathBuf], header: &io::ExrHeader, target: &Path) -
     for (name, kind) in &header.channels {
         args.extend(["-d".to_string(), format!("{name}={kind}")]);
     }
-    args.extend(["--compression".to_string(), oiio_compression(&header.compression)?.to_string()]);
+    let compression = io::Compression::from_header(&header.compression)
+        .with_context(|| format!("the solved EXR's compression {} has no --compression name", header.compression))?;
+    // OpenEXR's names, which OpenImageIO takes.
+    args.extend(["--compression".to_string(), compression.name().to_string()]);
     args.extend(["-o".to_string(), target.display().to_string()]);
     Ok(args)
-}
-
-/// The `exr` crate's compression (as [`io::ExrHeader`] spells it) in OpenImageIO's words.
-fn oiio_compression(exr: &str) -> anyhow::Result<&'static str> {
-    Ok(match exr {
-        "Uncompressed" => "none",
-        "RLE" => "rle",
-        "ZIP1" => "zips",
-        "ZIP16" => "zip",
-        "PIZ" => "piz",
-        "PXR24" => "pxr24",
-        "B44" => "b44",
-        "B44A" => "b44a",
-        other => bail!("no OpenImageIO name for the EXR compression {other}"),
-    })
 }
 
 fn command_from(args: &[String]) -> Command {

@@ -43,7 +43,7 @@ pub enum Compression {
 }
 
 impl Compression {
-    /// Every compression, for `--compression` and the benchmark.
+    /// Every compression this crate writes.
     pub const ALL: [Compression; 5] =
         [Compression::None, Compression::Rle, Compression::Zips, Compression::Zip, Compression::Piz];
 
@@ -56,6 +56,12 @@ impl Compression {
             Compression::Zip => "zip",
             Compression::Piz => "piz",
         }
+    }
+
+    /// The compression an [`super::ExrHeader`] names (`None` for one this crate does not write,
+    /// such as DWAA).
+    pub fn from_header(name: &str) -> Option<Compression> {
+        Compression::ALL.into_iter().find(|c| format!("{:?}", c.exr()) == name)
     }
 
     pub(crate) fn exr(self) -> x::Compression {

@@ -38,63 +38,99 @@
 
 use std::ops::Range;
 
+#[cfg(test)]
 use rayon::prelude::*;
 
 use crate::numeric::jacobi;
+use crate::window::{around, box_sums, sampled, Band, Plane, RADIUS};
+#[cfg(test)]
 use crate::Image;
-
-/// The window is `2 · RADIUS + 1` pixels square (5 × 5: measured best of 3, 5 and 7 on the
-/// generated sets at every noise level from 0.0005 to 0.01).
-pub const RADIUS: usize = 2;
 
 /// The largest correction, in standard deviations of the sample's own noise: a Wiener step in
 /// a flat window moves a sample by its noise (|δ| < 3σ for 99.7% of Gaussian samples), never by
 /// more than its noise could explain.
 pub const BOUND: f64 = 3.0;
 
+/// How many rows around its own the filter reads to filter a row: the second step's window
+/// over the pilot's, whose first step reads its own window around each sample's window mean.
+pub(crate) const REACH: usize = 4 * RADIUS;
+
+/// Rows per work item of [`wiener_rgb`].
+#[cfg(test)]
+const STRIP: usize = 64;
+
 /// Filter the RGB image `image` in place, given each sample's noise variance
 /// (`variance`, three planes of its size). Pixels in `unusable` (clipped, or no light) are
 /// neither changed nor read, so a clipped highlight cannot leak into its neighbours. Does
-/// nothing where every variance is 0; a sample whose noise is 0 is never changed.
+/// nothing where every variance is 0; a sample whose noise is 0 is never changed. The whole
+/// image at once, for the tests: the estimate filters strip by strip ([`filter_rows`]).
+#[cfg(test)]
 pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>) {
     assert_eq!(image.channels.len(), 3, "wiener_rgb filters RGB images");
     assert_eq!((image.width, image.height), (variance.width, variance.height), "variance has another size");
-    if !variance.channels.iter().flatten().any(|v| *v > 0.0) {
-        return;
-    }
-    let pilot = pass(image, variance, unusable, None);
-    let estimate = pass(image, variance, unusable, Some(&pilot));
-    *image = estimate;
-}
-
-/// One pass: the signal covariance from `pilot`'s window (second step), or from `noisy`'s less
-/// the noise (first step, `pilot` = `None`).
-fn pass(noisy: &Image, variance: &Image, unusable: Option<&[bool]>, pilot: Option<&Image>) -> Image {
-    let (width, height) = (noisy.width, noisy.height);
+    let (width, height) = (image.width, image.height);
     let usable = |p: usize| unusable.is_none_or(|u| !u[p]);
-    let mut estimates = vec![[0.0f32; 3]; width * height];
-    estimates.par_chunks_mut(width.max(1) * STRIP).enumerate().for_each(|(strip, out)| {
-        let rows = strip * STRIP..strip * STRIP + out.len() / width;
-        let statistics = strip_statistics(noisy, variance, pilot.unwrap_or(noisy), &usable, rows.clone());
-        for (q, (out, window)) in out.iter_mut().zip(statistics).enumerate() {
-            let p = rows.start * width + q;
-            let value = rgb(noisy, p);
-            *out = match window.filter(|_| usable(p)) {
-                Some(window) => correct(value, rgb(variance, p), &window, pilot.is_none()),
-                None => value,
-            }
-            .map(|v| v as f32);
+    let (noisy, variance): (Vec<&[f32]>, Vec<&[f32]>) =
+        (image.channels.iter().map(Vec::as_slice).collect(), variance.channels.iter().map(Vec::as_slice).collect());
+    let strips: Vec<Band<Vec<f32>>> = (0..height.div_ceil(STRIP))
+        .into_par_iter()
+        .map(|k| {
+            let rows = k * STRIP..((k + 1) * STRIP).min(height);
+            let reach = around(&rows, REACH, height);
+            let (noisy, variance) =
+                (Band::of(&noisy, width, height, reach.clone()), Band::of(&variance, width, height, reach));
+            filter_rows(&noisy, &variance, &usable, rows)
+        })
+        .collect();
+    for (c, plane) in image.channels.iter_mut().enumerate() {
+        for strip in &strips {
+            plane[strip.pixels()].copy_from_slice(&strip.planes[c]);
         }
-    });
-    let mut out = Image::zeros(width, height, 3);
-    for (c, plane) in out.channels.iter_mut().enumerate() {
-        plane.par_iter_mut().zip(&estimates).for_each(|(v, e)| *v = e[c]);
     }
-    out
 }
 
-fn rgb(image: &Image, p: usize) -> [f64; 3] {
-    std::array::from_fn(|c| f64::from(image.channels[c][p]))
+/// The filtered RGB of `rows`, from `noisy` and its `variance`, which hold [`REACH`] rows
+/// around them (clipped to the image). The identity where every variance is 0.
+pub(crate) fn filter_rows(
+    noisy: &Band<&[f32]>,
+    variance: &Band<&[f32]>,
+    usable: &impl Fn(usize) -> bool,
+    rows: Range<usize>,
+) -> Band<Vec<f32>> {
+    if !variance.planes.iter().any(|plane| plane.iter().any(|v| *v > 0.0)) {
+        let planes = (0..3).map(|c| noisy.rows_of(c, &rows).to_vec()).collect();
+        return Band { width: noisy.width, height: noisy.height, rows, planes };
+    }
+    let pilot = pass(noisy, variance, usable, None, around(&rows, 2 * RADIUS, noisy.height));
+    pass(noisy, variance, usable, Some(&pilot), rows)
+}
+
+/// One pass over `rows`: the signal covariance from `pilot`'s window (second step), or from
+/// `noisy`'s less the noise (first step, `pilot` = `None`). `noisy`, `variance` and `pilot`
+/// hold `2 · RADIUS` rows around `rows`.
+fn pass(
+    noisy: &Band<&[f32]>,
+    variance: &Band<&[f32]>,
+    usable: &impl Fn(usize) -> bool,
+    pilot: Option<&Band<Vec<f32>>>,
+    rows: Range<usize>,
+) -> Band<Vec<f32>> {
+    let statistics = statistics(noisy, variance, pilot, usable, rows.clone());
+    let mut planes: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(rows.len() * noisy.width)).collect();
+    for (q, window) in statistics.into_iter().enumerate() {
+        let p = rows.start * noisy.width + q;
+        let value = rgb(noisy, p);
+        let corrected = match window.filter(|_| usable(p)) {
+            Some(window) => correct(value, rgb(variance, p), &window, pilot.is_none()),
+            None => value,
+        };
+        planes.iter_mut().zip(corrected).for_each(|(plane, v)| plane.push(v as f32));
+    }
+    Band { width: noisy.width, height: noisy.height, rows, planes }
+}
+
+fn rgb<P: Plane<Value = f32>>(band: &Band<P>, p: usize) -> [f64; 3] {
+    std::array::from_fn(|c| f64::from(band.at(c, p)))
 }
 
 /// What a pixel's window tells of its neighbourhood.
@@ -111,51 +147,66 @@ struct Statistics {
 }
 
 /// The window statistics of every pixel in `rows` (`None` where a window holds under two
-/// usable samples or anything not finite), from the strip's own samples.
-fn strip_statistics(
-    noisy: &Image,
-    variance: &Image,
-    signal: &Image,
-    usable: &(impl Fn(usize) -> bool + Sync),
+/// usable samples or anything not finite). The signal is `pilot`, or `noisy` without one.
+fn statistics(
+    noisy: &Band<&[f32]>,
+    variance: &Band<&[f32]>,
+    pilot: Option<&Band<Vec<f32>>>,
+    usable: &impl Fn(usize) -> bool,
     rows: Range<usize>,
 ) -> Vec<Option<Statistics>> {
     let (width, height) = (noisy.width, noisy.height);
-    let weight = |q: usize| if usable(q) { 1.0 } else { 0.0 };
-    // The means of the rows the centred samples are needed for (the strip and RADIUS around).
-    let around = rows.start.saturating_sub(RADIUS)..(rows.end + RADIUS).min(height);
-    let means = box_sums(width, height, around.clone(), |q| {
-        let w = weight(q);
-        let (x, n, s) = (rgb(noisy, q), rgb(variance, q), rgb(signal, q));
-        [w, w * x[0], w * x[1], w * x[2], w * n[0], w * n[1], w * n[2], w * s[0], w * s[1], w * s[2]]
-    });
-    let centred = |q: usize| -> [f64; 3] {
-        let sums = &means[q - around.start * width];
-        if !usable(q) || sums[0] == 0.0 {
+    let weight = |p: usize| if usable(p) { 1.0 } else { 0.0 };
+    // The means of the rows the centred samples are needed for (the strip and RADIUS around);
+    // the signal's are the noisy values' unless there is a pilot.
+    let near = around(&rows, RADIUS, height);
+    let samples = around(&near, RADIUS, height);
+    let means = match pilot {
+        None => box_sums(
+            &sampled(width, height, samples, |p| {
+                let (w, x, n) = (weight(p), rgb(noisy, p), rgb(variance, p));
+                [w, w * x[0], w * x[1], w * x[2], w * n[0], w * n[1], w * n[2]]
+            }),
+            near.clone(),
+        ),
+        Some(pilot) => box_sums(
+            &sampled(width, height, samples, |p| {
+                let (w, x, n, s) = (weight(p), rgb(noisy, p), rgb(variance, p), rgb(pilot, p));
+                [w, w * x[0], w * x[1], w * x[2], w * n[0], w * n[1], w * n[2], w * s[0], w * s[1], w * s[2]]
+            }),
+            near.clone(),
+        ),
+    };
+    let signal_mean = if pilot.is_some() { 7 } else { 1 };
+    let centred = |p: usize| -> [f64; 3] {
+        let count = means.at(0, p);
+        if !usable(p) || count == 0.0 {
             return [0.0; 3];
         }
-        let s = rgb(signal, q);
-        std::array::from_fn(|c| s[c] - sums[7 + c] / sums[0])
+        let s = match pilot {
+            Some(pilot) => rgb(pilot, p),
+            None => rgb(noisy, p),
+        };
+        std::array::from_fn(|c| s[c] - means.at(signal_mean + c, p) / count)
     };
-    let products = box_sums(width, height, rows.clone(), |q| {
-        let h = centred(q);
-        [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]]
-    });
-    let offset = (rows.start - around.start) * width;
+    let products = box_sums(
+        &sampled(width, height, near, |p| {
+            let h = centred(p);
+            [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]]
+        }),
+        rows.clone(),
+    );
     products
-        .iter()
-        .enumerate()
-        .map(|(q, product)| {
-            let sums = &means[offset + q];
-            let count = sums[0];
+        .pixels()
+        .map(|p| {
+            let count = means.at(0, p);
             if count < 2.0 {
                 return None;
             }
-            let [xx, yy, zz, xy, xz, yz] = product.map(|v| v / count);
-            let statistics = Statistics {
-                mean: [sums[1] / count, sums[2] / count, sums[3] / count],
-                noise: [sums[4] / count, sums[5] / count, sums[6] / count],
-                covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]],
-            };
+            let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products.at(k, p) / count);
+            let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| means.at(first + c, p) / count) };
+            let statistics =
+                Statistics { mean: mean(1), noise: mean(4), covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]] };
             let mut values =
                 statistics.mean.iter().chain(&statistics.noise).chain(statistics.covariance.iter().flatten());
             values.all(|v| v.is_finite()).then_some(statistics)
@@ -258,114 +309,11 @@ fn symmetric_eigen(mut m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
     ([m[0][0], m[1][1], m[2][2]], v)
 }
 
-/// Rows per work item: each strip reads its own rows and `2 · RADIUS` around them.
-const STRIP: usize = 32;
-
-/// For each pixel of `rows`, the sum of `sample` over its window (clipped to the image), summed
-/// directly (columns, then rows), never by a running sum that subtracts what leaves it: a
-/// running sum keeps the rounding residue of every large value it has seen, and next to a
-/// bright edge that residue can outweigh a flat region's whole window.
-fn box_sums<const Q: usize>(
-    width: usize,
-    height: usize,
-    rows: Range<usize>,
-    sample: impl Fn(usize) -> [f64; Q],
-) -> Vec<[f64; Q]> {
-    let top = rows.start.saturating_sub(RADIUS);
-    let bottom = (rows.end + RADIUS).min(height);
-    let samples: Vec<[f64; Q]> = (top * width..bottom * width).map(sample).collect();
-    let mut out = Vec::with_capacity(rows.len() * width);
-    let mut columns = vec![[0.0f64; Q]; width];
-    for y in rows {
-        columns.iter_mut().for_each(|c| *c = [0.0; Q]);
-        for v in y.saturating_sub(RADIUS)..(y + RADIUS + 1).min(height) {
-            for (column, s) in columns.iter_mut().zip(&samples[(v - top) * width..][..width]) {
-                add_into(column, s);
-            }
-        }
-        for x in 0..width {
-            let mut sum = [0.0f64; Q];
-            for column in &columns[x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width)] {
-                add_into(&mut sum, column);
-            }
-            out.push(sum);
-        }
-    }
-    out
-}
-
-fn add_into<const Q: usize>(sum: &mut [f64; Q], v: &[f64; Q]) {
-    for (s, v) in sum.iter_mut().zip(v) {
-        *s += v;
-    }
-}
-
-/// How many pixels each pixel's window holds, as [`wiener_rgb`] sees it (the pixels in
-/// `unusable` left out).
-pub fn window_counts(width: usize, height: usize, unusable: Option<&[bool]>) -> Vec<f32> {
-    let usable = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
-    by_strips(width, height, |rows| {
-        box_sums(width, height, rows, |p| [usable(p)]).iter().map(|[c]| *c as f32).collect()
-    })
-}
-
-/// Every plane's mean over each pixel's window, as [`wiener_rgb`] sees it (the pixels in
-/// `unusable` left out; 0 where a window holds none).
-pub fn window_means(image: &Image, unusable: Option<&[bool]>) -> Image {
-    let (width, height) = (image.width, image.height);
-    let usable = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
-    let channels = image
-        .channels
-        .iter()
-        .map(|source| {
-            by_strips(width, height, |rows| {
-                let sums = box_sums(width, height, rows, |p| [usable(p), usable(p) * f64::from(source[p])]);
-                sums.iter().map(|[count, sum]| if *count > 0.0 { (sum / count) as f32 } else { 0.0 }).collect()
-            })
-        })
-        .collect();
-    Image { width, height, channels }
-}
-
-/// One plane, made strip by strip in parallel by `strip(rows)`.
-fn by_strips(width: usize, height: usize, strip: impl Fn(Range<usize>) -> Vec<f32> + Sync) -> Vec<f32> {
-    let strips: Vec<Vec<f32>> =
-        (0..height.div_ceil(STRIP)).into_par_iter().map(|k| strip(k * STRIP..((k + 1) * STRIP).min(height))).collect();
-    let mut plane = Vec::with_capacity(width * height);
-    strips.into_iter().for_each(|s| plane.extend(s));
-    plane
-}
-
 #[cfg(test)]
 #[allow(clippy::needless_range_loop)] // channel × pixel tables read best indexed
 mod tests {
     use super::*;
     use crate::rng::Rng;
-
-    #[test]
-    fn window_means_match_a_direct_sum_across_strips_edges_and_unusable_pixels() {
-        let (width, height) = (13, 2 * STRIP + 7);
-        let mut rng = Rng(5);
-        let image = Image { width, height, channels: vec![(0..width * height).map(|_| rng.uniform()).collect()] };
-        let unusable: Vec<bool> = (0..width * height).map(|p| p % 11 == 3).collect();
-        let (means, counts) = (window_means(&image, Some(&unusable)), window_counts(width, height, Some(&unusable)));
-        for y in 0..height {
-            for x in 0..width {
-                let (mut sum, mut count) = (0.0f64, 0.0f64);
-                for v in y.saturating_sub(RADIUS)..(y + RADIUS + 1).min(height) {
-                    for u in x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width) {
-                        if !unusable[v * width + u] {
-                            sum += f64::from(image.channels[0][v * width + u]);
-                            count += 1.0;
-                        }
-                    }
-                }
-                let p = y * width + x;
-                assert_eq!(counts[p], count as f32, "count at {x},{y}");
-                assert!((f64::from(means.channels[0][p]) - sum / count).abs() < 1e-6, "mean at {x},{y}");
-            }
-        }
-    }
 
     /// A textured image (a shared shading pattern with distinct albedos per channel).
     fn texture(width: usize, height: usize) -> Image {

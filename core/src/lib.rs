@@ -70,6 +70,7 @@ mod schedule;
 mod schema;
 mod solved;
 mod spelling;
+mod window;
 
 // Edges: colour management, files, evaluation.
 pub mod colour;

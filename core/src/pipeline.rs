@@ -16,7 +16,6 @@ use std::path::PathBuf;
 use crate::align::{self, Shift};
 use crate::clip;
 use crate::colour::{ColourError, ColourSystem};
-use crate::denoise;
 use crate::error::{Error, Result};
 use crate::image::Image;
 use crate::io;
@@ -25,11 +24,11 @@ use crate::noise::NoiseModel;
 use crate::noise_estimate;
 use crate::noise_measure::{self, NoiseSource};
 use crate::schedule::Schedule;
-use crate::separate::{separate_scaled, Separation};
+use crate::separate::{self, Separation};
 use crate::solve::solve;
 use crate::solved::Solved;
 use crate::tags;
-use crate::unmix::{planes, reflectance_variance, FrameNoise, View};
+use crate::unmix::{planes, FrameNoise, View};
 
 /// Flicker gains closer to 1 than this are left alone.
 const FLICKER: f32 = 2e-3;
@@ -446,9 +445,9 @@ fn zero_non_finite_pixels<'a>(images: impl Iterator<Item = &'a mut Image>) -> us
 }
 
 /// The noise-aware estimate of a solved capture, in order: the noise model (given, or measured
-/// from the frames on the β model's residual, before anything is filtered), then `S` filtered by
-/// it in place (see `crate::denoise`), then each fixture's light separated around the
-/// filtered β model.
+/// from the frames on the β model's residual, before anything is filtered), then, strip by strip
+/// of rows, `S` filtered by it (see `crate::denoise`; `reflectance` is replaced) and each
+/// fixture's light separated around the filtered β model. Only the outputs are image-sized.
 ///
 /// ```
 /// use symlight_core::scene::{compose, render, SceneSpec};
@@ -481,36 +480,27 @@ pub fn estimate(
     let resampling: Vec<Option<&Image>> =
         (0..frames.len()).map(|k| options.resampling.get(k).and_then(Option::as_ref)).collect();
     let frame_noise = FrameNoise { scale: &scale, resampling: &resampling };
-    let (noise, variance) = {
-        let (inputs, ambient_planes) = (planes(frames), ambient.map(|a| planes(std::slice::from_ref(a))));
-        let view = View {
-            schedule,
-            frames: &inputs,
-            ambient: ambient_planes.as_deref(),
-            noise: frame_noise,
-            beta,
-            reflectance,
-        };
-        let noise = options.noise.unwrap_or_else(|| {
-            let estimated = noise_estimate::measure(&view, options.clipped.as_deref());
-            match options.dark_read_noise {
-                Some(read) => NoiseModel { read: estimated.read.max(read), ..estimated },
-                None => estimated,
-            }
-        });
-        (noise, options.filter_reflectance.then(|| reflectance_variance(&view, &noise)))
-    };
+    let (inputs, ambient_planes) = (planes(frames), ambient.map(|a| planes(std::slice::from_ref(a))));
+    let view =
+        View { schedule, frames: &inputs, ambient: ambient_planes.as_deref(), noise: frame_noise, beta, reflectance };
+    let noise = options.noise.unwrap_or_else(|| {
+        let estimated = noise_estimate::measure(&view, options.clipped.as_deref());
+        match options.dark_read_noise {
+            Some(read) => NoiseModel { read: estimated.read.max(read), ..estimated },
+            None => estimated,
+        }
+    });
     // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
     let too_dark = clip::too_dark(reflectance, 3.0 * noise.read);
     let unusable: Vec<bool> = match &options.clipped {
         Some(clipped) => clipped.iter().zip(&too_dark).map(|(c, d)| *c || *d).collect(),
         None => too_dark,
     };
-    if let Some(variance) = variance {
-        denoise::wiener_rgb(reflectance, &variance, Some(&unusable));
+    let (mut separation, filtered) =
+        separate::estimate_by_strips(&view, noise, options.filter_reflectance, Some(&unusable));
+    if let Some(filtered) = filtered {
+        *reflectance = filtered;
     }
-    let mut separation =
-        separate_scaled(schedule, frames, ambient, &frame_noise, beta, reflectance, noise, Some(&unusable));
     separation.unusable = unusable;
     separation
 }

@@ -19,19 +19,21 @@
 //! kept summing to zero over fixtures, so `Σ_i X_i` stays `S`, and each `X_i` non-negative.
 //!
 //! A stage: it reads pixels through [`crate::unmix`], and takes the noise model from the
-//! manifest or [`crate::noise_estimate`].
+//! manifest or [`crate::noise_estimate`]. It runs strip by strip of rows, the S filter first
+//! where asked, each strip reading a halo of rows around its own ([`crate::window`]), so the
+//! whole estimate makes nothing the size of the image but its outputs.
 
 use rayon::prelude::*;
 
-use crate::denoise::{window_counts, window_means};
+use std::ops::Range;
+
+use crate::denoise::{filter_rows, REACH};
 use crate::image::{chunk_planes_mut, Image};
 use crate::noise::NoiseModel;
 use crate::noise_estimate::estimate_noise;
 use crate::schedule::Schedule;
-use crate::unmix::{planes, FrameNoise, View};
-
-/// Pixels per work item.
-const CHUNK: usize = 4096;
+use crate::unmix::{planes, reflectance_variance, FrameNoise, View};
+use crate::window::{around, box_sums, Band, Plane, RADIUS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
 const THRESHOLD: f32 = 3.0;
@@ -66,77 +68,138 @@ pub fn separate(
 ) -> Separation {
     let noise = noise.unwrap_or_else(|| estimate_noise(schedule, frames, ambient, beta, reflectance));
     let (scale, resampling) = (vec![1.0; frames.len()], vec![None; frames.len()]);
-    separate_scaled(
-        schedule,
-        frames,
-        ambient,
-        &FrameNoise::as_captured(&scale, &resampling),
-        beta,
-        reflectance,
-        noise,
-        None,
-    )
-}
-
-/// [`separate`] with each frame's noise as `frame_noise` says, the `unusable` pixels left out
-/// of the windows.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn separate_scaled(
-    schedule: &Schedule,
-    frames: &[Image],
-    ambient: Option<&Image>,
-    frame_noise: &FrameNoise,
-    beta: &Image,
-    reflectance: &Image,
-    noise: NoiseModel,
-    unusable: Option<&[bool]>,
-) -> Separation {
-    let (width, height) = (reflectance.width, reflectance.height);
-    let n = schedule.fixtures;
     let inputs = planes(frames);
     let ambient_planes = ambient.map(|a| planes(std::slice::from_ref(a)));
-    let view =
-        View { schedule, frames: &inputs, ambient: ambient_planes.as_deref(), noise: *frame_noise, beta, reflectance };
-    let coherent = (noise.read > 0.0 || noise.shot > 0.0).then(|| coherent_deviations(&view, &noise, unusable));
+    let noise_of_frames = FrameNoise::as_captured(&scale, &resampling);
+    let view = View {
+        schedule,
+        frames: &inputs,
+        ambient: ambient_planes.as_deref(),
+        noise: noise_of_frames,
+        beta,
+        reflectance,
+    };
+    estimate_by_strips(&view, noise, false, None).0
+}
+
+/// The noise-aware estimate of `view`'s capture, strip by strip: per strip of rows, with
+/// `filter`, the variance of `S` and `S` filtered by it (`crate::denoise`), then each fixture's
+/// light separated around the (filtered) β model, the `unusable` pixels left out of the
+/// windows. Returns the separation and, with `filter`, the filtered `S`. Nothing the size of
+/// the image is made but these outputs: each strip reads its rows and a halo around them.
+pub(crate) fn estimate_by_strips(
+    view: &View,
+    noise: NoiseModel,
+    filter: bool,
+    unusable: Option<&[bool]>,
+) -> (Separation, Option<Image>) {
+    estimate_in_strips(view, noise, filter, unusable, STRIP)
+}
+
+/// [`estimate_by_strips`] in strips of `strip` rows (the same for any height).
+fn estimate_in_strips(
+    view: &View,
+    noise: NoiseModel,
+    filter: bool,
+    unusable: Option<&[bool]>,
+    strip: usize,
+) -> (Separation, Option<Image>) {
+    let (width, height, n) = (view.reflectance.width, view.reflectance.height, view.schedule.fixtures);
     let mut lights = Image::zeros(width, height, 3 * n);
     let mut beta_sigma = Image::zeros(width, height, 1);
-    let pixels = width * height;
-    let deviation = {
-        let light_chunks = chunk_planes_mut(lights.channels.iter_mut(), CHUNK);
-        let beta_sigma_chunks = beta_sigma.channels[0].chunks_mut(CHUNK);
-        light_chunks
-            .into_par_iter()
-            .zip(beta_sigma_chunks.collect::<Vec<_>>())
-            .enumerate()
-            .map(|(j, (mut out, conf))| {
-                let start = j * CHUNK;
-                let mut largest = 0.0f32;
-                for (q, p) in (start..(start + CHUNK).min(pixels)).enumerate() {
-                    largest =
-                        largest.max(estimate_pixel(&view, coherent.as_ref(), p, &noise, &mut out, q, &mut conf[q]));
-                }
-                largest
-            })
-            .reduce(|| 0.0, f32::max)
-    };
-    let brightest = reflectance.channels.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
-    Separation {
+    let mut filtered = filter.then(|| Image::zeros(width, height, 3));
+    let outputs = lights.channels.iter_mut().chain(&mut beta_sigma.channels);
+    let outputs = outputs.chain(filtered.iter_mut().flat_map(|f| f.channels.iter_mut()));
+    let deviation = chunk_planes_mut(outputs, strip * width.max(1))
+        .into_par_iter()
+        .enumerate()
+        .map(|(k, mut out)| {
+            let rows = k * strip..((k + 1) * strip).min(height);
+            estimate_strip(view, &noise, filter, unusable, rows, &mut out)
+        })
+        .reduce(|| 0.0, f32::max);
+    let brightest =
+        filtered.as_ref().unwrap_or(view.reflectance).channels.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+    let separation = Separation {
         lights,
         beta_sigma,
         noise,
         deviation: if brightest > 0.0 { deviation / brightest } else { 0.0 },
         unusable: Vec::new(),
-    }
+    };
+    (separation, filtered)
 }
 
-/// Per fixture `i` and separable channel `c` (plane `3i + c`): the deviation `d` from the β
-/// model, its variance under the noise model, and the window means of both (the mean's
-/// variance: the mean variance over the window's count).
+/// Rows per work item.
+const STRIP: usize = 64;
+
+/// The estimate of `rows` into `out` (the lights' planes, β's deviation, then with `filter`
+/// the filtered `S`'s, each cut to these rows); returns the largest kept deviation.
+fn estimate_strip(
+    view: &View,
+    noise: &NoiseModel,
+    filter: bool,
+    unusable: Option<&[bool]>,
+    rows: Range<usize>,
+    out: &mut [&mut [f32]],
+) -> f32 {
+    let (width, height) = (view.reflectance.width, view.reflectance.height);
+    let usable = |p: usize| unusable.is_none_or(|u| !u[p]);
+    let reflectance: Vec<&[f32]> = view.reflectance.channels.iter().map(Vec::as_slice).collect();
+    let near = around(&rows, RADIUS, height);
+    let (lights, rest) = out.split_at_mut(3 * view.schedule.fixtures);
+    let (beta_sigma, filtered_out) = rest.split_first_mut().expect("β's deviation plane");
+    if !filter {
+        return separate_rows(
+            view,
+            &Band::of(&reflectance, width, height, near),
+            noise,
+            unusable,
+            rows,
+            lights,
+            beta_sigma,
+        );
+    }
+    let reach = around(&near, REACH, height);
+    let variance = reflectance_variance(view, noise, reach.clone());
+    let filtered = filter_rows(&Band::of(&reflectance, width, height, reach), &variance.borrowed(), &usable, near);
+    for (plane, out) in filtered.planes.iter().zip(filtered_out.iter_mut()) {
+        out.copy_from_slice(&plane[filtered.index(rows.start * width)..][..rows.len() * width]);
+    }
+    separate_rows(view, &filtered, noise, unusable, rows, lights, beta_sigma)
+}
+
+/// Separate `rows` around the β model with `reflectance` (which holds [`RADIUS`] rows around
+/// them) into `lights` and `beta_sigma` (cut to these rows); returns the largest kept deviation.
+fn separate_rows<P: Plane<Value = f32>>(
+    view: &View,
+    reflectance: &Band<P>,
+    noise: &NoiseModel,
+    unusable: Option<&[bool]>,
+    rows: Range<usize>,
+    lights: &mut [&mut [f32]],
+    beta_sigma: &mut [f32],
+) -> f32 {
+    let coherent =
+        (noise.read > 0.0 || noise.shot > 0.0).then(|| Coherent::of(view, reflectance, noise, unusable, rows.clone()));
+    let start = rows.start * reflectance.width;
+    let mut largest = 0.0f32;
+    for (q, p) in (start..rows.end * reflectance.width).enumerate() {
+        let s = std::array::from_fn(|c| reflectance.at(c, p));
+        largest = largest.max(estimate_pixel(view, coherent.as_ref(), p, s, noise, lights, q, &mut beta_sigma[q]));
+    }
+    largest
+}
+
+/// Per fixture `i` and separable channel `c` (plane `3i + c`; other planes empty): the
+/// deviation `d` from the β model and its variance under the noise model ([`RADIUS`] rows around
+/// the strip's), and over the strip's rows their window means (the mean's variance: the mean
+/// variance over the window's count).
 struct Coherent {
-    deviation: Image,
-    variance: Image,
-    mean: Image,
-    mean_variance: Image,
+    deviation: Band<Vec<f32>>,
+    variance: Band<Vec<f32>>,
+    mean: Band<Vec<f32>>,
+    mean_variance: Band<Vec<f32>>,
 }
 
 /// `v` shrunk towards 0 by `tau` (soft thresholding).
@@ -144,37 +207,67 @@ fn soft(v: f32, tau: f32) -> f32 {
     v.signum() * (v.abs() - tau).max(0.0)
 }
 
-/// that a single pixel's noise hides (in the channels the schedule separates poorly).
-/// Returns the window means of `d` and their variances, planes `3i + c`.
-fn coherent_deviations(view: &View, noise: &NoiseModel, unusable: Option<&[bool]>) -> Coherent {
-    let (width, height, n) = (view.reflectance.width, view.reflectance.height, view.schedule.fixtures);
-    let mut deviation = Image::zeros(width, height, 3 * n);
-    let mut variance = Image::zeros(width, height, 3 * n);
-    for i in 0..n {
-        for c in (0..3).filter(|&c| view.schedule.separable[c]) {
-            let (d, v) = (&mut deviation.channels[3 * i + c], &mut variance.channels[3 * i + c]);
-            d.par_iter_mut().zip(v.par_iter_mut()).enumerate().for_each(|(p, (d, v))| {
-                *d = view.separated(p, c, i) - view.beta.channels[i][p] * view.reflectance.channels[c][p];
-                *v = view.variance(p, c, i, noise);
-            });
+impl Coherent {
+    /// The deviations of the rows `reflectance` holds, and their window means over `rows`: what
+    /// a single pixel's noise hides (in the channels the schedule separates poorly).
+    fn of<P: Plane<Value = f32>>(
+        view: &View,
+        reflectance: &Band<P>,
+        noise: &NoiseModel,
+        unusable: Option<&[bool]>,
+        rows: Range<usize>,
+    ) -> Self {
+        let (width, height, n) = (reflectance.width, reflectance.height, view.schedule.fixtures);
+        let near = reflectance.rows.clone();
+        let separable: Vec<usize> = (0..3 * n).filter(|plane| view.schedule.separable[plane % 3]).collect();
+        let band = |planes| Band { width, height, rows: near.clone(), planes };
+        let (mut deviation, mut variance) = (band(vec![Vec::new(); 3 * n]), band(vec![Vec::new(); 3 * n]));
+        for &plane in &separable {
+            let (i, c) = (plane / 3, plane % 3);
+            let pixels = reflectance.pixels();
+            deviation.planes[plane] = pixels
+                .clone()
+                .map(|p| view.separated(p, c, i) - view.beta.channels[i][p] * reflectance.at(c, p))
+                .collect();
+            variance.planes[plane] = pixels.map(|p| view.variance(p, c, i, noise)).collect();
         }
+        // Window sums of the usable pixels' count, deviations and variances.
+        let weight = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
+        let mut samples = Band {
+            width,
+            height,
+            rows: near.clone(),
+            planes: vec![reflectance.pixels().map(weight).collect::<Vec<f64>>()],
+        };
+        for &plane in &separable {
+            for source in [&deviation, &variance] {
+                samples.planes.push(reflectance.pixels().map(|p| weight(p) * f64::from(source.at(plane, p))).collect());
+            }
+        }
+        let sums = box_sums(&samples, rows.clone());
+        let (mut mean, mut mean_variance) = (band(vec![Vec::new(); 3 * n]), band(vec![Vec::new(); 3 * n]));
+        (mean.rows, mean_variance.rows) = (rows.clone(), rows);
+        let count = &sums.planes[0];
+        let means = |sum: &[f64]| -> Vec<f32> {
+            sum.iter().zip(count).map(|(s, count)| if *count > 0.0 { (s / count) as f32 } else { 0.0 }).collect()
+        };
+        for (k, &plane) in separable.iter().enumerate() {
+            mean.planes[plane] = means(&sums.planes[1 + 2 * k]);
+            let variances = means(&sums.planes[2 + 2 * k]);
+            mean_variance.planes[plane] = variances.iter().zip(count).map(|(v, c)| v / (*c as f32).max(1.0)).collect();
+        }
+        Coherent { deviation, variance, mean, mean_variance }
     }
-    let mean = window_means(&deviation, unusable);
-    let mut mean_variance = window_means(&variance, unusable);
-    let counts = window_counts(width, height, unusable);
-    for plane in &mut mean_variance.channels {
-        plane.par_iter_mut().zip(&counts).for_each(|(v, count)| *v /= count.max(1.0));
-    }
-    Coherent { deviation, variance, mean, mean_variance }
 }
 
-/// Estimate pixel `p` into `out[3i + c][q]` and its β deviation into `beta_sigma`; returns
-/// the largest kept deviation.
+/// Estimate pixel `p` (with `S` = `s`) into `out[3i + c][q]` and its β deviation into
+/// `beta_sigma`; returns the largest kept deviation.
 #[allow(clippy::too_many_arguments)]
 fn estimate_pixel(
     view: &View,
     coherent: Option<&Coherent>,
     p: usize,
+    s: [f32; 3],
     noise: &NoiseModel,
     out: &mut [&mut [f32]],
     q: usize,
@@ -184,7 +277,6 @@ fn estimate_pixel(
     let mut largest = 0.0f32;
     let mut beta_variance = [0.0f32; 16];
     let weight = view.schedule.weight;
-    let s: [f32; 3] = std::array::from_fn(|c| view.reflectance.channels[c][p]);
     let den: f32 = (0..3).map(|c| weight[c] * s[c] * s[c]).sum();
     for c in 0..3 {
         let mut kept = [0.0f32; 16];
@@ -193,8 +285,9 @@ fn estimate_pixel(
             let model = view.beta.channels[i][p] * s[c];
             out[3 * i + c][q] = model;
             let cached = coherent.filter(|_| view.schedule.separable[c]);
+            let plane = 3 * i + c;
             let variance = match cached {
-                Some(coherent) => coherent.variance.channels[3 * i + c][p],
+                Some(coherent) => coherent.variance.at(plane, p),
                 None => view.variance(p, c, i, noise),
             };
             if i < 16 && den > 0.0 {
@@ -208,12 +301,7 @@ fn estimate_pixel(
             // against the pixel's: noise-free the two add up to `d`.
             let (d, coherent, coherent_variance) = match cached {
                 Some(coherent) => {
-                    let plane = 3 * i + c;
-                    (
-                        coherent.deviation.channels[plane][p],
-                        coherent.mean.channels[plane][p],
-                        coherent.mean_variance.channels[plane][p],
-                    )
+                    (coherent.deviation.at(plane, p), coherent.mean.at(plane, p), coherent.mean_variance.at(plane, p))
                 }
                 None => (view.separated(p, c, i) - model, 0.0, 0.0),
             };
@@ -243,4 +331,56 @@ fn estimate_pixel(
     }
     *beta_sigma = if den > 0.0 { beta_variance[..n.min(16)].iter().fold(0.0f32, |m, v| m.max(*v)).sqrt() } else { 1.0 };
     largest
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{add_sensor_noise, compose, render, SceneSpec};
+    use crate::ResolvedManifest;
+
+    /// Every strip reads the halo it needs: cut into strips of 64 rows, or of 3 (thinner than
+    /// the halo), the estimate is the whole image's in one strip, bit for bit.
+    #[test]
+    fn the_estimate_does_not_depend_on_how_the_rows_are_cut() {
+        let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+        let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}},
+                       {"image": "B.exr", "emit": {"key": fill, "fill": key}}]});
+        let schedule =
+            Schedule::compile(&ResolvedManifest::parse(&text.to_string(), "t.json".as_ref()).unwrap()).unwrap();
+        let (width, height) = (37, 150);
+        let scene = render(&SceneSpec::two_fixtures(width, height, 3));
+        let mut frames = [compose(&scene, &[key, fill], false, 1.0), compose(&scene, &[fill, key], false, 1.0)];
+        frames.iter_mut().enumerate().for_each(|(k, f)| add_sensor_noise(f, 0.004, 0.002, k as u64));
+        let (mut beta, mut reflectance) = (Image::zeros(width, height, 2), Image::zeros(width, height, 3));
+        crate::solve::solve_planes(&schedule, &planes(&frames), None, &mut beta.channels, &mut reflectance.channels);
+        let unusable: Vec<bool> = (0..width * height).map(|p| p % 29 == 4).collect();
+        let (scale, resampling) = (vec![1.0; 2], vec![None; 2]);
+        let inputs = planes(&frames);
+        let noise_of_frames = FrameNoise::as_captured(&scale, &resampling);
+        let view = View {
+            schedule: &schedule,
+            frames: &inputs,
+            ambient: None,
+            noise: noise_of_frames,
+            beta: &beta,
+            reflectance: &reflectance,
+        };
+        let noise = NoiseModel { read: 0.004, shot: 0.002 };
+        for filter in [true, false] {
+            let whole = estimate_in_strips(&view, noise, filter, Some(&unusable), height);
+            assert!(
+                whole.0.deviation > 0.0 && whole.1.as_ref().is_none_or(|f| f != &reflectance),
+                "nothing to compare"
+            );
+            for strip in [64, 3] {
+                assert_eq!(
+                    estimate_in_strips(&view, noise, filter, Some(&unusable), strip),
+                    whole,
+                    "strips of {strip}"
+                );
+            }
+        }
+    }
 }

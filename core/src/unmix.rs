@@ -6,14 +6,12 @@
 //! ([`crate::separate`]) and the variance the S filter needs ([`crate::denoise`]) all read
 //! pixels through this one view, so they agree on the arithmetic.
 
-use rayon::prelude::*;
+use std::ops::Range;
 
 use crate::image::Image;
 use crate::noise::NoiseModel;
 use crate::schedule::Schedule;
-
-/// Pixels per work item.
-const CHUNK: usize = 4096;
+use crate::window::Band;
 
 /// The planes of some RGB images, frame-major (`k * 3 + c`).
 pub(crate) fn planes(images: &[Image]) -> Vec<&[f32]> {
@@ -86,20 +84,19 @@ impl View<'_> {
     }
 }
 
-/// Per pixel and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` as `view` sees
-/// the frames: their variances through the schedule's unmixing, summed over fixtures.
-pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel) -> Image {
+/// Per pixel of `rows` and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` as
+/// `view` sees the frames: their variances through the schedule's unmixing, summed over
+/// fixtures.
+pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel, rows: Range<usize>) -> Band<Vec<f32>> {
     let (schedule, width, height) = (view.schedule, view.reflectance.width, view.reflectance.height);
     let (n, k) = (schedule.fixtures, schedule.frames);
-    let mut variance = Image::zeros(width, height, 3);
-    for (c, plane) in variance.channels.iter_mut().enumerate() {
-        let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
-        let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
-        plane.par_chunks_mut(CHUNK).enumerate().for_each(|(j, chunk)| {
-            for (q, v) in chunk.iter_mut().enumerate() {
-                *v = view.variance_through(j * CHUNK + q, c, &weights, ambient_weight, noise);
-            }
-        });
-    }
-    variance
+    let span = rows.start * width..rows.end * width;
+    let planes = (0..3)
+        .map(|c| {
+            let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
+            let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
+            span.clone().map(|p| view.variance_through(p, c, &weights, ambient_weight, noise)).collect()
+        })
+        .collect();
+    Band { width, height, rows, planes }
 }

@@ -23,8 +23,18 @@ use crate::schedule::Schedule;
 use crate::solve::solve_span;
 use crate::unmix::{planes, FrameNoise, View};
 
-/// Every `SAMPLE`-th pixel feeds the noise estimate.
+/// Every `SAMPLE`-th pixel feeds the noise estimate, or fewer on large images: at most about
+/// [`MOST_SAMPLED`] pixels. Two numbers are fitted to medians; a hundred thousand triples
+/// pin each median to a fraction of a percent, and more only cost time (the probes are the
+/// noise estimate's whole cost: 0.9 s of a 1080p ingest at every 7th pixel).
 const SAMPLE: usize = 7;
+const MOST_SAMPLED: usize = 1 << 17;
+
+/// The stride between sampled pixels of an image of `pixels`: odd, so the samples alternate
+/// between even and odd columns and rows (a demosaic's colour phases) whatever the width.
+fn stride(pixels: usize) -> usize {
+    SAMPLE.max(pixels / MOST_SAMPLED) | 1
+}
 
 /// Brightness bands the shot noise is measured in, and the fewest samples a band needs.
 const BANDS: usize = 8;
@@ -125,7 +135,7 @@ pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
         let level = mean(&samples);
         (model.read * model.read + model.shot * level, level, model)
     };
-    let (near, far) = (at(1), at(3));
+    let (near, far) = rayon::join(|| at(1), || at(3));
     // Correlated noise hides most of itself from the near difference (the demosaic: 3× in σ),
     // not all of it; a smooth deviation (a highlight) leaks more into the far one. Far only
     // where it is clearly more and the near one already sees noise.
@@ -230,7 +240,7 @@ fn sample_triples(view: &View, exclude: Option<&[bool]>, lit: f32, lag: usize) -
     let width = view.reflectance.width;
     let usable = |p: usize| exclude.is_none_or(|e| !e[p]) && (0..3).any(|c| view.reflectance.channels[c][p] > lit);
     (0..view.reflectance.pixel_count())
-        .step_by(SAMPLE)
+        .step_by(stride(view.reflectance.pixel_count()))
         .filter(|&p| width > 2 * lag && (lag..width - lag).contains(&(p % width)))
         .filter(|&p| [p - lag, p, p + lag].into_iter().all(usable))
         .flat_map(|p| [p - lag, p, p + lag])

@@ -150,12 +150,20 @@ pub fn ingest_into(manifest: &Path, dir: &Path, options: &IngestOptions, system:
 
     // All or nothing: every file is staged, and renamed into place (the rig last) only once
     // all of them were written.
-    let mut outputs = io::Outputs::new();
-    stage_solved(&mut outputs, &dir.join(format!("{name}.exr")), &solved, system, &options.file)?;
+    // The solved EXR and the previews are encoded at once (each codec is mostly serial).
+    let staged = |stage: &(dyn Fn(&mut io::Outputs) -> Result<()> + Sync)| {
+        let mut outputs = io::Outputs::new();
+        stage(&mut outputs).map(|()| outputs)
+    };
+    let (exr, previews) = rayon::join(
+        || staged(&|o| stage_solved(o, &dir.join(format!("{name}.exr")), &solved, system, &options.file)),
+        || staged(&|o| previews::stage_previews(o, dir, &name, &solved, &looks, system)),
+    );
+    let mut outputs = exr?;
     let text =
         std::fs::read(manifest).map_err(|e| symlight_core::Error::Io { path: manifest.to_path_buf(), source: e })?;
     outputs.bytes(&dir.join(format!("{name}.capture.json")), &text)?;
-    previews::stage_previews(&mut outputs, dir, &name, &solved, &looks, system)?;
+    outputs.extend(previews?);
     let rig = rig::rig(&solved, &looks, system)?;
     outputs.bytes(&dir.join(format!("{name}.usda")), &symlight_usd::rig_usda(&rig)?)?;
     outputs.commit()?;

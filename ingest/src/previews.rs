@@ -41,8 +41,8 @@ pub fn preview_exposure(image: &Image) -> f32 {
     if y.is_empty() {
         return 1.0;
     }
-    y.sort_by(f32::total_cmp);
-    let p99 = y[(y.len() * 99 / 100).min(y.len() - 1)];
+    let rank = (y.len() * 99 / 100).min(y.len() - 1);
+    let p99 = *y.select_nth_unstable_by(rank, f32::total_cmp).1;
     if p99 > 0.0 {
         0.9 / p99
     } else {

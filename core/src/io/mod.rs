@@ -315,6 +315,11 @@ impl Outputs {
         self.put(path, &mut |f| f.write_all(bytes).map_err(|e| Error::io(path, e)))
     }
 
+    /// Stage `other`'s files after these (outputs staged in parallel, committed together).
+    pub fn extend(&mut self, other: Outputs) {
+        self.staged.extend(other.staged);
+    }
+
     /// Rename every staged file into place, in the order they were staged.
     pub fn commit(self) -> Result<()> {
         for (temp, path) in self.staged {

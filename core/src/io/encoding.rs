@@ -20,6 +20,14 @@ impl PixelType {
             PixelType::Float => "float",
         }
     }
+
+    /// Bytes per sample.
+    pub fn bytes(self) -> usize {
+        match self {
+            PixelType::Half => 2,
+            PixelType::Float => 4,
+        }
+    }
 }
 
 /// An EXR compression: the lossless ones the `exr` crate writes, by OpenEXR's names.

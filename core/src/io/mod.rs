@@ -14,7 +14,9 @@ use std::io::{BufWriter, Write};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
-use exr::prelude::{self as x, ReadChannels, ReadLayers, ReadSpecificChannel, WritableImage};
+use exr::block::writer::ChunksWriter;
+use exr::prelude::{self as x, ReadChannels, ReadLayers, ReadSpecificChannel};
+use half::slice::HalfFloatSliceExt;
 use rayon::prelude::*;
 
 mod encoding;
@@ -419,28 +421,60 @@ fn write_channels(
     let Planes { width, height, channels, compression } = planes;
     refuse_non_finite(path, width, &channels)?;
     refuse_beyond_half(path, &channels)?;
-    let samples = |data: &[f32], pixel| match pixel {
-        PixelType::Float => x::FlatSamples::F32(data.to_vec()),
-        PixelType::Half => x::FlatSamples::F16(data.par_iter().map(|v| x::f16::from_f32(*v)).collect()),
-    };
-    let list: Vec<x::AnyChannel<x::FlatSamples>> =
-        channels.into_iter().map(|(name, data, pixel)| x::AnyChannel::new(text(&name), samples(data, pixel))).collect();
-    let encoding = x::Encoding {
-        compression: compression.exr(),
-        blocks: x::Blocks::ScanLines,
-        line_order: x::LineOrder::Increasing,
-    };
+    // EXR lists channels by name; each block is cut from the planes as it is compressed, so
+    // no image-sized copy of them is made (at 8K that copy was 2 GB).
+    let mut channels = channels;
+    channels.sort_by(|a, b| a.0.cmp(&b.0));
+    let descriptions = channels.iter().map(|(name, _, pixel)| {
+        let name = text(name);
+        let sample = match pixel {
+            PixelType::Float => x::SampleType::F32,
+            PixelType::Half => x::SampleType::F16,
+        };
+        let linear = x::ChannelDescription::guess_quantization_linearity(&name);
+        x::ChannelDescription::new(name, sample, linear)
+    });
     let mut layer_attributes = x::LayerAttributes::default();
     for (name, value) in attributes {
         layer_attributes.other.insert(text(name), x::AttributeValue::Text(text(value)));
     }
-    let layer = x::Layer::new((width, height), layer_attributes, encoding, x::AnyChannels::sort(list.into()));
-    let mut image = x::Image::from_layer(layer);
-    image.attributes.chromaticities = tag.chromaticities.as_ref().map(exr_chromaticities);
+    let mut image_attributes = x::ImageAttributes::with_size((width, height));
+    image_attributes.chromaticities = tag.chromaticities.as_ref().map(exr_chromaticities);
+    let header = exr::meta::header::Header::new(x::Text::default(), (width, height), descriptions.collect())
+        .with_encoding(compression.exr(), exr::meta::BlockDescription::ScanLines, x::LineOrder::Increasing)
+        .with_attributes(layer_attributes)
+        .with_shared_attributes(image_attributes);
     sink.put(path, &mut |out| {
-        image.write().to_buffered(&mut *out).map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
+        let headers: exr::meta::Headers = x::SmallVec::from_elem(header.clone(), 1);
+        exr::block::write(&mut *out, headers, true, |meta, writer| {
+            let blocks = meta.collect_ordered_block_data(|block| block_bytes(&channels, width, block));
+            writer.on_progress(|_| ()).compress_all_blocks_parallel(&meta, blocks)
+        })
+        .map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
         out.flush().map_err(|e| Error::io(path, e))
     })
+}
+
+/// The uncompressed bytes of a block of scan lines: per line, each channel's samples of it
+/// (in the header's order), native-endian, converted to half where the channel is half.
+fn block_bytes(channels: &[(String, &[f32], PixelType)], width: usize, block: exr::block::BlockIndex) -> Vec<u8> {
+    let (top, lines) = (block.pixel_position.y(), block.pixel_size.height());
+    let bytes_per_pixel: usize = channels.iter().map(|(_, _, pixel)| pixel.bytes()).sum();
+    let mut bytes = Vec::with_capacity(lines * width * bytes_per_pixel);
+    let mut halves = vec![half::f16::ZERO; width];
+    for y in top..top + lines {
+        for (_, plane, pixel) in channels {
+            let row = &plane[y * width..][..width];
+            match pixel {
+                PixelType::Float => bytes.extend(row.iter().flat_map(|v| v.to_ne_bytes())),
+                PixelType::Half => {
+                    halves.convert_from_f32_slice(row);
+                    bytes.extend(halves.iter().flat_map(|v| v.to_ne_bytes()));
+                }
+            }
+        }
+    }
+    bytes
 }
 
 /// No file is written with a NaN or infinite sample: its inputs were out of range (colours near

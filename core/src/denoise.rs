@@ -101,8 +101,27 @@ pub(crate) fn filter_rows(
         let planes = (0..3).map(|c| noisy.rows_of(c, &rows).to_vec()).collect();
         return Band { width: noisy.width, height: noisy.height, rows, planes };
     }
-    let pilot = pass(noisy, variance, usable, None, around(&rows, 2 * RADIUS, noisy.height));
-    pass(noisy, variance, usable, Some(&pilot), rows)
+    // The window moments both steps read: the second step's are among the first step's.
+    let pilot_rows = around(&rows, 2 * RADIUS, noisy.height);
+    let moments = moments(noisy, variance, usable, around(&pilot_rows, RADIUS, noisy.height));
+    let pilot = pass(noisy, variance, &moments, usable, None, pilot_rows);
+    pass(noisy, variance, &moments, usable, Some(&pilot), rows)
+}
+
+/// Over `rows`, the window sums of the usable samples' count, values and noise variances
+/// (planes `[w, x₀..x₂, n₀..n₂]`); `noisy` and `variance` hold [`RADIUS`] rows around them.
+fn moments(
+    noisy: &Band<&[f32]>,
+    variance: &Band<&[f32]>,
+    usable: &impl Fn(usize) -> bool,
+    rows: Range<usize>,
+) -> Band<Vec<f64>> {
+    let (width, height) = (noisy.width, noisy.height);
+    let samples = sampled(width, height, around(&rows, RADIUS, height), |p| {
+        let (w, x, n) = (if usable(p) { 1.0 } else { 0.0 }, rgb(noisy, p), rgb(variance, p));
+        [w, w * x[0], w * x[1], w * x[2], w * n[0], w * n[1], w * n[2]]
+    });
+    box_sums(&samples, rows)
 }
 
 /// One pass over `rows`: the signal covariance from `pilot`'s window (second step), or from
@@ -111,11 +130,12 @@ pub(crate) fn filter_rows(
 fn pass(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
+    moments: &Band<Vec<f64>>,
     usable: &impl Fn(usize) -> bool,
     pilot: Option<&Band<Vec<f32>>>,
     rows: Range<usize>,
 ) -> Band<Vec<f32>> {
-    let statistics = statistics(noisy, variance, pilot, usable, rows.clone());
+    let statistics = statistics(moments, noisy, pilot, usable, rows.clone());
     let mut planes: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(rows.len() * noisy.width)).collect();
     for (q, window) in statistics.into_iter().enumerate() {
         let p = rows.start * noisy.width + q;
@@ -147,39 +167,33 @@ struct Statistics {
 }
 
 /// The window statistics of every pixel in `rows` (`None` where a window holds under two
-/// usable samples or anything not finite). The signal is `pilot`, or `noisy` without one.
+/// usable samples or anything not finite), from the window `moments` of the rows around them.
+/// The signal is `pilot`, or `noisy` without one.
 fn statistics(
+    moments: &Band<Vec<f64>>,
     noisy: &Band<&[f32]>,
-    variance: &Band<&[f32]>,
     pilot: Option<&Band<Vec<f32>>>,
     usable: &impl Fn(usize) -> bool,
     rows: Range<usize>,
 ) -> Vec<Option<Statistics>> {
     let (width, height) = (noisy.width, noisy.height);
-    let weight = |p: usize| if usable(p) { 1.0 } else { 0.0 };
-    // The means of the rows the centred samples are needed for (the strip and RADIUS around);
-    // the signal's are the noisy values' unless there is a pilot.
+    // The signal's window means, for the rows the centred samples are needed for (the strip and
+    // RADIUS around): the noisy values' (among the moments) unless there is a pilot.
     let near = around(&rows, RADIUS, height);
-    let samples = around(&near, RADIUS, height);
-    let means = match pilot {
-        None => box_sums(
-            &sampled(width, height, samples, |p| {
-                let (w, x, n) = (weight(p), rgb(noisy, p), rgb(variance, p));
-                [w, w * x[0], w * x[1], w * x[2], w * n[0], w * n[1], w * n[2]]
-            }),
-            near.clone(),
-        ),
-        Some(pilot) => box_sums(
-            &sampled(width, height, samples, |p| {
-                let (w, x, n, s) = (weight(p), rgb(noisy, p), rgb(variance, p), rgb(pilot, p));
-                [w, w * x[0], w * x[1], w * x[2], w * n[0], w * n[1], w * n[2], w * s[0], w * s[1], w * s[2]]
-            }),
-            near.clone(),
-        ),
+    let pilot_sums = pilot.map(|pilot| {
+        let weight = |p: usize| if usable(p) { 1.0 } else { 0.0 };
+        let samples = sampled(width, height, around(&near, RADIUS, height), |p| {
+            let (w, s) = (weight(p), rgb(pilot, p));
+            [w * s[0], w * s[1], w * s[2]]
+        });
+        box_sums(&samples, near.clone())
+    });
+    let signal_sum = |c: usize, p: usize| match &pilot_sums {
+        Some(sums) => sums.at(c, p),
+        None => moments.at(1 + c, p),
     };
-    let signal_mean = if pilot.is_some() { 7 } else { 1 };
     let centred = |p: usize| -> [f64; 3] {
-        let count = means.at(0, p);
+        let count = moments.at(0, p);
         if !usable(p) || count == 0.0 {
             return [0.0; 3];
         }
@@ -187,7 +201,7 @@ fn statistics(
             Some(pilot) => rgb(pilot, p),
             None => rgb(noisy, p),
         };
-        std::array::from_fn(|c| s[c] - means.at(signal_mean + c, p) / count)
+        std::array::from_fn(|c| s[c] - signal_sum(c, p) / count)
     };
     let products = box_sums(
         &sampled(width, height, near, |p| {
@@ -199,12 +213,12 @@ fn statistics(
     products
         .pixels()
         .map(|p| {
-            let count = means.at(0, p);
+            let count = moments.at(0, p);
             if count < 2.0 {
                 return None;
             }
             let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products.at(k, p) / count);
-            let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| means.at(first + c, p) / count) };
+            let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| moments.at(first + c, p) / count) };
             let statistics =
                 Statistics { mean: mean(1), noise: mean(4), covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]] };
             let mut values =
@@ -252,14 +266,16 @@ fn correct(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step
 /// component of `e` along an eigenvector shrunk by `1 / (1 + max(λ, 0))`. Where `k` is already
 /// positive semi-definite (every pilot covariance; most windows with texture) a Cholesky solve
 /// of `I + K` (eigenvalues ≥ 1: perfectly conditioned) gives the same; elsewhere the eigenvalues
-/// are clamped explicitly.
+/// are clamped explicitly, on the closed-form eigen-decomposition ([`eigen_closed_form`]; the
+/// Jacobi iteration, five times slower and a third of a noisy capture's estimate, only where
+/// that fails).
 fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
     if positive_semi_definite(k) {
         if let Some(x) = cholesky_solve(k, e) {
             return x;
         }
     }
-    let (eigenvalues, vectors) = symmetric_eigen(*k);
+    let (eigenvalues, vectors) = eigen_closed_form(k).unwrap_or_else(|| symmetric_eigen(*k));
     let mut shrunk = [0.0f64; 3];
     for (j, lambda) in eigenvalues.iter().enumerate() {
         let along = (0..3).map(|c| vectors[c][j] * e[c]).sum::<f64>() / (1.0 + lambda.max(0.0));
@@ -268,6 +284,80 @@ fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
         }
     }
     shrunk
+}
+
+/// The eigenvalues and eigenvectors (columns) of a symmetric 3 × 3 matrix without iterating:
+/// the eigenvalues by the trigonometric formula (Smith 1961); of the two extreme ones, the
+/// one farther from the middle (a gap of at least half the spread, so its null vector, the
+/// largest cross product of two rows of `k − λI`, is well conditioned); then an orthonormal
+/// basis of the plane orthogonal to it, where one Jacobi rotation diagonalises what is left.
+/// Each eigenvalue is the Rayleigh quotient of its vector. Where the eigenvalues nearly
+/// coincide the vectors are less determined, but so is nothing that depends on them: the
+/// shrink factors of close eigenvalues are close. `None` if something is not finite.
+fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
+    let scale = k.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !scale.is_finite() {
+        return None;
+    }
+    let identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    if scale == 0.0 {
+        return Some(([0.0; 3], identity));
+    }
+    let a: [[f64; 3]; 3] = k.map(|row| row.map(|v| v / scale));
+    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
+    let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    let spread = (a[0][0] - q).powi(2) + (a[1][1] - q).powi(2) + (a[2][2] - q).powi(2) + 2.0 * off;
+    if spread == 0.0 {
+        return Some(([q * scale; 3], identity));
+    }
+    let p = (spread / 6.0).sqrt();
+    let b: [[f64; 3]; 3] =
+        std::array::from_fn(|i| std::array::from_fn(|j| (a[i][j] - if i == j { q } else { 0.0 }) / p));
+    let det = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
+        + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
+    let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+    let high = q + 2.0 * p * phi.cos();
+    let low = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let middle = 3.0 * q - high - low;
+    let target = if high - middle >= middle - low { high } else { low };
+    let rows: [[f64; 3]; 3] =
+        std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] - if i == j { target } else { 0.0 }));
+    let crosses = [cross(rows[0], rows[1]), cross(rows[0], rows[2]), cross(rows[1], rows[2])];
+    let v = normalised(crosses.into_iter().max_by(|x, y| dot(*x, *x).total_cmp(&dot(*y, *y)))?)?;
+    let u = normalised(if v[0].abs() > v[1].abs() { [-v[2], 0.0, v[0]] } else { [0.0, v[2], -v[1]] })?;
+    let w = cross(v, u);
+    let times = |x: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| dot(a[i], x)) };
+    let (au, aw) = (times(u), times(w));
+    let (uu, uw, ww) = (dot(u, au), dot(u, aw), dot(w, aw));
+    // The rotation that zeroes the plane's off-diagonal (as in `numeric::jacobi`).
+    let t = if uw == 0.0 {
+        0.0
+    } else {
+        let theta = (ww - uu) / (2.0 * uw);
+        theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt())
+    };
+    let c = 1.0 / (t * t + 1.0).sqrt();
+    let s = t * c;
+    let first: [f64; 3] = std::array::from_fn(|i| c * u[i] - s * w[i]);
+    let second: [f64; 3] = std::array::from_fn(|i| s * u[i] + c * w[i]);
+    let values = [uu - t * uw, ww + t * uw, dot(v, times(v))].map(|l| l * scale);
+    let vectors = std::array::from_fn(|i| [first[i], second[i], v[i]]);
+    let finite = values.iter().chain(vectors.iter().flatten()).all(|x| x.is_finite());
+    finite.then_some((values, vectors))
+}
+
+fn dot(x: [f64; 3], y: [f64; 3]) -> f64 {
+    x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+}
+
+fn cross(x: [f64; 3], y: [f64; 3]) -> [f64; 3] {
+    [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]]
+}
+
+/// `x` at unit length (`None` if it has none).
+fn normalised(x: [f64; 3]) -> Option<[f64; 3]> {
+    let norm = dot(x, x).sqrt();
+    (norm > 0.0 && norm.is_finite()).then(|| x.map(|v| v / norm))
 }
 
 /// Whether every principal minor of the symmetric `k` is non-negative (Sylvester's criterion
@@ -419,6 +509,60 @@ mod tests {
                 }
                 if shortcut {
                     assert!(values.iter().all(|l| *l > -1e-9), "{values:?}");
+                }
+            }
+        }
+    }
+
+    /// The closed form against Jacobi where it is hardest: eigenvalues repeated or nearly so
+    /// (rank 1, isotropic, a double eigenvalue each side of 0), rotated, at scales from 1e-30
+    /// to 1e8; the shrunk vector agrees to 1e-9 of its size (and the rounding of the largest
+    /// eigenvalue).
+    #[test]
+    fn the_closed_form_shrinks_as_jacobi_does_where_eigenvalues_nearly_repeat() {
+        let mut rng = Rng(29);
+        let reference = |k: &[[f64; 3]; 3], e: [f64; 3]| -> [f64; 3] {
+            let (values, v) = symmetric_eigen(*k);
+            std::array::from_fn(|c| {
+                (0..3).map(|j| v[c][j] * (0..3).map(|d| v[d][j] * e[d]).sum::<f64>() / (1.0 + values[j].max(0.0))).sum()
+            })
+        };
+        let spectra = [
+            [-1.0, -1.0, 5.0],
+            [-1.0, 3.0, 3.0],
+            [2.0, 2.0, 2.0],
+            [-0.5, -0.5, -0.5],
+            [0.0, 0.0, 7.0],
+            [-2.0, 0.0, 0.0],
+            [-1.0, -1.0 + 1e-9, 4.0],
+            [-1.0, 1e-12, 1e-12 + 1e-15],
+        ];
+        for spectrum in spectra {
+            for scale in [1e-30, 1e-6, 1.0, 1e8] {
+                for _ in 0..50 {
+                    // A random rotation (Gram–Schmidt of random vectors).
+                    let g = |rng: &mut Rng| -> [f64; 3] { std::array::from_fn(|_| f64::from(rng.gaussian())) };
+                    let x = normalised(g(&mut rng)).unwrap();
+                    let y = g(&mut rng);
+                    let y = normalised(std::array::from_fn(|i| y[i] - dot(x, y) * x[i])).unwrap();
+                    let z = cross(x, y);
+                    let basis = [x, y, z];
+                    let wobble = 1.0 + 1e-13 * f64::from(rng.gaussian());
+                    let k: [[f64; 3]; 3] = std::array::from_fn(|a| {
+                        std::array::from_fn(|b| {
+                            (0..3).map(|j| scale * wobble * spectrum[j] * basis[j][a] * basis[j][b]).sum()
+                        })
+                    });
+                    let k: [[f64; 3]; 3] = std::array::from_fn(|a| std::array::from_fn(|b| 0.5 * (k[a][b] + k[b][a])));
+                    let e = g(&mut rng);
+                    let (got, want) = (shrink(&k, e), reference(&k, e));
+                    // Either decomposition places an eigenvalue to the rounding of the largest
+                    // (`ε · |k|`), which moves a shrink factor near 1 by as much.
+                    let largest = scale * spectrum.iter().fold(0.0f64, |m, l| m.max(l.abs()));
+                    let allowed = (1e-9 + 1e-15 * largest) * dot(e, e).sqrt();
+                    for c in 0..3 {
+                        assert!((got[c] - want[c]).abs() <= allowed, "{spectrum:?} × {scale}: {got:?} vs {want:?}");
+                    }
                 }
             }
         }

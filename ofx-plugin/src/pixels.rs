@@ -5,6 +5,8 @@
 //! bounds are black, as in every OFX host). Reading converts to planar `f32` rows, the layout the
 //! core's kernels run on; writing converts back.
 
+use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
+
 use crate::ffi::{Depth, ImageDesc, Window};
 
 /// One input image: its description, checked against the bytes it came with.
@@ -87,6 +89,26 @@ impl<'a> Pixels<'a> {
         }
         let start = row_start(d, y) + (x1 - d.x1) as usize * self.pixel_bytes;
         bytemuck::try_cast_slice(&self.bytes[start..start + len * self.pixel_bytes]).ok()
+    }
+
+    /// Row `y`, pixels `x1..x1 + len`, interleaved as `f32` for the fast paths: borrowed where
+    /// the image is float ([`Pixels::float_row`]), widened into `scratch` where it is half (the
+    /// `half` crate's slice conversion: F16C where the CPU has it; exact); `None` for other
+    /// depths or a row not wholly inside the image.
+    pub fn wide_row<'s>(&'s self, y: i32, x1: i32, len: usize, scratch: &'s mut Vec<f32>) -> Option<&'s [f32]> {
+        if let Some(row) = self.float_row(y, x1, len) {
+            return Some(row);
+        }
+        let d = &self.desc;
+        if d.depth != Depth::Half || y < d.y1 || y >= d.y2 || x1 < d.x1 || i64::from(x1) + len as i64 > i64::from(d.x2)
+        {
+            return None;
+        }
+        let start = row_start(d, y) + (x1 - d.x1) as usize * self.pixel_bytes;
+        let bits: &[u16] = bytemuck::try_cast_slice(&self.bytes[start..start + len * self.pixel_bytes]).ok()?;
+        scratch.resize(bits.len(), 0.0);
+        bits.reinterpret_cast::<half::f16>().convert_to_f32_slice(scratch);
+        Some(scratch)
     }
 }
 
@@ -191,6 +213,23 @@ impl RowMut<'_> {
             return None;
         }
         bytemuck::try_cast_slice_mut(self.bytes).ok()
+    }
+
+    /// Run `fill` on this row's samples as interleaved `f32`: in place where the output is float,
+    /// in `scratch` narrowed afterwards (round to nearest, as the general path) where it is
+    /// half. Returns `fill`'s answer, or `None` (nothing run) for other depths or alignments.
+    pub fn with_wide_samples(&mut self, scratch: &mut Vec<f32>, fill: impl FnOnce(&mut [f32]) -> bool) -> Option<bool> {
+        if let Some(samples) = self.float_samples() {
+            return Some(fill(samples));
+        }
+        if self.depth != Depth::Half {
+            return None;
+        }
+        let bits: &mut [u16] = bytemuck::try_cast_slice_mut(self.bytes).ok()?;
+        scratch.resize(bits.len(), 0.0);
+        let answer = fill(scratch);
+        bits.reinterpret_cast_mut::<half::f16>().convert_from_f32_slice(scratch);
+        Some(answer)
     }
 
     /// Write planar rows (`planes[c][x]`, as many as the output has channels) into this row.
@@ -434,6 +473,35 @@ mod tests {
     fn desc(depth: Depth, components: u32, row_bytes: i64, height: i32) -> ImageDesc {
         let origin = if row_bytes < 0 { (-row_bytes * i64::from(height - 1)) as usize } else { 0 };
         ImageDesc { present: true, x1: 10, y1: 20, x2: 13, y2: 20 + height, origin, row_bytes, components, depth }
+    }
+
+    /// The fast paths' rows: half rows widen exactly and narrow as `f16::from_f32` rounds;
+    /// float rows are borrowed and written in place; other depths take the general path.
+    #[test]
+    fn half_rows_widen_and_narrow_for_the_fast_paths() {
+        let values = [0.1f32, 0.25, 0.7, 1.0, 3.5, -0.2];
+        let halves: Vec<u8> = values.iter().flat_map(|v| half::f16::from_f32(*v).to_ne_bytes()).collect();
+        let d = ImageDesc { x2: 12, ..desc(Depth::Half, 3, 12, 1) };
+        let pixels = Pixels::new("Source", &d, &halves).unwrap().unwrap();
+        let mut scratch = Vec::new();
+        let row = pixels.wide_row(20, 10, 2, &mut scratch).expect("a half row widens");
+        let want: Vec<f32> = values.iter().map(|v| half::f16::from_f32(*v).to_f32()).collect();
+        assert_eq!(row, &want[..]);
+        assert!(pixels.wide_row(20, 11, 2, &mut scratch).is_none(), "a row past the bounds");
+        let mut out = vec![0u8; 12];
+        let window = Window { x1: 10, y1: 20, x2: 12, y2: 21 };
+        let mut rows = PixelsMut::new("Output", &d, &mut out).unwrap().rows(window).unwrap();
+        let answer = rows[0].with_wide_samples(&mut scratch, |samples| {
+            samples.copy_from_slice(&[0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
+            true
+        });
+        assert_eq!(answer, Some(true));
+        let narrowed: Vec<u8> =
+            [0.1f32, 0.2, 0.3, 0.4, 0.5, 0.6].iter().flat_map(|v| half::f16::from_f32(*v).to_ne_bytes()).collect();
+        assert_eq!(out, narrowed);
+        let bytes = vec![0u8; 6];
+        let d = ImageDesc { x2: 12, ..desc(Depth::Byte, 3, 6, 1) };
+        assert!(Pixels::new("Source", &d, &bytes).unwrap().unwrap().wide_row(20, 10, 2, &mut scratch).is_none());
     }
 
     #[test]

@@ -69,7 +69,7 @@ pub fn relight(
     let k = coefficients.fixed::<2>();
     let mut rows = out.rows(window)?;
     in_bands(&mut rows, width, |s, row| {
-        if conversion.is_none() && fused_relight(&fixed, &k, output, a, b, ambient, row) {
+        if conversion.is_none() && fused_relight(&fixed, &k, output, [a, b], ambient, row, &mut s.wide) {
             return Ok(());
         }
         let y = row.y;
@@ -177,12 +177,14 @@ pub fn relight_solved(
     let mut rows = out.rows(window)?;
     in_bands(&mut rows, width, |s, row| {
         if two_from_alpha {
-            if let (Some(src), Some(out)) = (source.float_row(row.y, row.x1, row.pixels()), row.float_samples()) {
-                let clean = match row_channels(out, src.len() / 4) {
+            let [source_row, _, _, out_row] = &mut s.wide;
+            if let Some(src) = source.wide_row(row.y, row.x1, row.pixels(), source_row) {
+                let pixels = src.len() / 4;
+                let clean = row.with_wide_samples(out_row, |out| match row_channels(out, pixels) {
                     3 => fused::relight_solved_row::<3>(&k, src, out),
                     _ => fused::relight_solved_row::<4>(&k, src, out),
-                };
-                if clean {
+                });
+                if clean == Some(true) {
                     return Ok(());
                 }
             }
@@ -259,43 +261,48 @@ fn row_channels(out: &[f32], pixels: usize) -> usize {
     out.len() / pixels.max(1)
 }
 
-/// The fast path of `org.symlight.Relight` for one row (see [`fused`]); false sends the row to
-/// the general path.
-#[allow(clippy::too_many_arguments)]
+/// The fast path of `org.symlight.Relight` for one row (see [`fused`]), float or half rows
+/// (half widened into `wide` and narrowed back: the same kernel); false sends the row to the
+/// general path.
 fn fused_relight(
     fixed: &FixedSchedule<2, 2>,
     k: &[[f32; 2]; 3],
     output: Output,
-    a: &Pixels,
-    b: &Pixels,
+    [a, b]: [&Pixels; 2],
     ambient: Option<&Pixels>,
     row: &mut RowMut,
+    wide: &mut [Vec<f32>; 4],
 ) -> bool {
     let (y, x1, pixels, c) = (row.y, row.x1, row.pixels(), a.components());
     if b.components() != c || ambient.is_some_and(|d| d.components() != c) {
         return false;
     }
-    let (Some(a), Some(b)) = (a.float_row(y, x1, pixels), b.float_row(y, x1, pixels)) else { return false };
-    let ambient_planes = match ambient.map(|d| d.float_row(y, x1, pixels)) {
+    let [wide_a, wide_b, wide_ambient, wide_out] = wide;
+    let (Some(a), Some(b)) = (a.wide_row(y, x1, pixels, wide_a), b.wide_row(y, x1, pixels, wide_b)) else {
+        return false;
+    };
+    let ambient_planes = match ambient.map(|d| d.wide_row(y, x1, pixels, wide_ambient)) {
         Some(None) => return false,
         Some(Some(d)) => Some(d),
         None => None,
     };
-    let Some(out) = row.float_samples() else { return false };
-    macro_rules! go {
-        ($c:literal, $o:literal) => {
-            match ambient_planes {
-                Some(d) => fused::relight_row::<$c, $o, true>(fixed, k, output, a, b, d, out),
-                None => fused::relight_row::<$c, $o, false>(fixed, k, output, a, b, &[], out),
-            }
-        };
-    }
-    match (c, row_channels(out, pixels)) {
-        (3, 3) => go!(3, 3),
-        (3, _) => go!(3, 4),
-        (_, 3) => go!(4, 3),
-        _ => go!(4, 4),
-    }
+    let clean = row.with_wide_samples(wide_out, |out| {
+        macro_rules! go {
+            ($c:literal, $o:literal) => {
+                match ambient_planes {
+                    Some(d) => fused::relight_row::<$c, $o, true>(fixed, k, output, a, b, d, out),
+                    None => fused::relight_row::<$c, $o, false>(fixed, k, output, a, b, &[], out),
+                }
+            };
+        }
+        match (c, row_channels(out, pixels)) {
+            (3, 3) => go!(3, 3),
+            (3, _) => go!(3, 4),
+            (_, 3) => go!(4, 3),
+            _ => go!(4, 4),
+        }
+    });
+    clean == Some(true)
 }
 
 /// Run `body` on every row, in parallel bands of rows that each reuse one [`Scratch`].
@@ -343,6 +350,9 @@ struct Scratch {
     reflectance: [Vec<f32>; 3],
     out: [Vec<f32>; 4],
     spare: Vec<f32>,
+    /// The fast paths' interleaved rows widened from half: two frames (or the source), the
+    /// ambient frame, the output.
+    wide: [Vec<f32>; 4],
 }
 
 impl Scratch {
@@ -356,6 +366,7 @@ impl Scratch {
             reflectance: std::array::from_fn(|_| row()),
             out: std::array::from_fn(|_| row()),
             spare: Vec::new(),
+            wide: std::array::from_fn(|_| Vec::new()),
         }
     }
 }
@@ -387,7 +398,8 @@ mod tests {
     use super::*;
     use crate::ffi::{Depth, ImageDesc};
 
-    fn desc(w: usize, h: usize, x2: usize) -> ImageDesc {
+    fn desc(w: usize, h: usize, x2: usize, depth: Depth) -> ImageDesc {
+        let sample = if depth == Depth::Half { 2 } else { 4 };
         ImageDesc {
             present: true,
             x1: 0,
@@ -395,9 +407,17 @@ mod tests {
             x2: x2 as i32,
             y2: h as i32,
             origin: 0,
-            row_bytes: (w * 16) as i64,
+            row_bytes: (w * 4 * sample) as i64,
             components: 4,
-            depth: Depth::Float,
+            depth,
+        }
+    }
+
+    /// Samples as the bytes of an image of `depth` (float or half).
+    fn bytes_of(samples: &[f32], depth: Depth) -> Vec<u8> {
+        match depth {
+            Depth::Half => samples.iter().flat_map(|v| half::f16::from_f32(*v).to_ne_bytes()).collect(),
+            _ => bytemuck::cast_slice(samples).to_vec(),
         }
     }
 
@@ -405,52 +425,62 @@ mod tests {
         (0..len).map(|i| 0.05 + ((i * 31 + seed * 17) % 97) as f32 / 90.0).collect()
     }
 
-    /// The fused fast path and the general planar path give the same bits: an input one column
-    /// narrower than the window sends every row down the general path.
+    /// The fused fast path and the general planar path give the same bits, float and half, in
+    /// and out (half rows widen into the same kernel): an input one column narrower than the
+    /// window sends every row down the general path.
     #[test]
-    fn fused_and_general_paths_agree() {
+    fn fused_and_general_paths_agree_in_float_and_half() {
         let (w, h) = (23usize, 5usize);
-        let (a, b) = (floats(w * h * 4, 1), floats(w * h * 4, 2));
-        let (a, b): (&[u8], &[u8]) = (bytemuck::cast_slice(&a), bytemuck::cast_slice(&b));
         let window = Window { x1: 0, y1: 0, x2: w as i32, y2: h as i32 };
         let light = |colour, gain| Light { colour, gain, mute: false };
-        for output in 0..3 {
-            let params = RelightParams {
-                captured1: [0.77, 0.11, 0.19],
-                captured2: [0.07, 0.08, 0.23],
-                light1: light([1.0, 0.6, 0.3], 1.0),
-                light2: light([0.2, 0.45, 1.0], 1.5),
-                output,
-                working_primaries: 0,
-                capture_primaries: 0,
-            };
+        for (depth, out_depth) in
+            [(Depth::Float, Depth::Float), (Depth::Half, Depth::Half), (Depth::Half, Depth::Float)]
+        {
+            let out_bytes = w * h * 4 * if out_depth == Depth::Half { 2 } else { 4 };
+            let (a, b) = (bytes_of(&floats(w * h * 4, 1), depth), bytes_of(&floats(w * h * 4, 2), depth));
+            for output in 0..3 {
+                let params = RelightParams {
+                    captured1: [0.77, 0.11, 0.19],
+                    captured2: [0.07, 0.08, 0.23],
+                    light1: light([1.0, 0.6, 0.3], 1.0),
+                    light2: light([0.2, 0.45, 1.0], 1.5),
+                    output,
+                    working_primaries: 0,
+                    capture_primaries: 0,
+                };
+                let render = |input_width: usize| {
+                    let mut out = vec![0u8; out_bytes];
+                    let d = desc(w, h, input_width, depth);
+                    let (pa, pb) =
+                        (Pixels::new("A", &d, &a).unwrap().unwrap(), Pixels::new("B", &d, &b).unwrap().unwrap());
+                    let target = PixelsMut::new("Output", &desc(w, h, w, out_depth), &mut out).unwrap();
+                    relight(&params, window, &pa, &pb, None, target).unwrap();
+                    out
+                };
+                let (fused, general) = (render(w), render(w - 1));
+                let pixel = out_bytes / (w * h);
+                for p in (0..w * h).filter(|p| p % w < w - 1) {
+                    let at = pixel * p..pixel * (p + 1);
+                    assert_eq!(fused[at.clone()], general[at], "{depth:?} → {out_depth:?}, output {output}, pixel {p}");
+                }
+            }
+            let source = bytes_of(&floats(w * h * 4, 3), depth);
+            let lights = [light([1.0, 0.5, 0.2], 1.0), light([0.1, 0.5, 0.9], 2.0)];
             let render = |input_width: usize| {
-                let mut out = vec![0u8; w * h * 16];
-                let d = desc(w, h, input_width);
-                let (pa, pb) = (Pixels::new("A", &d, a).unwrap().unwrap(), Pixels::new("B", &d, b).unwrap().unwrap());
-                relight(&params, window, &pa, &pb, None, PixelsMut::new("Output", &desc(w, h, w), &mut out).unwrap())
-                    .unwrap();
-                bytemuck::cast_slice::<u8, f32>(&out).to_vec()
+                let mut out = vec![0u8; out_bytes];
+                let s = Pixels::new("Source", &desc(w, h, input_width, depth), &source).unwrap().unwrap();
+                let inputs = SolvedInputs { source: &s, betas: None, ambient: None };
+                let target = PixelsMut::new("Output", &desc(w, h, w, out_depth), &mut out).unwrap();
+                relight_solved(&lights, 1.0, window, inputs, target).unwrap();
+                out
             };
             let (fused, general) = (render(w), render(w - 1));
+            let pixel = out_bytes / (w * h);
+            assert!(fused.iter().any(|b| *b != 0), "nothing rendered");
             for p in (0..w * h).filter(|p| p % w < w - 1) {
-                assert_eq!(fused[4 * p..4 * p + 4], general[4 * p..4 * p + 4], "output {output}, pixel {p}");
+                let at = pixel * p..pixel * (p + 1);
+                assert_eq!(fused[at.clone()], general[at], "RelightSolved {depth:?} → {out_depth:?}, pixel {p}");
             }
-        }
-        let source = floats(w * h * 4, 3);
-        let source: &[u8] = bytemuck::cast_slice(&source);
-        let lights = [light([1.0, 0.5, 0.2], 1.0), light([0.1, 0.5, 0.9], 2.0)];
-        let render = |input_width: usize| {
-            let mut out = vec![0u8; w * h * 16];
-            let s = Pixels::new("Source", &desc(w, h, input_width), source).unwrap().unwrap();
-            let inputs = SolvedInputs { source: &s, betas: None, ambient: None };
-            relight_solved(&lights, 1.0, window, inputs, PixelsMut::new("Output", &desc(w, h, w), &mut out).unwrap())
-                .unwrap();
-            bytemuck::cast_slice::<u8, f32>(&out).to_vec()
-        };
-        let (fused, general) = (render(w), render(w - 1));
-        for p in (0..w * h).filter(|p| p % w < w - 1) {
-            assert_eq!(fused[4 * p..4 * p + 4], general[4 * p..4 * p + 4], "RelightSolved, pixel {p}");
         }
     }
 }

@@ -82,13 +82,18 @@ impl<'a> Pixels<'a> {
     /// Row `y`'s interleaved float samples over pixels `x1..x1 + len`, when the image is float,
     /// float-aligned and covers them all (the fast path); `None` otherwise.
     pub fn float_row(&self, y: i32, x1: i32, len: usize) -> Option<&'a [f32]> {
+        bytemuck::try_cast_slice(self.row_bytes(Depth::Float, y, x1, len)?).ok()
+    }
+
+    /// The bytes of row `y` over pixels `x1..x1 + len`, when the image is of `depth` and covers
+    /// them all.
+    fn row_bytes(&self, depth: Depth, y: i32, x1: i32, len: usize) -> Option<&'a [u8]> {
         let d = &self.desc;
-        if d.depth != Depth::Float || y < d.y1 || y >= d.y2 || x1 < d.x1 || i64::from(x1) + len as i64 > i64::from(d.x2)
-        {
+        if d.depth != depth || y < d.y1 || y >= d.y2 || x1 < d.x1 || i64::from(x1) + len as i64 > i64::from(d.x2) {
             return None;
         }
         let start = row_start(d, y) + (x1 - d.x1) as usize * self.pixel_bytes;
-        bytemuck::try_cast_slice(&self.bytes[start..start + len * self.pixel_bytes]).ok()
+        Some(&self.bytes[start..start + len * self.pixel_bytes])
     }
 
     /// Row `y`, pixels `x1..x1 + len`, interleaved as `f32` for the fast paths: borrowed where
@@ -99,13 +104,7 @@ impl<'a> Pixels<'a> {
         if let Some(row) = self.float_row(y, x1, len) {
             return Some(row);
         }
-        let d = &self.desc;
-        if d.depth != Depth::Half || y < d.y1 || y >= d.y2 || x1 < d.x1 || i64::from(x1) + len as i64 > i64::from(d.x2)
-        {
-            return None;
-        }
-        let start = row_start(d, y) + (x1 - d.x1) as usize * self.pixel_bytes;
-        let bits: &[u16] = bytemuck::try_cast_slice(&self.bytes[start..start + len * self.pixel_bytes]).ok()?;
+        let bits: &[u16] = bytemuck::try_cast_slice(self.row_bytes(Depth::Half, y, x1, len)?).ok()?;
         scratch.resize(bits.len(), 0.0);
         bits.reinterpret_cast::<half::f16>().convert_to_f32_slice(scratch);
         Some(scratch)

@@ -164,6 +164,53 @@ fn masked_edits_stay_inside_the_mask_and_its_feather() {
     }
 }
 
+/// A one-channel 8-bit PNG, as paint programs write masks, masks as the same rectangle in an
+/// RGB EXR does (it was refused: "a capture frame must be colour"); a named channel an image
+/// lacks is refused naming the channels it has.
+#[test]
+fn grey_png_masks_mask_like_colour_ones() {
+    let dir = temp();
+    let solved = solved_scene(dir.path());
+    let original = io::read_solved(&solved).unwrap();
+    let (w, h) = (original.width(), original.height());
+    let inside = |p: usize| (10..60).contains(&(p % w)) && (8..48).contains(&(p / w));
+    let mut rgb = Image::zeros(w, h, 3);
+    for (c, plane) in rgb.channels.iter_mut().enumerate() {
+        for (p, v) in plane.iter_mut().enumerate() {
+            // Only green holds the rectangle: channel=G must pick it.
+            *v = if c == 1 && inside(p) { 1.0 } else { 0.0 };
+        }
+    }
+    let exr = dir.path().join("mask.exr");
+    io::write_rgb(&exr, &rgb, &tag()).unwrap();
+    let png = dir.path().join("mask.png");
+    let grey: Vec<u8> = (0..w * h).map(|p| if inside(p) { 255 } else { 0 }).collect();
+    let mut encoder = png::Encoder::new(std::fs::File::create(&png).unwrap(), w as u32, h as u32);
+    encoder.set_color(png::ColorType::Grayscale);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.write_header().unwrap().write_image_data(&grey).unwrap();
+    let op =
+        |mask: &Path, channel: &str| format!("scale fixture=key amount=1.8 mask={} channel={channel}", mask.display());
+    let from_exr = edit(&solved, &dir.path().join("a.exr"), &[&op(&exr, "G")]);
+    let from_png = edit(&solved, &dir.path().join("b.exr"), &[&op(&png, "R")]);
+    assert_ne!(from_exr.beta, original.beta, "the mask edited nothing");
+    assert_eq!(from_png.beta, from_exr.beta);
+    let two = dir.path().join("two.exr");
+    let channels =
+        exr::prelude::SpecificChannels::build().with_channel("R").with_channel("G").with_pixel_fn(|_| (0.5f32, 0.5f32));
+    exr::prelude::WritableImage::write(&exr::prelude::Image::from_channels((w, h), channels)).to_file(&two).unwrap();
+    let out = symlight([
+        OsStr::new("edit"),
+        solved.as_os_str(),
+        "--op".as_ref(),
+        op(&two, "B").as_ref(),
+        "-o".as_ref(),
+        dir.path().join("c.exr").as_os_str(),
+    ]);
+    let stderr = fails(&out);
+    assert!(stderr.contains("two.exr") && stderr.contains("has no channel B (it has R, G)"), "{stderr}");
+}
+
 #[test]
 fn edit_lists_reproduce_op_strings_and_edited_files_relight() {
     let dir = temp();

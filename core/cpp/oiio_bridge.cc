@@ -113,6 +113,42 @@ OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str, size_t max_pixe
     return out;
 }
 
+// One channel of the first subimage: the one named `channel` (any case), else a grey image's
+// only channel (or its Y), so a one-channel mask painted anywhere reads as it looks.
+OiioImage oiio_read_channel(rust::Str path_str, rust::Str channel_str, size_t max_pixels, size_t max_channels,
+                            size_t max_bytes) {
+    const std::string path = str(path_str), channel = str(channel_str);
+    auto input = OIIO::ImageInput::open(path);
+    if (!input) throw std::runtime_error(OIIO::geterror());
+    const OIIO::ImageSpec spec = input->spec();
+    check_size(spec, max_pixels, max_channels, max_bytes);
+    int index = -1;
+    for (int c = 0; c < spec.nchannels; ++c) {
+        if (OIIO::Strutil::iequals(spec.channelnames[c], channel)) index = c;
+    }
+    for (int c = 0; index < 0 && c < spec.nchannels; ++c) {
+        if (spec.nchannels == 1 || OIIO::Strutil::iequals(spec.channelnames[c], "Y")) index = c;
+    }
+    if (index < 0) {
+        std::string have;
+        for (const auto &n : spec.channelnames) have += (have.empty() ? "" : ", ") + n;
+        throw std::runtime_error("has no channel " + channel + " (it has " + have + ")");
+    }
+    OiioImage out;
+    out.width = spec.width;
+    out.height = spec.height;
+    out.format = rust::String(spec.format.c_str());
+    out.colorspace = rust::String(spec.get_string_attribute("oiio:ColorSpace"));
+    std::vector<float> plane(static_cast<size_t>(spec.width) * spec.height);
+    if (!input->read_image(0, 0, index, index + 1, OIIO::TypeDesc::FLOAT, plane.data())) {
+        std::string why = input->geterror();
+        throw std::runtime_error(why.empty() ? "could not read the pixels" : why);
+    }
+    out.rgb.reserve(plane.size());
+    for (float v : plane) out.rgb.push_back(v);
+    return out;
+}
+
 rust::String oiio_version() { return rust::String(OIIO_VERSION_STRING); }
 
 }  // namespace symlight

@@ -335,7 +335,7 @@ async fn apply_edits(State(app): State<Arc<App>>, UrlPath(name): UrlPath<String>
         let specs: Vec<EditSpec> =
             edit::parse_edit_list(&document.to_string(), Path::new("edits.json")).map_err(bad)?;
         let loaded = capture(&app, &name, system)?;
-        let mask = |path: &Path| -> symlight_core::Result<Image> {
+        let mask = |path: &Path, _channel: &str| -> symlight_core::Result<Image> {
             let key = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
             let data = masks
                 .get(key)

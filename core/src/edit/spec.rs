@@ -96,12 +96,17 @@ pub fn parse_edit_list(text: &str, path: &Path) -> Result<Vec<EditSpec>> {
 
 /// Turn specs into edits for `solved`: fixtures looked up, masks read, checked and feathered.
 pub fn resolve(specs: &[EditSpec], solved: &Solved) -> Result<Vec<Edit>> {
-    resolve_with(specs, solved, &|path| Ok(io::read_frame(path, None)?.image))
+    resolve_with(specs, solved, &io::read_mask)
 }
 
-/// [`resolve`] with each edit's mask image given by `mask` (its `mask` path as the edit names
-/// it): the on-set preview's masks are painted in the browser, not files.
-pub fn resolve_with(specs: &[EditSpec], solved: &Solved, mask: &dyn Fn(&Path) -> Result<Image>) -> Result<Vec<Edit>> {
+/// [`resolve`] with each edit's mask image given by `mask(path, channel)` (its `mask` path as the
+/// edit names it, and its channel): the on-set preview's masks are painted in the browser, not
+/// files. An image of one plane is the mask whatever the channel; of more, the channel's plane.
+pub fn resolve_with(
+    specs: &[EditSpec],
+    solved: &Solved,
+    mask: &dyn Fn(&Path, &str) -> Result<Image>,
+) -> Result<Vec<Edit>> {
     let (w, h) = (solved.width(), solved.height());
     specs
         .iter()
@@ -110,14 +115,15 @@ pub fn resolve_with(specs: &[EditSpec], solved: &Solved, mask: &dyn Fn(&Path) ->
             let mask = match &spec.mask {
                 None => None,
                 Some(path) => {
-                    let image = mask(path)?;
+                    let channel = spec.channel.as_deref().unwrap_or("R");
+                    let image = mask(path, channel)?;
                     if (image.width, image.height) != (w, h) {
                         return Err(Error::image(
                             path,
                             format!("mask is {}x{} but the capture is {w}x{h}", image.width, image.height),
                         ));
                     }
-                    let c = match spec.channel.as_deref().unwrap_or("R") {
+                    let c = match channel {
                         "G" => 1,
                         "B" => 2,
                         _ => 0,

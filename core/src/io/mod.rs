@@ -148,6 +148,27 @@ pub fn read_frame(path: &Path, layer: Option<&str>) -> Result<Frame> {
     }
 }
 
+/// One channel of an image, as a one-plane image: a mask. `channel` (R, G or B) by name, or a
+/// grey image's only channel (a one-channel PNG or EXR, as paint programs and Nuke write masks).
+pub fn read_mask(path: &Path, channel: &str) -> Result<Image> {
+    if !path.exists() {
+        return Err(Error::image(path, "file not found"));
+    }
+    #[cfg(feature = "oiio")]
+    {
+        if is_exr(path) {
+            limits::check_exr_header(path, None)?;
+        }
+        oiio::read_channel(path, channel)
+    }
+    #[cfg(not(feature = "oiio"))]
+    {
+        let rgb = read_frame(path, None)?.image;
+        let c = ["R", "G", "B"].iter().position(|n| n.eq_ignore_ascii_case(channel)).unwrap_or(0);
+        Ok(Image { width: rgb.width, height: rgb.height, channels: vec![rgb.channels[c].clone()] })
+    }
+}
+
 /// Whether a file is named as an EXR.
 fn is_exr(path: &Path) -> bool {
     path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("exr"))

@@ -32,6 +32,14 @@ mod ffi {
             max_channels: usize,
             max_bytes: usize,
         ) -> Result<OiioImage>;
+        /// One channel (by name, or a grey image's only one) in `rgb`, same limits.
+        fn oiio_read_channel(
+            path: &str,
+            channel: &str,
+            max_pixels: usize,
+            max_channels: usize,
+            max_bytes: usize,
+        ) -> Result<OiioImage>;
         fn oiio_version() -> String;
     }
 }
@@ -70,4 +78,14 @@ pub fn read_rgb(path: &Path, layer: &str) -> Result<Decoded> {
         format: read.format,
         colorspace: read.colorspace,
     })
+}
+
+/// Read one channel of `path` (`channel` by name, any case, or a grey image's only channel) as
+/// a one-plane image.
+pub fn read_channel(path: &Path, channel: &str) -> Result<Image> {
+    let text = path.to_str().ok_or_else(|| Error::image(path, "path is not UTF-8"))?;
+    let limits = super::limits();
+    let read = ffi::oiio_read_channel(text, channel, limits.max_pixels, limits.max_channels, limits.max_bytes)
+        .map_err(|e| Error::image(path, format!("not a readable mask: {e}")))?;
+    Ok(Image { width: read.width, height: read.height, channels: vec![read.rgb] })
 }

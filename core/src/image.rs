@@ -14,7 +14,9 @@ pub struct Image {
 impl Image {
     /// An image of `channel_count` planes filled with zeros.
     pub fn zeros(width: usize, height: usize, channel_count: usize) -> Self {
-        Image { width, height, channels: vec![vec![0.0; width * height]; channel_count] }
+        // Each plane allocated zeroed (the allocator's fresh, untouched pages), not cloned from
+        // the first: `vec![plane; n]` would copy the zeros into every other plane.
+        Image { width, height, channels: (0..channel_count).map(|_| vec![0.0; width * height]).collect() }
     }
 
     /// Number of pixels in one plane.

@@ -176,18 +176,8 @@ pub fn relight_solved(
     let k = coefficients.fixed::<2>();
     let mut rows = out.rows(window)?;
     in_bands(&mut rows, width, |s, row| {
-        if two_from_alpha {
-            let [source_row, _, _, out_row] = &mut s.wide;
-            if let Some(src) = source.wide_row(row.y, row.x1, row.pixels(), source_row) {
-                let pixels = src.len() / 4;
-                let clean = row.with_wide_samples(out_row, |out| match row_channels(out, pixels) {
-                    3 => fused::relight_solved_row::<3>(&k, src, out),
-                    _ => fused::relight_solved_row::<4>(&k, src, out),
-                });
-                if clean == Some(true) {
-                    return Ok(());
-                }
-            }
+        if two_from_alpha && fused_relight_solved(&k, source, row, &mut s.wide) {
+            return Ok(());
         }
         let [r, g, b] = &mut s.reflectance;
         let betas = &mut s.betas;
@@ -301,6 +291,19 @@ fn fused_relight(
             (_, 3) => go!(4, 3),
             _ => go!(4, 4),
         }
+    });
+    clean == Some(true)
+}
+
+/// The fast path of `org.symlight.RelightSolved` (two fixtures, β₁ in the source's alpha) for
+/// one row, float or half; false sends the row to the general path.
+fn fused_relight_solved(k: &[[f32; 2]; 3], source: &Pixels, row: &mut RowMut, wide: &mut [Vec<f32>; 4]) -> bool {
+    let [source_row, _, _, out_row] = wide;
+    let Some(src) = source.wide_row(row.y, row.x1, row.pixels(), source_row) else { return false };
+    let pixels = src.len() / 4;
+    let clean = row.with_wide_samples(out_row, |out| match row_channels(out, pixels) {
+        3 => fused::relight_solved_row::<3>(k, src, out),
+        _ => fused::relight_solved_row::<4>(k, src, out),
     });
     clean == Some(true)
 }

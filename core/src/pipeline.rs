@@ -153,6 +153,9 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
     }
     let mut solved = solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())?;
     solved.working_space = Some(working);
+    // The solve keeps its own copy of the ambient frame; dropped here and the frames' own moved
+    // in at the end, so the two are not both alive through the estimate (3 planes: 0.4 GB at 8K).
+    solved.ambient = None;
     let separation = estimate(
         &schedule,
         &frames.images,
@@ -179,6 +182,7 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
     if used || options.lights {
         solved.lights = Some(lights);
     }
+    solved.ambient = frames.ambient.take();
     Ok(solved)
 }
 

@@ -135,12 +135,11 @@ fn pass(
     pilot: Option<&Band<Vec<f32>>>,
     rows: Range<usize>,
 ) -> Band<Vec<f32>> {
-    let statistics = statistics(moments, noisy, pilot, usable, rows.clone());
+    let products = centred_products(moments, noisy, pilot, usable, rows.clone());
     let mut planes: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(rows.len() * noisy.width)).collect();
-    for (q, window) in statistics.into_iter().enumerate() {
-        let p = rows.start * noisy.width + q;
+    for p in products.pixels() {
         let value = rgb(noisy, p);
-        let corrected = match window.filter(|_| usable(p)) {
+        let corrected = match usable(p).then(|| window_at(moments, &products, p)).flatten() {
             Some(window) => correct(value, rgb(variance, p), &window, pilot.is_none()),
             None => value,
         };
@@ -166,16 +165,16 @@ struct Statistics {
     covariance: [[f64; 3]; 3],
 }
 
-/// The window statistics of every pixel in `rows` (`None` where a window holds under two
-/// usable samples or anything not finite), from the window `moments` of the rows around them.
-/// The signal is `pilot`, or `noisy` without one.
-fn statistics(
+/// Over `rows`, the window sums of the signal's centred products (`h hᵀ`, `h` each usable
+/// sample less its own window's mean: planes xx, yy, zz, xy, xz, yz), from the window `moments`
+/// of the rows around them. The signal is `pilot`, or `noisy` without one.
+fn centred_products(
     moments: &Band<Vec<f64>>,
     noisy: &Band<&[f32]>,
     pilot: Option<&Band<Vec<f32>>>,
     usable: &impl Fn(usize) -> bool,
     rows: Range<usize>,
-) -> Vec<Option<Statistics>> {
+) -> Band<Vec<f64>> {
     let (width, height) = (noisy.width, noisy.height);
     // The signal's window means, for the rows the centred samples are needed for (the strip and
     // RADIUS around): the noisy values' (among the moments) unless there is a pilot.
@@ -203,29 +202,29 @@ fn statistics(
         };
         std::array::from_fn(|c| s[c] - signal_sum(c, p) / count)
     };
-    let products = box_sums(
+    box_sums(
         &sampled(width, height, near, |p| {
             let h = centred(p);
             [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]]
         }),
-        rows.clone(),
-    );
-    products
-        .pixels()
-        .map(|p| {
-            let count = moments.at(0, p);
-            if count < 2.0 {
-                return None;
-            }
-            let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products.at(k, p) / count);
-            let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| moments.at(first + c, p) / count) };
-            let statistics =
-                Statistics { mean: mean(1), noise: mean(4), covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]] };
-            let mut values =
-                statistics.mean.iter().chain(&statistics.noise).chain(statistics.covariance.iter().flatten());
-            values.all(|v| v.is_finite()).then_some(statistics)
-        })
-        .collect()
+        rows,
+    )
+}
+
+/// Pixel `p`'s window statistics (`None` where the window holds under two usable samples or
+/// anything not finite), made as the pixel is filtered: kept for a whole strip they were the
+/// filter's largest buffer (128 bytes a pixel).
+fn window_at(moments: &Band<Vec<f64>>, products: &Band<Vec<f64>>, p: usize) -> Option<Statistics> {
+    let count = moments.at(0, p);
+    if count < 2.0 {
+        return None;
+    }
+    let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products.at(k, p) / count);
+    let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| moments.at(first + c, p) / count) };
+    let statistics =
+        Statistics { mean: mean(1), noise: mean(4), covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]] };
+    let mut values = statistics.mean.iter().chain(&statistics.noise).chain(statistics.covariance.iter().flatten());
+    values.all(|v| v.is_finite()).then_some(statistics)
 }
 
 /// The sample `value` (own noise variances `own_noise`) corrected by its window:

@@ -24,7 +24,7 @@ pub(crate) fn stage_previews(
         let image = relight(solved, &look.look);
         let e = *exposure.get_or_insert_with(|| preview_exposure(&image));
         let file = if look.name == CAPTURED { format!("{name}.png") } else { format!("{name}.{}.png", look.name) };
-        outputs.preview_png(&dir.join(file), &image, e, system, space)?;
+        outputs.preview_png(&dir.join(file), image, e, system, space)?;
     }
     let beta =
         Image { width: solved.width(), height: solved.height(), channels: vec![solved.beta.channels[0].clone()] };

@@ -94,7 +94,7 @@ fn stage_relit(
     if let Some(preview) = &args.preview {
         let preview =
             if args.looks.is_some() && args.look.is_none() { beside_png(preview, output) } else { preview.clone() };
-        outputs.preview_png(&preview, &image, args.preview_exposure, system, space)?;
+        outputs.preview_png(&preview, image, args.preview_exposure, system, space)?;
     }
     Ok(())
 }

@@ -316,11 +316,12 @@ impl Outputs {
         solved_into(self, path, solved, tag, beta_space, file)
     }
 
-    /// Stage a preview PNG (see [`write_preview_png`]).
+    /// Stage a preview PNG (see [`write_preview_png`]), exposing `image` in place (no copy: at
+    /// 8K a relit image is 0.4 GB).
     pub fn preview_png(
         &mut self,
         path: &Path,
-        image: &Image,
+        image: Image,
         exposure: f32,
         system: &dyn ColourSystem,
         space: &str,
@@ -716,18 +717,18 @@ pub fn write_preview_png(
     system: &dyn ColourSystem,
     space: &str,
 ) -> Result<()> {
-    preview_png_into(&mut Immediate, path, image, exposure, system, space)
+    preview_png_into(&mut Immediate, path, image.clone(), exposure, system, space)
 }
 
 fn preview_png_into(
     sink: &mut dyn Sink,
     path: &Path,
-    image: &Image,
+    image: Image,
     exposure: f32,
     system: &dyn ColourSystem,
     space: &str,
 ) -> Result<()> {
-    let exposed = image.clone().scaled(exposure);
+    let exposed = image.scaled(exposure);
     let display = system.display(&exposed, space).map_err(|e| Error::image(path, format!("preview: {e}")))?;
     png_into(sink, path, &display)
 }

@@ -231,30 +231,24 @@ impl Coherent {
                 .collect();
             variance.planes[plane] = pixels.map(|p| view.variance(p, c, i, noise)).collect();
         }
-        // Window sums of the usable pixels' count, deviations and variances.
+        // Window sums of the usable pixels' count, then of each deviation and variance plane,
+        // one plane at a time (a strip's worth of f64 samples is 4 MB a plane at 8K).
         let weight = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
-        let mut samples = Band {
-            width,
-            height,
-            rows: near.clone(),
-            planes: vec![reflectance.pixels().map(weight).collect::<Vec<f64>>()],
+        let window_sums = |sample: &dyn Fn(usize) -> f64| -> Vec<f64> {
+            let samples =
+                Band { width, height, rows: near.clone(), planes: vec![reflectance.pixels().map(sample).collect()] };
+            box_sums(&samples, rows.clone()).planes.remove(0)
         };
-        for &plane in &separable {
-            for source in [&deviation, &variance] {
-                samples.planes.push(reflectance.pixels().map(|p| weight(p) * f64::from(source.at(plane, p))).collect());
-            }
-        }
-        let sums = box_sums(&samples, rows.clone());
+        let count = window_sums(&weight);
+        let means = |sum: Vec<f64>| -> Vec<f32> {
+            sum.iter().zip(&count).map(|(s, count)| if *count > 0.0 { (s / count) as f32 } else { 0.0 }).collect()
+        };
         let (mut mean, mut mean_variance) = (band(vec![Vec::new(); 3 * n]), band(vec![Vec::new(); 3 * n]));
-        (mean.rows, mean_variance.rows) = (rows.clone(), rows);
-        let count = &sums.planes[0];
-        let means = |sum: &[f64]| -> Vec<f32> {
-            sum.iter().zip(count).map(|(s, count)| if *count > 0.0 { (s / count) as f32 } else { 0.0 }).collect()
-        };
-        for (k, &plane) in separable.iter().enumerate() {
-            mean.planes[plane] = means(&sums.planes[1 + 2 * k]);
-            let variances = means(&sums.planes[2 + 2 * k]);
-            mean_variance.planes[plane] = variances.iter().zip(count).map(|(v, c)| v / (*c as f32).max(1.0)).collect();
+        (mean.rows, mean_variance.rows) = (rows.clone(), rows.clone());
+        for &plane in &separable {
+            mean.planes[plane] = means(window_sums(&|p| weight(p) * f64::from(deviation.at(plane, p))));
+            let variances = means(window_sums(&|p| weight(p) * f64::from(variance.at(plane, p))));
+            mean_variance.planes[plane] = variances.iter().zip(&count).map(|(v, c)| v / (*c as f32).max(1.0)).collect();
         }
         Coherent { deviation, variance, mean, mean_variance }
     }

@@ -25,7 +25,7 @@ use crate::noise_estimate;
 use crate::noise_measure::{self, NoiseSource};
 use crate::schedule::Schedule;
 use crate::separate::{self, Separation};
-use crate::solve::solve;
+use crate::solve::solve_without_ambient;
 use crate::solved::Solved;
 use crate::tags;
 use crate::unmix::{planes, FrameNoise, View};
@@ -151,11 +151,9 @@ pub fn solve_capture(capture: &Capture, system: &dyn ColourSystem, options: &Sol
         tracing::info!(white_level = level, source, clipped, "clipped pixels are masked");
         frames.clipped_channels = Some(merged);
     }
-    let mut solved = solve(&resolved, &schedule, &frames.images, frames.ambient.as_ref())?;
+    // The frames' own ambient frame is moved into the result at the end, not copied.
+    let mut solved = solve_without_ambient(&resolved, &schedule, &frames.images, frames.ambient.as_ref())?;
     solved.working_space = Some(working);
-    // The solve keeps its own copy of the ambient frame; dropped here and the frames' own moved
-    // in at the end, so the two are not both alive through the estimate (3 planes: 0.4 GB at 8K).
-    solved.ambient = None;
     let separation = estimate(
         &schedule,
         &frames.images,

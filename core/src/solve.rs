@@ -37,6 +37,19 @@ pub fn solve(
     frames: &[Image],
     ambient: Option<&Image>,
 ) -> Result<Solved> {
+    let mut solved = solve_without_ambient(manifest, schedule, frames, ambient)?;
+    solved.ambient = ambient.cloned();
+    Ok(solved)
+}
+
+/// [`solve`] leaving the result's ambient layer `None`, for a caller that moves its own frame in
+/// later instead of holding a copy beside it (3 planes: 0.4 GB at 8K).
+pub(crate) fn solve_without_ambient(
+    manifest: &ResolvedManifest,
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+) -> Result<Solved> {
     let first = frames.first().ok_or_else(|| Error::Invalid("no frames to solve".into()))?;
     let (width, height) = (first.width, first.height);
     if frames.len() != schedule.frames {
@@ -57,7 +70,7 @@ pub fn solve(
         manifest: manifest.clone(),
         beta,
         reflectance,
-        ambient: ambient.cloned(),
+        ambient: None,
         lights: None,
         beta_sigma: None,
     })

@@ -21,7 +21,7 @@ use crate::numeric::median;
 use crate::rng::Rng;
 use crate::schedule::Schedule;
 use crate::solve::solve_span;
-use crate::unmix::{planes, FrameNoise, View};
+use crate::unmix::{with_captured_view, FrameNoise, View};
 
 /// Every `SAMPLE`-th pixel feeds the noise estimate, or fewer on large images: at most about
 /// [`MOST_SAMPLED`] pixels. Two numbers are fitted to medians; a hundred thousand triples
@@ -48,12 +48,7 @@ pub fn estimate_noise(
     beta: &Image,
     reflectance: &Image,
 ) -> NoiseModel {
-    let inputs = planes(frames);
-    let ambient_planes = ambient.map(|a| planes(std::slice::from_ref(a)));
-    let scale = vec![1.0; frames.len()];
-    let resampling = vec![None; frames.len()];
-    let noise = FrameNoise { scale: &scale, resampling: &resampling };
-    measure(&View { schedule, frames: &inputs, ambient: ambient_planes.as_deref(), noise, beta, reflectance }, None)
+    with_captured_view(schedule, frames, ambient, beta, reflectance, |view| measure(view, None))
 }
 
 /// `median |d|²`, `median |Δd_read|²` and `median |Δd_shot|²` of some `[level, |d|, |Δd_read|,

@@ -30,9 +30,9 @@ use std::ops::Range;
 use crate::denoise::{filter_rows, REACH};
 use crate::image::{chunk_planes_mut, Image};
 use crate::noise::NoiseModel;
-use crate::noise_estimate::estimate_noise;
+use crate::noise_estimate::measure;
 use crate::schedule::Schedule;
-use crate::unmix::{planes, reflectance_variance, FrameNoise, View};
+use crate::unmix::{reflectance_variance, with_captured_view, View};
 use crate::window::{around, box_sums, Band, Plane, RADIUS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
@@ -66,20 +66,10 @@ pub fn separate(
     reflectance: &Image,
     noise: Option<NoiseModel>,
 ) -> Separation {
-    let noise = noise.unwrap_or_else(|| estimate_noise(schedule, frames, ambient, beta, reflectance));
-    let (scale, resampling) = (vec![1.0; frames.len()], vec![None; frames.len()]);
-    let inputs = planes(frames);
-    let ambient_planes = ambient.map(|a| planes(std::slice::from_ref(a)));
-    let noise_of_frames = FrameNoise::as_captured(&scale, &resampling);
-    let view = View {
-        schedule,
-        frames: &inputs,
-        ambient: ambient_planes.as_deref(),
-        noise: noise_of_frames,
-        beta,
-        reflectance,
-    };
-    estimate_by_strips(&view, noise, false, None).0
+    with_captured_view(schedule, frames, ambient, beta, reflectance, |view| {
+        let noise = noise.unwrap_or_else(|| measure(view, None));
+        estimate_by_strips(view, noise, false, None).0
+    })
 }
 
 /// The noise-aware estimate of `view`'s capture, strip by strip: per strip of rows, with
@@ -163,8 +153,8 @@ fn estimate_strip(
     let reach = around(&near, REACH, height);
     let variance = reflectance_variance(view, noise, reach.clone());
     let filtered = filter_rows(&Band::of(&reflectance, width, height, reach), &variance.borrowed(), &usable, near);
-    for (plane, out) in filtered.planes.iter().zip(filtered_out.iter_mut()) {
-        out.copy_from_slice(&plane[filtered.index(rows.start * width)..][..rows.len() * width]);
+    for (c, out) in filtered_out.iter_mut().enumerate() {
+        out.copy_from_slice(filtered.rows_of(c, &rows));
     }
     separate_rows(view, &filtered, noise, unusable, rows, lights, beta_sigma)
 }
@@ -348,33 +338,30 @@ mod tests {
         let mut frames = [compose(&scene, &[key, fill], false, 1.0), compose(&scene, &[fill, key], false, 1.0)];
         frames.iter_mut().enumerate().for_each(|(k, f)| add_sensor_noise(f, 0.004, 0.002, k as u64));
         let (mut beta, mut reflectance) = (Image::zeros(width, height, 2), Image::zeros(width, height, 3));
-        crate::solve::solve_planes(&schedule, &planes(&frames), None, &mut beta.channels, &mut reflectance.channels);
+        crate::solve::solve_planes(
+            &schedule,
+            &crate::unmix::planes(&frames),
+            None,
+            &mut beta.channels,
+            &mut reflectance.channels,
+        );
         let unusable: Vec<bool> = (0..width * height).map(|p| p % 29 == 4).collect();
-        let (scale, resampling) = (vec![1.0; 2], vec![None; 2]);
-        let inputs = planes(&frames);
-        let noise_of_frames = FrameNoise::as_captured(&scale, &resampling);
-        let view = View {
-            schedule: &schedule,
-            frames: &inputs,
-            ambient: None,
-            noise: noise_of_frames,
-            beta: &beta,
-            reflectance: &reflectance,
-        };
         let noise = NoiseModel { read: 0.004, shot: 0.002 };
-        for filter in [true, false] {
-            let whole = estimate_in_strips(&view, noise, filter, Some(&unusable), height);
-            assert!(
-                whole.0.deviation > 0.0 && whole.1.as_ref().is_none_or(|f| f != &reflectance),
-                "nothing to compare"
-            );
-            for strip in [64, 3] {
-                assert_eq!(
-                    estimate_in_strips(&view, noise, filter, Some(&unusable), strip),
-                    whole,
-                    "strips of {strip}"
+        with_captured_view(&schedule, &frames, None, &beta, &reflectance, |view| {
+            for filter in [true, false] {
+                let whole = estimate_in_strips(view, noise, filter, Some(&unusable), height);
+                assert!(
+                    whole.0.deviation > 0.0 && whole.1.as_ref().is_none_or(|f| f != &reflectance),
+                    "nothing to compare"
                 );
+                for strip in [64, 3] {
+                    assert_eq!(
+                        estimate_in_strips(view, noise, filter, Some(&unusable), strip),
+                        whole,
+                        "strips of {strip}"
+                    );
+                }
             }
-        }
+        });
     }
 }

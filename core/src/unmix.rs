@@ -18,6 +18,21 @@ pub(crate) fn planes(images: &[Image]) -> Vec<&[f32]> {
     images.iter().flat_map(|f| f.channels.iter().map(Vec::as_slice)).collect()
 }
 
+/// Run `f` on the view of frames as captured (no frame's noise scaled or resampled).
+pub(crate) fn with_captured_view<R>(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    beta: &Image,
+    reflectance: &Image,
+    f: impl FnOnce(&View) -> R,
+) -> R {
+    let (inputs, ambient_planes) = (planes(frames), ambient.map(|a| planes(std::slice::from_ref(a))));
+    let (scale, resampling) = (vec![1.0; frames.len()], vec![None; frames.len()]);
+    let noise = FrameNoise::as_captured(&scale, &resampling);
+    f(&View { schedule, frames: &inputs, ambient: ambient_planes.as_deref(), noise, beta, reflectance })
+}
+
 /// How each frame's noise differs from the sensor's.
 #[derive(Clone, Copy)]
 pub(crate) struct FrameNoise<'a> {

@@ -66,6 +66,21 @@ void check_size(const OIIO::ImageSpec &spec, size_t max_pixels, size_t max_chann
     }
 }
 
+// The channels' names, comma-separated, for errors.
+std::string channel_names(const OIIO::ImageSpec &spec) {
+    std::string names;
+    for (const auto &n : spec.channelnames) names += (names.empty() ? "" : ", ") + n;
+    return names;
+}
+
+// Read channels [begin, end) of `subimage` as float into `pixels`, or throw OIIO's reason.
+void read_or_throw(OIIO::ImageInput &input, int subimage, int begin, int end, float *pixels) {
+    if (!input.read_image(subimage, 0, begin, end, OIIO::TypeDesc::FLOAT, pixels)) {
+        std::string why = input.geterror();
+        throw std::runtime_error(why.empty() ? "could not read the pixels" : why);
+    }
+}
+
 }  // namespace
 
 OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str, size_t max_pixels, size_t max_channels,
@@ -87,8 +102,7 @@ OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str, size_t max_pixe
     }
     if (!found) {
         input->seek_subimage(0, 0);
-        std::string have;
-        for (const auto &n : input->spec().channelnames) have += (have.empty() ? "" : ", ") + n;
+        const std::string have = channel_names(input->spec());
         throw std::runtime_error(layer.empty() ? "has no R, G and B channels (it has " + have +
                                                      "): a capture frame must be colour"
                                                : "has no layer or part \"" + layer + "\" with R, G, B (channels: " + have + ")");
@@ -96,10 +110,7 @@ OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str, size_t max_pixe
     const OIIO::ImageSpec spec = input->spec();
     check_size(spec, max_pixels, max_channels, max_bytes);
     std::vector<float> all(static_cast<size_t>(spec.width) * spec.height * spec.nchannels);
-    if (!input->read_image(subimage, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, all.data())) {
-        std::string why = input->geterror();
-        throw std::runtime_error(why.empty() ? "could not read the pixels" : why);
-    }
+    read_or_throw(*input, subimage, 0, spec.nchannels, all.data());
     OiioImage out;
     out.width = spec.width;
     out.height = spec.height;
@@ -129,21 +140,14 @@ OiioImage oiio_read_channel(rust::Str path_str, rust::Str channel_str, size_t ma
     for (int c = 0; index < 0 && c < spec.nchannels; ++c) {
         if (spec.nchannels == 1 || OIIO::Strutil::iequals(spec.channelnames[c], "Y")) index = c;
     }
-    if (index < 0) {
-        std::string have;
-        for (const auto &n : spec.channelnames) have += (have.empty() ? "" : ", ") + n;
-        throw std::runtime_error("has no channel " + channel + " (it has " + have + ")");
-    }
+    if (index < 0) throw std::runtime_error("has no channel " + channel + " (it has " + channel_names(spec) + ")");
     OiioImage out;
     out.width = spec.width;
     out.height = spec.height;
     out.format = rust::String(spec.format.c_str());
     out.colorspace = rust::String(spec.get_string_attribute("oiio:ColorSpace"));
     std::vector<float> plane(static_cast<size_t>(spec.width) * spec.height);
-    if (!input->read_image(0, 0, index, index + 1, OIIO::TypeDesc::FLOAT, plane.data())) {
-        std::string why = input->geterror();
-        throw std::runtime_error(why.empty() ? "could not read the pixels" : why);
-    }
+    read_or_throw(*input, 0, index, index + 1, plane.data());
     out.rgb.reserve(plane.size());
     for (float v : plane) out.rgb.push_back(v);
     return out;

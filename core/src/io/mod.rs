@@ -163,9 +163,9 @@ pub fn read_mask(path: &Path, channel: &str) -> Result<Image> {
     }
     #[cfg(not(feature = "oiio"))]
     {
-        let rgb = read_frame(path, None)?.image;
+        let mut rgb = read_frame(path, None)?.image;
         let c = ["R", "G", "B"].iter().position(|n| n.eq_ignore_ascii_case(channel)).unwrap_or(0);
-        Ok(Image { width: rgb.width, height: rgb.height, channels: vec![rgb.channels[c].clone()] })
+        Ok(Image { width: rgb.width, height: rgb.height, channels: vec![rgb.channels.swap_remove(c)] })
     }
 }
 

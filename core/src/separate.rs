@@ -172,11 +172,144 @@ fn separate_rows<P: Plane<Value = f32>>(
 ) -> f32 {
     let coherent =
         (noise.read > 0.0 || noise.shot > 0.0).then(|| Coherent::of(view, reflectance, noise, unusable, rows.clone()));
-    let start = rows.start * reflectance.width;
+    let width = reflectance.width;
+    let mut scratch = Scratch::new(view.schedule.fixtures, width);
     let mut largest = 0.0f32;
-    for (q, p) in (start..rows.end * reflectance.width).enumerate() {
-        let s = std::array::from_fn(|c| reflectance.at(c, p));
-        largest = largest.max(estimate_pixel(view, coherent.as_ref(), p, s, noise, lights, q, &mut beta_sigma[q]));
+    for y in rows.clone() {
+        let cut = (y - rows.start) * width..(y - rows.start + 1) * width;
+        let mut line: Vec<&mut [f32]> = lights.iter_mut().map(|plane| &mut plane[cut.clone()]).collect();
+        let deviation = separate_line(view, coherent.as_ref(), reflectance, noise, y, &mut scratch, &mut line);
+        largest = largest.max(deviation);
+        scratch.beta_sigma_into(&mut beta_sigma[cut]);
+    }
+    largest
+}
+
+/// One row's per-pixel working planes in [`separate_line`], kept across the rows of a strip.
+struct Scratch {
+    /// Per fixture (at most 16), the deviation kept at each pixel of the row (one channel at a
+    /// time), and β's variance summed over channels.
+    kept: Vec<Vec<f32>>,
+    beta_variance: Vec<Vec<f32>>,
+    /// Per pixel, the kept deviations' sum over fixtures, and `Σ_c weight_c S_c²`.
+    sum: Vec<f32>,
+    den: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(fixtures: usize, width: usize) -> Self {
+        let planes = |count: usize| vec![vec![0.0f32; width]; count];
+        let counted = fixtures.min(16);
+        Scratch { kept: planes(counted), beta_variance: planes(counted), sum: vec![0.0; width], den: vec![0.0; width] }
+    }
+
+    /// β's predicted standard deviation at each pixel of the row (the largest over fixtures);
+    /// 1 where no light reaches.
+    fn beta_sigma_into(&self, out: &mut [f32]) {
+        for (x, out) in out.iter_mut().enumerate() {
+            *out =
+                if self.den[x] > 0.0 { self.beta_variance.iter().fold(0.0f32, |m, v| m.max(v[x])).sqrt() } else { 1.0 };
+        }
+    }
+}
+
+/// Estimate row `y` (with `S` from `reflectance`) into `out[3i + c]` (cut to the row), and β's
+/// variance into `scratch`; returns the largest kept deviation. Plane by plane over the row, so
+/// each step is a loop the compiler vectorises; each pixel's arithmetic is in the order a
+/// pixel-at-a-time estimate would do it.
+fn separate_line<P: Plane<Value = f32>>(
+    view: &View,
+    coherent: Option<&Coherent>,
+    reflectance: &Band<P>,
+    noise: &NoiseModel,
+    y: usize,
+    scratch: &mut Scratch,
+    out: &mut [&mut [f32]],
+) -> f32 {
+    let (n, width) = (view.schedule.fixtures, reflectance.width);
+    let (line, start) = (y..y + 1, y * width);
+    let weight = view.schedule.weight;
+    let s: [&[f32]; 3] = std::array::from_fn(|c| reflectance.rows_of(c, &line));
+    for (x, den) in scratch.den.iter_mut().enumerate() {
+        *den = (0..3).map(|c| weight[c] * s[c][x] * s[c][x]).sum();
+    }
+    scratch.beta_variance.iter_mut().for_each(|v| v.fill(0.0));
+    let mut largest = 0.0f32;
+    for c in 0..3 {
+        let separable = view.schedule.separable[c];
+        let cached = coherent.filter(|_| separable);
+        scratch.sum.fill(0.0);
+        for i in 0..n {
+            let (plane, beta) = (3 * i + c, &view.beta.channels[i][start..start + width]);
+            for ((o, b), s) in out[plane].iter_mut().zip(beta).zip(s[c]) {
+                *o = b * s;
+            }
+            let variance_at = |x: usize| view.variance(start + x, c, i, noise);
+            let variance: Option<&[f32]> = cached.map(|coherent| coherent.variance.rows_of(plane, &line));
+            if i < 16 {
+                let (den, accumulated) = (&scratch.den, &mut scratch.beta_variance[i]);
+                for (x, v) in accumulated.iter_mut().enumerate() {
+                    if den[x] > 0.0 {
+                        let w = weight[c] * s[c][x] / den[x];
+                        *v += w * w * variance.map_or_else(|| variance_at(x), |variance| variance[x]);
+                    }
+                }
+            }
+            if !separable || i >= 16 {
+                continue;
+            }
+            // The coherent part (the window mean) against its own noise, and the rest against
+            // the pixel's: noise-free the two add up to `d`.
+            let (kept, sum) = (&mut scratch.kept[i], &mut scratch.sum);
+            match (cached, variance) {
+                (Some(coherent), Some(variance)) => {
+                    let (d, mean, mean_variance) = (
+                        coherent.deviation.rows_of(plane, &line),
+                        coherent.mean.rows_of(plane, &line),
+                        coherent.mean_variance.rows_of(plane, &line),
+                    );
+                    for x in 0..width {
+                        kept[x] = soft(mean[x], THRESHOLD * mean_variance[x].sqrt())
+                            + soft(d[x] - mean[x], THRESHOLD * variance[x].sqrt());
+                        sum[x] += kept[x];
+                    }
+                }
+                _ => {
+                    for x in 0..width {
+                        let d = view.separated(start + x, c, i) - out[plane][x];
+                        kept[x] = soft(0.0, 0.0) + soft(d, THRESHOLD * variance_at(x).sqrt());
+                        sum[x] += kept[x];
+                    }
+                }
+            }
+        }
+        if separable {
+            largest = largest.max(keep_summing_to_s(&scratch.kept, &scratch.sum, s[c], out, c, n));
+        }
+    }
+    largest
+}
+
+/// Keep `Σ_i X_i = S` in channel `c`: the kept deviations (`kept[i]`, summing to `sum`) made
+/// to sum to zero over the `n` fixtures, each light kept ≥ 0 (rescaled to `S` where that moved
+/// it). Returns the largest deviation kept.
+fn keep_summing_to_s(kept: &[Vec<f32>], sum: &[f32], s: &[f32], out: &mut [&mut [f32]], c: usize, n: usize) -> f32 {
+    let mut largest = 0.0f32;
+    for x in 0..s.len() {
+        let mean = sum[x] / n as f32;
+        let mut total = 0.0f32;
+        for (i, kept) in kept.iter().enumerate() {
+            let value = (out[3 * i + c][x] + kept[x] - mean).max(0.0);
+            largest = largest.max((kept[x] - mean).abs());
+            out[3 * i + c][x] = value;
+            total += value;
+        }
+        if total > 0.0 && s[x] > 0.0 {
+            let scale = s[x] / total;
+            for i in 0..kept.len() {
+                out[3 * i + c][x] *= scale;
+            }
+        }
     }
     largest
 }
@@ -215,106 +348,33 @@ impl Coherent {
         for &plane in &separable {
             let (i, c) = (plane / 3, plane % 3);
             let pixels = reflectance.pixels();
-            deviation.planes[plane] = pixels
-                .clone()
-                .map(|p| view.separated(p, c, i) - view.beta.channels[i][p] * reflectance.at(c, p))
-                .collect();
-            variance.planes[plane] = pixels.map(|p| view.variance(p, c, i, noise)).collect();
+            let (s, beta) = (reflectance.rows_of(c, &near), &view.beta.channels[i][pixels.clone()]);
+            view.separated_span(pixels.clone(), c, i, &mut deviation.planes[plane]);
+            deviation.planes[plane].iter_mut().zip(beta).zip(s).for_each(|((d, b), s)| *d -= b * s);
+            view.variance_span(pixels, c, i, noise, &mut variance.planes[plane]);
         }
         // Window sums of the usable pixels' count, then of each deviation and variance plane,
         // one plane at a time (a strip's worth of f64 samples is 4 MB a plane at 8K).
-        let weight = |p: usize| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 };
-        let window_sums = |sample: &dyn Fn(usize) -> f64| -> Vec<f64> {
-            let samples =
-                Band { width, height, rows: near.clone(), planes: vec![reflectance.pixels().map(sample).collect()] };
-            box_sums(&samples, rows.clone()).planes.remove(0)
+        let weights: Vec<f64> =
+            reflectance.pixels().map(|p| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 }).collect();
+        let window_sums = |samples: Vec<f64>| -> Vec<f64> {
+            box_sums(&Band { width, height, rows: near.clone(), planes: vec![samples] }, rows.clone()).planes.remove(0)
         };
-        let count = window_sums(&weight);
+        let weighted =
+            |values: &[f32]| -> Vec<f64> { weights.iter().zip(values).map(|(w, v)| w * f64::from(*v)).collect() };
+        let count = window_sums(weights.clone());
         let means = |sum: Vec<f64>| -> Vec<f32> {
             sum.iter().zip(&count).map(|(s, count)| if *count > 0.0 { (s / count) as f32 } else { 0.0 }).collect()
         };
         let (mut mean, mut mean_variance) = (band(vec![Vec::new(); 3 * n]), band(vec![Vec::new(); 3 * n]));
         (mean.rows, mean_variance.rows) = (rows.clone(), rows.clone());
         for &plane in &separable {
-            mean.planes[plane] = means(window_sums(&|p| weight(p) * f64::from(deviation.at(plane, p))));
-            let variances = means(window_sums(&|p| weight(p) * f64::from(variance.at(plane, p))));
+            mean.planes[plane] = means(window_sums(weighted(&deviation.planes[plane])));
+            let variances = means(window_sums(weighted(&variance.planes[plane])));
             mean_variance.planes[plane] = variances.iter().zip(&count).map(|(v, c)| v / (*c as f32).max(1.0)).collect();
         }
         Coherent { deviation, variance, mean, mean_variance }
     }
-}
-
-/// Estimate pixel `p` (with `S` = `s`) into `out[3i + c][q]` and its β deviation into
-/// `beta_sigma`; returns the largest kept deviation.
-#[allow(clippy::too_many_arguments)]
-fn estimate_pixel(
-    view: &View,
-    coherent: Option<&Coherent>,
-    p: usize,
-    s: [f32; 3],
-    noise: &NoiseModel,
-    out: &mut [&mut [f32]],
-    q: usize,
-    beta_sigma: &mut f32,
-) -> f32 {
-    let n = view.schedule.fixtures;
-    let mut largest = 0.0f32;
-    let mut beta_variance = [0.0f32; 16];
-    let weight = view.schedule.weight;
-    let den: f32 = (0..3).map(|c| weight[c] * s[c] * s[c]).sum();
-    for c in 0..3 {
-        let mut kept = [0.0f32; 16];
-        let mut sum = 0.0f32;
-        for i in 0..n {
-            let model = view.beta.channels[i][p] * s[c];
-            out[3 * i + c][q] = model;
-            let cached = coherent.filter(|_| view.schedule.separable[c]);
-            let plane = 3 * i + c;
-            let variance = match cached {
-                Some(coherent) => coherent.variance.at(plane, p),
-                None => view.variance(p, c, i, noise),
-            };
-            if i < 16 && den > 0.0 {
-                let w = weight[c] * s[c] / den;
-                beta_variance[i] += w * w * variance;
-            }
-            if !view.schedule.separable[c] || i >= 16 {
-                continue;
-            }
-            // The coherent part (the window mean) against its own noise, and the rest
-            // against the pixel's: noise-free the two add up to `d`.
-            let (d, coherent, coherent_variance) = match cached {
-                Some(coherent) => {
-                    (coherent.deviation.at(plane, p), coherent.mean.at(plane, p), coherent.mean_variance.at(plane, p))
-                }
-                None => (view.separated(p, c, i) - model, 0.0, 0.0),
-            };
-            kept[i] =
-                soft(coherent, THRESHOLD * coherent_variance.sqrt()) + soft(d - coherent, THRESHOLD * variance.sqrt());
-            sum += kept[i];
-        }
-        if !view.schedule.separable[c] {
-            continue;
-        }
-        // Keep Σ_i X_i = S: the kept deviations sum to zero over fixtures; each light stays ≥ 0
-        // (rescaled to S where that moved it).
-        let mean = sum / n as f32;
-        let mut total = 0.0f32;
-        for i in 0..n.min(16) {
-            let x = (out[3 * i + c][q] + kept[i] - mean).max(0.0);
-            largest = largest.max((kept[i] - mean).abs());
-            out[3 * i + c][q] = x;
-            total += x;
-        }
-        if total > 0.0 && s[c] > 0.0 {
-            let scale = s[c] / total;
-            for i in 0..n.min(16) {
-                out[3 * i + c][q] *= scale;
-            }
-        }
-    }
-    *beta_sigma = if den > 0.0 { beta_variance[..n.min(16)].iter().fold(0.0f32, |m, v| m.max(*v)).sqrt() } else { 1.0 };
-    largest
 }
 
 #[cfg(test)]

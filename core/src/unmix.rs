@@ -99,6 +99,67 @@ impl View<'_> {
     }
 }
 
+impl View<'_> {
+    /// [`View::separated`] over the pixels `span`, into `out` (replaced): the same arithmetic
+    /// in the same order, a frame at a time, so the loops vectorise.
+    pub(crate) fn separated_span(&self, span: Range<usize>, c: usize, i: usize, out: &mut Vec<f32>) {
+        let k = self.schedule.frames;
+        out.clear();
+        out.resize(span.len(), empty_sum());
+        for (f, u) in self.schedule.unmix[c][i * k..(i + 1) * k].iter().enumerate() {
+            out.iter_mut().zip(&self.frames[f * 3 + c][span.clone()]).for_each(|(x, sample)| *x += u * sample);
+        }
+        if let Some(ambient) = self.ambient {
+            let weight = self.schedule.ambient[c][i];
+            out.iter_mut().zip(&ambient[c][span]).for_each(|(x, a)| *x -= weight * a);
+        }
+    }
+
+    /// [`View::variance`] over the pixels `span`, into `out` (replaced).
+    pub(crate) fn variance_span(&self, span: Range<usize>, c: usize, i: usize, noise: &NoiseModel, out: &mut Vec<f32>) {
+        let k = self.schedule.frames;
+        let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
+        self.variance_through_span(span, c, unmix, self.schedule.ambient[c][i], noise, out);
+    }
+
+    /// [`View::variance_through`] over the pixels `span`, into `out` (replaced).
+    fn variance_through_span(
+        &self,
+        span: Range<usize>,
+        c: usize,
+        weights: &[f32],
+        ambient_weight: f32,
+        noise: &NoiseModel,
+        out: &mut Vec<f32>,
+    ) {
+        let read = noise.read * noise.read;
+        out.clear();
+        out.resize(span.len(), empty_sum());
+        for (f, u) in weights.iter().enumerate() {
+            let (frame, scale) = (&self.frames[f * 3 + c][span.clone()], self.noise.scale[f]);
+            let term = |sample: f32| scale * (read + noise.shot * sample.max(0.0));
+            match self.noise.resampling[f] {
+                Some(resampling) => out
+                    .iter_mut()
+                    .zip(frame)
+                    .zip(&resampling.channels[c][span.clone()])
+                    .for_each(|((v, sample), r)| *v += u * u * (term(*sample) + r)),
+                None => out.iter_mut().zip(frame).for_each(|(v, sample)| *v += u * u * (term(*sample) + 0.0)),
+            }
+        }
+        if let Some(ambient) = self.ambient {
+            let weight = ambient_weight * ambient_weight;
+            out.iter_mut().zip(&ambient[c][span]).for_each(|(v, a)| *v += weight * (read + noise.shot * a.max(0.0)));
+        }
+    }
+}
+
+/// What an iterator's `sum()` of `f32` starts from (so the span versions add up bit for bit as
+/// the per-pixel ones).
+fn empty_sum() -> f32 {
+    std::iter::empty::<f32>().sum()
+}
+
 /// Per pixel of `rows` and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` as
 /// `view` sees the frames: their variances through the schedule's unmixing, summed over
 /// fixtures.
@@ -110,8 +171,71 @@ pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel, rows: Range<
         .map(|c| {
             let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
             let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
-            span.clone().map(|p| view.variance_through(p, c, &weights, ambient_weight, noise)).collect()
+            let mut plane = Vec::new();
+            view.variance_through_span(span.clone(), c, &weights, ambient_weight, noise, &mut plane);
+            plane
         })
         .collect();
     Band { width, height, rows, planes }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use crate::ResolvedManifest;
+
+    /// The span versions of the separated light and its variance are the per-pixel ones, bit
+    /// for bit: three fixtures on a cyclic schedule with a dark frame, frames whose noise is
+    /// scaled and one resampled, negative samples (clamped in the variance) included.
+    #[test]
+    fn spans_unmix_as_pixels_do() {
+        let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["a", "b", "c"],
+            "ambient": "dark.exr",
+            "frames": [{"image": "0.exr", "emit": {"a": [0.8, 0.1, 0.2], "b": [0.1, 0.7, 0.2], "c": [0.2, 0.1, 0.9]}},
+                       {"image": "1.exr", "emit": {"a": [0.1, 0.7, 0.2], "b": [0.2, 0.1, 0.9], "c": [0.8, 0.1, 0.2]}},
+                       {"image": "2.exr", "emit": {"a": [0.2, 0.1, 0.9], "b": [0.8, 0.1, 0.2], "c": [0.1, 0.7, 0.2]}}]});
+        let schedule =
+            Schedule::compile(&ResolvedManifest::parse(&text.to_string(), "t.json".as_ref()).unwrap()).unwrap();
+        let (width, height) = (23, 5);
+        let mut rng = Rng(41);
+        let mut image = |planes: usize| Image {
+            width,
+            height,
+            channels: (0..planes).map(|_| (0..width * height).map(|_| rng.uniform() * 1.2 - 0.1).collect()).collect(),
+        };
+        let frames = [image(3), image(3), image(3)];
+        let (ambient, beta, reflectance, resampled) = (image(3), image(3), image(3), image(3));
+        let inputs = planes(&frames);
+        let ambient_planes = planes(std::slice::from_ref(&ambient));
+        let (scale, resampling) = ([1.0, 1.7, 0.6], [None, Some(&resampled), None]);
+        let view = View {
+            schedule: &schedule,
+            frames: &inputs,
+            ambient: Some(&ambient_planes),
+            noise: FrameNoise { scale: &scale, resampling: &resampling },
+            beta: &beta,
+            reflectance: &reflectance,
+        };
+        let noise = NoiseModel { read: 0.01, shot: 0.003 };
+        let (mut separated, mut variance) = (Vec::new(), Vec::new());
+        let span = 7..width * height - 3;
+        for (c, i) in (0..3).flat_map(|c| (0..3).map(move |i| (c, i))) {
+            view.separated_span(span.clone(), c, i, &mut separated);
+            view.variance_span(span.clone(), c, i, &noise, &mut variance);
+            for (q, p) in span.clone().enumerate() {
+                assert_eq!(separated[q].to_bits(), view.separated(p, c, i).to_bits(), "X_{i}({c}) at {p}");
+                assert_eq!(variance[q].to_bits(), view.variance(p, c, i, &noise).to_bits(), "var X_{i}({c}) at {p}");
+            }
+        }
+        let band = reflectance_variance(&view, &noise, 1..4);
+        for c in 0..3 {
+            let weights: Vec<f32> = (0..3).map(|f| (0..3).map(|i| schedule.unmix[c][i * 3 + f]).sum()).collect();
+            let ambient_weight: f32 = schedule.ambient[c][..3].iter().sum();
+            for p in band.pixels() {
+                let want = view.variance_through(p, c, &weights, ambient_weight, &noise);
+                assert_eq!(band.at(c, p).to_bits(), want.to_bits(), "var S({c}) at {p}");
+            }
+        }
+    }
 }

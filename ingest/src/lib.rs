@@ -103,6 +103,7 @@ pub fn ingest(manifest: &Path, out: &Path, options: &IngestOptions) -> Result<Pa
         return Err(e);
     }
     swap_in(&staging, &dir).map_err(|e| io_error(&dir, e))?;
+    tracing::info!(capture = %name, folder = %dir.display(), "ingested");
     Ok(dir)
 }
 
@@ -167,6 +168,8 @@ pub fn ingest_into(manifest: &Path, dir: &Path, options: &IngestOptions, system:
     let rig = rig::rig(&solved, &looks, system)?;
     outputs.bytes(&dir.join(format!("{name}.usda")), &symlight_usd::rig_usda(&rig)?)?;
     outputs.commit()?;
-    tracing::info!(capture = %name, folder = %dir.display(), looks = looks.len(), "ingested");
+    // The folder named is where the outputs were written: a staging folder that `ingest` (or the
+    // watcher) renames into place, so the line that names the final folder is theirs.
+    tracing::debug!(capture = %name, folder = %dir.display(), looks = looks.len(), "outputs written");
     Ok(())
 }

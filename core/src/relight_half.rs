@@ -249,7 +249,9 @@ mod f16c {
         whole
     }
 
-    /// F16C conversions of exactly eight samples, for [`fused`]'s stores.
+    /// F16C conversions of exactly eight samples, for [`fused`]'s stores: [`F16c`]'s slice
+    /// loop and tail check, on eight samples a call, made the whole fused kernel 1.7× slower
+    /// (measured at 4K, half out).
     struct Eight;
 
     impl super::Conversions for Eight {

@@ -194,13 +194,24 @@ struct Scratch {
     /// Per pixel, the kept deviations' sum over fixtures, and `Σ_c weight_c S_c²`.
     sum: Vec<f32>,
     den: Vec<f32>,
+    /// Where no window statistics are kept (no noise, or a channel the schedule does not
+    /// separate): one fixture's separated light and its variance over the row.
+    separated: Vec<f32>,
+    variance: Vec<f32>,
 }
 
 impl Scratch {
     fn new(fixtures: usize, width: usize) -> Self {
         let planes = |count: usize| vec![vec![0.0f32; width]; count];
         let counted = fixtures.min(16);
-        Scratch { kept: planes(counted), beta_variance: planes(counted), sum: vec![0.0; width], den: vec![0.0; width] }
+        Scratch {
+            kept: planes(counted),
+            beta_variance: planes(counted),
+            sum: vec![0.0; width],
+            den: vec![0.0; width],
+            separated: Vec::with_capacity(width),
+            variance: Vec::with_capacity(width),
+        }
     }
 
     /// β's predicted standard deviation at each pixel of the row (the largest over fixtures);
@@ -239,30 +250,38 @@ fn separate_line<P: Plane<Value = f32>>(
         let separable = view.schedule.separable[c];
         let cached = coherent.filter(|_| separable);
         scratch.sum.fill(0.0);
+        // Only the first 16 fixtures' deviations are kept (β's variance too); the rest keep
+        // the β model.
         for i in 0..n {
             let (plane, beta) = (3 * i + c, &view.beta.channels[i][start..start + width]);
             for ((o, b), s) in out[plane].iter_mut().zip(beta).zip(s[c]) {
                 *o = b * s;
             }
-            let variance_at = |x: usize| view.variance(start + x, c, i, noise);
-            let variance: Option<&[f32]> = cached.map(|coherent| coherent.variance.rows_of(plane, &line));
-            if i < 16 {
-                let (den, accumulated) = (&scratch.den, &mut scratch.beta_variance[i]);
-                for (x, v) in accumulated.iter_mut().enumerate() {
-                    if den[x] > 0.0 {
-                        let w = weight[c] * s[c][x] / den[x];
-                        *v += w * w * variance.map_or_else(|| variance_at(x), |variance| variance[x]);
-                    }
+            if i >= 16 {
+                continue;
+            }
+            let variance: &[f32] = match cached {
+                Some(coherent) => coherent.variance.rows_of(plane, &line),
+                None => {
+                    view.variance_span(start..start + width, c, i, noise, &mut scratch.variance);
+                    &scratch.variance
+                }
+            };
+            let (den, accumulated) = (&scratch.den, &mut scratch.beta_variance[i]);
+            for (x, v) in accumulated.iter_mut().enumerate() {
+                if den[x] > 0.0 {
+                    let w = weight[c] * s[c][x] / den[x];
+                    *v += w * w * variance[x];
                 }
             }
-            if !separable || i >= 16 {
+            if !separable {
                 continue;
             }
             // The coherent part (the window mean) against its own noise, and the rest against
             // the pixel's: noise-free the two add up to `d`.
             let (kept, sum) = (&mut scratch.kept[i], &mut scratch.sum);
-            match (cached, variance) {
-                (Some(coherent), Some(variance)) => {
+            match cached {
+                Some(coherent) => {
                     let (d, mean, mean_variance) = (
                         coherent.deviation.rows_of(plane, &line),
                         coherent.mean.rows_of(plane, &line),
@@ -274,10 +293,11 @@ fn separate_line<P: Plane<Value = f32>>(
                         sum[x] += kept[x];
                     }
                 }
-                _ => {
+                None => {
+                    view.separated_span(start..start + width, c, i, &mut scratch.separated);
                     for x in 0..width {
-                        let d = view.separated(start + x, c, i) - out[plane][x];
-                        kept[x] = soft(0.0, 0.0) + soft(d, THRESHOLD * variance_at(x).sqrt());
+                        let d = scratch.separated[x] - out[plane][x];
+                        kept[x] = soft(0.0, 0.0) + soft(d, THRESHOLD * variance[x].sqrt());
                         sum[x] += kept[x];
                     }
                 }

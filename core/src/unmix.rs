@@ -66,7 +66,9 @@ impl View<'_> {
         self.schedule.unmix_pixel(c, i, |f| self.frames[f * 3 + c][p], self.ambient.map(|a| a[c][p]))
     }
 
-    /// The variance of `X_sep,i(c)` at pixel `p` under `noise`.
+    /// The variance of `X_sep,i(c)` at pixel `p` under `noise`: the per-pixel form of
+    /// [`View::variance_span`], what the tests hold it to.
+    #[cfg(test)]
     pub(crate) fn variance(&self, p: usize, c: usize, i: usize, noise: &NoiseModel) -> f32 {
         let k = self.schedule.frames;
         let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
@@ -74,7 +76,9 @@ impl View<'_> {
     }
 
     /// The variance at pixel `p` of `Σ_k weights[k] · I_k(c) − ambient_weight · A(c)` under `noise`
-    /// (each frame's scaled, plus what its resampling added).
+    /// (each frame's scaled, plus what its resampling added): the per-pixel form of the span
+    /// versions, what the tests hold them to.
+    #[cfg(test)]
     pub(crate) fn variance_through(
         &self,
         p: usize,

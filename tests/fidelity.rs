@@ -166,7 +166,7 @@ fn the_noise_aware_estimate_is_never_worse_than_the_papers_formula_over_a_noise_
             estimated += e / looks.len() as f64;
         }
         if sigma == 0.0 {
-            assert!(ours <= 0.01 && estimated <= 0.05, "noise-free: {ours} (given), {estimated} (estimated)");
+            assert!(ours <= 0.01 && estimated <= 0.01, "noise-free: {ours} (given), {estimated} (estimated)");
         }
         let read = {
             let compiled = Schedule::compile(&manifest(&swap)).unwrap();
@@ -256,6 +256,22 @@ fn the_read_noise_is_estimated_from_the_frames() {
         assert!((model.read / sigma - 1.0).abs() < 0.35, "σ = {sigma}: estimated {model:?}");
         assert_eq!(model.shot, 0.0, "σ = {sigma}: no shot noise in these frames, estimated {model:?}");
     }
+}
+
+/// A residual far below any camera's noise (here a noise of 1e-5, a few ten-thousandths of the
+/// frames' level) is not taken for noise: the model is none and the separation exact, while a
+/// camera's quietest noise is still measured (the sweep above: σ = 0.0005 estimated 0.00050).
+#[test]
+fn a_noise_below_any_cameras_is_taken_as_none() {
+    let scene = scene(2, 0.0);
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let swap = vec![vec![key, fill], vec![fill, key]];
+    let manifest = manifest(&swap);
+    let compiled = Schedule::compile(&manifest).unwrap();
+    let frames = frames(&scene, &swap, 1e-5);
+    let solved = solve(&manifest, &compiled, &frames, None).unwrap();
+    let model = estimate_noise(&compiled, &frames, None, &solved.beta, &solved.reflectance);
+    assert_eq!(model, NoiseModel::default(), "estimated {model:?}");
 }
 
 #[test]

@@ -1,9 +1,7 @@
 //! The sensor's noise, measured from the frames when the manifest does not give it.
 //!
-//! Where the β model holds (most of a set) the separated deviation `d = X_sep − β·S` is pure
-//! noise. It is measured on `d`'s second difference
 //! Without a noise model in the manifest, it is estimated from the frames themselves: where
-//! the β model holds (most of a set) `d` is pure noise. It is measured on `d`'s second difference
+//! the β model holds (most of a set) the separated deviation `d = X_sep − β·S` is pure noise. It is measured on `d`'s second difference
 //! along a row (deviations that span pixels, like highlights, barely show there; white noise
 //! does), at sampled lit, unclipped pixels of each separable channel, against the responses of
 //! the same to two known noises added to the same pixels and re-solved (a read-like one of fixed
@@ -13,7 +11,8 @@
 //! fifth of the variance the model is read noise alone, `median |d| / median |Δd_read|` over all
 //! samples. The medians ignore the minority of pixels that break the model. (Where the β model
 //! fails almost everywhere, the estimate is high and the estimate leans to the β model: safe,
-//! not exact. A manifest `noise` gives exactness there.)
+//! not exact. A manifest `noise` gives exactness there.) A residual far below any camera's noise
+//! is the scene's own detail, not noise: the model is then none, and the separation exact.
 
 use crate::image::Image;
 use crate::noise::NoiseModel;
@@ -135,12 +134,25 @@ pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
     // not all of it; a smooth deviation (a highlight) leaks more into the far one. Far only
     // where it is clearly more and the near one already sees noise.
     let noisy = near.0 > (NEGLIGIBLE * near.1).powi(2);
-    if noisy && far.0 > CORRELATED * near.0 {
-        far.2
-    } else {
-        near.2
+    let (variance, level, model) = if noisy && far.0 > CORRELATED * near.0 { far } else { near };
+    if variance < (QUIETEST_CAMERA * level).powi(2) {
+        let relative = variance.sqrt() / level;
+        tracing::info!(relative, "the frames' deviations from the β model are far below any camera's noise: no noise");
+        return NoiseModel::default();
     }
+    model
 }
+
+/// A noise under this share of the frames' mean level is below any photograph's: shot noise
+/// alone is `1/√electrons` of the signal, so it would take four million electrons at the mean
+/// level (a sensor of 100k-electron wells exposed to half of them gives 4.5e-3, an average of
+/// 16 such frames 1.1e-3). What the β model's residual shows there is the scene's own detail
+/// that no single-pixel statistic tells from noise (a renderer's sampling noise, independent
+/// in each fixture's image and shared by every frame; half-float rounding): taken as no noise,
+/// so the separation is exact. Measured: the path-traced corpus at 4096 samples a pixel shows
+/// 2.2e-4; the quietest camera noise in the tests 2.2e-3. A capture denoised before it is
+/// solved can fall below this: its manifest's `noise` says so.
+const QUIETEST_CAMERA: f32 = 5e-4;
 
 /// How much more variance the far difference must see to take the noise for correlated (1.5×
 /// in σ).

@@ -111,6 +111,17 @@ fn truth(fixtures: &[Image], capture_space: &str, colours: &[[f32; 3]]) -> Image
     image
 }
 
+/// What the camera itself would see of a look given in the working space, noise-free: its
+/// mosaic and demosaic of the truth in the capture space, converted into the working space.
+fn seen_by_camera(fixtures: &[Image], capture_space: &str, colours: &[[f32; 3]]) -> Image {
+    let system = default_system().unwrap();
+    let converted: Vec<[f32; 3]> =
+        colours.iter().map(|c| system.convert_colour(*c, WORKING, capture_space).unwrap()).collect();
+    let mut image = camera(&compose(fixtures, &converted), None);
+    system.convert_image(&mut image, capture_space, WORKING).unwrap();
+    image
+}
+
 /// Mean ΔE00 and the 99.9th percentile of `image` against `truth`, both in the working space.
 fn score(image: &Image, truth: &Image) -> (f64, f64) {
     let system = default_system().unwrap();
@@ -234,12 +245,20 @@ fn a_noise_free_lone_three_fixture_capture_relights_far_better_than_the_papers_f
     assert!(ratio <= 0.5, "worst look {worst:.4} mean ΔE00, {ratio:.3}× the paper's formula");
 }
 
-/// A camera: a Bayer mosaic (RGGB), shot and read noise, clipping at black and white, 16-bit
-/// quantisation, then a bilinear demosaic (which correlates the noise between neighbours and
-/// channels, as every real pipeline does).
-fn camera(frame: &Image, read: f32, shot: f32, seed: u64) -> Image {
+/// The sensor's degradations of one raw sample: shot and read noise, clipping at black and
+/// white, 16-bit quantisation.
+struct Sensor {
+    read: f32,
+    shot: f32,
+    seed: u64,
+}
+
+/// A camera: a Bayer mosaic (RGGB), with `sensor`'s degradations of each raw sample (none: the
+/// camera's exact view), then a bilinear demosaic (which correlates the noise between
+/// neighbours, as every real pipeline does, and interpolates the scene between its samples).
+fn camera(frame: &Image, sensor: Option<&Sensor>) -> Image {
     let (width, height) = (frame.width, frame.height);
-    let mut rng = Rng(seed);
+    let mut rng = Rng(sensor.map_or(0, |s| s.seed));
     let channel_at = |x: usize, y: usize| match (x % 2, y % 2) {
         (0, 0) => 0,
         (1, 1) => 2,
@@ -249,8 +268,13 @@ fn camera(frame: &Image, read: f32, shot: f32, seed: u64) -> Image {
     for y in 0..height {
         for x in 0..width {
             let v = frame.channels[channel_at(x, y)][y * width + x];
-            let noisy = v + (read * read + shot * v.max(0.0)).sqrt() * rng.gaussian();
-            raw[y * width + x] = (noisy.clamp(0.0, 1.0) * 65535.0).round() / 65535.0;
+            raw[y * width + x] = match sensor {
+                Some(Sensor { read, shot, .. }) => {
+                    let noisy = v + (read * read + shot * v.max(0.0)).sqrt() * rng.gaussian();
+                    (noisy.clamp(0.0, 1.0) * 65535.0).round() / 65535.0
+                }
+                None => v,
+            };
         }
     }
     let mut out = Image::zeros(width, height, 3);
@@ -297,9 +321,18 @@ fn papers_formula(schedule: &[Vec<[f32; 3]>], frames: &[Image], capture_space: &
     image
 }
 
+/// Each look's error as a ratio to the paper's formula on the same frames, scored twice: against
+/// the scene's truth, and against what the camera itself would see of the look noise-free (its
+/// mosaic and demosaic of the truth: a relight cannot undo the demosaic's interpolation, which
+/// here costs 1.4–1.9 mean ΔE00 on its own, more than the noise, and hides what the estimate does).
+struct Ratios {
+    scene: Vec<f64>,
+    camera: Vec<f64>,
+}
+
 /// Under camera noise (estimated by the solve, not given): symlight's default path against the
-/// paper's formula on the same frames, per look; returns the ratios.
-fn under_noise(schedule: &[Vec<[f32; 3]>], read: f32, shot: f32) -> Vec<f64> {
+/// paper's formula on the same frames, per look.
+fn under_noise(schedule: &[Vec<[f32; 3]>], read: f32, shot: f32) -> Ratios {
     let dir = temp();
     let capture_space = "lin_rec709";
     let fixtures = fixtures_in(capture_space);
@@ -307,54 +340,69 @@ fn under_noise(schedule: &[Vec<[f32; 3]>], read: f32, shot: f32) -> Vec<f64> {
     let frames: Vec<Image> = schedule
         .iter()
         .enumerate()
-        .map(|(k, colours)| camera(&compose(&fixtures[..n], colours), read, shot, 40 + k as u64))
+        .map(|(k, colours)| {
+            camera(&compose(&fixtures[..n], colours), Some(&Sensor { read, shot, seed: 40 + k as u64 }))
+        })
         .collect();
     let capture = Capture { schedule, frames: frames.clone(), frame_space: capture_space, emit_space: capture_space };
     let solved = solve_default(&write(dir.path(), &capture));
     let used = io::read_solved(&solved).unwrap().manifest.noise;
     eprintln!("{n} fixtures, read {read}, shot {shot}: the solve's noise model {used:?}");
-    looks(n)
-        .iter()
-        .enumerate()
-        .map(|(j, look)| {
-            let truth = truth(&fixtures[..n], capture_space, look);
-            let ours = score(&relight_default(&solved, look, &dir.path().join(format!("look{j}.exr"))), &truth).0;
-            let paper = score(&papers_formula(schedule, &frames, capture_space, look), &truth).0;
-            eprintln!(
-                "{n} fixtures, read {read}, shot {shot}: look {j}: symlight {ours:.4}, paper {paper:.4}, ratio {:.3}",
-                ours / paper
-            );
-            ours / paper
-        })
-        .collect()
+    let mut ratios = Ratios { scene: Vec::new(), camera: Vec::new() };
+    for (j, look) in looks(n).iter().enumerate() {
+        let ours = relight_default(&solved, look, &dir.path().join(format!("look{j}.exr")));
+        let paper = papers_formula(schedule, &frames, capture_space, look);
+        let (truth, seen) =
+            (truth(&fixtures[..n], capture_space, look), seen_by_camera(&fixtures[..n], capture_space, look));
+        let (scene, camera) =
+            (score(&ours, &truth).0 / score(&paper, &truth).0, score(&ours, &seen).0 / score(&paper, &seen).0);
+        eprintln!(
+            "{n} fixtures, read {read}, shot {shot}: look {j}: symlight {:.4}, paper {:.4}, ratio {scene:.3}; against the camera's view {:.4}, {:.4}, ratio {camera:.3}",
+            score(&ours, &truth).0, score(&paper, &truth).0, score(&ours, &seen).0, score(&paper, &seen).0
+        );
+        ratios.scene.push(scene);
+        ratios.camera.push(camera);
+    }
+    ratios
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
 }
 
 #[test]
 fn under_camera_noise_the_default_path_never_loses_to_the_papers_formula() {
-    let mut ratios = Vec::new();
+    let (mut scene, mut camera) = (Vec::new(), Vec::new());
     for (read, shot) in [(0.0005, 0.0), (0.002, 2e-5), (0.005, 0.0), (0.01, 1e-4)] {
         for n in [2, 3] {
             let these = under_noise(&schedule(n), read, shot);
-            assert!(these.iter().all(|r| *r <= 1.0), "{n} fixtures, read {read}, shot {shot}: {these:?}");
-            ratios.extend(these);
+            for (what, ratios) in [("scene", &these.scene), ("camera's view", &these.camera)] {
+                assert!(ratios.iter().all(|r| *r <= 1.0), "{n} fixtures, read {read}, shot {shot}, {what}: {ratios:?}");
+            }
+            scene.extend(these.scene);
+            camera.extend(these.camera);
         }
     }
-    ratios.sort_by(f64::total_cmp);
-    let median = ratios[ratios.len() / 2];
-    assert!(median <= 0.9, "median look {median:.3}× the paper's formula: {ratios:?}");
+    for (what, ratios) in [("scene", scene), ("camera's view", camera)] {
+        let median = median(ratios.clone());
+        assert!(median <= 0.9, "{what}: median look {median:.3}× the paper's formula: {ratios:?}");
+    }
 }
 
 /// Measured from a repeated frame, the noise model is the frames' own; every look beats the
-/// paper's formula (measured 0.74–0.94×; the rest of the
-/// error is what no estimate removes, black clipping's bias in the shadows and quantisation).
+/// paper's formula: against the scene 0.74–0.94×, where the demosaic's own error (the same for
+/// both) dominates at low noise; against the camera's noise-free view 0.23–0.89×.
 #[test]
 fn with_a_repeated_frame_measuring_the_noise_every_look_beats_the_papers_formula() {
-    let mut worst = 0.0f64;
+    let (mut scene, mut camera) = (0.0f64, 0.0f64);
     for (read, shot) in [(0.0005, 0.0), (0.002, 2e-5), (0.01, 1e-4)] {
         for n in [2, 3] {
             let ratios = under_noise(&schedule_with_repeat(n), read, shot);
-            worst = ratios.iter().fold(worst, |m, r| m.max(*r));
+            scene = ratios.scene.iter().fold(scene, |m, r| m.max(*r));
+            camera = ratios.camera.iter().fold(camera, |m, r| m.max(*r));
         }
     }
-    assert!(worst <= 0.95, "worst look {worst:.3}× the paper's formula");
+    assert!(scene <= 0.95, "worst look {scene:.3}× the paper's formula against the scene");
+    assert!(camera <= 0.92, "worst look {camera:.3}× the paper's formula against the camera's view");
 }

@@ -155,9 +155,8 @@ fn schedule_with_repeat(n: usize) -> Vec<Vec<[f32; 3]>> {
 }
 
 /// Solve and relight a noise-free capture of `n` fixtures measured in `capture_space`, frames
-/// stored in `frame_space`; returns the worst look's mean ΔE00, frame 0's 99.9th percentile and
-/// the worst look's ratio to the paper's formula.
-fn noise_free(schedule: &[Vec<[f32; 3]>], capture_space: &str, frame_space: &str) -> (f64, f64, f64) {
+/// stored in `frame_space`; returns the worst look's mean ΔE00 and frame 0's 99.9th percentile.
+fn noise_free(schedule: &[Vec<[f32; 3]>], capture_space: &str, frame_space: &str) -> (f64, f64) {
     let system = default_system().unwrap();
     let dir = temp();
     let fixtures = fixtures_in(capture_space);
@@ -170,7 +169,7 @@ fn noise_free(schedule: &[Vec<[f32; 3]>], capture_space: &str, frame_space: &str
     let solved = solve_default(&write(dir.path(), &capture));
     let used = io::read_solved(&solved).unwrap().manifest.noise;
     eprintln!("{n} fixtures, {} frames: the solve's noise model {used:?}", schedule.len());
-    let (mut worst, mut worst_ratio) = (0.0f64, 0.0f64);
+    let mut worst = 0.0f64;
     for (j, look) in looks(n).iter().enumerate() {
         let relit = relight_default(&solved, look, &dir.path().join(format!("look{j}.exr")));
         let truth = truth(&fixtures[..n], capture_space, look);
@@ -179,7 +178,6 @@ fn noise_free(schedule: &[Vec<[f32; 3]>], capture_space: &str, frame_space: &str
         let paper = score(&papers_formula(schedule, &in_capture, capture_space, look), &truth).0;
         eprintln!("{n} fixtures, measured in {capture_space}, frames in {frame_space}: look {j} mean ΔE00 {mean:.5} (the paper's formula {paper:.4})");
         worst = worst.max(mean);
-        worst_ratio = worst_ratio.max(mean / paper);
     }
     // Frame 0 relit with its own colours, given in the working space.
     let own: Vec<[f32; 3]> =
@@ -189,16 +187,15 @@ fn noise_free(schedule: &[Vec<[f32; 3]>], capture_space: &str, frame_space: &str
     system.convert_image(&mut frame0, capture_space, WORKING).unwrap();
     let (_, p999) = score(&relit, &frame0);
     eprintln!("  frame 0 relit with its own colours: 99.9th percentile ΔE00 {p999:.5}");
-    (worst, p999, worst_ratio)
+    (worst, p999)
 }
 
 #[test]
 fn noise_free_captures_measured_in_rec709_relight_exactly_in_acescg_with_no_flags() {
-    // The lone pair, and schedules with a repeated frame (which measures the noise: none).
+    // Lone schedules, and the same with a repeated frame (which measures the noise: none).
     for n in [2, 3] {
-        let lone = (n == 2).then(|| ("lone", schedule(n)));
-        for (what, schedule) in lone.into_iter().chain([("repeat", schedule_with_repeat(n))]) {
-            let (worst, p999, _) = noise_free(&schedule, "lin_rec709", "lin_rec709");
+        for (what, schedule) in [("lone", schedule(n)), ("repeat", schedule_with_repeat(n))] {
+            let (worst, p999) = noise_free(&schedule, "lin_rec709", "lin_rec709");
             assert!(worst <= 0.01, "{n} fixtures, {what}: worst look {worst:.4} mean ΔE00");
             assert!(
                 p999 <= 0.01,
@@ -210,14 +207,16 @@ fn noise_free_captures_measured_in_rec709_relight_exactly_in_acescg_with_no_flag
 
 #[test]
 fn noise_free_frames_encoded_acescct_relight_exactly() {
-    let (worst, p999, _) = noise_free(&schedule(2), "lin_rec709", "ACEScct");
+    let (worst, p999) = noise_free(&schedule(2), "lin_rec709", "ACEScct");
     assert!(worst <= 0.01 && p999 <= 0.01, "worst look {worst:.4}, frame 0 p99.9 {p999:.4}");
 }
 
 #[test]
 fn noise_free_captures_measured_in_camera_gamuts_relight_exactly_in_acescg() {
-    for (space, frames) in [("Linear ARRI Wide Gamut 4", "Linear ARRI Wide Gamut 4"), ("Linear S-Gamut3", "ACEScct")] {
-        let (worst, p999, _) = noise_free(&schedule(2), space, frames);
+    for (space, frames, n) in
+        [("Linear ARRI Wide Gamut 4", "Linear ARRI Wide Gamut 4", 2), ("Linear S-Gamut3", "ACEScct", 3)]
+    {
+        let (worst, p999) = noise_free(&schedule(n), space, frames);
         assert!(
             worst <= 0.01 && p999 <= 0.01,
             "{space}, frames in {frames}: worst look {worst:.4}, frame 0 p99.9 {p999:.4}"
@@ -227,22 +226,14 @@ fn noise_free_captures_measured_in_camera_gamuts_relight_exactly_in_acescg() {
 
 /// A lone pair has no witness of its noise: the renderer's per-fixture sampling noise (0.75% of
 /// each fixture's image, independent between them, shared by both frames) is a deviation from
-/// the β model that one pixel cannot tell from frame noise. Its size tells: far below any
-/// camera's noise, it is taken as the scene's own and the separation is exact, with no flags.
+/// the β model that one pixel cannot tell from frame noise. Its pattern over the channels tells:
+/// sensor noise would show in every channel as the schedule amplifies it, and in the quietest
+/// one it is far below any camera's noise, so it is taken as the scene's own and the separation
+/// is exact, with no flags.
 #[test]
 fn a_noise_free_lone_pair_relights_exactly_with_no_flags() {
-    let (worst, p999, _) = noise_free(&schedule(2), "lin_rec709", "lin_rec709");
+    let (worst, p999) = noise_free(&schedule(2), "lin_rec709", "lin_rec709");
     assert!(worst <= 0.01 && p999 <= 0.01, "worst look {worst:.4}, frame 0 p99.9 {p999:.4}");
-}
-
-/// Three fixtures under a lone cyclic schedule: through its better-conditioned channels the
-/// renderer's sampling noise passes for a camera's (estimated read noise 2e-4–4e-4, about 3e-3 of
-/// the frames' level), and is filtered as one. Measured, not exact; exactness needs a repeated
-/// frame or the manifest's `noise`.
-#[test]
-fn a_noise_free_lone_three_fixture_capture_relights_far_better_than_the_papers_formula() {
-    let (worst, _, ratio) = noise_free(&schedule(3), "lin_rec709", "lin_rec709");
-    assert!(ratio <= 0.5, "worst look {worst:.4} mean ΔE00, {ratio:.3}× the paper's formula");
 }
 
 /// The sensor's degradations of one raw sample: shot and read noise, clipping at black and

@@ -11,8 +11,9 @@
 //! fifth of the variance the model is read noise alone, `median |d| / median |Δd_read|` over all
 //! samples. The medians ignore the minority of pixels that break the model. (Where the β model
 //! fails almost everywhere, the estimate is high and the estimate leans to the β model: safe,
-//! not exact. A manifest `noise` gives exactness there.) A residual far below any camera's noise
-//! is the scene's own detail, not noise: the model is then none, and the separation exact.
+//! not exact. A manifest `noise` gives exactness there.) Where even the quietest channel's
+//! deviations are far below any camera's noise, they are the scene's own detail, not noise: the
+//! model is then none, and the separation exact.
 
 use crate::image::Image;
 use crate::noise::NoiseModel;
@@ -125,34 +126,48 @@ pub(crate) fn measure(view: &View, exclude: Option<&[bool]>) -> NoiseModel {
     let mean = |samples: &[usize]| if samples.is_empty() { 0.0 } else { mean_level(view, samples) };
     let at = |lag: usize| {
         let samples = sample_triples(view, exclude, lit, lag);
-        let model = measure_at(view, &samples, lit);
-        let level = mean(&samples);
-        (model.read * model.read + model.shot * level, level, model)
+        let measured = measure_at(view, &samples, lit);
+        let (model, level) = (measured.model, mean(&samples));
+        (model.read * model.read + model.shot * level, level, model, measured.bound / level)
     };
     let (near, far) = rayon::join(|| at(1), || at(3));
+    // The frames' noise is at most what the quietest channel shows, at either distance (the
+    // near one hides correlated noise, so the larger of the two bounds).
+    let bound = near.3.max(far.3);
+    if bound < QUIETEST_CAMERA {
+        tracing::info!(
+            relative = bound,
+            "the frames' deviations from the β model are below any camera's noise: no noise"
+        );
+        return NoiseModel::default();
+    }
     // Correlated noise hides most of itself from the near difference (the demosaic: 3× in σ),
     // not all of it; a smooth deviation (a highlight) leaks more into the far one. Far only
     // where it is clearly more and the near one already sees noise.
     let noisy = near.0 > (NEGLIGIBLE * near.1).powi(2);
-    let (variance, level, model) = if noisy && far.0 > CORRELATED * near.0 { far } else { near };
-    if variance < (QUIETEST_CAMERA * level).powi(2) {
-        let relative = variance.sqrt() / level;
-        tracing::info!(relative, "the frames' deviations from the β model are far below any camera's noise: no noise");
-        return NoiseModel::default();
+    if noisy && far.0 > CORRELATED * near.0 {
+        far.2
+    } else {
+        near.2
     }
-    model
 }
 
 /// A noise under this share of the frames' mean level is below any photograph's: shot noise
-/// alone is `1/√electrons` of the signal, so it would take four million electrons at the mean
-/// level (a sensor of 100k-electron wells exposed to half of them gives 4.5e-3, an average of
-/// 16 such frames 1.1e-3). What the β model's residual shows there is the scene's own detail
-/// that no single-pixel statistic tells from noise (a renderer's sampling noise, independent
-/// in each fixture's image and shared by every frame; half-float rounding): taken as no noise,
-/// so the separation is exact. Measured: the path-traced corpus at 4096 samples a pixel shows
-/// 2.2e-4; the quietest camera noise in the tests 2.2e-3. A capture denoised before it is
-/// solved can fall below this: its manifest's `noise` says so.
-const QUIETEST_CAMERA: f32 = 5e-4;
+/// alone is `1/√electrons` of the signal, so it would take a million electrons at the mean
+/// level, where a camera exposed for its highlights holds a few thousand (mid-grey several
+/// stops under a 100k-electron clip: 1–3% noise), and even an average of 16 such frames 0.25%.
+/// What the β model's residual shows there is the scene's own detail that no single-pixel
+/// statistic tells from noise (a renderer's sampling noise, independent in each fixture's
+/// image and shared by every frame; half-float rounding): taken as no noise, so the
+/// separation is exact. It is compared with the quietest channel's bound on the noise
+/// ([`Measured::bound`]): sensor noise shows in every channel as the schedule amplifies it,
+/// a render's noise does not, so the bound is far below the estimate on a render and close
+/// to it on a photograph. Measured: the path-traced corpus at 4096 samples a pixel, 4.0e-4
+/// (the swap) and 4.6e-4 (the 3-fixture cycle, whose estimate is 3.2e-3); the quietest camera
+/// noise in the tests (σ = 0.0005 at a level of 0.09, demosaiced) 1.9e-3. A capture averaged
+/// from many frames or denoised before it is solved can fall below this: its manifest's
+/// `noise` says so.
+const QUIETEST_CAMERA: f32 = 1e-3;
 
 /// How much more variance the far difference must see to take the noise for correlated (1.5×
 /// in σ).
@@ -162,12 +177,22 @@ const CORRELATED: f32 = 2.25;
 /// is 1.5e-5 of white): what the near difference sees there is the scene, not noise.
 const NEGLIGIBLE: f32 = 1e-4;
 
+/// What [`measure_at`] finds.
+struct Measured {
+    /// The noise model fitted over every separable channel and fixture.
+    model: NoiseModel,
+    /// The smallest read noise any one channel and fixture's deviations alone would give: a
+    /// bound on the frames' noise (sensor noise shows in each, amplified as the schedule
+    /// amplifies it; the scene's own deviations only add), infinite without samples.
+    bound: f32,
+}
+
 /// [`measure`] on the triples `samples`.
-fn measure_at(view: &View, samples: &[usize], lit: f32) -> NoiseModel {
+fn measure_at(view: &View, samples: &[usize], lit: f32) -> Measured {
     let schedule = view.schedule;
     let samples = samples.to_vec();
     if samples.is_empty() {
-        return NoiseModel::default();
+        return Measured { model: NoiseModel::default(), bound: f32::INFINITY };
     }
     // Two probes of known noise, each added to the sampled frames and the samples re-solved:
     // a read-like one (standard deviation `probe`, a thousandth of the brightest S: small
@@ -234,8 +259,9 @@ fn measure_at(view: &View, samples: &[usize], lit: f32) -> NoiseModel {
             }
         }
     }
+    let bound = overall.iter().fold(f32::INFINITY, |m, v| m.min(*v));
     let read = median(&mut overall).unwrap_or(0.0);
-    fit_sensor_noise(&bands).unwrap_or(NoiseModel { read, shot: 0.0 })
+    Measured { model: fit_sensor_noise(&bands).unwrap_or(NoiseModel { read, shot: 0.0 }), bound }
 }
 
 /// The pixels the noise is measured at, in rows of three (p − lag, p, p + lag): the noise is

@@ -274,6 +274,36 @@ fn a_noise_below_any_cameras_is_taken_as_none() {
     assert_eq!(model, NoiseModel::default(), "estimated {model:?}");
 }
 
+/// Texture in each fixture's own image (1% per pixel and channel, as a renderer's sampling
+/// noise leaves; every frame shares it) is a deviation from the β model that one pixel cannot
+/// tell from sensor noise, and the estimate proper takes it for a camera's. But sensor noise
+/// would show in the channel the schedule amplifies most (blue here: 0.19, 0.23, 0.15), and
+/// there the deviations stay far below any camera's: no noise. The same frames with a camera's
+/// quietest noise added are measured (the texture adds to the estimate: a lone schedule's limit).
+#[test]
+fn texture_in_each_fixtures_image_is_not_taken_for_noise() {
+    let mut scene = scene(3, 0.0);
+    let mut rng = symlight_core::Rng(77);
+    for image in &mut scene.fixtures {
+        image.channels.iter_mut().flatten().for_each(|v| *v *= 1.0 + 0.01 * rng.gaussian());
+    }
+    let colours = [[0.77, 0.11, 0.19], [0.07, 0.08, 0.23], [0.12, 0.62, 0.15]];
+    let cycle: Vec<Vec<[f32; 3]>> = (0..3).map(|k| (0..3).map(|i| colours[(i + k) % 3]).collect()).collect();
+    let manifest = manifest(&cycle);
+    let compiled = Schedule::compile(&manifest).unwrap();
+    for sigma in [0.0f32, 0.0005] {
+        let frames = frames(&scene, &cycle, sigma);
+        let solved = solve(&manifest, &compiled, &frames, None).unwrap();
+        let model = estimate_noise(&compiled, &frames, None, &solved.beta, &solved.reflectance);
+        if sigma == 0.0 {
+            assert_eq!(model, NoiseModel::default(), "noise-free frames: estimated {model:?}");
+        } else {
+            // Measured, the texture adding to it (0.00085).
+            assert!(model.read >= 0.8 * sigma, "σ = {sigma}: estimated {model:?}");
+        }
+    }
+}
+
 #[test]
 fn solve_writes_the_separated_lights_and_relight_uses_them() {
     let dir = temp();

@@ -62,6 +62,15 @@ fn solve_both(scene: &Scene, schedule: &[Vec<[f32; 3]>], sigma: f32, noise: Opti
 }
 
 /// The frames of a schedule, with Gaussian noise `sigma` (0: none).
+/// The paper's swap (its colours), its manifest and compiled schedule.
+fn papers_swap() -> (Vec<Vec<[f32; 3]>>, ResolvedManifest, Schedule) {
+    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
+    let swap = vec![vec![key, fill], vec![fill, key]];
+    let manifest = manifest(&swap);
+    let compiled = Schedule::compile(&manifest).unwrap();
+    (swap, manifest, compiled)
+}
+
 fn frames(scene: &Scene, schedule: &[Vec<[f32; 3]>], sigma: f32) -> Vec<Image> {
     schedule
         .iter()
@@ -186,10 +195,7 @@ fn the_noise_aware_estimate_is_never_worse_than_the_papers_formula_over_a_noise_
 #[test]
 fn shot_noise_given_or_estimated_keeps_the_estimate_below_the_papers_formula() {
     let scene = scene(2, 0.35);
-    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
-    let swap = vec![vec![key, fill], vec![fill, key]];
-    let manifest = manifest(&swap);
-    let compiled = Schedule::compile(&manifest).unwrap();
+    let (swap, manifest, compiled) = papers_swap();
     let (read, shot) = (0.0005f32, 4e-5f32);
     let frames: Vec<Image> = swap
         .iter()
@@ -245,10 +251,7 @@ fn under_noise_three_fixture_schedules_relight_better_than_the_beta_model() {
 #[test]
 fn the_read_noise_is_estimated_from_the_frames() {
     let scene = scene(2, 0.0);
-    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
-    let swap = vec![vec![key, fill], vec![fill, key]];
-    let manifest = manifest(&swap);
-    let compiled = Schedule::compile(&manifest).unwrap();
+    let (swap, manifest, compiled) = papers_swap();
     for sigma in [0.001f32, 0.004] {
         let frames = frames(&scene, &swap, sigma);
         let solved = solve(&manifest, &compiled, &frames, None).unwrap();
@@ -264,10 +267,7 @@ fn the_read_noise_is_estimated_from_the_frames() {
 #[test]
 fn a_noise_below_any_cameras_is_taken_as_none() {
     let scene = scene(2, 0.0);
-    let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
-    let swap = vec![vec![key, fill], vec![fill, key]];
-    let manifest = manifest(&swap);
-    let compiled = Schedule::compile(&manifest).unwrap();
+    let (swap, manifest, compiled) = papers_swap();
     let frames = frames(&scene, &swap, 1e-5);
     let solved = solve(&manifest, &compiled, &frames, None).unwrap();
     let model = estimate_noise(&compiled, &frames, None, &solved.beta, &solved.reflectance);

@@ -59,6 +59,8 @@ struct Capture<'a> {
     frames: Vec<Image>,
     frame_space: &'a str,
     emit_space: &'a str,
+    /// The sensor's noise (read, shot) written into the manifest, if given.
+    noise: Option<(f32, f32)>,
 }
 
 /// Write `capture` into `dir`; returns the manifest.
@@ -75,6 +77,10 @@ fn write(dir: &Path, capture: &Capture) -> PathBuf {
     }
     let manifest = serde_json::json!({"symlight": 1, "name": "room", "colorspace": capture.frame_space,
         "emit_colorspace": capture.emit_space, "fixtures": FIXTURES[..n], "frames": frames});
+    let mut manifest = manifest;
+    if let Some((read, shot)) = capture.noise {
+        manifest["noise"] = serde_json::json!({"read": read, "shot": shot});
+    }
     let path = dir.join("capture.json");
     std::fs::write(&path, serde_json::to_string_pretty(&manifest).unwrap()).unwrap();
     path
@@ -165,7 +171,7 @@ fn noise_free(schedule: &[Vec<[f32; 3]>], capture_space: &str, frame_space: &str
     for frame in &mut frames {
         system.convert_image(frame, capture_space, frame_space).unwrap();
     }
-    let capture = Capture { schedule, frames, frame_space, emit_space: capture_space };
+    let capture = Capture { schedule, frames, frame_space, emit_space: capture_space, noise: None };
     let solved = solve_default(&write(dir.path(), &capture));
     let used = io::read_solved(&solved).unwrap().manifest.noise;
     eprintln!("{n} fixtures, {} frames: the solve's noise model {used:?}", schedule.len());
@@ -321,9 +327,10 @@ struct Ratios {
     camera: Vec<f64>,
 }
 
-/// Under camera noise (estimated by the solve, not given): symlight's default path against the
-/// paper's formula on the same frames, per look.
-fn under_noise(schedule: &[Vec<[f32; 3]>], read: f32, shot: f32) -> Ratios {
+/// Under camera noise (estimated by the solve unless `given`, when the manifest holds the
+/// sensor's read and shot noise): symlight's default path against the paper's formula on the
+/// same frames, per look.
+fn under_noise(schedule: &[Vec<[f32; 3]>], read: f32, shot: f32, given: bool) -> Ratios {
     let dir = temp();
     let capture_space = "lin_rec709";
     let fixtures = fixtures_in(capture_space);
@@ -335,7 +342,9 @@ fn under_noise(schedule: &[Vec<[f32; 3]>], read: f32, shot: f32) -> Ratios {
             camera(&compose(&fixtures[..n], colours), Some(&Sensor { read, shot, seed: 40 + k as u64 }))
         })
         .collect();
-    let capture = Capture { schedule, frames: frames.clone(), frame_space: capture_space, emit_space: capture_space };
+    let noise = given.then_some((read, shot));
+    let capture =
+        Capture { schedule, frames: frames.clone(), frame_space: capture_space, emit_space: capture_space, noise };
     let solved = solve_default(&write(dir.path(), &capture));
     let used = io::read_solved(&solved).unwrap().manifest.noise;
     eprintln!("{n} fixtures, read {read}, shot {shot}: the solve's noise model {used:?}");
@@ -367,7 +376,7 @@ fn under_camera_noise_the_default_path_never_loses_to_the_papers_formula() {
     let (mut scene, mut camera) = (Vec::new(), Vec::new());
     for (read, shot) in [(0.0005, 0.0), (0.002, 2e-5), (0.005, 0.0), (0.01, 1e-4)] {
         for n in [2, 3] {
-            let these = under_noise(&schedule(n), read, shot);
+            let these = under_noise(&schedule(n), read, shot, false);
             for (what, ratios) in [("scene", &these.scene), ("camera's view", &these.camera)] {
                 assert!(ratios.iter().all(|r| *r <= 1.0), "{n} fixtures, read {read}, shot {shot}, {what}: {ratios:?}");
             }
@@ -381,19 +390,36 @@ fn under_camera_noise_the_default_path_never_loses_to_the_papers_formula() {
     }
 }
 
-/// Measured from a repeated frame, the noise model is the frames' own; every look beats the
-/// paper's formula: against the scene 0.74–0.94×, where the demosaic's own error (the same for
-/// both) dominates at low noise; against the camera's noise-free view 0.23–0.89×.
+/// Measured from a repeated frame (on the mosaic phase of the sensor's own samples: the
+/// sensor's noise), every look is at most 0.85× the paper's formula against the camera's
+/// noise-free view (measured 0.26–0.85×; against the scene, where the demosaic's own error, the
+/// same for both, dominates at low noise, 0.69–0.93×).
 #[test]
 fn with_a_repeated_frame_measuring_the_noise_every_look_beats_the_papers_formula() {
     let (mut scene, mut camera) = (0.0f64, 0.0f64);
     for (read, shot) in [(0.0005, 0.0), (0.002, 2e-5), (0.01, 1e-4)] {
         for n in [2, 3] {
-            let ratios = under_noise(&schedule_with_repeat(n), read, shot);
+            let ratios = under_noise(&schedule_with_repeat(n), read, shot, false);
             scene = ratios.scene.iter().fold(scene, |m, r| m.max(*r));
             camera = ratios.camera.iter().fold(camera, |m, r| m.max(*r));
         }
     }
     assert!(scene <= 0.95, "worst look {scene:.3}× the paper's formula against the scene");
-    assert!(camera <= 0.92, "worst look {camera:.3}× the paper's formula against the camera's view");
+    assert!(camera <= 0.85, "worst look {camera:.3}× the paper's formula against the camera's view");
+}
+
+/// With the sensor's noise given in the manifest (its read and shot noise at the raw samples, as
+/// the camera's maker or a raw-domain calibration states them), every look is at most 0.85× the
+/// paper's formula against the camera's noise-free view (measured 0.27–0.84×; against the scene,
+/// where the demosaic's own error dominates at low noise, 0.67–0.94×).
+#[test]
+fn with_the_sensors_noise_given_every_look_beats_the_papers_formula_by_fifteen_percent() {
+    let mut worst = 0.0f64;
+    for (read, shot) in [(0.0005, 0.0), (0.002, 2e-5), (0.01, 1e-4)] {
+        for n in [2, 3] {
+            let ratios = under_noise(&schedule(n), read, shot, true);
+            worst = ratios.camera.iter().fold(worst, |m, r| m.max(*r));
+        }
+    }
+    assert!(worst <= 0.85, "worst look {worst:.3}× the paper's formula against the camera's view");
 }

@@ -52,19 +52,44 @@ impl NoiseSource {
 }
 
 /// The noise of two frames under the same light (`white`: the clip level, if known), or `None`
-/// if too few samples are usable.
+/// if too few samples are usable. Per channel, measured on the phase of a 2 × 2 mosaic whose
+/// differences are largest ([`loudest_phase`]): the noise of the sensor's own samples, which a
+/// demosaic averages down at the samples it interpolates.
 pub fn from_repeat(a: &Image, b: &Image, white: Option<f32>) -> Option<NoiseModel> {
     let usable = |v: f32| v > 0.0 && white.is_none_or(|w| v < w);
+    let width = a.width.max(1);
     // (level, |difference| / √2): the difference's σ is √2 × each frame's.
     let mut points: Vec<(f32, f32)> = Vec::new();
     for (pa, pb) in a.channels.iter().zip(&b.channels) {
-        for (&x, &y) in pa.iter().zip(pb) {
+        let mut phases: [Vec<(f32, f32)>; 4] = Default::default();
+        for (p, (&x, &y)) in pa.iter().zip(pb).enumerate() {
             if usable(x) && usable(y) {
-                points.push((0.5 * (x + y), (x - y).abs() / std::f32::consts::SQRT_2));
+                phases[(p % width) % 2 + 2 * ((p / width) % 2)]
+                    .push((0.5 * (x + y), (x - y).abs() / std::f32::consts::SQRT_2));
             }
         }
+        points.extend(loudest_phase(phases));
     }
     fit_bands(points)
+}
+
+/// Of a channel's points in the four phases of a 2 × 2 mosaic (even and odd columns and rows),
+/// those of the phase with the largest median difference (of the phases with enough points;
+/// all of them if none has). A Bayer demosaic measures each channel at one phase in four (green
+/// two) and interpolates the rest, averaging two or four samples' noise: a bilinear one leaves
+/// 0.56–0.63 of the sensor's variance over all pixels, and the noise-aware estimate, which
+/// takes the noise of neighbours for independent, needs the sensor's. Without a mosaic the
+/// phases agree (the largest of four medians of a few thousand samples reads a few percent high).
+fn loudest_phase(phases: [Vec<(f32, f32)>; 4]) -> Vec<(f32, f32)> {
+    let loudness = |points: &[(f32, f32)]| {
+        let mut values: Vec<f32> = points.iter().map(|p| p.1).collect();
+        median(&mut values).unwrap_or(0.0)
+    };
+    let enough = |points: &Vec<(f32, f32)>| points.len() >= MIN_BAND * BANDS;
+    if !phases.iter().any(enough) {
+        return phases.into_iter().flatten().collect();
+    }
+    phases.into_iter().filter(enough).max_by(|x, y| loudness(x).total_cmp(&loudness(y))).unwrap_or_default()
 }
 
 /// The read noise of a black dark frame (`white`: the clip level, if known): `None` unless
@@ -160,6 +185,46 @@ mod tests {
         }
         let (a, _) = pair(0.0, 0.0);
         assert_eq!(from_repeat(&a, &a, Some(1.0)).unwrap().read, 0.0, "identical frames have no noise");
+    }
+
+    /// Two shots through a Bayer mosaic (RGGB) and a bilinear demosaic, which averages the noise of
+    /// the samples it interpolates: measured on the phase of the sensor's own samples, the
+    /// noise is the sensor's (over all pixels it would read about 0.75 of its σ).
+    #[test]
+    fn a_repeated_frame_through_a_demosaic_measures_the_sensors_noise() {
+        let (width, height) = (96, 64);
+        let mut rng = Rng(41);
+        let scene: Vec<f32> = (0..width * height).map(|_| 0.1 + 0.6 * rng.uniform()).collect();
+        let phase = |x: usize, y: usize| match (x % 2, y % 2) {
+            (0, 0) => 0,
+            (1, 1) => 2,
+            _ => 1,
+        };
+        let read = 0.004f32;
+        let shot = |rng: &mut Rng| -> Image {
+            let raw: Vec<f32> = (0..width * height).map(|p| scene[p] + read * rng.gaussian()).collect();
+            let channel = |c: usize| -> Vec<f32> {
+                (0..width * height)
+                    .map(|p| {
+                        let (x, y) = (p % width, p / width);
+                        let (mut sum, mut count) = (0.0, 0.0);
+                        for v in y.saturating_sub(1)..(y + 2).min(height) {
+                            for u in x.saturating_sub(1)..(x + 2).min(width) {
+                                if phase(u, v) == c && (phase(x, y) != c || (u, v) == (x, y)) {
+                                    sum += raw[v * width + u];
+                                    count += 1.0;
+                                }
+                            }
+                        }
+                        sum / count
+                    })
+                    .collect()
+            };
+            Image { width, height, channels: (0..3).map(channel).collect() }
+        };
+        let (a, b) = (shot(&mut rng), shot(&mut rng));
+        let got = from_repeat(&a, &b, Some(1.0)).unwrap();
+        assert!((got.read / read - 1.0).abs() < 0.1 && got.shot == 0.0, "measured {got:?} for the sensor's {read}");
     }
 
     #[test]

@@ -99,8 +99,8 @@ fn relight_with_frame_colours_reproduces_each_frame() {
         let args = ["--frame", k_arg.as_str()];
         relight(&solved, &out, if k == 0 { &[] } else { &args });
         let original = io::read_rgb(&dir.path().join(frame.name)).unwrap();
-        let mean = delta_e(&out, &original);
-        assert!(mean <= 0.01, "frame {k}: mean ΔE00 {mean}");
+        let (mean, p999) = (delta_e(&out, &original), delta_e_p999(&out, &original));
+        assert!(mean <= 0.01 && p999 <= 0.01, "frame {k}: mean ΔE00 {mean}, 99.9th percentile {p999}");
     }
 }
 

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use symlight_core::colour::{LinearSpace, LinearSpaces};
-use symlight_core::eval::compare;
+use symlight_core::eval::{compare, compare_map};
 use symlight_core::io::Tag;
 use symlight_core::scene::{add_noise, compose, Scene};
 use symlight_core::{io, Image};
@@ -133,6 +133,13 @@ pub fn tag() -> Tag {
 /// Mean ΔE00 of an image file against an in-memory truth (ACEScg, white Y = 1).
 pub fn delta_e(path: &Path, truth: &Image) -> f64 {
     compare(&io::read_rgb(path).unwrap(), truth, &LinearSpaces, "ACEScg", 1.0).unwrap().mean
+}
+
+/// The 99.9th percentile of ΔE00 between the RGB EXR at `path` and `truth` (ACEScg, white Y = 1).
+pub fn delta_e_p999(path: &Path, truth: &Image) -> f64 {
+    let (_, mut map) = compare_map(&io::read_rgb(path).unwrap(), truth, &LinearSpaces, "ACEScg", 1.0).unwrap();
+    map.sort_by(f32::total_cmp);
+    f64::from(map[(map.len() * 999 / 1000).min(map.len() - 1)])
 }
 
 /// A fresh temporary folder.

@@ -106,26 +106,28 @@ fn relight_default(solved: &Path, colours: &[[f32; 3]], out: &Path) -> Image {
     io::read_rgb(out).unwrap()
 }
 
+/// A look's colours, given in the working space, converted into `capture_space`.
+fn in_capture(colours: &[[f32; 3]], capture_space: &str) -> Vec<[f32; 3]> {
+    let system = default_system().unwrap();
+    colours.iter().map(|c| system.convert_colour(*c, WORKING, capture_space).unwrap()).collect()
+}
+
+/// An image in `capture_space` converted into the working space.
+fn in_working(mut image: Image, capture_space: &str) -> Image {
+    default_system().unwrap().convert_image(&mut image, capture_space, WORKING).unwrap();
+    image
+}
+
 /// The truth of a look given in the working space: composed in the capture space from the
 /// colours converted into it, then converted into the working space.
 fn truth(fixtures: &[Image], capture_space: &str, colours: &[[f32; 3]]) -> Image {
-    let system = default_system().unwrap();
-    let converted: Vec<[f32; 3]> =
-        colours.iter().map(|c| system.convert_colour(*c, WORKING, capture_space).unwrap()).collect();
-    let mut image = compose(fixtures, &converted);
-    system.convert_image(&mut image, capture_space, WORKING).unwrap();
-    image
+    in_working(compose(fixtures, &in_capture(colours, capture_space)), capture_space)
 }
 
 /// What the camera itself would see of a look given in the working space, noise-free: its
 /// mosaic and demosaic of the truth in the capture space, converted into the working space.
 fn seen_by_camera(fixtures: &[Image], capture_space: &str, colours: &[[f32; 3]]) -> Image {
-    let system = default_system().unwrap();
-    let converted: Vec<[f32; 3]> =
-        colours.iter().map(|c| system.convert_colour(*c, WORKING, capture_space).unwrap()).collect();
-    let mut image = camera(&compose(fixtures, &converted), None);
-    system.convert_image(&mut image, capture_space, WORKING).unwrap();
-    image
+    in_working(camera(&compose(fixtures, &in_capture(colours, capture_space)), None), capture_space)
 }
 
 /// Mean ΔE00 and the 99.9th percentile of `image` against `truth`, both in the working space.
@@ -297,7 +299,6 @@ fn camera(frame: &Image, sensor: Option<&Sensor>) -> Image {
 /// The paper's formula on the same frames (β and `S` per pixel, no separation or filter),
 /// relit in the capture space and converted into the working space.
 fn papers_formula(schedule: &[Vec<[f32; 3]>], frames: &[Image], capture_space: &str, colours: &[[f32; 3]]) -> Image {
-    let system = default_system().unwrap();
     let n = schedule[0].len();
     let emits: Vec<serde_json::Value> = schedule
         .iter()
@@ -312,10 +313,8 @@ fn papers_formula(schedule: &[Vec<[f32; 3]>], frames: &[Image], capture_space: &
     let manifest = ResolvedManifest::parse(&text.to_string(), "paper.json".as_ref()).unwrap();
     let solved = solve(&manifest, &Schedule::compile(&manifest).unwrap(), frames, None).unwrap();
     let mut look = Look::captured(&solved.manifest);
-    look.colours = colours.iter().map(|c| system.convert_colour(*c, WORKING, capture_space).unwrap()).collect();
-    let mut image = relight(&solved, &look);
-    system.convert_image(&mut image, capture_space, WORKING).unwrap();
-    image
+    look.colours = in_capture(colours, capture_space);
+    in_working(relight(&solved, &look), capture_space)
 }
 
 /// Each look's error as a ratio to the paper's formula on the same frames, scored twice: against
@@ -354,11 +353,11 @@ fn under_noise(schedule: &[Vec<[f32; 3]>], read: f32, shot: f32, given: bool) ->
         let paper = papers_formula(schedule, &frames, capture_space, look);
         let (truth, seen) =
             (truth(&fixtures[..n], capture_space, look), seen_by_camera(&fixtures[..n], capture_space, look));
-        let (scene, camera) =
-            (score(&ours, &truth).0 / score(&paper, &truth).0, score(&ours, &seen).0 / score(&paper, &seen).0);
+        let (ours_scene, paper_scene) = (score(&ours, &truth).0, score(&paper, &truth).0);
+        let (ours_seen, paper_seen) = (score(&ours, &seen).0, score(&paper, &seen).0);
+        let (scene, camera) = (ours_scene / paper_scene, ours_seen / paper_seen);
         eprintln!(
-            "{n} fixtures, read {read}, shot {shot}: look {j}: symlight {:.4}, paper {:.4}, ratio {scene:.3}; against the camera's view {:.4}, {:.4}, ratio {camera:.3}",
-            score(&ours, &truth).0, score(&paper, &truth).0, score(&ours, &seen).0, score(&paper, &seen).0
+            "{n} fixtures, read {read}, shot {shot}: look {j}: symlight {ours_scene:.4}, paper {paper_scene:.4}, ratio {scene:.3}; against the camera's view {ours_seen:.4}, {paper_seen:.4}, ratio {camera:.3}"
         );
         ratios.scene.push(scene);
         ratios.camera.push(camera);

@@ -1,9 +1,9 @@
 //! The sensor's noise, measured from the frames when the manifest does not give it.
 //!
 //! Without a noise model in the manifest, it is estimated from the frames themselves: where
-//! the β model holds (most of a set) the separated deviation `d = X_sep − β·S` is pure noise. It is measured on `d`'s second difference
-//! along a row (deviations that span pixels, like highlights, barely show there; white noise
-//! does), at sampled lit, unclipped pixels of each separable channel, against the responses of
+//! the β model holds (most of a set) the separated deviation `d = X_sep − β·S` is pure noise.
+//! It is measured on `d`'s second difference along a row (deviations that span pixels, like
+//! highlights, barely show there; white noise does), at sampled lit, unclipped pixels of each separable channel, against the responses of
 //! the same to two known noises added to the same pixels and re-solved (a read-like one of fixed
 //! variance and a shot-like one of variance ∝ I): so no model of how the β fit absorbs noise is
 //! needed. Over bands of brightness, `median |d|² = read² · R + shot · H` (R, H the probes'
@@ -181,9 +181,10 @@ const NEGLIGIBLE: f32 = 1e-4;
 struct Measured {
     /// The noise model fitted over every separable channel and fixture.
     model: NoiseModel,
-    /// The smallest read noise any one channel and fixture's deviations alone would give: a
-    /// bound on the frames' noise (sensor noise shows in each, amplified as the schedule
-    /// amplifies it; the scene's own deviations only add), infinite without samples.
+    /// The smallest read noise any one channel and fixture's deviations alone would give (of
+    /// those with at least [`MIN_BAND`] samples): a bound on the frames' noise (sensor noise
+    /// shows in each, amplified as the schedule amplifies it; the scene's own deviations only
+    /// add), infinite without such samples.
     bound: f32,
 }
 
@@ -225,7 +226,7 @@ fn measure_at(view: &View, samples: &[usize], lit: f32) -> Measured {
     // Per separable channel and fixture, over all samples and over bands of brightness:
     // `median |d|²` against the same of each probe's response.
     let m = samples.len();
-    let (mut overall, mut bands) = (Vec::new(), Vec::new());
+    let (mut overall, mut bands, mut bound) = (Vec::new(), Vec::new(), f32::INFINITY);
     for c in (0..3).filter(|&c| schedule.separable[c]) {
         for i in 0..schedule.fixtures {
             let deviation = |view: &View, j: usize, p: usize| {
@@ -246,7 +247,12 @@ fn measure_at(view: &View, samples: &[usize], lit: f32) -> Measured {
             }
             if let Some([d, r, _]) = medians(&points) {
                 if r > 0.0 {
-                    overall.push((d / r).sqrt() as f32 * probe);
+                    let read = (d / r).sqrt() as f32 * probe;
+                    overall.push(read);
+                    // A median of a few samples (a channel barely lit) bounds nothing.
+                    if points.len() >= MIN_BAND {
+                        bound = bound.min(read);
+                    }
                 }
             }
             points.sort_by(|a, b| a[0].total_cmp(&b[0]));
@@ -259,7 +265,6 @@ fn measure_at(view: &View, samples: &[usize], lit: f32) -> Measured {
             }
         }
     }
-    let bound = overall.iter().fold(f32::INFINITY, |m, v| m.min(*v));
     let read = median(&mut overall).unwrap_or(0.0);
     Measured { model: fit_sensor_noise(&bands).unwrap_or(NoiseModel { read, shot: 0.0 }), bound }
 }

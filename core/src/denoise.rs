@@ -41,7 +41,7 @@ use std::ops::Range;
 #[cfg(test)]
 use rayon::prelude::*;
 
-use crate::numeric::jacobi;
+use crate::shrink::{shrink, shrink_covariance};
 use crate::window::{around, box_sums, sampled, Band, Plane, RADIUS};
 #[cfg(test)]
 use crate::Image;
@@ -239,17 +239,20 @@ fn correct(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step
     // A channel without noise is whitened by a tiny σ (it is then known far better than the
     // others, which is what it is) and, bounded by its true σ = 0, never moves.
     let whitening = sigma.map(|s| s.max(largest * 1e-6));
+    // Multiplied by reciprocals: divisions were a third of the filter's time.
+    let inverse = whitening.map(|w| 1.0 / w);
     let mut k = window.covariance;
     for a in 0..3 {
         if first_step {
             k[a][a] -= window.noise[a];
         }
         for b in 0..3 {
-            k[a][b] /= whitening[a] * whitening[b];
+            k[a][b] *= inverse[a] * inverse[b];
         }
     }
-    let whitened: [f64; 3] = std::array::from_fn(|c| (value[c] - window.mean[c]) / whitening[c]);
-    let shrunk = shrink(&k, whitened);
+    let whitened: [f64; 3] = std::array::from_fn(|c| (value[c] - window.mean[c]) * inverse[c]);
+    // The pilot's covariance is a sum of outer products; the noisy window's less the noise is not.
+    let shrunk = if first_step { shrink(&k, whitened) } else { shrink_covariance(&k, whitened) };
     std::array::from_fn(|c| {
         let delta = -whitening[c] * shrunk[c];
         let bound = BOUND * sigma[c];
@@ -259,157 +262,6 @@ fn correct(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step
             value[c]
         }
     })
-}
-
-/// `(I + K⁺)⁻¹ e`, `K⁺` the symmetric `k` with its negative eigenvalues set to 0: each
-/// component of `e` along an eigenvector shrunk by `1 / (1 + max(λ, 0))`. Where `k` is already
-/// positive semi-definite (every pilot covariance; most windows with texture) a Cholesky solve
-/// of `I + K` (eigenvalues ≥ 1: perfectly conditioned) gives the same; elsewhere the eigenvalues
-/// are clamped explicitly, on the closed-form eigen-decomposition ([`eigen_closed_form`]; the
-/// Jacobi iteration, five times slower and a third of a noisy capture's estimate, only where
-/// that fails).
-fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
-    if positive_semi_definite(k) {
-        if let Some(x) = cholesky_solve(k, e) {
-            return x;
-        }
-    }
-    let (eigenvalues, vectors) = eigen_closed_form(k).unwrap_or_else(|| symmetric_eigen(*k));
-    let mut shrunk = [0.0f64; 3];
-    for (j, lambda) in eigenvalues.iter().enumerate() {
-        let along = (0..3).map(|c| vectors[c][j] * e[c]).sum::<f64>() / (1.0 + lambda.max(0.0));
-        for (c, s) in shrunk.iter_mut().enumerate() {
-            *s += vectors[c][j] * along;
-        }
-    }
-    shrunk
-}
-
-/// The eigenvalues and eigenvectors (columns) of a symmetric 3 × 3 matrix in closed form
-/// (Smith 1961, shifted and scaled to `t³ − 3t − det`): of the two extreme eigenvalues, the
-/// one farther from the middle (a gap of at least half the spread, so its null vector, the
-/// largest cross product of two rows of `k − λI`, is well conditioned), by three Newton steps
-/// on that cubic where it is steep ([`largest_root`]); then an orthonormal
-/// basis of the plane orthogonal to it, where one Jacobi rotation diagonalises what is left.
-/// Each eigenvalue is the Rayleigh quotient of its vector. Where the eigenvalues nearly
-/// coincide the vectors are less determined, but so is nothing that depends on them: the
-/// shrink factors of close eigenvalues are close. `None` if something is not finite.
-fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
-    let scale = k.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    if !scale.is_finite() {
-        return None;
-    }
-    let identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    if scale == 0.0 {
-        return Some(([0.0; 3], identity));
-    }
-    let a: [[f64; 3]; 3] = k.map(|row| row.map(|v| v / scale));
-    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
-    let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
-    let spread = (a[0][0] - q).powi(2) + (a[1][1] - q).powi(2) + (a[2][2] - q).powi(2) + 2.0 * off;
-    if spread == 0.0 {
-        return Some(([q * scale; 3], identity));
-    }
-    let p = (spread / 6.0).sqrt();
-    let b: [[f64; 3]; 3] =
-        std::array::from_fn(|i| std::array::from_fn(|j| (a[i][j] - if i == j { q } else { 0.0 }) / p));
-    let det = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
-        + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
-    // `b` has trace 0 and `tr b² = 6`, so its eigenvalues are the roots of `t³ − 3t − det b`
-    // (in [−2, 2]). The extreme one farther from the middle is the largest where `det b ≥ 0`
-    // and the smallest elsewhere, which is minus the largest root for `−det b`: one root of one
-    // cubic is all that is needed, without the trigonometric formula's `acos` and two `cos`.
-    let target = q + p * largest_root(det.abs().min(2.0)).copysign(det);
-    let rows: [[f64; 3]; 3] =
-        std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] - if i == j { target } else { 0.0 }));
-    let crosses = [cross(rows[0], rows[1]), cross(rows[0], rows[2]), cross(rows[1], rows[2])];
-    let v = normalised(crosses.into_iter().max_by(|x, y| dot(*x, *x).total_cmp(&dot(*y, *y)))?)?;
-    let u = normalised(if v[0].abs() > v[1].abs() { [-v[2], 0.0, v[0]] } else { [0.0, v[2], -v[1]] })?;
-    let w = cross(v, u);
-    let times = |x: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| dot(a[i], x)) };
-    let (au, aw) = (times(u), times(w));
-    let (uu, uw, ww) = (dot(u, au), dot(u, aw), dot(w, aw));
-    // The rotation that zeroes the plane's off-diagonal (as in `numeric::jacobi`).
-    let t = if uw == 0.0 {
-        0.0
-    } else {
-        let theta = (ww - uu) / (2.0 * uw);
-        theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt())
-    };
-    let c = 1.0 / (t * t + 1.0).sqrt();
-    let s = t * c;
-    let first: [f64; 3] = std::array::from_fn(|i| c * u[i] - s * w[i]);
-    let second: [f64; 3] = std::array::from_fn(|i| s * u[i] + c * w[i]);
-    let values = [uu - t * uw, ww + t * uw, dot(v, times(v))].map(|l| l * scale);
-    let vectors = std::array::from_fn(|i| [first[i], second[i], v[i]]);
-    let finite = values.iter().chain(vectors.iter().flatten()).all(|x| x.is_finite());
-    finite.then_some((values, vectors))
-}
-
-/// The largest root of `t³ − 3t − a` for `a` in [0, 2] (it lies in [√3, 2]), to rounding:
-/// Newton's method from the chord between its ends (at most 0.014 from the root). There the
-/// cubic is convex with a slope of at least 6, so each step at least squares the error: three
-/// steps reach rounding (measured: 4e-16 at worst over 200 001 values of `a`).
-fn largest_root(a: f64) -> f64 {
-    const SQRT_3: f64 = 1.732_050_807_568_877_2;
-    let mut t = SQRT_3 + (2.0 - SQRT_3) * 0.5 * a;
-    for _ in 0..3 {
-        t -= (t * t * t - 3.0 * t - a) / (3.0 * t * t - 3.0);
-    }
-    t
-}
-
-fn dot(x: [f64; 3], y: [f64; 3]) -> f64 {
-    x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
-}
-
-fn cross(x: [f64; 3], y: [f64; 3]) -> [f64; 3] {
-    [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]]
-}
-
-/// `x` at unit length (`None` if it has none).
-fn normalised(x: [f64; 3]) -> Option<[f64; 3]> {
-    let norm = dot(x, x).sqrt();
-    (norm > 0.0 && norm.is_finite()).then(|| x.map(|v| v / norm))
-}
-
-/// Whether every principal minor of the symmetric `k` is non-negative (Sylvester's criterion
-/// for semi-definiteness). Rounding may call a barely indefinite matrix semi-definite; `I + K`
-/// is then still positive definite and the solve the same to rounding.
-fn positive_semi_definite(k: &[[f64; 3]; 3]) -> bool {
-    let minor = |a: usize, b: usize| k[a][a] * k[b][b] - k[a][b] * k[a][b];
-    let det = k[0][0] * (k[1][1] * k[2][2] - k[1][2] * k[1][2]) - k[0][1] * (k[0][1] * k[2][2] - k[1][2] * k[0][2])
-        + k[0][2] * (k[0][1] * k[1][2] - k[1][1] * k[0][2]);
-    (0..3).all(|a| k[a][a] >= 0.0) && minor(0, 1) >= 0.0 && minor(0, 2) >= 0.0 && minor(1, 2) >= 0.0 && det >= 0.0
-}
-
-/// Solve `(I + K) x = e` by Cholesky (`None` if a pivot is not positive).
-fn cholesky_solve(k: &[[f64; 3]; 3], e: [f64; 3]) -> Option<[f64; 3]> {
-    let a = |i: usize, j: usize| k[i][j] + if i == j { 1.0 } else { 0.0 };
-    let l00 = a(0, 0).sqrt();
-    let l10 = a(1, 0) / l00;
-    let l20 = a(2, 0) / l00;
-    let l11 = (a(1, 1) - l10 * l10).sqrt();
-    let l21 = (a(2, 1) - l20 * l10) / l11;
-    let l22 = (a(2, 2) - l20 * l20 - l21 * l21).sqrt();
-    if !(l00 > 0.0 && l11 > 0.0 && l22 > 0.0) {
-        return None;
-    }
-    let y0 = e[0] / l00;
-    let y1 = (e[1] - l10 * y0) / l11;
-    let y2 = (e[2] - l20 * y0 - l21 * y1) / l22;
-    let x2 = y2 / l22;
-    let x1 = (y1 - l21 * x2) / l11;
-    let x0 = (y0 - l10 * x1 - l20 * x2) / l00;
-    Some([x0, x1, x2])
-}
-
-/// The eigenvalues of a symmetric 3 × 3 matrix and its eigenvectors (the columns of the
-/// second), by Jacobi rotations ([`crate::numeric::jacobi`]).
-fn symmetric_eigen(mut m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
-    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    jacobi(&mut m, &mut v);
-    ([m[0][0], m[1][1], m[2][2]], v)
 }
 
 #[cfg(test)]
@@ -468,130 +320,6 @@ mod tests {
         // The well-lit channel's texture is far above its noise (kept, no worse); the dimly lit
         // channels follow it and lose most of their noise.
         assert!(ratios[0] <= 1.0 && ratios[1] < 0.4 && ratios[2] < 0.4, "RMS error after / before: {ratios:?}");
-    }
-
-    #[test]
-    fn the_eigen_decomposition_rebuilds_the_matrix_with_orthonormal_vectors() {
-        let mut rng = Rng(11);
-        for scale in [1e-30, 1e-12, 1.0, 1e8] {
-            for _ in 0..200 {
-                let mut m = [[0.0f64; 3]; 3];
-                for a in 0..3 {
-                    for b in a..3 {
-                        m[a][b] = scale * f64::from(rng.gaussian());
-                        m[b][a] = m[a][b];
-                    }
-                }
-                let (values, v) = symmetric_eigen(m);
-                for a in 0..3 {
-                    for b in 0..3 {
-                        let rebuilt: f64 = (0..3).map(|j| v[a][j] * values[j] * v[b][j]).sum();
-                        assert!((rebuilt - m[a][b]).abs() <= 1e-10 * scale, "{m:?}");
-                        let dot: f64 = (0..3).map(|k| v[k][a] * v[k][b]).sum();
-                        assert!((dot - if a == b { 1.0 } else { 0.0 }).abs() < 1e-12, "{m:?}");
-                    }
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn the_cholesky_shortcut_shrinks_as_the_eigenvalues_say() {
-        let mut rng = Rng(13);
-        for _ in 0..500 {
-            // A random positive semi-definite matrix (rank 1 to 3), and one made indefinite.
-            let rank = 1 + (rng.uniform() * 3.0) as usize;
-            let vectors: Vec<[f64; 3]> =
-                (0..rank).map(|_| std::array::from_fn(|_| 3.0 * f64::from(rng.gaussian()))).collect();
-            let psd: [[f64; 3]; 3] =
-                std::array::from_fn(|a| std::array::from_fn(|b| vectors.iter().map(|v| v[a] * v[b]).sum()));
-            let e: [f64; 3] = std::array::from_fn(|_| f64::from(rng.gaussian()));
-            for (k, shortcut) in [
-                (psd, true),
-                (std::array::from_fn(|a| std::array::from_fn(|b| psd[a][b] - if a == b { 2.0 } else { 0.0 })), false),
-            ] {
-                let (values, v) = symmetric_eigen(k);
-                let want: [f64; 3] = std::array::from_fn(|c| {
-                    (0..3)
-                        .map(|j| v[c][j] * (0..3).map(|d| v[d][j] * e[d]).sum::<f64>() / (1.0 + values[j].max(0.0)))
-                        .sum()
-                });
-                let got = shrink(&k, e);
-                for c in 0..3 {
-                    assert!((got[c] - want[c]).abs() < 1e-9 * (1.0 + want[c].abs()), "{k:?}: {got:?} vs {want:?}");
-                }
-                if shortcut {
-                    assert!(values.iter().all(|l| *l > -1e-9), "{values:?}");
-                }
-            }
-        }
-    }
-
-    /// The cubic's largest root by Newton's method is the trigonometric formula's (an
-    /// independent reference) to rounding over all of [0, 2], both ends included.
-    #[test]
-    fn newtons_largest_root_is_the_trigonometric_one() {
-        for i in 0..=20_000 {
-            let a = 2.0 * f64::from(i) / 20_000.0;
-            let want = 2.0 * ((a / 2.0).acos() / 3.0).cos();
-            let got = largest_root(a);
-            assert!((got - want).abs() <= 1e-15, "{a}: {got} against {want}");
-            assert!((got * got * got - 3.0 * got - a).abs() <= 1e-14, "{a}: residual");
-        }
-    }
-
-    /// The closed form against Jacobi where it is hardest: eigenvalues repeated or nearly so
-    /// (rank 1, isotropic, a double eigenvalue each side of 0), rotated, at scales from 1e-30
-    /// to 1e8; the shrunk vector agrees to 1e-9 of its size (and the rounding of the largest
-    /// eigenvalue).
-    #[test]
-    fn the_closed_form_shrinks_as_jacobi_does_where_eigenvalues_nearly_repeat() {
-        let mut rng = Rng(29);
-        let reference = |k: &[[f64; 3]; 3], e: [f64; 3]| -> [f64; 3] {
-            let (values, v) = symmetric_eigen(*k);
-            std::array::from_fn(|c| {
-                (0..3).map(|j| v[c][j] * (0..3).map(|d| v[d][j] * e[d]).sum::<f64>() / (1.0 + values[j].max(0.0))).sum()
-            })
-        };
-        let spectra = [
-            [-1.0, -1.0, 5.0],
-            [-1.0, 3.0, 3.0],
-            [2.0, 2.0, 2.0],
-            [-0.5, -0.5, -0.5],
-            [0.0, 0.0, 7.0],
-            [-2.0, 0.0, 0.0],
-            [-1.0, -1.0 + 1e-9, 4.0],
-            [-1.0, 1e-12, 1e-12 + 1e-15],
-        ];
-        for spectrum in spectra {
-            for scale in [1e-30, 1e-6, 1.0, 1e8] {
-                for _ in 0..50 {
-                    // A random rotation (Gram–Schmidt of random vectors).
-                    let g = |rng: &mut Rng| -> [f64; 3] { std::array::from_fn(|_| f64::from(rng.gaussian())) };
-                    let x = normalised(g(&mut rng)).unwrap();
-                    let y = g(&mut rng);
-                    let y = normalised(std::array::from_fn(|i| y[i] - dot(x, y) * x[i])).unwrap();
-                    let z = cross(x, y);
-                    let basis = [x, y, z];
-                    let wobble = 1.0 + 1e-13 * f64::from(rng.gaussian());
-                    let k: [[f64; 3]; 3] = std::array::from_fn(|a| {
-                        std::array::from_fn(|b| {
-                            (0..3).map(|j| scale * wobble * spectrum[j] * basis[j][a] * basis[j][b]).sum()
-                        })
-                    });
-                    let k: [[f64; 3]; 3] = std::array::from_fn(|a| std::array::from_fn(|b| 0.5 * (k[a][b] + k[b][a])));
-                    let e = g(&mut rng);
-                    let (got, want) = (shrink(&k, e), reference(&k, e));
-                    // Either decomposition places an eigenvalue to the rounding of the largest
-                    // (`ε · |k|`), which moves a shrink factor near 1 by as much.
-                    let largest = scale * spectrum.iter().fold(0.0f64, |m, l| m.max(l.abs()));
-                    let allowed = (1e-9 + 1e-15 * largest) * dot(e, e).sqrt();
-                    for c in 0..3 {
-                        assert!((got[c] - want[c]).abs() <= allowed, "{spectrum:?} × {scale}: {got:?} vs {want:?}");
-                    }
-                }
-            }
-        }
     }
 
     /// Adversarial images: flat, one colour at many brightnesses (rank 1), one bright pixel in

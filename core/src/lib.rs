@@ -68,6 +68,7 @@ mod numeric;
 mod rng;
 mod schedule;
 mod schema;
+mod shrink;
 mod solved;
 mod spelling;
 mod window;

@@ -239,7 +239,7 @@ fn correct(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step
     // A channel without noise is whitened by a tiny σ (it is then known far better than the
     // others, which is what it is) and, bounded by its true σ = 0, never moves.
     let whitening = sigma.map(|s| s.max(largest * 1e-6));
-    // Multiplied by reciprocals: divisions were a third of the filter's time.
+    // Multiplied by reciprocals: the filter's per-pixel arithmetic is bound by its divisions.
     let inverse = whitening.map(|w| 1.0 / w);
     let mut k = window.covariance;
     for a in 0..3 {

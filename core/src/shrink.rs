@@ -10,18 +10,26 @@ use crate::numeric::jacobi;
 
 /// `(I + K⁺)⁻¹ e`, `K⁺` the symmetric `k` with its negative eigenvalues set to 0: each
 /// component of `e` along an eigenvector shrunk by `1 / (1 + max(λ, 0))`. Where `k` is already
-/// positive semi-definite (every pilot covariance; most windows with texture) a Cholesky solve
-/// of `I + K` (eigenvalues ≥ 1: perfectly conditioned) gives the same; elsewhere the eigenvalues
-/// are clamped explicitly, on the closed-form eigen-decomposition ([`eigen_closed_form`]; the
-/// Jacobi iteration, five times slower and a third of a noisy capture's estimate, only where
-/// that fails).
+/// positive semi-definite (most windows with texture; a pilot's covariance takes
+/// [`shrink_covariance`]) a Cholesky solve of `I + K` (eigenvalues ≥ 1: perfectly conditioned)
+/// gives the same; elsewhere the eigenvalues are clamped explicitly, on the closed-form
+/// eigen-decomposition ([`eigen_closed_form`]; the Jacobi iteration, five times slower and a
+/// third of a noisy capture's estimate, only where that fails).
 pub(crate) fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
     if positive_semi_definite(k) {
         if let Some(x) = cholesky_solve(k, e) {
             return x;
         }
     }
-    shrink_indefinite(k, e)
+    let (eigenvalues, vectors) = eigen_closed_form(k).unwrap_or_else(|| symmetric_eigen(*k));
+    let mut shrunk = [0.0f64; 3];
+    for (j, lambda) in eigenvalues.iter().enumerate() {
+        let along = (0..3).map(|c| vectors[c][j] * e[c]).sum::<f64>() / (1.0 + lambda.max(0.0));
+        for (c, s) in shrunk.iter_mut().enumerate() {
+            *s += vectors[c][j] * along;
+        }
+    }
+    shrunk
 }
 
 /// [`shrink`] of a `k` that is a sum of outer products (a covariance), semi-definite but for
@@ -31,24 +39,6 @@ pub(crate) fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
 /// `I + K⁺` to the same rounding; `k` not finite goes through [`shrink`].
 pub(crate) fn shrink_covariance(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
     cholesky_solve(k, e).filter(|x| x.iter().all(|v| v.is_finite())).unwrap_or_else(|| shrink(k, e))
-}
-
-/// [`shrink`] where `k` is not positive semi-definite: on its eigen-decomposition.
-fn shrink_indefinite(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
-    let (eigenvalues, vectors) = eigen_closed_form(k).unwrap_or_else(|| symmetric_eigen(*k));
-    shrink_along(eigenvalues, vectors, e)
-}
-
-/// `e`'s component along each eigenvector shrunk by `1 / (1 + max(λ, 0))`.
-fn shrink_along(eigenvalues: [f64; 3], vectors: [[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
-    let mut shrunk = [0.0f64; 3];
-    for (j, lambda) in eigenvalues.iter().enumerate() {
-        let along = (0..3).map(|c| vectors[c][j] * e[c]).sum::<f64>() / (1.0 + lambda.max(0.0));
-        for (c, s) in shrunk.iter_mut().enumerate() {
-            *s += vectors[c][j] * along;
-        }
-    }
-    shrunk
 }
 
 /// The eigenvalues and eigenvectors (columns) of a symmetric 3 × 3 matrix in closed form
@@ -61,7 +51,7 @@ fn shrink_along(eigenvalues: [f64; 3], vectors: [[f64; 3]; 3], e: [f64; 3]) -> [
 /// coincide the vectors are less determined, but so is nothing that depends on them: the
 /// shrink factors of close eigenvalues are close. `None` if something is not finite.
 fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
-    let (scale, a) = scaled(k);
+    let scale = k.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     if !scale.is_finite() {
         return None;
     }
@@ -69,30 +59,13 @@ fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
     if scale == 0.0 {
         return Some(([0.0; 3], identity));
     }
-    let (q, spread) = spread_of(&a);
+    let a: [[f64; 3]; 3] = k.map(|row| row.map(|v| v * (1.0 / scale)));
+    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
+    let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    let spread = (a[0][0] - q).powi(2) + (a[1][1] - q).powi(2) + (a[2][2] - q).powi(2) + 2.0 * off;
     if spread == 0.0 {
         return Some(([q * scale; 3], identity));
     }
-    let v = null_vector(&a, extreme_root(&a, (q, spread)))?;
-    let (u, w) = plane_basis(v)?;
-    diagonalise(&a, scale, v, u, w)
-}
-
-/// The largest magnitude in `k`, and `k` divided by it.
-fn scaled(k: &[[f64; 3]; 3]) -> (f64, [[f64; 3]; 3]) {
-    let scale = k.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    (scale, k.map(|row| row.map(|v| v * (1.0 / scale))))
-}
-
-/// The mean eigenvalue `q` of `a` and the eigenvalues' summed squared spread about it.
-fn spread_of(a: &[[f64; 3]; 3]) -> (f64, f64) {
-    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
-    let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
-    (q, (a[0][0] - q).powi(2) + (a[1][1] - q).powi(2) + (a[2][2] - q).powi(2) + 2.0 * off)
-}
-
-/// The extreme eigenvalue of `a` farther from the middle.
-fn extreme_root(a: &[[f64; 3]; 3], (q, spread): (f64, f64)) -> f64 {
     let p = (spread / 6.0).sqrt();
     let inverse_p = 1.0 / p;
     let b: [[f64; 3]; 3] =
@@ -103,32 +76,13 @@ fn extreme_root(a: &[[f64; 3]; 3], (q, spread): (f64, f64)) -> f64 {
     // (in [−2, 2]). The extreme one farther from the middle is the largest where `det b ≥ 0`
     // and the smallest elsewhere, which is minus the largest root for `−det b`: one root of one
     // cubic is all that is needed, without the trigonometric formula's `acos` and two `cos`.
-    q + p * largest_root(det.abs().min(2.0)).copysign(det)
-}
-
-/// The unit null vector of `a − target·I`: the largest cross product of two of its rows.
-fn null_vector(a: &[[f64; 3]; 3], target: f64) -> Option<[f64; 3]> {
+    let target = q + p * largest_root(det.abs().min(2.0)).copysign(det);
     let rows: [[f64; 3]; 3] =
         std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] - if i == j { target } else { 0.0 }));
     let crosses = [cross(rows[0], rows[1]), cross(rows[0], rows[2]), cross(rows[1], rows[2])];
-    normalised(crosses.into_iter().max_by(|x, y| dot(*x, *x).total_cmp(&dot(*y, *y)))?)
-}
-
-/// An orthonormal basis of the plane orthogonal to the unit `v`.
-fn plane_basis(v: [f64; 3]) -> Option<([f64; 3], [f64; 3])> {
+    let v = normalised(crosses.into_iter().max_by(|x, y| dot(*x, *x).total_cmp(&dot(*y, *y)))?)?;
     let u = normalised(if v[0].abs() > v[1].abs() { [-v[2], 0.0, v[0]] } else { [0.0, v[2], -v[1]] })?;
-    Some((u, cross(v, u)))
-}
-
-/// The eigen-decomposition of `scale · a`, given its eigenvector `v` and a basis `u, w` of the
-/// plane orthogonal to it: one Jacobi rotation in that plane. `None` if something is not finite.
-fn diagonalise(
-    a: &[[f64; 3]; 3],
-    scale: f64,
-    v: [f64; 3],
-    u: [f64; 3],
-    w: [f64; 3],
-) -> Option<([f64; 3], [[f64; 3]; 3])> {
+    let w = cross(v, u);
     let times = |x: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| dot(a[i], x)) };
     let (au, aw) = (times(u), times(w));
     let (uu, uw, ww) = (dot(u, au), dot(u, aw), dot(w, aw));

@@ -89,3 +89,37 @@ fn a_half_zip_solved_exr_is_read_by_exrheader_and_oiiotool() {
     let theirs: f64 = avg_line.split_whitespace().nth(2).unwrap().parse().unwrap();
     assert!((theirs - mean).abs() < 1e-5, "oiiotool mean {theirs} vs ours {mean}");
 }
+
+/// The solved EXR's PIZ blocks are made by our own coder (`core/src/io/piz.rs`): OpenEXR's
+/// decoder (through `oiiotool`) reads them as exactly the samples of the same solve written
+/// uncompressed, in float and in half, on a noisy capture (incompressible mantissas) whose
+/// height leaves a partial last block.
+#[test]
+fn openexr_decodes_our_piz_blocks_to_the_uncompressed_samples() {
+    let dir = temp();
+    let scene = render(&SceneSpec::two_fixtures(67, 45, 4));
+    let manifest = write_capture(dir.path(), &scene, &swap_pair(), &CaptureOptions { ambient: false, noise: 0.01 });
+    for pixel in ["float", "half"] {
+        let written = |compression: &str| {
+            let out = dir.path().join(format!("{pixel}.{compression}.exr"));
+            let args: [&std::ffi::OsStr; 8] = [
+                "solve".as_ref(),
+                manifest.as_os_str(),
+                "-o".as_ref(),
+                out.as_os_str(),
+                "--pixel-type".as_ref(),
+                pixel.as_ref(),
+                "--compression".as_ref(),
+                compression.as_ref(),
+            ];
+            succeeds(&symlight(args));
+            out
+        };
+        let (piz, none) = (written("piz"), written("none"));
+        assert!(tool("exrheader", &[piz.as_os_str()]).contains("compression (type compression): piz"));
+        let diff =
+            tool("oiiotool", &["--fail".as_ref(), "0".as_ref(), "--diff".as_ref(), piz.as_os_str(), none.as_os_str()]);
+        assert!(diff.contains("PASS") && !diff.contains("Mean error"), "{pixel}: OpenEXR read other samples:\n{diff}");
+        assert!(std::fs::metadata(&piz).unwrap().len() < std::fs::metadata(&none).unwrap().len());
+    }
+}

@@ -20,9 +20,11 @@ use half::slice::HalfFloatSliceExt;
 use rayon::prelude::*;
 
 mod encoding;
+mod huffman;
 mod limits;
 #[cfg(feature = "oiio")]
 pub mod oiio;
+mod piz;
 
 pub use encoding::{Compression, PixelType, SolvedFile};
 pub use limits::{limits, set_max_pixels, Limits};
@@ -469,6 +471,11 @@ fn write_channels(
     sink.put(path, &mut |out| {
         let headers: exr::meta::Headers = x::SmallVec::from_elem(header.clone(), 1);
         exr::block::write(&mut *out, headers, true, |meta, writer| {
+            if compression == Compression::Piz {
+                return piz::write_blocks(&meta, writer, &channels, width, &|block| {
+                    block_bytes(&channels, width, block)
+                });
+            }
             let blocks = meta.collect_ordered_block_data(|block| block_bytes(&channels, width, block));
             writer.on_progress(|_| ()).compress_all_blocks_parallel(&meta, blocks)
         })

@@ -1,0 +1,301 @@
+//! The Huffman coder of OpenEXR's PIZ compression (`hufCompress` in OpenEXR's `ImfHuf.cpp`), the
+//! same stream the `exr` crate and OpenEXR write and read, built for speed: code lengths from
+//! one sort and the two-queue construction instead of a binary heap and linked lists walked at
+//! every merge, and bits gathered 32 at a time instead of written to a cursor byte by byte. The
+//! `exr` crate's coder was the largest single cost of an ingest (a fifth of its CPU time).
+//!
+//! The stream: five little-endian `u32`s (the smallest and largest symbol coded, the packed
+//! table's length in bytes, the data's length in bits, 0), the table of code lengths (6 bits
+//! each, runs of unused symbols shortened), then the codes, most significant bit first. A run
+//! of up to 255 repeats of a symbol may be coded as the symbol, a pseudo-symbol one past the
+//! largest, and the run's length in 8 bits.
+
+/// Symbols are 16-bit, plus the run pseudo-symbol.
+const TABLE_SIZE: usize = (1 << 16) + 1;
+/// The longest code OpenEXR's table can describe (lengths 59–63 mark runs of unused symbols).
+const LONGEST_CODE: u8 = 58;
+const SHORT_ZEROCODE_RUN: u64 = 59;
+const LONG_ZEROCODE_RUN: u64 = 63;
+const SHORTEST_LONG_RUN: u64 = 2 + LONG_ZEROCODE_RUN - SHORT_ZEROCODE_RUN;
+const LONGEST_LONG_RUN: u64 = 255 + SHORTEST_LONG_RUN;
+
+/// `data` Huffman-coded (empty for no data), or `None` if a code would be longer than OpenEXR
+/// allows (not seen in practice: it needs a block of about 2⁴⁰ symbols).
+pub(super) fn compress(data: &[u16]) -> Option<Vec<u8>> {
+    if data.is_empty() {
+        return Some(Vec::new());
+    }
+    let mut frequencies = vec![0u32; TABLE_SIZE];
+    for &v in data {
+        frequencies[usize::from(v)] += 1;
+    }
+    let first = frequencies.iter().position(|f| *f > 0)?;
+    let last = frequencies.iter().rposition(|f| *f > 0)?;
+    // The run pseudo-symbol, one past the largest, is always in the table.
+    let run_symbol = last + 1;
+    frequencies[run_symbol] = 1;
+    let lengths = code_lengths(&frequencies[first..=run_symbol])?;
+    let mut codes = vec![0u64; TABLE_SIZE];
+    codes[first..=run_symbol].copy_from_slice(&canonical_codes(&lengths));
+
+    let mut out = Vec::with_capacity(data.len());
+    out.resize(20, 0);
+    let mut table = Bits::new(out);
+    pack_table(&codes, first, run_symbol, &mut table);
+    let (out, _) = table.finish();
+    let table_length = out.len() - 20;
+    let mut bits = Bits::new(out);
+    encode(&codes, data, run_symbol, &mut bits);
+    let (mut out, bit_count) = bits.finish();
+    let data_bits = bit_count - 8 * (20 + table_length) as u64;
+    let header = [first as u32, run_symbol as u32, table_length as u32, u32::try_from(data_bits).ok()?, 0];
+    for (k, word) in header.iter().enumerate() {
+        out[4 * k..4 * k + 4].copy_from_slice(&word.to_le_bytes());
+    }
+    Some(out)
+}
+
+/// The Huffman code lengths of symbols with these `frequencies` (0 for an unused one), `None`
+/// past [`LONGEST_CODE`]. Leaves sorted by frequency, merged smallest first from two queues
+/// (leaves, and the merged nodes, which are made in order of weight), each node's depth its
+/// parent's plus one.
+fn code_lengths(frequencies: &[u32]) -> Option<Vec<u8>> {
+    let mut leaves: Vec<(u32, u32)> =
+        frequencies.iter().enumerate().filter(|(_, f)| **f > 0).map(|(s, f)| (*f, s as u32)).collect();
+    leaves.sort_unstable();
+    let mut lengths = vec![0u8; frequencies.len()];
+    let n = leaves.len();
+    if n == 1 {
+        lengths[leaves[0].1 as usize] = 1;
+        return Some(lengths);
+    }
+    // Nodes 0..n are the leaves, n.. the merged ones in the order they are made.
+    let mut weight: Vec<u64> = leaves.iter().map(|(f, _)| u64::from(*f)).collect();
+    weight.reserve(n - 1);
+    let mut parent = vec![0u32; 2 * n - 1];
+    let (mut next_leaf, mut next_node) = (0usize, n);
+    let mut smallest = |weight: &Vec<u64>| {
+        let take_leaf = next_leaf < n && (next_node >= weight.len() || weight[next_leaf] <= weight[next_node]);
+        let node = if take_leaf { &mut next_leaf } else { &mut next_node };
+        *node += 1;
+        *node - 1
+    };
+    for made in n..2 * n - 1 {
+        let (a, b) = (smallest(&weight), smallest(&weight));
+        weight.push(weight[a] + weight[b]);
+        parent[a] = made as u32;
+        parent[b] = made as u32;
+    }
+    let mut depth = vec![0u8; 2 * n - 1];
+    for node in (0..2 * n - 2).rev() {
+        depth[node] = depth[parent[node] as usize].checked_add(1)?;
+    }
+    if depth[..n].iter().any(|d| *d > LONGEST_CODE) {
+        return None;
+    }
+    for (leaf, (_, symbol)) in leaves.iter().enumerate() {
+        lengths[*symbol as usize] = depth[leaf];
+    }
+    Some(lengths)
+}
+
+/// Canonical codes for these lengths as OpenEXR assigns them (`hufCanonicalCodeTable`): longer
+/// codes numerically first, codes of one length increasing with the symbol. Each entry is
+/// `code << 6 | length` (0 for an unused symbol).
+fn canonical_codes(lengths: &[u8]) -> Vec<u64> {
+    let mut count = [0u64; LONGEST_CODE as usize + 1];
+    for &l in lengths {
+        count[usize::from(l)] += 1;
+    }
+    let mut start = [0u64; LONGEST_CODE as usize + 1];
+    let mut code = 0u64;
+    for l in (1..=LONGEST_CODE as usize).rev() {
+        start[l] = code;
+        code = (code + count[l]) >> 1;
+    }
+    lengths
+        .iter()
+        .map(|&l| {
+            if l == 0 {
+                return 0;
+            }
+            let code = start[usize::from(l)];
+            start[usize::from(l)] += 1;
+            code << 6 | u64::from(l)
+        })
+        .collect()
+}
+
+/// Bits written most significant first, without a branch per code: they gather at the top of a
+/// word, which is stored whole after every code (8 bytes, of which the output then keeps the
+/// complete ones). A branch on "32 bits are due" was taken at random on noisy data, and each
+/// misprediction waited again for the next code's table lookup.
+struct Bits {
+    out: Vec<u8>,
+    /// Bytes of `out` complete; `pending`'s top `count` bits (`count` < 8) follow them.
+    complete: usize,
+    pending: u64,
+    count: u32,
+}
+
+impl Bits {
+    /// Bits appended to `out`.
+    fn new(out: Vec<u8>) -> Self {
+        Bits { complete: out.len(), out, pending: 0, count: 0 }
+    }
+
+    /// The low `length` bits of `bits` (any higher bits 0).
+    #[inline(always)]
+    fn put(&mut self, length: u32, bits: u64) {
+        if length > 56 {
+            return self.put_long(length, bits);
+        }
+        // `count` + `length` ≤ 63; a `length` of 0 comes only with `bits` 0, for which the
+        // wrapped shift is still 0.
+        self.pending |= bits.wrapping_shl(64 - self.count - length);
+        self.count += length;
+        if self.complete + 8 > self.out.len() {
+            self.out.resize(2 * self.out.len() + 64, 0);
+        }
+        self.out[self.complete..self.complete + 8].copy_from_slice(&self.pending.to_be_bytes());
+        let bytes = self.count >> 3;
+        self.complete += bytes as usize;
+        self.pending = self.pending.wrapping_shl(8 * bytes);
+        self.count &= 7;
+    }
+
+    #[cold]
+    fn put_long(&mut self, length: u32, bits: u64) {
+        self.put(length - 32, bits >> 32);
+        self.put(32, bits & 0xffff_ffff);
+    }
+
+    #[inline(always)]
+    fn code(&mut self, entry: u64) {
+        self.put((entry & 63) as u32, entry >> 6);
+    }
+
+    /// The bytes, the last one padded with zeros, and how many bits were written in all.
+    fn finish(mut self) -> (Vec<u8>, u64) {
+        let total = 8 * self.complete as u64 + u64::from(self.count);
+        self.put(0, 0);
+        self.out.truncate(self.complete + usize::from(self.count > 0));
+        (self.out, total)
+    }
+}
+
+/// The code lengths of symbols `first..=last`, 6 bits each, runs of unused symbols shortened
+/// (`hufPackEncTable`).
+fn pack_table(codes: &[u64], first: usize, last: usize, out: &mut Bits) {
+    let length = |s: usize| codes[s] & 63;
+    let mut symbol = first;
+    while symbol <= last {
+        let l = length(symbol);
+        if l == 0 {
+            let mut run = 1u64;
+            while symbol < last && run < LONGEST_LONG_RUN && length(symbol + 1) == 0 {
+                symbol += 1;
+                run += 1;
+            }
+            if run >= 2 {
+                if run >= SHORTEST_LONG_RUN {
+                    out.put(6, LONG_ZEROCODE_RUN);
+                    out.put(8, run - SHORTEST_LONG_RUN);
+                } else {
+                    out.put(6, SHORT_ZEROCODE_RUN + run - 2);
+                }
+                symbol += 1;
+                continue;
+            }
+        }
+        out.put(6, l);
+        symbol += 1;
+    }
+}
+
+/// The codes of `data`, runs of a symbol coded with the run pseudo-symbol where that is shorter
+/// (`hufEncode`, `sendCode`). The codes are looked up a chunk of symbols ahead of the bit
+/// writer: the table (half a megabyte) misses the cache on noisy data, and inline each lookup
+/// waited behind the writer; a chunk's lookups are independent loads the CPU overlaps.
+fn encode(codes: &[u64], data: &[u16], run_symbol: usize, out: &mut Bits) {
+    const CHUNK: usize = 256;
+    let run_code = codes[run_symbol];
+    let mut looked_up = [0u64; CHUNK];
+    let (mut symbol, mut code, mut repeats) = (data[0], codes[usize::from(data[0])], 0u64);
+    for chunk in data[1..].chunks(CHUNK) {
+        for (entry, value) in looked_up.iter_mut().zip(chunk) {
+            *entry = codes[usize::from(*value)];
+        }
+        for (&value, &entry) in chunk.iter().zip(&looked_up) {
+            if value == symbol && repeats < 255 {
+                repeats += 1;
+            } else {
+                send(code, repeats, run_code, out);
+                (symbol, code, repeats) = (value, entry, 0);
+            }
+        }
+    }
+    send(code, repeats, run_code, out);
+}
+
+/// `repeats + 1` times the symbol of `code`: as the symbol, the run code and the count where
+/// that is shorter.
+#[inline(always)]
+fn send(code: u64, repeats: u64, run_code: u64, out: &mut Bits) {
+    let length = code & 63;
+    if length + (run_code & 63) + 8 < length * repeats {
+        out.code(code);
+        out.code(run_code);
+        out.put(8, repeats);
+    } else {
+        for _ in 0..=repeats {
+            out.code(code);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// Kraft's equality: a complete prefix code's lengths sum `2^-l` to exactly 1.
+    #[test]
+    fn code_lengths_form_a_complete_prefix_code_of_least_total_length() {
+        let mut rng = Rng(3);
+        for symbols in [2usize, 3, 17, 1000, 40_000] {
+            let frequencies: Vec<u32> =
+                (0..symbols).map(|_| if rng.uniform() < 0.2 { 0 } else { 1 + (rng.uniform() * 1e4) as u32 }).collect();
+            let frequencies: Vec<u32> =
+                if frequencies.iter().filter(|f| **f > 0).count() < 2 { vec![1, 2] } else { frequencies };
+            let lengths = code_lengths(&frequencies).unwrap();
+            let kraft: f64 = lengths.iter().filter(|l| **l > 0).map(|l| 0.5f64.powi(i32::from(*l))).sum();
+            assert!((kraft - 1.0).abs() < 1e-12, "{symbols} symbols: Kraft sum {kraft}");
+            assert!(frequencies.iter().zip(&lengths).all(|(f, l)| (*f > 0) == (*l > 0)));
+            // Huffman's total length: the sum of every merged weight (an independent count).
+            let mut weights: Vec<u64> = frequencies.iter().filter(|f| **f > 0).map(|f| u64::from(*f)).collect();
+            let mut merged = 0u64;
+            while weights.len() > 1 {
+                weights.sort_unstable_by(|a, b| b.cmp(a));
+                let (a, b) = (weights.pop().unwrap(), weights.pop().unwrap());
+                merged += a + b;
+                weights.push(a + b);
+            }
+            let total: u64 = frequencies.iter().zip(&lengths).map(|(f, l)| u64::from(*f) * u64::from(*l)).sum();
+            assert_eq!(total, merged, "{symbols} symbols");
+        }
+    }
+
+    #[test]
+    fn canonical_codes_are_prefix_free() {
+        let lengths = code_lengths(&[5, 0, 9, 12, 13, 1, 16, 45, 0, 2]).unwrap();
+        let codes = canonical_codes(&lengths);
+        let used: Vec<(u64, u64)> = codes.iter().filter(|c| **c != 0).map(|c| (c >> 6, c & 63)).collect();
+        for (i, (a, la)) in used.iter().enumerate() {
+            for (b, lb) in used.iter().skip(i + 1) {
+                let shorter = (*la).min(*lb);
+                assert_ne!(a >> (la - shorter), b >> (lb - shorter), "one code is a prefix of another");
+            }
+        }
+    }
+}

@@ -3,6 +3,9 @@
 //! Every write goes to a temporary file in the destination folder, is synced, and is renamed
 //! into place only when complete: a failed or interrupted command leaves no partial output.
 //!
+//! PIZ blocks are compressed by our own coder (`io::piz`: the `exr` crate's was the largest single
+//! cost of an ingest); the file around them, and every other compression, is the `exr` crate's.
+//!
 //! The solved EXR (one scanline part, PIZ unless asked otherwise) holds `beta.<fixture>` per
 //! fixture, `reflectance.R/G/B`, `ambient.R/G/B` when the capture had a dark frame, float unless
 //! asked for half ([`SolvedFile`]), and header

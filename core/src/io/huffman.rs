@@ -19,12 +19,14 @@ const LONG_ZEROCODE_RUN: u64 = 63;
 const SHORTEST_LONG_RUN: u64 = 2 + LONG_ZEROCODE_RUN - SHORT_ZEROCODE_RUN;
 const LONGEST_LONG_RUN: u64 = 255 + SHORTEST_LONG_RUN;
 
-/// `data` Huffman-coded (empty for no data), or `None` if a code would be longer than OpenEXR
-/// allows (not seen in practice: it needs a block of about 2⁴⁰ symbols).
+/// `data` Huffman-coded (empty for no data), or `None` past 2³² symbols or if a code would be
+/// longer than OpenEXR allows (neither seen in practice).
 pub(super) fn compress(data: &[u16]) -> Option<Vec<u8>> {
     if data.is_empty() {
         return Some(Vec::new());
     }
+    // Frequencies are counted in `u32` (a block holds a few million words).
+    u32::try_from(data.len()).ok()?;
     let mut frequencies = vec![0u32; TABLE_SIZE];
     for &v in data {
         frequencies[usize::from(v)] += 1;

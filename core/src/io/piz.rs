@@ -54,7 +54,8 @@ pub(super) fn write_blocks<W: Write + Seek>(
             })
             .collect::<exr::error::Result<_>>()?;
         for ((index, block), bytes) in batch.iter().zip(compressed) {
-            let y_coordinate = i32::try_from(block.pixel_position.y()).expect("an image's height fits in i32");
+            let y_coordinate = i32::try_from(block.pixel_position.y())
+                .map_err(|_| exr::error::Error::Invalid("a block's row beyond i32".into()))?;
             let block = CompressedScanLineBlock { y_coordinate, compressed_pixels_le: bytes };
             writer.write_chunk(*index, Chunk { layer_index: 0, compressed_block: CompressedBlock::ScanLine(block) })?;
         }
@@ -65,6 +66,9 @@ pub(super) fn write_blocks<W: Write + Seek>(
 /// Rows `top..top + lines` of `channels` PIZ-compressed (`None` if the Huffman coder cannot
 /// code them; the caller stores the block uncompressed).
 fn compress(channels: &[(String, &[f32], PixelType)], width: usize, top: usize, lines: usize) -> Option<Vec<u8>> {
+    if width == 0 || lines == 0 {
+        return None;
+    }
     // Per channel, its lines' 16-bit words in a row (a float is its low word, then its high).
     let words_per_sample = |pixel: &PixelType| pixel.bytes() / 2;
     let total: usize = channels.iter().map(|(_, _, pixel)| words_per_sample(pixel) * width * lines).sum();

@@ -452,6 +452,36 @@ fn write_channels(
     // no image-sized copy of them is made (at 8K that copy was 2 GB).
     let mut channels = channels;
     channels.sort_by(|a, b| a.0.cmp(&b.0));
+    let mut layer_attributes = x::LayerAttributes::default();
+    for (name, value) in attributes {
+        layer_attributes.other.insert(text(name), x::AttributeValue::Text(text(value)));
+    }
+    let mut image_attributes = x::ImageAttributes::with_size((width, height));
+    image_attributes.chromaticities = tag.chromaticities.as_ref().map(exr_chromaticities);
+    let header = scan_line_header(&channels, width, height, compression)
+        .with_attributes(layer_attributes)
+        .with_shared_attributes(image_attributes);
+    sink.put(path, &mut |out| {
+        let headers: exr::meta::Headers = x::SmallVec::from_elem(header.clone(), 1);
+        exr::block::write(&mut *out, headers, true, |meta, writer| {
+            if compression == Compression::Piz {
+                return piz::write_blocks(&meta, writer, &channels, width);
+            }
+            let blocks = meta.collect_ordered_block_data(|block| block_bytes(&channels, width, block));
+            writer.on_progress(|_| ()).compress_all_blocks_parallel(&meta, blocks)
+        })
+        .map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
+        out.flush().map_err(|e| Error::io(path, e))
+    })
+}
+
+/// The header of a one-part scan-line file of `channels` (sorted by name), without attributes.
+fn scan_line_header(
+    channels: &[(String, &[f32], PixelType)],
+    width: usize,
+    height: usize,
+    compression: Compression,
+) -> exr::meta::header::Header {
     let descriptions = channels.iter().map(|(name, _, pixel)| {
         let name = text(name);
         let sample = match pixel {
@@ -461,30 +491,11 @@ fn write_channels(
         let linear = x::ChannelDescription::guess_quantization_linearity(&name);
         x::ChannelDescription::new(name, sample, linear)
     });
-    let mut layer_attributes = x::LayerAttributes::default();
-    for (name, value) in attributes {
-        layer_attributes.other.insert(text(name), x::AttributeValue::Text(text(value)));
-    }
-    let mut image_attributes = x::ImageAttributes::with_size((width, height));
-    image_attributes.chromaticities = tag.chromaticities.as_ref().map(exr_chromaticities);
-    let header = exr::meta::header::Header::new(x::Text::default(), (width, height), descriptions.collect())
-        .with_encoding(compression.exr(), exr::meta::BlockDescription::ScanLines, x::LineOrder::Increasing)
-        .with_attributes(layer_attributes)
-        .with_shared_attributes(image_attributes);
-    sink.put(path, &mut |out| {
-        let headers: exr::meta::Headers = x::SmallVec::from_elem(header.clone(), 1);
-        exr::block::write(&mut *out, headers, true, |meta, writer| {
-            if compression == Compression::Piz {
-                return piz::write_blocks(&meta, writer, &channels, width, &|block| {
-                    block_bytes(&channels, width, block)
-                });
-            }
-            let blocks = meta.collect_ordered_block_data(|block| block_bytes(&channels, width, block));
-            writer.on_progress(|_| ()).compress_all_blocks_parallel(&meta, blocks)
-        })
-        .map_err(|e| Error::image(path, format!("could not write EXR: {e}")))?;
-        out.flush().map_err(|e| Error::io(path, e))
-    })
+    exr::meta::header::Header::new(x::Text::default(), (width, height), descriptions.collect()).with_encoding(
+        compression.exr(),
+        exr::meta::BlockDescription::ScanLines,
+        x::LineOrder::Increasing,
+    )
 }
 
 /// The uncompressed bytes of a block of scan lines: per line, each channel's samples of it

@@ -21,15 +21,13 @@ use super::huffman;
 const BLOCKS_PER_THREAD: usize = 4;
 
 /// Write every block of the single-part scan-line file described by `meta`, PIZ-compressed, from
-/// `channels` (in the header's order) of `width` pixels a row. `raw` gives a block's bytes
-/// uncompressed (native-endian, as the `exr` crate takes them), stored as they are where PIZ does
-/// not make a block smaller.
+/// `channels` (in the header's order) of `width` pixels a row; a block PIZ does not make smaller
+/// is stored uncompressed, as OpenEXR does.
 pub(super) fn write_blocks<W: Write + Seek>(
     meta: &MetaData,
     writer: &mut exr::block::writer::ChunkWriter<W>,
     channels: &[(String, &[f32], PixelType)],
     width: usize,
-    raw: &(dyn Fn(BlockIndex) -> Vec<u8> + Sync),
 ) -> exr::error::UnitResult {
     let header = &meta.headers[0];
     let blocks: Vec<(usize, BlockIndex)> = exr::block::enumerate_ordered_header_block_indices(&meta.headers).collect();
@@ -37,7 +35,7 @@ pub(super) fn write_blocks<W: Write + Seek>(
         let compressed: Vec<Vec<u8>> = batch
             .par_iter()
             .map(|(_, block)| {
-                let uncompressed_size = block.pixel_size.area() * channels.iter().map(|c| c.2.bytes()).sum::<usize>();
+                let uncompressed_size = block.pixel_size.area() * header.channels.bytes_per_pixel;
                 let (top, lines) = (block.pixel_position.y(), block.pixel_size.height());
                 match compress(channels, width, top, lines).filter(|c| c.len() < uncompressed_size) {
                     Some(bytes) => Ok(bytes),
@@ -46,7 +44,7 @@ pub(super) fn write_blocks<W: Write + Seek>(
                             exr::meta::attribute::IntegerBounds::new(block.pixel_position.to_i32(), block.pixel_size);
                         exr::compression::Compression::Uncompressed.compress_image_section_to_le(
                             header,
-                            raw(*block),
+                            super::block_bytes(channels, width, *block),
                             bounds,
                         )
                     }
@@ -228,33 +226,15 @@ mod tests {
     use crate::rng::Rng;
     use exr::prelude as x;
 
-    /// A header for `channels` (sorted by name) of `width × height`, PIZ.
-    fn header(channels: &[(String, &[f32], PixelType)], width: usize, height: usize) -> exr::meta::header::Header {
-        let descriptions = channels.iter().map(|(name, _, pixel)| {
-            let sample = if *pixel == PixelType::Float { x::SampleType::F32 } else { x::SampleType::F16 };
-            x::ChannelDescription::new(x::Text::from(name.as_str()), sample, true)
-        });
-        exr::meta::header::Header::new(x::Text::default(), (width, height), descriptions.collect()).with_encoding(
-            x::Compression::PIZ,
-            exr::meta::BlockDescription::ScanLines,
-            x::LineOrder::Increasing,
-        )
-    }
-
-    /// The block's bytes as the file stores them uncompressed: per line, each channel's row.
-    fn raw(channels: &[(String, &[f32], PixelType)], width: usize, top: usize, lines: usize) -> Vec<u8> {
-        let mut bytes = Vec::new();
-        for y in top..top + lines {
-            for (_, plane, pixel) in channels {
-                for v in &plane[y * width..(y + 1) * width] {
-                    match pixel {
-                        PixelType::Float => bytes.extend(v.to_le_bytes()),
-                        PixelType::Half => bytes.extend(half::f16::from_f32(*v).to_le_bytes()),
-                    }
-                }
-            }
-        }
-        bytes
+    /// The block of rows `0..lines` uncompressed, as the `exr` crate takes it.
+    fn raw(channels: &[(String, &[f32], PixelType)], width: usize, lines: usize) -> Vec<u8> {
+        let block = BlockIndex {
+            layer: 0,
+            level: exr::math::Vec2(0, 0),
+            pixel_position: exr::math::Vec2(0, 0),
+            pixel_size: exr::math::Vec2(width, lines),
+        };
+        super::super::block_bytes(channels, width, block)
     }
 
     /// Blocks of textures, noise, flat areas, a half channel and odd sizes, compressed by us,
@@ -270,7 +250,7 @@ mod tests {
             let flat = vec![0.25f32; n];
             let zeros = vec![0.0f32; n];
             let small: Vec<f32> = (0..n).map(|p| (p % 5) as f32 * 1e-3).collect();
-            let mut channels = [
+            let channels = [
                 ("a".to_string(), noise.as_slice(), PixelType::Float),
                 ("b".to_string(), texture.as_slice(), PixelType::Half),
                 ("c".to_string(), flat.as_slice(), PixelType::Float),
@@ -279,9 +259,9 @@ mod tests {
                 ("f".to_string(), texture.as_slice(), PixelType::Float),
             ];
             for subset in [0..6, 2..4, 3..4, 4..5] {
-                let channels = &mut channels[subset];
-                let header = header(channels, width, lines);
-                let expected = raw(channels, width, 0, lines);
+                let channels = &channels[subset];
+                let header = super::super::scan_line_header(channels, width, lines, super::super::Compression::Piz);
+                let expected = raw(channels, width, lines);
                 let ours = compress(channels, width, 0, lines).expect("coded");
                 let bounds = x::IntegerBounds::new((0, 0), (width, lines));
                 let theirs =

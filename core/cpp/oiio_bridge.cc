@@ -73,18 +73,38 @@ std::string channel_names(const OIIO::ImageSpec &spec) {
     return names;
 }
 
-// Read channels [begin, end) of `subimage` as float into `pixels`, or throw OIIO's reason.
-void read_or_throw(OIIO::ImageInput &input, int subimage, int begin, int end, float *pixels) {
-    if (!input.read_image(subimage, 0, begin, end, OIIO::TypeDesc::FLOAT, pixels)) {
-        std::string why = input.geterror();
+}  // namespace
+
+OiioFrame::OiioFrame(std::unique_ptr<OIIO::ImageInput> input, int subimage, std::vector<int> picked)
+    : input_(std::move(input)), subimage_(subimage), picked_(std::move(picked)), spec_(input_->spec()) {}
+
+size_t OiioFrame::width() const { return static_cast<size_t>(spec_.width); }
+size_t OiioFrame::height() const { return static_cast<size_t>(spec_.height); }
+rust::String OiioFrame::format() const { return rust::String(spec_.format.c_str()); }
+rust::String OiioFrame::colorspace() const { return rust::String(spec_.get_string_attribute("oiio:ColorSpace")); }
+
+void OiioFrame::decode() {
+    begin_ = *std::min_element(picked_.begin(), picked_.end());
+    end_ = *std::max_element(picked_.begin(), picked_.end()) + 1;
+    decoded_.resize(width() * height() * static_cast<size_t>(end_ - begin_));
+    if (!input_->read_image(subimage_, 0, begin_, end_, OIIO::TypeDesc::FLOAT, decoded_.data())) {
+        std::string why = input_->geterror();
         throw std::runtime_error(why.empty() ? "could not read the pixels" : why);
     }
 }
 
-}  // namespace
+void OiioFrame::copy_plane(size_t index, rust::Slice<float> plane) const {
+    const size_t pixels = width() * height(), span = static_cast<size_t>(end_ - begin_);
+    if (index >= picked_.size() || plane.size() != pixels || decoded_.size() != pixels * span) {
+        throw std::runtime_error("no such decoded plane");
+    }
+    const float *in = decoded_.data() + (picked_[index] - begin_);
+    float *out = plane.data();
+    for (size_t p = 0; p < pixels; ++p) out[p] = in[p * span];
+}
 
-OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str, size_t max_pixels, size_t max_channels,
-                        size_t max_bytes) {
+std::unique_ptr<OiioFrame> oiio_open_rgb(rust::Str path_str, rust::Str layer_str, size_t max_pixels,
+                                         size_t max_channels, size_t max_bytes) {
     const std::string path = str(path_str), layer = str(layer_str);
     auto input = OIIO::ImageInput::open(path);
     if (!input) throw std::runtime_error(OIIO::geterror());
@@ -107,31 +127,18 @@ OiioImage oiio_read_rgb(rust::Str path_str, rust::Str layer_str, size_t max_pixe
                                                      "): a capture frame must be colour"
                                                : "has no layer or part \"" + layer + "\" with R, G, B (channels: " + have + ")");
     }
-    const OIIO::ImageSpec spec = input->spec();
-    check_size(spec, max_pixels, max_channels, max_bytes);
-    std::vector<float> all(static_cast<size_t>(spec.width) * spec.height * spec.nchannels);
-    read_or_throw(*input, subimage, 0, spec.nchannels, all.data());
-    OiioImage out;
-    out.width = spec.width;
-    out.height = spec.height;
-    out.format = rust::String(spec.format.c_str());
-    out.colorspace = rust::String(spec.get_string_attribute("oiio:ColorSpace"));
-    const size_t pixels = static_cast<size_t>(spec.width) * spec.height;
-    out.rgb.reserve(pixels * 3);
-    for (size_t p = 0; p < pixels; ++p) {
-        for (int i = 0; i < 3; ++i) out.rgb.push_back(all[p * spec.nchannels + rgb[i]]);
-    }
-    return out;
+    check_size(input->spec(), max_pixels, max_channels, max_bytes);
+    return std::make_unique<OiioFrame>(std::move(input), subimage, std::vector<int>{rgb[0], rgb[1], rgb[2]});
 }
 
 // One channel of the first subimage: the one named `channel` (any case), else a grey image's
 // only channel (or its Y), so a one-channel mask painted anywhere reads as it looks.
-OiioImage oiio_read_channel(rust::Str path_str, rust::Str channel_str, size_t max_pixels, size_t max_channels,
-                            size_t max_bytes) {
+std::unique_ptr<OiioFrame> oiio_open_channel(rust::Str path_str, rust::Str channel_str, size_t max_pixels,
+                                             size_t max_channels, size_t max_bytes) {
     const std::string path = str(path_str), channel = str(channel_str);
     auto input = OIIO::ImageInput::open(path);
     if (!input) throw std::runtime_error(OIIO::geterror());
-    const OIIO::ImageSpec spec = input->spec();
+    const OIIO::ImageSpec &spec = input->spec();
     check_size(spec, max_pixels, max_channels, max_bytes);
     int index = -1;
     for (int c = 0; c < spec.nchannels; ++c) {
@@ -141,16 +148,7 @@ OiioImage oiio_read_channel(rust::Str path_str, rust::Str channel_str, size_t ma
         if (spec.nchannels == 1 || OIIO::Strutil::iequals(spec.channelnames[c], "Y")) index = c;
     }
     if (index < 0) throw std::runtime_error("has no channel " + channel + " (it has " + channel_names(spec) + ")");
-    OiioImage out;
-    out.width = spec.width;
-    out.height = spec.height;
-    out.format = rust::String(spec.format.c_str());
-    out.colorspace = rust::String(spec.get_string_attribute("oiio:ColorSpace"));
-    std::vector<float> plane(static_cast<size_t>(spec.width) * spec.height);
-    read_or_throw(*input, 0, index, index + 1, plane.data());
-    out.rgb.reserve(plane.size());
-    for (float v : plane) out.rgb.push_back(v);
-    return out;
+    return std::make_unique<OiioFrame>(std::move(input), 0, std::vector<int>{index});
 }
 
 rust::String oiio_version() { return rust::String(OIIO_VERSION_STRING); }

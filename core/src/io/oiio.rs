@@ -9,37 +9,41 @@ use crate::{Error, Image, Result};
 #[allow(unsafe_code)]
 #[cxx::bridge(namespace = "symlight")]
 mod ffi {
-    /// One image as read: interleaved float RGB plus what the file says about itself.
-    struct OiioImage {
-        width: usize,
-        height: usize,
-        rgb: Vec<f32>,
-        /// The file's sample type ("uint8", "uint16", "half", "float", ...).
-        format: String,
-        /// The file's `oiio:ColorSpace` metadata, if any.
-        colorspace: String,
-    }
-
     unsafe extern "C++" {
         include!("symlight-core/cpp/oiio_bridge.h");
 
-        /// Refuses (before allocating) an image over `max_pixels` pixels, `max_channels`
-        /// channels or `max_bytes` decoded float bytes.
-        fn oiio_read_rgb(
+        /// An opened image and the channels picked from it: its size and tags first, then its
+        /// pixels decoded into planes this side allocates (no copy through a C++ vector).
+        type OiioFrame;
+
+        /// The R, G, B of `layer` (or of the unnamed layer). Refuses (before allocating) an
+        /// image over `max_pixels` pixels, `max_channels` channels or `max_bytes` decoded
+        /// float bytes.
+        fn oiio_open_rgb(
             path: &str,
             layer: &str,
             max_pixels: usize,
             max_channels: usize,
             max_bytes: usize,
-        ) -> Result<OiioImage>;
-        /// One channel (by name, or a grey image's only one) in `rgb`, same limits.
-        fn oiio_read_channel(
+        ) -> Result<UniquePtr<OiioFrame>>;
+        /// One channel (by name, or a grey image's only one), same limits.
+        fn oiio_open_channel(
             path: &str,
             channel: &str,
             max_pixels: usize,
             max_channels: usize,
             max_bytes: usize,
-        ) -> Result<OiioImage>;
+        ) -> Result<UniquePtr<OiioFrame>>;
+        fn width(self: &OiioFrame) -> usize;
+        fn height(self: &OiioFrame) -> usize;
+        /// The file's sample type ("uint8", "uint16", "half", "float", ...).
+        fn format(self: &OiioFrame) -> String;
+        /// The file's `oiio:ColorSpace` metadata, if any.
+        fn colorspace(self: &OiioFrame) -> String;
+        /// Decode the picked channels (kept inside, as float).
+        fn decode(self: Pin<&mut OiioFrame>) -> Result<()>;
+        /// Picked channel `index` of the decoded pixels into `plane` (width × height).
+        fn copy_plane(self: &OiioFrame, index: usize, plane: &mut [f32]) -> Result<()>;
         fn oiio_version() -> String;
     }
 }
@@ -64,20 +68,11 @@ pub fn version() -> String {
 pub fn read_rgb(path: &Path, layer: &str) -> Result<Decoded> {
     let text = path.to_str().ok_or_else(|| Error::image(path, "path is not UTF-8"))?;
     let limits = super::limits();
-    let read = ffi::oiio_read_rgb(text, layer, limits.max_pixels, limits.max_channels, limits.max_bytes)
+    let frame = ffi::oiio_open_rgb(text, layer, limits.max_pixels, limits.max_channels, limits.max_bytes)
         .map_err(|e| Error::image(path, format!("not a readable image: {e}")))?;
-    let pixels = read.width * read.height;
-    let mut channels: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(pixels)).collect();
-    for rgb in read.rgb.chunks_exact(3) {
-        for (plane, v) in channels.iter_mut().zip(rgb) {
-            plane.push(*v);
-        }
-    }
-    Ok(Decoded {
-        image: Image { width: read.width, height: read.height, channels },
-        format: read.format,
-        colorspace: read.colorspace,
-    })
+    let (format, colorspace) = (frame.format(), frame.colorspace());
+    let image = decode(path, frame, 3, "not a readable image")?;
+    Ok(Decoded { image, format, colorspace })
 }
 
 /// Read one channel of `path` (`channel` by name, any case, or a grey image's only channel) as
@@ -85,7 +80,21 @@ pub fn read_rgb(path: &Path, layer: &str) -> Result<Decoded> {
 pub fn read_channel(path: &Path, channel: &str) -> Result<Image> {
     let text = path.to_str().ok_or_else(|| Error::image(path, "path is not UTF-8"))?;
     let limits = super::limits();
-    let read = ffi::oiio_read_channel(text, channel, limits.max_pixels, limits.max_channels, limits.max_bytes)
+    let frame = ffi::oiio_open_channel(text, channel, limits.max_pixels, limits.max_channels, limits.max_bytes)
         .map_err(|e| Error::image(path, format!("not a readable mask: {e}")))?;
-    Ok(Image { width: read.width, height: read.height, channels: vec![read.rgb] })
+    decode(path, frame, 1, "not a readable mask")
+}
+
+/// Decode `frame`'s `planes` picked channels into an image.
+fn decode(path: &Path, mut frame: cxx::UniquePtr<ffi::OiioFrame>, planes: usize, what: &str) -> Result<Image> {
+    let (width, height) = (frame.width(), frame.height());
+    let fail = |e: cxx::Exception| Error::image(path, format!("{what}: {e}"));
+    frame.pin_mut().decode().map_err(fail)?;
+    let channels = (0..planes)
+        .map(|k| {
+            let mut plane = vec![0.0f32; width * height];
+            frame.copy_plane(k, &mut plane).map(|()| plane).map_err(fail)
+        })
+        .collect::<Result<_>>()?;
+    Ok(Image { width, height, channels })
 }

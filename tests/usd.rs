@@ -82,6 +82,15 @@ fn ingest_writes_a_rig_pixar_usd_validates_with_and_without_the_schema() {
     ] {
         assert!(folder.join(file).is_file(), "{file} missing");
     }
+    // β's preview: a grey PNG of the first fixture's β, as the solved file holds it.
+    let beta = &symlight_core::io::read_solved(&folder.join("test_shot.exr")).unwrap().beta.channels[0];
+    let png = fs::File::open(folder.join("test_shot.beta.png")).unwrap();
+    let mut reader = png::Decoder::new(std::io::BufReader::new(png)).read_info().unwrap();
+    let mut grey = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut grey).unwrap();
+    assert_eq!((info.color_type, info.width as usize * info.height as usize), (png::ColorType::Grayscale, beta.len()));
+    let expected: Vec<u8> = beta.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8).collect();
+    assert!(grey[..info.buffer_size()] == expected[..], "the β preview is not β");
     let rig = folder.join("test_shot.usda");
     for schema in [false, true] {
         let report = check_rig(&rig, schema);

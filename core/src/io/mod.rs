@@ -762,9 +762,12 @@ pub fn write_png(path: &Path, display: &Image) -> Result<()> {
 fn png_into(sink: &mut dyn Sink, path: &Path, display: &Image) -> Result<()> {
     let image = display;
     let pixels = image.pixel_count();
-    let mut bytes = Vec::with_capacity(pixels * 3);
+    // A one-channel image is written as a grey PNG (a third of the bytes to deflate).
+    let (planes, colour) =
+        if image.channels.len() == 1 { (1, png::ColorType::Grayscale) } else { (3, png::ColorType::Rgb) };
+    let mut bytes = Vec::with_capacity(pixels * planes);
     for p in 0..pixels {
-        for plane in image.channels.iter().cycle().take(3) {
+        for plane in image.channels.iter().cycle().take(planes) {
             let v = plane[p];
             let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
             bytes.push((v * 255.0 + 0.5) as u8);
@@ -773,7 +776,7 @@ fn png_into(sink: &mut dyn Sink, path: &Path, display: &Image) -> Result<()> {
     sink.put(path, &mut |out| {
         let fail = |e: png::EncodingError| Error::image(path, format!("could not write PNG: {e}"));
         let mut encoder = png::Encoder::new(out, image.width as u32, image.height as u32);
-        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_color(colour);
         encoder.set_depth(png::BitDepth::Eight);
         encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
         let mut writer = encoder.write_header().map_err(fail)?;

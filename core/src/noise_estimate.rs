@@ -255,7 +255,7 @@ fn measure_at(view: &View, samples: &[usize], lit: f32) -> Measured {
                     }
                 }
             }
-            points.sort_by(|a, b| a[0].total_cmp(&b[0]));
+            points.sort_unstable_by(|a, b| a[0].total_cmp(&b[0]));
             if points.len() >= BANDS * MIN_BAND {
                 for band in points.chunks(points.len() / BANDS).filter(|band| band.len() >= MIN_BAND) {
                     if let Some([d, r, h]) = medians(band) {
@@ -298,12 +298,15 @@ fn mean_level(view: &View, samples: &[usize]) -> f32 {
 /// frame's scale), re-solved by the β model.
 fn perturbed(view: &View, samples: &[usize], seed: u64, variance: &dyn Fn(f32) -> f32) -> Perturbed {
     let mut rng = Rng(seed);
+    let mut normal = vec![0.0f32; samples.len()];
     let mut jitter = |planes: &[&[f32]], scale: &dyn Fn(usize) -> f32| -> Vec<Vec<f32>> {
         let planes = planes.iter().enumerate();
         planes
             .map(|(j, plane)| {
                 let scale = scale(j / 3);
-                samples.iter().map(|&p| plane[p] + (scale * variance(plane[p])).sqrt() * rng.gaussian()).collect()
+                rng.fill_gaussian(&mut normal);
+                let noisy = samples.iter().zip(&normal);
+                noisy.map(|(&p, &z)| plane[p] + (scale * variance(plane[p])).sqrt() * z).collect()
             })
             .collect()
     };

@@ -200,7 +200,8 @@ fn centred_products(
             Some(pilot) => rgb(pilot, p),
             None => rgb(noisy, p),
         };
-        std::array::from_fn(|c| s[c] - signal_sum(c, p) / count)
+        let inverse = 1.0 / count;
+        std::array::from_fn(|c| s[c] - signal_sum(c, p) * inverse)
     };
     box_sums(
         &sampled(width, height, near, |p| {
@@ -219,8 +220,10 @@ fn window_at(moments: &Band<Vec<f64>>, products: &Band<Vec<f64>>, p: usize) -> O
     if count < 2.0 {
         return None;
     }
-    let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products.at(k, p) / count);
-    let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| moments.at(first + c, p) / count) };
+    // Twelve means of one count: one division (the filter is bound by its divisions).
+    let inverse = 1.0 / count;
+    let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products.at(k, p) * inverse);
+    let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| moments.at(first + c, p) * inverse) };
     let statistics =
         Statistics { mean: mean(1), noise: mean(4), covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]] };
     let mut values = statistics.mean.iter().chain(&statistics.noise).chain(statistics.covariance.iter().flatten());

@@ -83,22 +83,28 @@ size_t OiioFrame::height() const { return static_cast<size_t>(spec_.height); }
 rust::String OiioFrame::format() const { return rust::String(spec_.format.c_str()); }
 rust::String OiioFrame::colorspace() const { return rust::String(spec_.get_string_attribute("oiio:ColorSpace")); }
 
+int OiioFrame::first_channel() const { return *std::min_element(picked_.begin(), picked_.end()); }
+
+size_t OiioFrame::span() const {
+    return static_cast<size_t>(*std::max_element(picked_.begin(), picked_.end()) + 1 - first_channel());
+}
+
 void OiioFrame::decode() {
-    begin_ = *std::min_element(picked_.begin(), picked_.end());
-    end_ = *std::max_element(picked_.begin(), picked_.end()) + 1;
-    decoded_.resize(width() * height() * static_cast<size_t>(end_ - begin_));
-    if (!input_->read_image(subimage_, 0, begin_, end_, OIIO::TypeDesc::FLOAT, decoded_.data())) {
+    const int begin = first_channel(), end = begin + static_cast<int>(span());
+    decoded_.resize(width() * height() * span());
+    if (!input_->read_image(subimage_, 0, begin, end, OIIO::TypeDesc::FLOAT, decoded_.data())) {
         std::string why = input_->geterror();
         throw std::runtime_error(why.empty() ? "could not read the pixels" : why);
     }
 }
 
 void OiioFrame::copy_plane(size_t index, rust::Slice<float> plane) const {
-    const size_t pixels = width() * height(), span = static_cast<size_t>(end_ - begin_);
+    const size_t pixels = width() * height(), span = this->span();
+    // Images are never empty (check_size), so an undecoded frame fails the size test.
     if (index >= picked_.size() || plane.size() != pixels || decoded_.size() != pixels * span) {
         throw std::runtime_error("no such decoded plane");
     }
-    const float *in = decoded_.data() + (picked_[index] - begin_);
+    const float *in = decoded_.data() + (picked_[index] - first_channel());
     float *out = plane.data();
     for (size_t p = 0; p < pixels; ++p) out[p] = in[p * span];
 }

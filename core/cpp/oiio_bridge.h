@@ -26,11 +26,14 @@ class OiioFrame {
     void copy_plane(size_t index, rust::Slice<float> plane) const;
 
    private:
+    // The first of the channels decoded, and how many: the span that holds the picked ones.
+    int first_channel() const;
+    size_t span() const;
+
     std::unique_ptr<OIIO::ImageInput> input_;
     int subimage_;
     std::vector<int> picked_;
     OIIO::ImageSpec spec_;
-    int begin_ = 0, end_ = 0;
     std::vector<float> decoded_;
 };
 

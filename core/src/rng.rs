@@ -49,7 +49,7 @@ impl Rng {
                 *r = ((bits >> 40) as i32 + 1) as f32 * UNIT;
                 *t = ((bits >> 16) as i32 & 0xff_ffff) as f32 * UNIT;
             }
-            for (r, t) in radius.iter_mut().zip(&mut turn) {
+            for (r, t) in radius.iter_mut().zip(&mut turn).take(pairs) {
                 let (s, c) = sin_cos_turns(*t);
                 let length = (-2.0 * ln_unit(*r)).sqrt();
                 (*r, *t) = (length * c, length * s);

@@ -13,7 +13,8 @@ mod ffi {
         include!("symlight-core/cpp/oiio_bridge.h");
 
         /// An opened image and the channels picked from it: its size and tags first, then its
-        /// pixels decoded into planes this side allocates (no copy through a C++ vector).
+        /// pixels decoded once and copied into planes this side allocates (one copy, where a
+        /// `push_back` per sample into a cxx `Vec` and a de-interleave here were two).
         type OiioFrame;
 
         /// The R, G, B of `layer` (or of the unnamed layer). Refuses (before allocating) an

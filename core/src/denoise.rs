@@ -42,7 +42,7 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use crate::shrink::{shrink, shrink_covariance};
-use crate::window::{around, box_sums, sampled, Band, Plane, RADIUS};
+use crate::window::{around, Band, Plane, RowRing, RowSums, RADIUS};
 #[cfg(test)]
 use crate::Image;
 
@@ -101,51 +101,190 @@ pub(crate) fn filter_rows(
         let planes = (0..3).map(|c| noisy.rows_of(c, &rows).to_vec()).collect();
         return Band { width: noisy.width, height: noisy.height, rows, planes };
     }
-    // The window moments both steps read: the second step's are among the first step's.
-    let pilot_rows = around(&rows, 2 * RADIUS, noisy.height);
-    let moments = moments(noisy, variance, usable, around(&pilot_rows, RADIUS, noisy.height));
-    let pilot = pass(noisy, variance, &moments, usable, None, pilot_rows);
-    pass(noisy, variance, &moments, usable, Some(&pilot), rows)
+    Streams::new(noisy, variance, usable, rows).run()
 }
 
-/// Over `rows`, the window sums of the usable samples' count, values and noise variances
-/// (planes `[w, x₀..x₂, n₀..n₂]`); `noisy` and `variance` hold [`RADIUS`] rows around them.
-fn moments(
+/// Planes of the window moments (count, the values, the noise variances) and of the centred
+/// products (xx, yy, zz, xy, xz, yz).
+const MOMENTS: usize = 7;
+const PRODUCTS: usize = 6;
+
+/// The filter's two steps over one strip, a row at a time through four window sums, each stage
+/// a few rows behind the one it reads: the noisy samples' window moments; their centred
+/// products, which give the pilot row (first step); the pilot's window sums; and the pilot's
+/// centred products, which give the filtered row (second step). The rows a later stage still
+/// reads are kept in rings; nothing the size of the strip is made but its output.
+struct Streams<'a, U> {
+    noisy: &'a Band<&'a [f32]>,
+    variance: &'a Band<&'a [f32]>,
+    usable: &'a U,
+    /// Over the pilot's rows and [`RADIUS`] around them: the second step's windows' moments
+    /// are among the first step's.
+    moments: RowSums,
+    /// Moment rows from the newest back to the second step's (`3 · RADIUS` rows behind).
+    kept_moments: RowRing<f64>,
+    noisy_products: RowSums,
+    /// Pilot rows back to the one the pilot's products read (`RADIUS` behind).
+    pilot: RowRing<f32>,
+    pilot_sums: RowSums,
+    pilot_products: RowSums,
+    /// The filtered row, before it joins `filtered`.
+    line: Vec<f32>,
+    filtered: Band<Vec<f32>>,
+}
+
+impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
+    fn new(noisy: &'a Band<&'a [f32]>, variance: &'a Band<&'a [f32]>, usable: &'a U, rows: Range<usize>) -> Self {
+        let (width, height) = (noisy.width, noisy.height);
+        let pilot_rows = around(&rows, 2 * RADIUS, height);
+        let planes = (0..3).map(|_| Vec::with_capacity(rows.len() * width)).collect();
+        Streams {
+            noisy,
+            variance,
+            usable,
+            moments: RowSums::new(width, height, around(&pilot_rows, RADIUS, height), MOMENTS),
+            kept_moments: RowRing::new(4 * RADIUS + 1, MOMENTS * width),
+            noisy_products: RowSums::new(width, height, pilot_rows, PRODUCTS),
+            pilot: RowRing::new(2 * RADIUS + 1, 3 * width),
+            pilot_sums: RowSums::new(width, height, around(&rows, RADIUS, height), 3),
+            pilot_products: RowSums::new(width, height, rows.clone(), PRODUCTS),
+            line: vec![0.0; 3 * width],
+            filtered: Band { width, height, rows, planes },
+        }
+    }
+
+    fn run(mut self) -> Band<Vec<f32>> {
+        let (width, height) = (self.noisy.width, self.noisy.height);
+        let pilot_rows = around(&self.filtered.rows, 2 * RADIUS, height);
+        for _ in around(&pilot_rows, 2 * RADIUS, height) {
+            let (noisy, variance, usable) = (self.noisy, self.variance, self.usable);
+            self.moments.push_with(|row, samples| moment_samples(noisy, variance, usable, row, samples));
+            while let Some(y) = self.moments.ready() {
+                self.moments.sum_next();
+                self.kept_moments.row_mut(y).copy_from_slice(self.moments.sums());
+                self.noisy_products_from(y);
+            }
+        }
+        debug_assert!(self.filtered.planes.iter().all(|plane| plane.len() == self.filtered.rows.len() * width));
+        self.filtered
+    }
+
+    /// Row `y`'s centred noisy products in, and the pilot rows they complete out.
+    fn noisy_products_from(&mut self, y: usize) {
+        let (noisy, usable, moments) = (self.noisy, self.usable, self.kept_moments.row(y));
+        let count = &moments[..noisy.width];
+        let sums: [&[f64]; 3] = std::array::from_fn(|c| &moments[(1 + c) * noisy.width..][..noisy.width]);
+        let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &(y..y + 1)));
+        self.noisy_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
+        while let Some(y) = self.noisy_products.ready() {
+            self.noisy_products.sum_next();
+            let window = (self.kept_moments.row(y), self.noisy_products.sums());
+            correct_row(self.noisy, self.variance, self.usable, window, true, y, self.pilot.row_mut(y));
+            self.pilot_sums_from(y);
+        }
+    }
+
+    /// Pilot row `y`'s samples in, and the rows of the pilot's centred products they complete.
+    fn pilot_sums_from(&mut self, y: usize) {
+        let (width, usable, pilot) = (self.noisy.width, self.usable, self.pilot.row(y));
+        self.pilot_sums.push_with(|row, samples| {
+            for x in 0..width {
+                let w = if usable(row * width + x) { 1.0 } else { 0.0 };
+                for c in 0..3 {
+                    samples[c * width + x] = w * f64::from(pilot[c * width + x]);
+                }
+            }
+        });
+        while let Some(y) = self.pilot_sums.ready() {
+            self.pilot_sums.sum_next();
+            let (sums, pilot) = (self.pilot_sums.sums(), self.pilot.row(y));
+            let count = &self.kept_moments.row(y)[..width];
+            let sums: [&[f64]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
+            let values: [&[f32]; 3] = std::array::from_fn(|c| &pilot[c * width..][..width]);
+            self.pilot_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
+            while let Some(y) = self.pilot_products.ready() {
+                self.pilot_products.sum_next();
+                let window = (self.kept_moments.row(y), self.pilot_products.sums());
+                correct_row(self.noisy, self.variance, self.usable, window, false, y, &mut self.line);
+                for (c, plane) in self.filtered.planes.iter_mut().enumerate() {
+                    plane.extend_from_slice(&self.line[c * width..][..width]);
+                }
+            }
+        }
+    }
+}
+
+/// Row `row`'s window-moment samples (planes `[w, w·x₀..x₂, w·n₀..n₂]`, `w` 1 for a usable
+/// sample, else 0).
+fn moment_samples(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
     usable: &impl Fn(usize) -> bool,
-    rows: Range<usize>,
-) -> Band<Vec<f64>> {
-    let (width, height) = (noisy.width, noisy.height);
-    let samples = sampled(width, height, around(&rows, RADIUS, height), |p| {
-        let (w, x, n) = (if usable(p) { 1.0 } else { 0.0 }, rgb(noisy, p), rgb(variance, p));
-        [w, w * x[0], w * x[1], w * x[2], w * n[0], w * n[1], w * n[2]]
-    });
-    box_sums(&samples, rows)
+    row: usize,
+    samples: &mut [f64],
+) {
+    let (width, line) = (noisy.width, row..row + 1);
+    let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &line));
+    let noise: [&[f32]; 3] = std::array::from_fn(|c| variance.rows_of(c, &line));
+    for x in 0..width {
+        let w = if usable(row * width + x) { 1.0 } else { 0.0 };
+        samples[x] = w;
+        for c in 0..3 {
+            samples[(1 + c) * width + x] = w * f64::from(values[c][x]);
+            samples[(4 + c) * width + x] = w * f64::from(noise[c][x]);
+        }
+    }
 }
 
-/// One pass over `rows`: the signal covariance from `pilot`'s window (second step), or from
-/// `noisy`'s less the noise (first step, `pilot` = `None`). `noisy`, `variance` and `pilot`
-/// hold `2 · RADIUS` rows around `rows`.
-fn pass(
+/// Row `row`'s centred products (`h hᵀ`, `h` each usable sample of the signal `values` less
+/// its window's mean, the window `sums` over its usable `count`: planes xx, yy, zz, xy, xz,
+/// yz; 0 for an unusable sample or an empty window).
+fn centred_products(
+    row: usize,
+    values: [&[f32]; 3],
+    count: &[f64],
+    sums: [&[f64]; 3],
+    usable: &impl Fn(usize) -> bool,
+    products: &mut [f64],
+) {
+    let width = count.len();
+    for x in 0..width {
+        let h: [f64; 3] = if !usable(row * width + x) || count[x] == 0.0 {
+            [0.0; 3]
+        } else {
+            let inverse = 1.0 / count[x];
+            std::array::from_fn(|c| f64::from(values[c][x]) - sums[c][x] * inverse)
+        };
+        let entries = [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]];
+        for (k, v) in entries.into_iter().enumerate() {
+            products[k * width + x] = v;
+        }
+    }
+}
+
+/// Row `y` of `noisy` corrected by its windows (`moments` and the signal's centred `products`
+/// over row `y`) into `out`'s three planes: the first step's (the pilot) or the second's.
+fn correct_row(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
-    moments: &Band<Vec<f64>>,
     usable: &impl Fn(usize) -> bool,
-    pilot: Option<&Band<Vec<f32>>>,
-    rows: Range<usize>,
-) -> Band<Vec<f32>> {
-    let products = centred_products(moments, noisy, pilot, usable, rows.clone());
-    let mut planes: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(rows.len() * noisy.width)).collect();
-    for p in products.pixels() {
+    (moments, products): (&[f64], &[f64]),
+    first_step: bool,
+    y: usize,
+    out: &mut [f32],
+) {
+    let width = noisy.width;
+    for x in 0..width {
+        let p = y * width + x;
         let value = rgb(noisy, p);
-        let corrected = match usable(p).then(|| window_at(moments, &products, p)).flatten() {
-            Some(window) => correct(value, rgb(variance, p), &window, pilot.is_none()),
+        let corrected = match usable(p).then(|| window_at(moments, products, width, x)).flatten() {
+            Some(window) => correct(value, rgb(variance, p), &window, first_step),
             None => value,
         };
-        planes.iter_mut().zip(corrected).for_each(|(plane, v)| plane.push(v as f32));
+        for (c, v) in corrected.into_iter().enumerate() {
+            out[c * width + x] = v as f32;
+        }
     }
-    Band { width: noisy.width, height: noisy.height, rows, planes }
 }
 
 fn rgb<P: Plane<Value = f32>>(band: &Band<P>, p: usize) -> [f64; 3] {
@@ -165,65 +304,19 @@ struct Statistics {
     covariance: [[f64; 3]; 3],
 }
 
-/// Over `rows`, the window sums of the signal's centred products (`h hᵀ`, `h` each usable
-/// sample less its own window's mean: planes xx, yy, zz, xy, xz, yz), from the window `moments`
-/// of the rows around them. The signal is `pilot`, or `noisy` without one.
-fn centred_products(
-    moments: &Band<Vec<f64>>,
-    noisy: &Band<&[f32]>,
-    pilot: Option<&Band<Vec<f32>>>,
-    usable: &impl Fn(usize) -> bool,
-    rows: Range<usize>,
-) -> Band<Vec<f64>> {
-    let (width, height) = (noisy.width, noisy.height);
-    // The signal's window means, for the rows the centred samples are needed for (the strip and
-    // RADIUS around): the noisy values' (among the moments) unless there is a pilot.
-    let near = around(&rows, RADIUS, height);
-    let pilot_sums = pilot.map(|pilot| {
-        let weight = |p: usize| if usable(p) { 1.0 } else { 0.0 };
-        let samples = sampled(width, height, around(&near, RADIUS, height), |p| {
-            let (w, s) = (weight(p), rgb(pilot, p));
-            [w * s[0], w * s[1], w * s[2]]
-        });
-        box_sums(&samples, near.clone())
-    });
-    let signal_sum = |c: usize, p: usize| match &pilot_sums {
-        Some(sums) => sums.at(c, p),
-        None => moments.at(1 + c, p),
-    };
-    let centred = |p: usize| -> [f64; 3] {
-        let count = moments.at(0, p);
-        if !usable(p) || count == 0.0 {
-            return [0.0; 3];
-        }
-        let s = match pilot {
-            Some(pilot) => rgb(pilot, p),
-            None => rgb(noisy, p),
-        };
-        let inverse = 1.0 / count;
-        std::array::from_fn(|c| s[c] - signal_sum(c, p) * inverse)
-    };
-    box_sums(
-        &sampled(width, height, near, |p| {
-            let h = centred(p);
-            [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]]
-        }),
-        rows,
-    )
-}
-
-/// Pixel `p`'s window statistics (`None` where the window holds under two usable samples or
-/// anything not finite), made as the pixel is filtered: kept for a whole strip they were the
+/// The statistics of the window at `x` of a row (`moments` and `products` its planes, each
+/// `width` long), `None` where the window holds under two usable samples or anything not
+/// finite. Made as the pixel is filtered, not kept: kept for a whole strip they were the
 /// filter's largest buffer (128 bytes a pixel).
-fn window_at(moments: &Band<Vec<f64>>, products: &Band<Vec<f64>>, p: usize) -> Option<Statistics> {
-    let count = moments.at(0, p);
+fn window_at(moments: &[f64], products: &[f64], width: usize, x: usize) -> Option<Statistics> {
+    let count = moments[x];
     if count < 2.0 {
         return None;
     }
     // Twelve means of one count: one division (the filter is bound by its divisions).
     let inverse = 1.0 / count;
-    let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products.at(k, p) * inverse);
-    let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| moments.at(first + c, p) * inverse) };
+    let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products[k * width + x] * inverse);
+    let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| moments[(first + c) * width + x] * inverse) };
     let statistics =
         Statistics { mean: mean(1), noise: mean(4), covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]] };
     let mut values = statistics.mean.iter().chain(&statistics.noise).chain(statistics.covariance.iter().flatten());

@@ -1,10 +1,12 @@
-//! Sums over each pixel's window, a band of rows at a time: what the S filter
-//! ([`crate::denoise`]) and the separation ([`crate::separate`]) take of a pixel's
-//! neighbourhood.
+//! Sums over each pixel's window: what the S filter ([`crate::denoise`]) and the separation
+//! ([`crate::separate`]) take of a pixel's neighbourhood.
 //!
 //! The noise-aware estimate is streamed: each strip of output rows reads its rows of the inputs
 //! and a halo around them, and makes nothing the size of the image that is not an output. A
 //! [`Band`] is such rows of some planes; [`box_sums`] reads a band and gives rows inside it.
+//! Within a strip, [`RowSums`] sums a row at a time as its samples come in, and [`RowRing`]
+//! keeps the few rows a later stage still reads, so a chain of windowed stages (the S filter's
+//! two steps) runs in cache.
 //!
 //! Sums are direct (columns, then rows), never running: a running sum keeps the rounding
 //! residue of every large value it has seen, and next to a bright edge that residue can
@@ -90,24 +92,6 @@ pub(crate) fn around(rows: &Range<usize>, by: usize, height: usize) -> Range<usi
     rows.start.saturating_sub(by)..(rows.end + by).min(height)
 }
 
-/// A band of `planes` planes over `rows`, each pixel's values from `sample(p)` (the image's
-/// pixel index).
-pub(crate) fn sampled<const Q: usize>(
-    width: usize,
-    height: usize,
-    rows: Range<usize>,
-    mut sample: impl FnMut(usize) -> [f64; Q],
-) -> Band<Vec<f64>> {
-    let span = rows.start * width..rows.end * width;
-    let mut planes: Vec<Vec<f64>> = (0..Q).map(|_| Vec::with_capacity(span.len())).collect();
-    for p in span {
-        for (plane, v) in planes.iter_mut().zip(sample(p)) {
-            plane.push(v);
-        }
-    }
-    Band { width, height, rows, planes }
-}
-
 /// For each pixel of `rows`, each plane of `samples` summed over the pixel's window (clipped to
 /// the image). `samples` must hold `rows` and [`RADIUS`] rows around them (clipped).
 pub(crate) fn box_sums(samples: &Band<Vec<f64>>, rows: Range<usize>) -> Band<Vec<f64>> {
@@ -117,24 +101,129 @@ pub(crate) fn box_sums(samples: &Band<Vec<f64>>, rows: Range<usize>) -> Band<Vec
         "box sums of rows {rows:?} need samples around them, not {:?}",
         samples.rows
     );
-    let mut columns = vec![0.0f64; width];
-    let planes = samples
-        .planes
-        .iter()
-        .map(|plane| {
-            let mut out = vec![0.0f64; rows.len() * width];
-            for (y, line) in rows.clone().zip(out.chunks_exact_mut(width.max(1))) {
-                columns.fill(0.0);
-                for v in around(&(y..y + 1), RADIUS, height) {
-                    let source = &plane[(v - samples.rows.start) * width..][..width];
-                    columns.iter_mut().zip(source).for_each(|(c, s)| *c += s);
-                }
-                row_sums(&columns, line);
+    let count = samples.planes.len();
+    let mut sums = RowSums::new(width, height, rows.clone(), count);
+    let mut planes: Vec<Vec<f64>> = (0..count).map(|_| Vec::with_capacity(rows.len() * width)).collect();
+    for v in around(&rows, RADIUS, height) {
+        sums.push_with(|row, slot| {
+            for (q, plane) in samples.planes.iter().enumerate() {
+                slot[q * width..][..width].copy_from_slice(&plane[(row - samples.rows.start) * width..][..width]);
             }
-            out
-        })
-        .collect();
+        });
+        debug_assert_eq!(sums.pushed, v + 1);
+        while sums.ready().is_some() {
+            sums.sum_next();
+            let line = sums.sums();
+            planes.iter_mut().enumerate().for_each(|(q, plane)| plane.extend_from_slice(&line[q * width..][..width]));
+        }
+    }
     Band { width, height, rows, planes }
+}
+
+/// Window sums streamed down an image: sample rows go in top to bottom, and a row's sums come
+/// out as soon as the last row its window reaches is in. Only the window's `2 · RADIUS + 1`
+/// sample rows are kept, so a filter made of such stages ([`crate::denoise`]) works in a few
+/// rows of cache: summed a band at a time, a 64-row strip's samples and sums were tens of
+/// megabytes, each written once and read once from memory, in buffers the kernel zeroed first.
+///
+/// A row holds `planes` planes of `width` values, plane `q` at `q · width`.
+pub(crate) struct RowSums {
+    width: usize,
+    height: usize,
+    planes: usize,
+    /// The rows whose sums are wanted, and the next of them to come out.
+    wanted: Range<usize>,
+    next: usize,
+    /// Sample rows from `around(wanted, RADIUS)`'s start up to (not including) `pushed` are in;
+    /// row `v` is kept at slot `v % (2 · RADIUS + 1)`.
+    pushed: usize,
+    ring: Vec<f64>,
+    columns: Vec<f64>,
+    /// The last row summed.
+    sums: Vec<f64>,
+}
+
+impl RowSums {
+    const SLOTS: usize = 2 * RADIUS + 1;
+
+    /// Sums of `planes` planes over the rows `wanted` of an image `width × height`; the
+    /// samples go in over `around(wanted, RADIUS, height)`.
+    pub(crate) fn new(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
+        let pushed = around(&wanted, RADIUS, height).start;
+        let (ring, sums) = (vec![0.0; Self::SLOTS * planes * width], vec![0.0; planes * width]);
+        RowSums { width, height, planes, next: wanted.start, wanted, pushed, ring, columns: vec![0.0; width], sums }
+    }
+
+    /// The next sample row, filled by `fill(row, samples)` (its planes, zeroed or stale).
+    pub(crate) fn push_with(&mut self, fill: impl FnOnce(usize, &mut [f64])) {
+        let row = self.pushed;
+        debug_assert!(row < around(&self.wanted, RADIUS, self.height).end, "sample row {row} is past the window");
+        let size = self.planes * self.width;
+        fill(row, &mut self.ring[row % Self::SLOTS * size..][..size]);
+        self.pushed += 1;
+    }
+
+    /// The next row whose sums are due and whose window's samples are all in.
+    pub(crate) fn ready(&self) -> Option<usize> {
+        let due = self.next < self.wanted.end;
+        (due && self.pushed >= (self.next + RADIUS + 1).min(self.height)).then_some(self.next)
+    }
+
+    /// Sum the row [`Self::ready`] names (then read by [`Self::sums`]), in the order every
+    /// window is summed: columns top to bottom from 0, then left to right ([`row_sums`]).
+    pub(crate) fn sum_next(&mut self) {
+        let (width, size) = (self.width, self.planes * self.width);
+        let window = around(&(self.next..self.next + 1), RADIUS, self.height);
+        debug_assert!(
+            self.ready().is_some() && window.start + Self::SLOTS >= self.pushed,
+            "row {} is not in",
+            self.next
+        );
+        for q in 0..self.planes {
+            self.columns.fill(0.0);
+            for v in window.clone() {
+                let source = &self.ring[v % Self::SLOTS * size + q * width..][..width];
+                self.columns.iter_mut().zip(source).for_each(|(c, s)| *c += s);
+            }
+            row_sums(&self.columns, &mut self.sums[q * width..][..width]);
+        }
+        self.next += 1;
+    }
+
+    /// The planes of the row last summed.
+    pub(crate) fn sums(&self) -> &[f64] {
+        &self.sums
+    }
+}
+
+/// The last rows of some stage of a streamed filter, kept for the stages that read them a few
+/// rows later: row `y` at slot `y % slots`, tagged so that reading a row overwritten or never
+/// written fails instead of reading another row's values.
+pub(crate) struct RowRing<T> {
+    size: usize,
+    rows: Vec<Option<usize>>,
+    values: Vec<T>,
+}
+
+impl<T: Copy + Default> RowRing<T> {
+    /// `slots` rows of `size` values.
+    pub(crate) fn new(slots: usize, size: usize) -> Self {
+        RowRing { size, rows: vec![None; slots], values: vec![T::default(); slots * size] }
+    }
+
+    /// Row `y`'s values to write (stale until written).
+    pub(crate) fn row_mut(&mut self, y: usize) -> &mut [T] {
+        let slot = y % self.rows.len();
+        self.rows[slot] = Some(y);
+        &mut self.values[slot * self.size..][..self.size]
+    }
+
+    /// Row `y`'s values.
+    pub(crate) fn row(&self, y: usize) -> &[T] {
+        let slot = y % self.rows.len();
+        assert_eq!(self.rows[slot], Some(y), "row {y} is no longer (or not yet) kept");
+        &self.values[slot * self.size..][..self.size]
+    }
 }
 
 /// `out[x]`: the sum of `columns` over `x`'s window, left to right from 0 (as every window is
@@ -173,7 +262,10 @@ mod tests {
         for (width, height) in [(1usize, 1usize), (3, 2), (5, 9), (13, 40)] {
             let values: Vec<f64> = (0..width * height).map(|_| f64::from(rng.uniform())).collect();
             for rows in [0..height, height / 2..height, 0..height.div_ceil(3)] {
-                let samples = sampled(width, height, around(&rows, RADIUS, height), |p| [values[p], -values[p]]);
+                let near = around(&rows, RADIUS, height);
+                let span = &values[near.start * width..near.end * width];
+                let planes = vec![span.to_vec(), span.iter().map(|v| -v).collect()];
+                let samples = Band { width, height, rows: near, planes };
                 let sums = box_sums(&samples, rows.clone());
                 for y in rows.clone() {
                     for x in 0..width {

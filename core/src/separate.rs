@@ -83,7 +83,7 @@ pub(crate) fn estimate_by_strips(
     filter: bool,
     unusable: Option<&[bool]>,
 ) -> (Separation, Option<Image>) {
-    estimate_in_strips(view, noise, filter, unusable, STRIP)
+    estimate_in_strips(view, noise, filter, unusable, strip_rows(view.reflectance.width))
 }
 
 /// [`estimate_by_strips`] in strips of `strip` rows (the same for any height).
@@ -120,8 +120,16 @@ fn estimate_in_strips(
     (separation, filtered)
 }
 
-/// Rows per work item.
-const STRIP: usize = 64;
+/// Pixels per work item, about: each strip reads a halo of rows around its own (the S filter's
+/// window moments cover `2 · REACH` more rows than the strip), so short strips of a narrow image
+/// repeat work (64 rows of a 1080p frame were 9% slower, the same outputs), and long strips of a
+/// wide one hold more memory (a strip's bands are ~40 planes of its pixels).
+const STRIP_PIXELS: usize = 1 << 18;
+
+/// Rows per work item for an image `width` wide: [`STRIP_PIXELS`] over the width, at least 64.
+fn strip_rows(width: usize) -> usize {
+    (STRIP_PIXELS / width.max(1)).max(64)
+}
 
 /// The estimate of `rows` into `out` (the lights' planes, β's deviation, then with `filter`
 /// the filtered `S`'s, each cut to these rows); returns the largest kept deviation.

@@ -41,7 +41,9 @@ use std::ops::Range;
 #[cfg(test)]
 use rayon::prelude::*;
 
-use crate::shrink::{shrink, shrink_covariance};
+#[cfg(doc)]
+use crate::shrink::shrink;
+use crate::shrink::{shrink_covariance, shrink_each};
 use crate::window::{around, Band, Plane, RowRing, RowSums, RADIUS};
 #[cfg(test)]
 use crate::Image;
@@ -263,7 +265,9 @@ fn centred_products(
 }
 
 /// Row `y` of `noisy` corrected by its windows (`moments` and the signal's centred `products`
-/// over row `y`) into `out`'s three planes: the first step's (the pilot) or the second's.
+/// over row `y`) into `out`'s three planes: the first step's (the pilot) or the second's. The
+/// samples are whitened first and shrunk together ([`shrink_each`] takes the first step's
+/// indefinite windows a few at a time).
 fn correct_row(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
@@ -274,12 +278,25 @@ fn correct_row(
     out: &mut [f32],
 ) {
     let width = noisy.width;
-    for x in 0..width {
-        let p = y * width + x;
-        let value = rgb(noisy, p);
-        let corrected = match usable(p).then(|| window_at(moments, products, width, x)).flatten() {
-            Some(window) => correct(value, rgb(variance, p), &window, first_step),
-            None => value,
+    let whitened: Vec<Option<Whitened>> = (0..width)
+        .map(|x| {
+            let p = y * width + x;
+            let window = usable(p).then(|| window_at(moments, products, width, x)).flatten()?;
+            whiten(rgb(noisy, p), rgb(variance, p), &window, first_step)
+        })
+        .collect();
+    let (k, e): (Vec<[[f64; 3]; 3]>, Vec<[f64; 3]>) = whitened.iter().flatten().map(|w| (w.k, w.e)).unzip();
+    let mut shrunk = vec![[0.0f64; 3]; k.len()];
+    if first_step {
+        shrink_each(&k, &e, &mut shrunk);
+    } else {
+        shrunk.iter_mut().zip(k.iter().zip(&e)).for_each(|(s, (k, e))| *s = shrink_covariance(k, *e));
+    }
+    let mut shrunk = shrunk.into_iter();
+    for (x, whitened) in whitened.iter().enumerate() {
+        let corrected = match whitened {
+            Some(w) => w.corrected(shrunk.next().expect("one shrunk deviation per whitened sample")),
+            None => rgb(noisy, y * width + x),
         };
         for (c, v) in corrected.into_iter().enumerate() {
             out[c * width + x] = v as f32;
@@ -323,14 +340,25 @@ fn window_at(moments: &[f64], products: &[f64], width: usize, x: usize) -> Optio
     values.all(|v| v.is_finite()).then_some(statistics)
 }
 
-/// The sample `value` (own noise variances `own_noise`) corrected by its window:
-/// `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)`, each `|δ_c| ≤ BOUND·σ_c`. The first step's signal
-/// covariance is the window's less its mean noise; the second step's, the pilot's.
-fn correct(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step: bool) -> [f64; 3] {
+/// A sample in units of its own noise, and its window's signal covariance in the same units:
+/// the correction `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)` is `−D` times `e` shrunk by `K`.
+struct Whitened {
+    value: [f64; 3],
+    /// The sample's own noise `σ_c`, and `D`'s diagonal (`σ_c`, at least 1e-6 of the largest).
+    sigma: [f64; 3],
+    whitening: [f64; 3],
+    k: [[f64; 3]; 3],
+    e: [f64; 3],
+}
+
+/// The sample `value` (own noise variances `own_noise`) and its window whitened, `None` where
+/// it is kept as it is (no noise, or not finite). The first step's signal covariance is the
+/// window's less its mean noise; the second step's, the pilot's.
+fn whiten(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step: bool) -> Option<Whitened> {
     let sigma = own_noise.map(|v| if v.is_finite() { v.max(0.0).sqrt() } else { 0.0 });
     let largest = sigma.iter().fold(0.0f64, |m, s| m.max(*s));
     if largest <= 0.0 || !value.iter().all(|v| v.is_finite()) {
-        return value;
+        return None;
     }
     // A channel without noise is whitened by a tiny σ (it is then known far better than the
     // others, which is what it is) and, bounded by its true σ = 0, never moves.
@@ -346,18 +374,25 @@ fn correct(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step
             k[a][b] *= inverse[a] * inverse[b];
         }
     }
-    let whitened: [f64; 3] = std::array::from_fn(|c| (value[c] - window.mean[c]) * inverse[c]);
-    // The pilot's covariance is a sum of outer products; the noisy window's less the noise is not.
-    let shrunk = if first_step { shrink(&k, whitened) } else { shrink_covariance(&k, whitened) };
-    std::array::from_fn(|c| {
-        let delta = -whitening[c] * shrunk[c];
-        let bound = BOUND * sigma[c];
-        if delta.is_finite() {
-            value[c] + delta.clamp(-bound, bound)
-        } else {
-            value[c]
-        }
-    })
+    let e = std::array::from_fn(|c| (value[c] - window.mean[c]) * inverse[c]);
+    Some(Whitened { value, sigma, whitening, k, e })
+}
+
+impl Whitened {
+    /// The sample moved by `−D · shrunk`, each `|δ_c| ≤ BOUND·σ_c`. `shrunk` is `e` shrunk by
+    /// `K` clamped to positive semi-definite: the pilot's covariance is a sum of outer products
+    /// ([`shrink_covariance`]); the noisy window's less the noise is not ([`shrink`]).
+    fn corrected(&self, shrunk: [f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|c| {
+            let delta = -self.whitening[c] * shrunk[c];
+            let bound = BOUND * self.sigma[c];
+            if delta.is_finite() {
+                self.value[c] + delta.clamp(-bound, bound)
+            } else {
+                self.value[c]
+            }
+        })
+    }
 }
 
 #[cfg(test)]

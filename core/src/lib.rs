@@ -62,6 +62,7 @@
 // Data.
 mod error;
 mod image;
+mod lanes;
 pub mod manifest;
 mod noise;
 mod numeric;

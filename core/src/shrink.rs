@@ -6,6 +6,7 @@
 //! dependent divisions and square roots per pixel, so divisions are multiplications by a
 //! reciprocal wherever one is shared.
 
+use crate::lanes::Lanes;
 use crate::numeric::jacobi;
 
 /// `(I + K⁺)⁻¹ e`, `K⁺` the symmetric `k` with its negative eigenvalues set to 0: each
@@ -22,14 +23,8 @@ pub(crate) fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
         }
     }
     let (eigenvalues, vectors) = eigen_closed_form(k).unwrap_or_else(|| symmetric_eigen(*k));
-    let mut shrunk = [0.0f64; 3];
-    for (j, lambda) in eigenvalues.iter().enumerate() {
-        let along = (0..3).map(|c| vectors[c][j] * e[c]).sum::<f64>() / (1.0 + lambda.max(0.0));
-        for (c, s) in shrunk.iter_mut().enumerate() {
-            *s += vectors[c][j] * along;
-        }
-    }
-    shrunk
+    let lane = |m: [f64; 3]| m.map(|v| Lanes([v]));
+    shrunk_by(lane(eigenvalues), vectors.map(lane), lane(e)).map(|v| v.0[0])
 }
 
 /// [`shrink`] of a `k` that is a sum of outer products (a covariance), semi-definite but for
@@ -41,17 +36,72 @@ pub(crate) fn shrink_covariance(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
     cholesky_solve(k, e).filter(|x| x.iter().all(|v| v.is_finite())).unwrap_or_else(|| shrink(k, e))
 }
 
+/// Matrices [`shrink_indefinite`] takes at once.
+const LANES: usize = 4;
+
+/// [`shrink`] of each `k[i]` and `e[i]` into `out[i]`, the indefinite ones [`LANES`] at a time
+/// (the same to the bit as one at a time).
+pub(crate) fn shrink_each(k: &[[[f64; 3]; 3]], e: &[[f64; 3]], out: &mut [[f64; 3]]) {
+    let mut indefinite = Vec::with_capacity(k.len());
+    for i in 0..k.len() {
+        if positive_semi_definite(&k[i]) {
+            out[i] = shrink(&k[i], e[i]);
+        } else {
+            indefinite.push(i);
+        }
+    }
+    for chunk in indefinite.chunks(LANES) {
+        // A last short chunk's spare lanes repeat its first matrix (computed, not used).
+        let batch: [usize; LANES] = std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(chunk[0]));
+        let shrunk = shrink_indefinite(&batch.map(|i| k[i]), &batch.map(|i| e[i]));
+        for (&i, shrunk) in chunk.iter().zip(shrunk) {
+            out[i] = shrunk.unwrap_or_else(|| shrink(&k[i], e[i]));
+        }
+    }
+}
+
+/// [`shrink`] of `N` matrices at once, lane by lane the same to the bit, where each is
+/// indefinite (not [`positive_semi_definite`]) and the closed form serves it: `None` for a lane
+/// that is not, which [`shrink`] then takes alone. What the first step of the S filter does at
+/// almost every pixel (93% of a noisy 1080p capture's windows are indefinite there).
+fn shrink_indefinite<const N: usize>(k: &[[[f64; 3]; 3]; N], e: &[[f64; 3]; N]) -> [Option<[f64; 3]>; N] {
+    let matrix: [[Lanes<N>; 3]; 3] =
+        std::array::from_fn(|i| std::array::from_fn(|j| Lanes(std::array::from_fn(|l| k[l][i][j]))));
+    let closed = closed_form(&matrix);
+    let e: [Lanes<N>; 3] = std::array::from_fn(|c| Lanes(std::array::from_fn(|l| e[l][c])));
+    let shrunk = shrunk_by(closed.values, closed.vectors, e);
+    std::array::from_fn(|l| {
+        let served = !positive_semi_definite(&k[l])
+            && k[l].iter().flatten().all(|v| v.is_finite())
+            && closed.scale.0[l] != 0.0
+            && closed.spread.0[l] != 0.0
+            && closed.finite[l];
+        served.then(|| std::array::from_fn(|c| shrunk[c].0[l]))
+    })
+}
+
+/// `e` shrunk along each eigenvector (columns of `vectors`) by `1 / (1 + max(λ, 0))`.
+#[inline(always)]
+fn shrunk_by<const N: usize>(values: [Lanes<N>; 3], vectors: [[Lanes<N>; 3]; 3], e: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
+    let (zero, one) = (Lanes::splat(0.0), Lanes::splat(1.0));
+    let mut shrunk = [zero; 3];
+    for (j, lambda) in values.into_iter().enumerate() {
+        // A sum from -0.0, as `Iterator::sum` of f64 is.
+        let projected = Lanes::splat(-0.0) + vectors[0][j] * e[0] + vectors[1][j] * e[1] + vectors[2][j] * e[2];
+        let along = projected / (one + lambda.max(zero));
+        for (c, s) in shrunk.iter_mut().enumerate() {
+            *s = *s + vectors[c][j] * along;
+        }
+    }
+    shrunk
+}
+
 /// The eigenvalues and eigenvectors (columns) of a symmetric 3 × 3 matrix in closed form
-/// (Smith 1961, shifted and scaled to `t³ − 3t − det`): of the two extreme eigenvalues, the
-/// one farther from the middle (a gap of at least half the spread, so its null vector, the
-/// largest cross product of two rows of `k − λI`, is well conditioned), by three Newton steps
-/// on that cubic where it is steep ([`largest_root`]); then an orthonormal
-/// basis of the plane orthogonal to it, where one Jacobi rotation diagonalises what is left.
-/// Each eigenvalue is the Rayleigh quotient of its vector. Where the eigenvalues nearly
-/// coincide the vectors are less determined, but so is nothing that depends on them: the
-/// shrink factors of close eigenvalues are close. `None` if something is not finite.
+/// ([`closed_form`]); `None` where it does not serve (a matrix of zeros or of equal
+/// eigenvalues is answered here; something not finite is for Jacobi).
 fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
-    let scale = k.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    let closed = closed_form(&k.map(|row| row.map(|v| Lanes([v]))));
+    let scale = closed.scale.0[0];
     if !scale.is_finite() {
         return None;
     }
@@ -59,75 +109,123 @@ fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
     if scale == 0.0 {
         return Some(([0.0; 3], identity));
     }
-    let a: [[f64; 3]; 3] = k.map(|row| row.map(|v| v * (1.0 / scale)));
-    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
-    let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
-    let spread = (a[0][0] - q).powi(2) + (a[1][1] - q).powi(2) + (a[2][2] - q).powi(2) + 2.0 * off;
-    if spread == 0.0 {
-        return Some(([q * scale; 3], identity));
+    if closed.spread.0[0] == 0.0 {
+        return Some(([closed.mean.0[0] * scale; 3], identity));
     }
-    let p = (spread / 6.0).sqrt();
-    let inverse_p = 1.0 / p;
-    let b: [[f64; 3]; 3] =
-        std::array::from_fn(|i| std::array::from_fn(|j| (a[i][j] - if i == j { q } else { 0.0 }) * inverse_p));
+    let unlane = |m: [Lanes<1>; 3]| m.map(|v| v.0[0]);
+    closed.finite[0].then(|| (unlane(closed.values), closed.vectors.map(unlane)))
+}
+
+/// What [`closed_form`] makes of `N` matrices.
+struct ClosedForm<const N: usize> {
+    values: [Lanes<N>; 3],
+    vectors: [[Lanes<N>; 3]; 3],
+    /// The largest entry's magnitude, the eigenvalues' mean and their spread over it: where the
+    /// scale is 0 or the spread is (every eigenvalue the mean), the rest is not meaningful.
+    scale: Lanes<N>,
+    mean: Lanes<N>,
+    spread: Lanes<N>,
+    /// Whether every eigenvalue and vector entry is finite.
+    finite: [bool; N],
+}
+
+/// The closed-form eigen-decomposition of `N` symmetric 3 × 3 matrices (Smith 1961, shifted
+/// and scaled to `t³ − 3t − det`): of the two extreme eigenvalues, the one farther from the
+/// middle (a gap of at least half the spread, so its null vector, the largest cross product of
+/// two rows of `k − λI`, is well conditioned), by three Newton steps on that cubic where it is
+/// steep ([`largest_root`]); then an orthonormal basis of the plane orthogonal to it, where one
+/// Jacobi rotation diagonalises what is left. Each eigenvalue is the Rayleigh quotient of its
+/// vector. Where the eigenvalues nearly coincide the vectors are less determined, but so is
+/// nothing that depends on them: the shrink factors of close eigenvalues are close. Branch-free
+/// (each lane its own [`Lanes::select`]); a vector of zero length makes the lane not finite.
+#[inline(always)]
+fn closed_form<const N: usize>(k: &[[Lanes<N>; 3]; 3]) -> ClosedForm<N> {
+    let splat = Lanes::<N>::splat;
+    let (zero, one) = (splat(0.0), splat(1.0));
+    let scale = k.iter().flatten().fold(zero, |m, v| m.max(v.abs()));
+    let a: [[Lanes<N>; 3]; 3] = k.map(|row| row.map(|v| v * (one / scale)));
+    let q = (a[0][0] + a[1][1] + a[2][2]) / splat(3.0);
+    let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    let square = |v: Lanes<N>| v * v;
+    let spread = square(a[0][0] - q) + square(a[1][1] - q) + square(a[2][2] - q) + splat(2.0) * off;
+    let p = (spread / splat(6.0)).sqrt();
+    let inverse_p = one / p;
+    let b: [[Lanes<N>; 3]; 3] =
+        std::array::from_fn(|i| std::array::from_fn(|j| (a[i][j] - if i == j { q } else { zero }) * inverse_p));
     let det = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
         + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
     // `b` has trace 0 and `tr b² = 6`, so its eigenvalues are the roots of `t³ − 3t − det b`
     // (in [−2, 2]). The extreme one farther from the middle is the largest where `det b ≥ 0`
     // and the smallest elsewhere, which is minus the largest root for `−det b`: one root of one
     // cubic is all that is needed, without the trigonometric formula's `acos` and two `cos`.
-    let target = q + p * largest_root(det.abs().min(2.0)).copysign(det);
-    let rows: [[f64; 3]; 3] =
-        std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] - if i == j { target } else { 0.0 }));
+    let target = q + p * largest_root(det.abs().min(splat(2.0))).copysign(det);
+    let rows: [[Lanes<N>; 3]; 3] =
+        std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] - if i == j { target } else { zero }));
+    // The largest of the three cross products (the last of equals, as `Iterator::max_by`).
     let crosses = [cross(rows[0], rows[1]), cross(rows[0], rows[2]), cross(rows[1], rows[2])];
-    let v = normalised(crosses.into_iter().max_by(|x, y| dot(*x, *x).total_cmp(&dot(*y, *y)))?)?;
-    let u = normalised(if v[0].abs() > v[1].abs() { [-v[2], 0.0, v[0]] } else { [0.0, v[2], -v[1]] })?;
+    let (mut largest, mut length) = (crosses[0], dot(crosses[0], crosses[0]));
+    for candidate in &crosses[1..] {
+        let candidate_length = dot(*candidate, *candidate);
+        let take = candidate_length.ge(length);
+        largest = std::array::from_fn(|i| Lanes::select(take, candidate[i], largest[i]));
+        length = Lanes::select(take, candidate_length, length);
+    }
+    let v = normalised(largest);
+    let wider = v[0].abs().gt(v[1].abs());
+    let u = normalised([
+        Lanes::select(wider, -v[2], zero),
+        Lanes::select(wider, zero, v[2]),
+        Lanes::select(wider, v[0], -v[1]),
+    ]);
     let w = cross(v, u);
-    let times = |x: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| dot(a[i], x)) };
+    let times = |x: [Lanes<N>; 3]| -> [Lanes<N>; 3] { std::array::from_fn(|i| dot(a[i], x)) };
     let (au, aw) = (times(u), times(w));
     let (uu, uw, ww) = (dot(u, au), dot(u, aw), dot(w, aw));
     // The rotation that zeroes the plane's off-diagonal (as in `numeric::jacobi`).
-    let t = if uw == 0.0 {
-        0.0
-    } else {
-        let theta = (ww - uu) / (2.0 * uw);
-        theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt())
-    };
-    let c = 1.0 / (t * t + 1.0).sqrt();
+    let theta = (ww - uu) / (splat(2.0) * uw);
+    let rotated = one.copysign(theta) / (theta.abs() + (theta * theta + one).sqrt());
+    let t = Lanes::select(uw.eq(zero), zero, rotated);
+    let c = one / (t * t + one).sqrt();
     let s = t * c;
-    let first: [f64; 3] = std::array::from_fn(|i| c * u[i] - s * w[i]);
-    let second: [f64; 3] = std::array::from_fn(|i| s * u[i] + c * w[i]);
+    let first: [Lanes<N>; 3] = std::array::from_fn(|i| c * u[i] - s * w[i]);
+    let second: [Lanes<N>; 3] = std::array::from_fn(|i| s * u[i] + c * w[i]);
     let values = [uu - t * uw, ww + t * uw, dot(v, times(v))].map(|l| l * scale);
     let vectors = std::array::from_fn(|i| [first[i], second[i], v[i]]);
-    let finite = values.iter().chain(vectors.iter().flatten()).all(|x| x.is_finite());
-    finite.then_some((values, vectors))
+    let finite =
+        std::array::from_fn(|l| values.iter().chain(vectors.iter().flatten()).all(|x: &Lanes<N>| x.0[l].is_finite()));
+    ClosedForm { values, vectors, scale, mean: q, spread, finite }
 }
 
 /// The largest root of `t³ − 3t − a` for `a` in [0, 2] (it lies in [√3, 2]), to rounding:
 /// Newton's method from the chord between its ends (at most 0.014 from the root). There the
 /// cubic is convex with a slope of at least 6, so each step at least squares the error: three
 /// steps reach rounding (measured: 4e-16 at worst over 200 001 values of `a`).
-fn largest_root(a: f64) -> f64 {
+#[inline(always)]
+fn largest_root<const N: usize>(a: Lanes<N>) -> Lanes<N> {
     const SQRT_3: f64 = 1.732_050_807_568_877_2;
-    let mut t = SQRT_3 + (2.0 - SQRT_3) * 0.5 * a;
+    let splat = Lanes::<N>::splat;
+    let mut t = splat(SQRT_3) + splat((2.0 - SQRT_3) * 0.5) * a;
     for _ in 0..3 {
-        t -= (t * t * t - 3.0 * t - a) / (3.0 * t * t - 3.0);
+        t = t - (t * t * t - splat(3.0) * t - a) / (splat(3.0) * t * t - splat(3.0));
     }
     t
 }
 
-fn dot(x: [f64; 3], y: [f64; 3]) -> f64 {
+#[inline(always)]
+fn dot<const N: usize>(x: [Lanes<N>; 3], y: [Lanes<N>; 3]) -> Lanes<N> {
     x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
 }
 
-fn cross(x: [f64; 3], y: [f64; 3]) -> [f64; 3] {
+#[inline(always)]
+fn cross<const N: usize>(x: [Lanes<N>; 3], y: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
     [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]]
 }
 
-/// `x` at unit length (`None` if it has none).
-fn normalised(x: [f64; 3]) -> Option<[f64; 3]> {
+/// `x` at unit length (not finite where it has none).
+#[inline(always)]
+fn normalised<const N: usize>(x: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
     let norm = dot(x, x).sqrt();
-    (norm > 0.0 && norm.is_finite()).then(|| x.map(|v| v * (1.0 / norm)))
+    x.map(|v| v * (Lanes::splat(1.0) / norm))
 }
 
 /// Whether every principal minor of the symmetric `k` is non-negative (Sylvester's criterion
@@ -175,6 +273,22 @@ fn symmetric_eigen(mut m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    fn lane(x: [f64; 3]) -> [Lanes<1>; 3] {
+        x.map(|v| Lanes([v]))
+    }
+
+    fn dot(x: [f64; 3], y: [f64; 3]) -> f64 {
+        super::dot(lane(x), lane(y)).0[0]
+    }
+
+    fn cross(x: [f64; 3], y: [f64; 3]) -> [f64; 3] {
+        super::cross(lane(x), lane(y)).map(|v| v.0[0])
+    }
+
+    fn normalised(x: [f64; 3]) -> Option<[f64; 3]> {
+        Some(super::normalised(lane(x)).map(|v| v.0[0])).filter(|x| x.iter().all(|v| v.is_finite()))
+    }
 
     #[test]
     fn the_eigen_decomposition_rebuilds_the_matrix_with_orthonormal_vectors() {
@@ -233,6 +347,46 @@ mod tests {
         }
     }
 
+    /// Matrices taken four at a time shrink each as it does alone, to the bit: indefinite and
+    /// definite ones interleaved, the closed form's special cases (zeros, equal eigenvalues) and
+    /// matrices it leaves to Jacobi (an infinite or NaN entry), at every count (short last
+    /// batches included).
+    #[test]
+    fn matrices_shrunk_together_shrink_as_each_does_alone() {
+        let mut rng = Rng(37);
+        let mut matrices = Vec::new();
+        for i in 0..203 {
+            let mut m = [[0.0f64; 3]; 3];
+            for a in 0..3 {
+                for b in a..3 {
+                    m[a][b] = [1e-9, 1.0, 1e7][i % 3] * f64::from(rng.gaussian());
+                    m[b][a] = m[a][b];
+                }
+            }
+            match i % 17 {
+                3 => m = [[0.0; 3]; 3],
+                5 => m = [[-2.0, 0.0, 0.0], [0.0, -2.0, 0.0], [0.0, 0.0, -2.0]],
+                7 => m[1][1] = f64::INFINITY,
+                11 => m[0][2] = f64::NAN,
+                13 => m = std::array::from_fn(|a| std::array::from_fn(|b| m[a][0] * m[b][0])),
+                _ => {}
+            }
+            matrices.push(m);
+        }
+        let vectors: Vec<[f64; 3]> =
+            (0..matrices.len()).map(|_| std::array::from_fn(|_| f64::from(rng.gaussian()))).collect();
+        let indefinite = matrices.iter().filter(|m| !positive_semi_definite(m)).count();
+        assert!(indefinite > 100 && indefinite < matrices.len(), "{indefinite} indefinite: both kinds must be there");
+        for count in [0, 1, 3, 4, 5, 9, matrices.len()] {
+            let mut together = vec![[0.0; 3]; count];
+            shrink_each(&matrices[..count], &vectors[..count], &mut together);
+            for (i, got) in together.iter().enumerate() {
+                let alone = shrink(&matrices[i], vectors[i]);
+                assert_eq!(got.map(f64::to_bits), alone.map(f64::to_bits), "{:?}, of {count}", matrices[i]);
+            }
+        }
+    }
+
     /// Covariances of rank 1 and 2 (flat or one-coloured windows) fail Sylvester's test by
     /// rounding about as often as not; the Cholesky solve without the test agrees with the
     /// clamped eigen-decomposition (Jacobi, the reference, converged to 1e-12) on every one.
@@ -270,7 +424,7 @@ mod tests {
         for i in 0..=20_000 {
             let a = 2.0 * f64::from(i) / 20_000.0;
             let want = 2.0 * ((a / 2.0).acos() / 3.0).cos();
-            let got = largest_root(a);
+            let got = largest_root(Lanes([a])).0[0];
             assert!((got - want).abs() <= 1e-15, "{a}: {got} against {want}");
             assert!((got * got * got - 3.0 * got - a).abs() <= 1e-14, "{a}: residual");
         }

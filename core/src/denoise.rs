@@ -130,8 +130,9 @@ struct Streams<'a, U> {
     pilot: RowRing<f32>,
     pilot_sums: RowSums,
     pilot_products: RowSums,
-    /// The filtered row, before it joins `filtered`.
+    /// The filtered row, before it joins `filtered`, and the rows' whitened samples.
     line: Vec<f32>,
+    gathered: Gathered,
     filtered: Band<Vec<f32>>,
 }
 
@@ -151,6 +152,7 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
             pilot_sums: RowSums::new(width, height, around(&rows, RADIUS, height), 3),
             pilot_products: RowSums::new(width, height, rows.clone(), PRODUCTS),
             line: vec![0.0; 3 * width],
+            gathered: Gathered::default(),
             filtered: Band { width, height, rows, planes },
         }
     }
@@ -181,7 +183,8 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
         while let Some(y) = self.noisy_products.ready() {
             self.noisy_products.sum_next();
             let window = (self.kept_moments.row(y), self.noisy_products.sums());
-            correct_row(self.noisy, self.variance, self.usable, window, true, y, self.pilot.row_mut(y));
+            let pilot = self.pilot.row_mut(y);
+            correct_row(self.noisy, self.variance, self.usable, window, true, y, &mut self.gathered, pilot);
             self.pilot_sums_from(y);
         }
     }
@@ -207,7 +210,8 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
             while let Some(y) = self.pilot_products.ready() {
                 self.pilot_products.sum_next();
                 let window = (self.kept_moments.row(y), self.pilot_products.sums());
-                correct_row(self.noisy, self.variance, self.usable, window, false, y, &mut self.line);
+                let (gathered, line) = (&mut self.gathered, &mut self.line);
+                correct_row(self.noisy, self.variance, self.usable, window, false, y, gathered, line);
                 for (c, plane) in self.filtered.planes.iter_mut().enumerate() {
                     plane.extend_from_slice(&self.line[c * width..][..width]);
                 }
@@ -264,10 +268,21 @@ fn centred_products(
     }
 }
 
+/// A row's whitened samples, gathered to be shrunk together: kept across rows (and steps).
+#[derive(Default)]
+struct Gathered {
+    /// Per whitened sample: its pixel in the row and what undoes the whitening.
+    samples: Vec<(usize, Unwhitening)>,
+    k: Vec<[[f64; 3]; 3]>,
+    e: Vec<[f64; 3]>,
+    shrunk: Vec<[f64; 3]>,
+}
+
 /// Row `y` of `noisy` corrected by its windows (`moments` and the signal's centred `products`
 /// over row `y`) into `out`'s three planes: the first step's (the pilot) or the second's. The
 /// samples are whitened first and shrunk together ([`shrink_each`] takes the first step's
 /// indefinite windows a few at a time).
+#[allow(clippy::too_many_arguments)] // one row of one step: the inputs, where, and the scratch
 fn correct_row(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
@@ -275,30 +290,33 @@ fn correct_row(
     (moments, products): (&[f64], &[f64]),
     first_step: bool,
     y: usize,
+    gathered: &mut Gathered,
     out: &mut [f32],
 ) {
     let width = noisy.width;
-    let whitened: Vec<Option<Whitened>> = (0..width)
-        .map(|x| {
-            let p = y * width + x;
-            let window = usable(p).then(|| window_at(moments, products, width, x)).flatten()?;
-            whiten(rgb(noisy, p), rgb(variance, p), &window, first_step)
-        })
-        .collect();
-    let (k, e): (Vec<[[f64; 3]; 3]>, Vec<[f64; 3]>) = whitened.iter().flatten().map(|w| (w.k, w.e)).unzip();
-    let mut shrunk = vec![[0.0f64; 3]; k.len()];
-    if first_step {
-        shrink_each(&k, &e, &mut shrunk);
-    } else {
-        shrunk.iter_mut().zip(k.iter().zip(&e)).for_each(|(s, (k, e))| *s = shrink_covariance(k, *e));
+    let Gathered { samples, k, e, shrunk } = gathered;
+    (samples.clear(), k.clear(), e.clear());
+    for x in 0..width {
+        let p = y * width + x;
+        let value = rgb(noisy, p);
+        let window = usable(p).then(|| window_at(moments, products, width, x)).flatten();
+        match window.and_then(|window| whiten(value, rgb(variance, p), &window, first_step)) {
+            Some((unwhitening, matrix, deviation)) => {
+                samples.push((x, unwhitening));
+                k.push(matrix);
+                e.push(deviation);
+            }
+            None => (0..3).for_each(|c| out[c * width + x] = value[c] as f32),
+        }
     }
-    let mut shrunk = shrunk.into_iter();
-    for (x, whitened) in whitened.iter().enumerate() {
-        let corrected = match whitened {
-            Some(w) => w.corrected(shrunk.next().expect("one shrunk deviation per whitened sample")),
-            None => rgb(noisy, y * width + x),
-        };
-        for (c, v) in corrected.into_iter().enumerate() {
+    shrunk.resize(k.len(), [0.0; 3]);
+    if first_step {
+        shrink_each(k, e, shrunk);
+    } else {
+        shrunk.iter_mut().zip(k.iter().zip(e.iter())).for_each(|(s, (k, e))| *s = shrink_covariance(k, *e));
+    }
+    for ((x, unwhitening), shrunk) in samples.iter().zip(shrunk.iter()) {
+        for (c, v) in unwhitening.corrected(*shrunk).into_iter().enumerate() {
             out[c * width + x] = v as f32;
         }
     }
@@ -340,21 +358,26 @@ fn window_at(moments: &[f64], products: &[f64], width: usize, x: usize) -> Optio
     values.all(|v| v.is_finite()).then_some(statistics)
 }
 
-/// A sample in units of its own noise, and its window's signal covariance in the same units:
-/// the correction `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)` is `−D` times `e` shrunk by `K`.
-struct Whitened {
+/// A sample whitened (in units of its own noise): what moves it back once its deviation is
+/// shrunk. The correction `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)` is `−D` times `e` shrunk by `K`.
+struct Unwhitening {
     value: [f64; 3],
     /// The sample's own noise `σ_c`, and `D`'s diagonal (`σ_c`, at least 1e-6 of the largest).
     sigma: [f64; 3],
     whitening: [f64; 3],
-    k: [[f64; 3]; 3],
-    e: [f64; 3],
 }
 
-/// The sample `value` (own noise variances `own_noise`) and its window whitened, `None` where
-/// it is kept as it is (no noise, or not finite). The first step's signal covariance is the
-/// window's less its mean noise; the second step's, the pilot's.
-fn whiten(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step: bool) -> Option<Whitened> {
+/// The sample `value` (own noise variances `own_noise`) whitened: what undoes it, the
+/// window's signal covariance `K` and the sample's deviation from the window mean `e`, in
+/// units of the noise; `None` where the sample is kept as it is (no noise, or not finite). The
+/// first step's signal covariance is the window's less its mean noise; the second step's, the
+/// pilot's.
+fn whiten(
+    value: [f64; 3],
+    own_noise: [f64; 3],
+    window: &Statistics,
+    first_step: bool,
+) -> Option<(Unwhitening, [[f64; 3]; 3], [f64; 3])> {
     let sigma = own_noise.map(|v| if v.is_finite() { v.max(0.0).sqrt() } else { 0.0 });
     let largest = sigma.iter().fold(0.0f64, |m, s| m.max(*s));
     if largest <= 0.0 || !value.iter().all(|v| v.is_finite()) {
@@ -375,10 +398,10 @@ fn whiten(value: [f64; 3], own_noise: [f64; 3], window: &Statistics, first_step:
         }
     }
     let e = std::array::from_fn(|c| (value[c] - window.mean[c]) * inverse[c]);
-    Some(Whitened { value, sigma, whitening, k, e })
+    Some((Unwhitening { value, sigma, whitening }, k, e))
 }
 
-impl Whitened {
+impl Unwhitening {
     /// The sample moved by `−D · shrunk`, each `|δ_c| ≤ BOUND·σ_c`. `shrunk` is `e` shrunk by
     /// `K` clamped to positive semi-definite: the pilot's covariance is a sum of outer products
     /// ([`shrink_covariance`]); the noisy window's less the noise is not ([`shrink`]).

@@ -101,22 +101,19 @@ pub(crate) fn box_sums(samples: &Band<Vec<f64>>, rows: Range<usize>) -> Band<Vec
         "box sums of rows {rows:?} need samples around them, not {:?}",
         samples.rows
     );
-    let count = samples.planes.len();
-    let mut sums = RowSums::new(width, height, rows.clone(), count);
-    let mut planes: Vec<Vec<f64>> = (0..count).map(|_| Vec::with_capacity(rows.len() * width)).collect();
-    for v in around(&rows, RADIUS, height) {
-        sums.push_with(|row, slot| {
-            for (q, plane) in samples.planes.iter().enumerate() {
-                slot[q * width..][..width].copy_from_slice(&plane[(row - samples.rows.start) * width..][..width]);
+    let mut columns = vec![0.0f64; width];
+    let planes = samples
+        .planes
+        .iter()
+        .map(|plane| {
+            let mut out = vec![0.0f64; rows.len() * width];
+            for (y, line) in rows.clone().zip(out.chunks_exact_mut(width.max(1))) {
+                let row = |v: usize| &plane[(v - samples.rows.start) * width..][..width];
+                window_sum(around(&(y..y + 1), RADIUS, height).map(row), &mut columns, line);
             }
-        });
-        debug_assert_eq!(sums.pushed, v + 1);
-        while sums.ready().is_some() {
-            sums.sum_next();
-            let line = sums.sums();
-            planes.iter_mut().enumerate().for_each(|(q, plane)| plane.extend_from_slice(&line[q * width..][..width]));
-        }
-    }
+            out
+        })
+        .collect();
     Band { width, height, rows, planes }
 }
 
@@ -169,8 +166,7 @@ impl RowSums {
         (due && self.pushed >= (self.next + RADIUS + 1).min(self.height)).then_some(self.next)
     }
 
-    /// Sum the row [`Self::ready`] names (then read by [`Self::sums`]), in the order every
-    /// window is summed: columns top to bottom from 0, then left to right ([`row_sums`]).
+    /// Sum the row [`Self::ready`] names (then read by [`Self::sums`]; [`window_sum`]).
     pub(crate) fn sum_next(&mut self) {
         let (width, size) = (self.width, self.planes * self.width);
         let window = around(&(self.next..self.next + 1), RADIUS, self.height);
@@ -180,12 +176,8 @@ impl RowSums {
             self.next
         );
         for q in 0..self.planes {
-            self.columns.fill(0.0);
-            for v in window.clone() {
-                let source = &self.ring[v % Self::SLOTS * size + q * width..][..width];
-                self.columns.iter_mut().zip(source).for_each(|(c, s)| *c += s);
-            }
-            row_sums(&self.columns, &mut self.sums[q * width..][..width]);
+            let rows = window.clone().map(|v| &self.ring[v % Self::SLOTS * size + q * width..][..width]);
+            window_sum(rows, &mut self.columns, &mut self.sums[q * width..][..width]);
         }
         self.next += 1;
     }
@@ -224,6 +216,17 @@ impl<T: Copy + Default> RowRing<T> {
         assert_eq!(self.rows[slot], Some(y), "row {y} is no longer (or not yet) kept");
         &self.values[slot * self.size..][..self.size]
     }
+}
+
+/// One row of one plane's window sums, from the window's `rows` of samples (top to bottom):
+/// columns summed from 0 down the rows, then across ([`row_sums`]): the order every window is
+/// summed in, so interior and edge pixels, and either way of summing, round alike.
+fn window_sum<'a>(rows: impl Iterator<Item = &'a [f64]>, columns: &mut [f64], out: &mut [f64]) {
+    columns.fill(0.0);
+    for source in rows {
+        columns.iter_mut().zip(source).for_each(|(c, s)| *c += s);
+    }
+    row_sums(columns, out);
 }
 
 /// `out[x]`: the sum of `columns` over `x`'s window, left to right from 0 (as every window is

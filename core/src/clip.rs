@@ -4,6 +4,8 @@
 //! `confidence`; good pixels are never changed, so a clipped highlight cannot smear its colour
 //! into its surroundings.
 
+use rayon::prelude::*;
+
 use crate::schedule::Schedule;
 use crate::Image;
 
@@ -17,20 +19,20 @@ pub fn white_level(frames: &[&Image], declared: Option<f32>) -> Option<f32> {
     if declared.is_some() {
         return declared;
     }
-    let mut level: Option<f32> = None;
-    for image in frames {
-        for plane in &image.channels {
-            let max = plane.iter().cloned().filter(|v| v.is_finite()).fold(f32::MIN, f32::max);
-            if max <= 0.0 {
-                continue;
-            }
-            let at_max = plane.iter().filter(|&&v| v >= max * (1.0 - 1e-6)).count();
-            if at_max as f64 > PLATEAU * plane.len() as f64 && at_max > 1 {
-                level = Some(level.map_or(max, |l| l.min(max)));
-            }
-        }
+    // Every plane scanned at once (each twice: its maximum, then the samples at it).
+    let planes: Vec<&Vec<f32>> = frames.iter().flat_map(|image| &image.channels).collect();
+    planes.into_par_iter().filter_map(|plane| plateau(plane)).reduce_with(f32::min)
+}
+
+/// A plane's largest finite value if a plateau of its samples sits there (more than
+/// [`PLATEAU`] of them, and at least two), as clipping leaves.
+fn plateau(plane: &[f32]) -> Option<f32> {
+    let max = plane.iter().cloned().filter(|v| v.is_finite()).fold(f32::MIN, f32::max);
+    if max <= 0.0 {
+        return None;
     }
-    level
+    let at_max = plane.iter().filter(|&&v| v >= max * (1.0 - 1e-6)).count();
+    (at_max as f64 > PLATEAU * plane.len() as f64 && at_max > 1).then_some(max)
 }
 
 /// Per pixel, bit `1 << c` set where channel `c` of any frame is at or above `level` (in the
@@ -38,15 +40,18 @@ pub fn white_level(frames: &[&Image], declared: Option<f32>) -> Option<f32> {
 pub fn clipped_channels(frames: &[&Image], level: f32) -> Vec<u8> {
     let pixels = frames.first().map_or(0, |f| f.pixel_count());
     let mut bits = vec![0u8; pixels];
-    for image in frames {
-        for (c, plane) in image.channels.iter().enumerate().take(8) {
-            for (b, v) in bits.iter_mut().zip(plane) {
-                if *v >= level {
-                    *b |= 1 << c;
+    const CHUNK: usize = 1 << 16;
+    bits.par_chunks_mut(CHUNK).enumerate().for_each(|(k, bits)| {
+        for image in frames {
+            for (c, plane) in image.channels.iter().enumerate().take(8) {
+                for (b, v) in bits.iter_mut().zip(&plane[k * CHUNK..]) {
+                    if *v >= level {
+                        *b |= 1 << c;
+                    }
                 }
             }
         }
-    }
+    });
     bits
 }
 

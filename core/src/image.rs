@@ -1,5 +1,7 @@
 //! Planar float images: one `Vec<f32>` per channel, the layout the kernels stream through.
 
+use rayon::prelude::*;
+
 /// A planar image: `channels[c][y * width + x]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Image {
@@ -50,15 +52,19 @@ impl Image {
     }
 
     /// How many samples `matches`, and the first such pixel `(x, y)` in scanline order.
-    pub fn count_where(&self, matches: impl Fn(f32) -> bool) -> (usize, Option<(usize, usize)>) {
-        let mut count = 0;
-        let mut first: Option<usize> = None;
-        for plane in &self.channels {
-            for (i, _) in plane.iter().enumerate().filter(|(_, v)| matches(**v)) {
-                count += 1;
-                first = Some(first.map_or(i, |f| f.min(i)));
-            }
-        }
+    pub fn count_where(&self, matches: impl Fn(f32) -> bool + Sync) -> (usize, Option<(usize, usize)>) {
+        // Planes scanned at once: what a frame's checks cost before the solve can start.
+        let per_plane: Vec<(usize, Option<usize>)> = self
+            .channels
+            .par_iter()
+            .map(|plane| {
+                let mut hits = plane.iter().enumerate().filter(|(_, v)| matches(**v)).map(|(i, _)| i);
+                let first = hits.next();
+                (first.map_or(0, |_| 1 + hits.count()), first)
+            })
+            .collect();
+        let count = per_plane.iter().map(|(count, _)| count).sum::<usize>();
+        let first = per_plane.iter().filter_map(|(_, first)| *first).min();
         let width = self.width.max(1);
         (count, first.map(|i| (i % width, i / width)))
     }

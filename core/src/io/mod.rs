@@ -779,6 +779,9 @@ fn png_into(sink: &mut dyn Sink, path: &Path, display: &Image) -> Result<()> {
         encoder.set_color(colour);
         encoder.set_depth(png::BitDepth::Eight);
         encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+        // fdeflate's fast mode: a 1080p preview 3.5% larger (β's grey one 12%) than the default
+        // deflate, and 3% less of an ingest's CPU time.
+        encoder.set_compression(png::Compression::Fast);
         let mut writer = encoder.write_header().map_err(fail)?;
         writer.write_image_data(&bytes).map_err(fail)?;
         writer.finish().map_err(fail)

@@ -146,7 +146,23 @@ impl Bits {
         Bits { complete: out.len(), out, pending: 0, count: 0 }
     }
 
-    /// The low `length` bits of `bits` (any higher bits 0).
+    /// Room for `bytes` more bytes: [`Bits::put`] writes whole words without checking, so that
+    /// its state stays in registers through a run of codes (a grow in every `put` made the
+    /// compiler keep it in memory, a store and a load on every code's path).
+    #[inline(always)]
+    fn reserve(&mut self, bytes: usize) {
+        if self.complete + bytes + 8 > self.out.len() {
+            self.grow(bytes);
+        }
+    }
+
+    #[cold]
+    fn grow(&mut self, bytes: usize) {
+        let wanted = (self.complete + bytes + 8).max(2 * self.out.len() + 64);
+        self.out.resize(wanted, 0);
+    }
+
+    /// The low `length` bits of `bits` (any higher bits 0), into the room [`Bits::reserve`] made.
     #[inline(always)]
     fn put(&mut self, length: u32, bits: u64) {
         if length > 56 {
@@ -156,9 +172,6 @@ impl Bits {
         // wrapped shift is still 0.
         self.pending |= bits.wrapping_shl(64 - self.count - length);
         self.count += length;
-        if self.complete + 8 > self.out.len() {
-            self.out.resize(2 * self.out.len() + 64, 0);
-        }
         self.out[self.complete..self.complete + 8].copy_from_slice(&self.pending.to_be_bytes());
         let bytes = self.count >> 3;
         self.complete += bytes as usize;
@@ -180,6 +193,7 @@ impl Bits {
     /// The bytes, the last one padded with zeros, and how many bits were written in all.
     fn finish(mut self) -> (Vec<u8>, u64) {
         let total = 8 * self.complete as u64 + u64::from(self.count);
+        self.reserve(0);
         self.put(0, 0);
         self.out.truncate(self.complete + usize::from(self.count > 0));
         (self.out, total)
@@ -192,6 +206,7 @@ fn pack_table(codes: &[u64], first: usize, last: usize, out: &mut Bits) {
     let length = |s: usize| codes[s] & 63;
     let mut symbol = first;
     while symbol <= last {
+        out.reserve(2);
         let l = length(symbol);
         if l == 0 {
             let mut run = 1u64;
@@ -224,7 +239,10 @@ fn encode(codes: &[u64], data: &[u16], run_symbol: usize, out: &mut Bits) {
     let run_code = codes[run_symbol];
     let mut looked_up = [0u64; CHUNK];
     let (mut symbol, mut code, mut repeats) = (data[0], codes[usize::from(data[0])], 0u64);
+    // A chunk's codes, and the run carried into it, take at most two chunks of the longest code.
+    const ROOM: usize = 2 * CHUNK * LONGEST_CODE as usize / 8 + 2;
     for chunk in data[1..].chunks(CHUNK) {
+        out.reserve(ROOM);
         for (entry, value) in looked_up.iter_mut().zip(chunk) {
             *entry = codes[usize::from(*value)];
         }
@@ -237,6 +255,7 @@ fn encode(codes: &[u64], data: &[u16], run_symbol: usize, out: &mut Bits) {
             }
         }
     }
+    out.reserve(ROOM);
     send(code, repeats, run_code, out);
 }
 

@@ -295,7 +295,9 @@ fn correct_row(
 ) {
     let width = noisy.width;
     let Gathered { samples, k, e, shrunk } = gathered;
-    (samples.clear(), k.clear(), e.clear());
+    samples.clear();
+    k.clear();
+    e.clear();
     for x in 0..width {
         let p = y * width + x;
         let value = rgb(noisy, p);

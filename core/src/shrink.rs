@@ -1,10 +1,11 @@
 //! The Wiener filter's one piece of linear algebra: a whitened deviation `e` shrunk by a
 //! window's signal covariance `K` clamped to positive semi-definite, `(I + K⁺)⁻¹ e`.
 //!
-//! Half of a noisy capture's windows have an indefinite `K` (the first step's covariance less
-//! the noise), and there the eigen-decomposition is most of the filter's time: a chain of
-//! dependent divisions and square roots per pixel, so divisions are multiplications by a
-//! reciprocal wherever one is shared.
+//! Almost every window of a noisy capture has an indefinite `K` in the first step (its
+//! covariance less the noise: 93% of them at 1080p), and there the eigen-decomposition is most
+//! of the filter's time: a chain of dependent divisions and square roots per pixel, so
+//! divisions are multiplications by a reciprocal wherever one is shared, and a row's windows
+//! are decomposed four at a time (`Lanes`), each lane to the bit as alone.
 
 use crate::lanes::Lanes;
 use crate::numeric::jacobi;

@@ -158,38 +158,37 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     }
 
     fn run(mut self) -> Band<Vec<f32>> {
-        let (width, height) = (self.noisy.width, self.noisy.height);
-        let pilot_rows = around(&self.filtered.rows, 2 * RADIUS, height);
-        for _ in around(&pilot_rows, 2 * RADIUS, height) {
-            let (noisy, variance, usable) = (self.noisy, self.variance, self.usable);
+        let (noisy, variance, usable) = (self.noisy, self.variance, self.usable);
+        while self.moments.needs_samples() {
             self.moments.push_with(|row, samples| moment_samples(noisy, variance, usable, row, samples));
-            while let Some(y) = self.moments.ready() {
+            while let Some(row) = self.moments.ready() {
                 self.moments.sum_next();
-                self.kept_moments.row_mut(y).copy_from_slice(self.moments.sums());
-                self.noisy_products_from(y);
+                self.kept_moments.row_mut(row).copy_from_slice(self.moments.sums());
+                self.noisy_products_from(row);
             }
         }
+        let width = self.noisy.width;
         debug_assert!(self.filtered.planes.iter().all(|plane| plane.len() == self.filtered.rows.len() * width));
         self.filtered
     }
 
-    /// Row `y`'s centred noisy products in, and the pilot rows they complete out.
+    /// Moment row `y`'s centred noisy products in, and the pilot rows they complete out.
     fn noisy_products_from(&mut self, y: usize) {
         let (noisy, usable, moments) = (self.noisy, self.usable, self.kept_moments.row(y));
         let count = &moments[..noisy.width];
         let sums: [&[f64]; 3] = std::array::from_fn(|c| &moments[(1 + c) * noisy.width..][..noisy.width]);
         let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &(y..y + 1)));
         self.noisy_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
-        while let Some(y) = self.noisy_products.ready() {
+        while let Some(row) = self.noisy_products.ready() {
             self.noisy_products.sum_next();
-            let window = (self.kept_moments.row(y), self.noisy_products.sums());
-            let pilot = self.pilot.row_mut(y);
-            correct_row(self.noisy, self.variance, self.usable, window, true, y, &mut self.gathered, pilot);
-            self.pilot_sums_from(y);
+            let window = (self.kept_moments.row(row), self.noisy_products.sums());
+            let pilot = self.pilot.row_mut(row);
+            correct_row(self.noisy, self.variance, self.usable, window, true, row, &mut self.gathered, pilot);
+            self.pilot_sums_from(row);
         }
     }
 
-    /// Pilot row `y`'s samples in, and the rows of the pilot's centred products they complete.
+    /// Pilot row `y`'s samples in, and the rows of the pilot's window sums they complete out.
     fn pilot_sums_from(&mut self, y: usize) {
         let (width, usable, pilot) = (self.noisy.width, self.usable, self.pilot.row(y));
         self.pilot_sums.push_with(|row, samples| {
@@ -200,21 +199,27 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
                 }
             }
         });
-        while let Some(y) = self.pilot_sums.ready() {
+        while let Some(row) = self.pilot_sums.ready() {
             self.pilot_sums.sum_next();
-            let (sums, pilot) = (self.pilot_sums.sums(), self.pilot.row(y));
-            let count = &self.kept_moments.row(y)[..width];
-            let sums: [&[f64]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
-            let values: [&[f32]; 3] = std::array::from_fn(|c| &pilot[c * width..][..width]);
-            self.pilot_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
-            while let Some(y) = self.pilot_products.ready() {
-                self.pilot_products.sum_next();
-                let window = (self.kept_moments.row(y), self.pilot_products.sums());
-                let (gathered, line) = (&mut self.gathered, &mut self.line);
-                correct_row(self.noisy, self.variance, self.usable, window, false, y, gathered, line);
-                for (c, plane) in self.filtered.planes.iter_mut().enumerate() {
-                    plane.extend_from_slice(&self.line[c * width..][..width]);
-                }
+            self.pilot_products_from(row);
+        }
+    }
+
+    /// Pilot row `y`'s centred products in (its window sums just made), and the filtered rows
+    /// they complete out.
+    fn pilot_products_from(&mut self, y: usize) {
+        let (width, usable) = (self.noisy.width, self.usable);
+        let (sums, pilot, count) = (self.pilot_sums.sums(), self.pilot.row(y), &self.kept_moments.row(y)[..width]);
+        let sums: [&[f64]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
+        let values: [&[f32]; 3] = std::array::from_fn(|c| &pilot[c * width..][..width]);
+        self.pilot_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
+        while let Some(row) = self.pilot_products.ready() {
+            self.pilot_products.sum_next();
+            let window = (self.kept_moments.row(row), self.pilot_products.sums());
+            let (gathered, line) = (&mut self.gathered, &mut self.line);
+            correct_row(self.noisy, self.variance, self.usable, window, false, row, gathered, line);
+            for (c, plane) in self.filtered.planes.iter_mut().enumerate() {
+                plane.extend_from_slice(&self.line[c * width..][..width]);
             }
         }
     }

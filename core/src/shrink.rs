@@ -61,10 +61,11 @@ pub(crate) fn shrink_each(k: &[[[f64; 3]; 3]], e: &[[f64; 3]], out: &mut [[f64; 
     }
 }
 
-/// [`shrink`] of `N` matrices at once, lane by lane the same to the bit, where each is
-/// indefinite (not [`positive_semi_definite`]) and the closed form serves it: `None` for a lane
-/// that is not, which [`shrink`] then takes alone. What the first step of the S filter does at
-/// almost every pixel (93% of a noisy 1080p capture's windows are indefinite there).
+/// [`shrink`] of `N` indefinite matrices (not [`positive_semi_definite`]: the caller has
+/// tested them) at once, lane by lane the same to the bit where the closed form serves: `None`
+/// for a lane it does not (as [`eigen_closed_form`] decides), which [`shrink`] then takes
+/// alone. What the first step of the S filter does at almost every pixel (93% of a noisy 1080p
+/// capture's windows are indefinite there).
 fn shrink_indefinite<const N: usize>(k: &[[[f64; 3]; 3]; N], e: &[[f64; 3]; N]) -> [Option<[f64; 3]>; N] {
     let matrix: [[Lanes<N>; 3]; 3] =
         std::array::from_fn(|i| std::array::from_fn(|j| Lanes(std::array::from_fn(|l| k[l][i][j]))));
@@ -72,11 +73,9 @@ fn shrink_indefinite<const N: usize>(k: &[[[f64; 3]; 3]; N], e: &[[f64; 3]; N]) 
     let e: [Lanes<N>; 3] = std::array::from_fn(|c| Lanes(std::array::from_fn(|l| e[l][c])));
     let shrunk = shrunk_by(closed.values, closed.vectors, e);
     std::array::from_fn(|l| {
-        let served = !positive_semi_definite(&k[l])
-            && k[l].iter().flatten().all(|v| v.is_finite())
-            && closed.scale.0[l] != 0.0
-            && closed.spread.0[l] != 0.0
-            && closed.finite[l];
+        debug_assert!(!positive_semi_definite(&k[l]), "{:?} is semi-definite: Cholesky's, not this", k[l]);
+        let scale = closed.scale.0[l];
+        let served = scale.is_finite() && scale != 0.0 && closed.spread.0[l] != 0.0 && closed.finite[l];
         served.then(|| std::array::from_fn(|c| shrunk[c].0[l]))
     })
 }

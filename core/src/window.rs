@@ -151,10 +151,15 @@ impl RowSums {
         RowSums { width, height, planes, next: wanted.start, wanted, pushed, ring, columns: vec![0.0; width], sums }
     }
 
+    /// Whether sample rows are still to come (they go in over `around(wanted, RADIUS)`).
+    pub(crate) fn needs_samples(&self) -> bool {
+        self.pushed < around(&self.wanted, RADIUS, self.height).end
+    }
+
     /// The next sample row, filled by `fill(row, samples)` (its planes, zeroed or stale).
     pub(crate) fn push_with(&mut self, fill: impl FnOnce(usize, &mut [f64])) {
         let row = self.pushed;
-        debug_assert!(row < around(&self.wanted, RADIUS, self.height).end, "sample row {row} is past the window");
+        debug_assert!(self.needs_samples(), "sample row {row} is past the window");
         let size = self.planes * self.width;
         fill(row, &mut self.ring[row % Self::SLOTS * size..][..size]);
         self.pushed += 1;

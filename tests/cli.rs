@@ -75,6 +75,10 @@ fn bench_prints_its_json_contract() {
         let v = ingest[key].as_f64().unwrap_or_else(|| panic!("ingest.{key} missing: {json}"));
         assert!(v > 0.0 && v.is_finite(), "ingest.{key} = {v}");
     }
+    // The reference wrote as much compressed data as the ingest did (constant channels, which
+    // `--ch name=3` makes, compress to nothing).
+    let (codec, solved) = (ingest["codec_bytes"].as_f64().unwrap(), ingest["solved_bytes"].as_f64().unwrap());
+    assert!(codec > 0.5 * solved && codec < 2.0 * solved, "oiiotool wrote {codec} bytes, the ingest {solved}");
     // A real process's peak: more than its frames, far less than the benchmark's buffers.
     let rss = ingest["peak_rss_bytes"].as_f64().unwrap();
     assert!(rss > ingest["decoded_frames_bytes"].as_f64().unwrap() && rss < 2e9, "peak RSS {rss}");

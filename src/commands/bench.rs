@@ -139,6 +139,9 @@ fn print_ingest(i: &bench_ingest::IngestTiming) {
         mib(i.decoded_frames_bytes),
         mib(i.solved_bytes)
     );
+    if let Some(bytes) = i.codec_bytes {
+        println!("  oiiotool's EXR {:.1} MiB", mib(bytes));
+    }
 }
 
 /// One OpenFX effect's render time in the test host, against the floor and the core kernels.

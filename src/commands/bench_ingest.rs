@@ -39,6 +39,9 @@ pub struct IngestTiming {
     pub rss_ratio: f64,
     /// The solved EXR's size on disk.
     pub solved_bytes: u64,
+    /// The size of the EXR `oiiotool` wrote (about the solved EXR's: the same amount of
+    /// compressed data went through the codec), `None` without `oiiotool`.
+    pub codec_bytes: Option<u64>,
 }
 
 /// Write a sample capture of `width × height` and time `runs` ingests of it and `runs`
@@ -66,8 +69,8 @@ pub fn run(width: usize, height: usize, runs: usize, step: &mut dyn FnMut(&str))
     let solved = out.join(&name).join(format!("{name}.exr"));
     let header = io::read_header(&solved)?;
     let solved_bytes = std::fs::metadata(&solved).with_context(|| format!("{}", solved.display()))?.len();
+    let target = scratch.path().join("oiio.exr");
     let codec_seconds = if on_path("oiiotool") {
-        let target = scratch.path().join("oiio.exr");
         let command = oiiotool_command(&frames, &header, &target)?;
         let mut codec = Vec::new();
         for run in 0..runs {
@@ -90,18 +93,36 @@ pub fn run(width: usize, height: usize, runs: usize, step: &mut dyn FnMut(&str))
         decoded_frames_bytes,
         rss_ratio: peak as f64 / decoded_frames_bytes as f64,
         solved_bytes,
+        codec_bytes: std::fs::metadata(&target).ok().map(|m| m.len()),
     })
 }
 
 /// The `oiiotool` command line that reads `frames` and writes `target` with the channels of
 /// `header` (each channel a copy of one input channel, cycling through them), their sample
 /// types and the same compression.
+///
+/// Each frame's channels (the sample's frames are RGB) are renamed `f<k>.R` … first and the
+/// copies made by name: `--ch` reads `name=3` as "fill with the constant 3", not "channel 3",
+/// and a reference writing constant channels compresses them to almost nothing (a 1080p
+/// reference file of 0.5 MB against the solved file's 100 MB: how this benchmark measured until
+/// 17 December 2026).
 fn oiiotool_command(frames: &[PathBuf], header: &io::ExrHeader, target: &Path) -> anyhow::Result<Vec<String>> {
-    let mut args: Vec<String> = frames.iter().map(|f| f.display().to_string()).collect();
-    args.extend(std::iter::repeat_n("--chappend".to_string(), frames.len() - 1));
-    let inputs = 3 * frames.len();
-    let mapping: Vec<String> =
-        header.channels.iter().enumerate().map(|(i, (name, _))| format!("{name}={}", i % inputs)).collect();
+    let mut args = Vec::new();
+    let mut inputs = Vec::new();
+    for (k, frame) in frames.iter().enumerate() {
+        let names: Vec<String> = ["R", "G", "B"].iter().map(|c| format!("f{k}.{c}")).collect();
+        args.extend([frame.display().to_string(), "--chnames".into(), names.join(",")]);
+        if k > 0 {
+            args.push("--chappend".into());
+        }
+        inputs.extend(names);
+    }
+    let mapping: Vec<String> = header
+        .channels
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| format!("{name}={}", inputs[i % inputs.len()]))
+        .collect();
     args.extend(["--ch".to_string(), mapping.join(",")]);
     for (name, kind) in &header.channels {
         args.extend(["-d".to_string(), format!("{name}={kind}")]);
@@ -160,4 +181,45 @@ fn timed_child(command: &mut Command) -> anyhow::Result<(f64, u64)> {
     }
     let rss = std::fs::read_to_string(report.path()).ok().and_then(|t| t.trim().parse().ok()).unwrap_or(0);
     Ok((seconds, rss))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference must do the I/O it stands for: every channel it writes holds the samples of
+    /// the input channel it copies (a constant channel would compress to nothing).
+    #[test]
+    fn the_reference_writes_copies_of_the_frames_channels() {
+        if !on_path("oiiotool") {
+            eprintln!("skipped: no oiiotool on PATH");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let system = default_system().unwrap();
+        symlight_ingest::demo::write_sample_capture(&dir.path().join("capture"), 40, 24, system.as_ref()).unwrap();
+        let frames: Vec<PathBuf> =
+            ["A.exr", "B.exr", "dark.exr"].iter().map(|f| dir.path().join("capture").join(f)).collect();
+        let names = ["ambient.B", "ambient.G", "ambient.R", "beta.key", "light.key.R", "reflectance.B", "zz.extra"];
+        let header = io::ExrHeader {
+            width: 40,
+            height: 24,
+            channels: names.iter().map(|n| (n.to_string(), "float".to_string())).collect(),
+            compression: "PIZ".into(),
+            text_attributes: Vec::new(),
+            tags: Default::default(),
+        };
+        let target = dir.path().join("reference.exr");
+        let output = command_from(&oiiotool_command(&frames, &header, &target).unwrap()).output().unwrap();
+        assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+        let written = io::read_exr_channels(&target).unwrap();
+        let inputs: Vec<symlight_core::Image> = frames.iter().map(|f| io::read_rgb(f).unwrap()).collect();
+        for (k, name) in names.iter().enumerate() {
+            let source = &inputs[(k % 9) / 3].channels[k % 3];
+            let copy = written.channel(name).unwrap_or_else(|| panic!("{name} not written"));
+            assert_eq!(copy, source.as_slice(), "{name} is not input channel {}", k % 9);
+            assert!(source.iter().any(|v| *v != source[0]), "input channel {} is constant", k % 9);
+        }
+        assert_eq!(io::read_header(&target).unwrap().compression, "PIZ");
+    }
 }

@@ -98,7 +98,9 @@ impl<'a> Dispatcher<'a> {
     pub(crate) fn scan(&mut self) -> Result<()> {
         let config = self.config;
         for manifest in Scanner::manifests(&config.root, &config.out) {
-            let found = self.scanner.check(&config.root, &manifest, config.quiet, config.give_up);
+            let journal = &self.journal;
+            let journaled = |name: &str| journal.entries().filter(|e| e.name == name).map(|e| e.hash.clone()).collect();
+            let found = self.scanner.check(&config.root, &manifest, (config.quiet, config.give_up), &journaled);
             self.decide(found)?;
         }
         Ok(())

@@ -73,8 +73,16 @@ impl Scanner {
     }
 
     /// Look at one manifest; `quiet` is how long it and its frames must be unchanged, `give_up`
-    /// how long an incomplete set may stay unchanged before it is failed.
-    pub fn check(&mut self, root: &Path, manifest: &Path, quiet: Duration, give_up: Duration) -> Found {
+    /// how long an incomplete set may stay unchanged before it is failed; `journaled` gives the
+    /// hashes of a set name's versions the journal holds (so that a version hashed the legacy
+    /// way keeps its hash).
+    pub fn check(
+        &mut self,
+        root: &Path,
+        manifest: &Path,
+        (quiet, give_up): (Duration, Duration),
+        journaled: &dyn Fn(&str) -> Vec<String>,
+    ) -> Found {
         let loaded = Capture::load(manifest);
         // The set's looks file is part of the set: a change to it is a new version.
         let looks = manifest.with_file_name(LOOKS_FILE);
@@ -109,8 +117,8 @@ impl Scanner {
         if stable_for < quiet {
             return Found::Waiting;
         }
-        let hash = seen.hash.get_or_insert_with(|| content_hash(&files)).clone();
         let name = loaded.as_ref().map_or_else(|_| fallback_name(manifest), |c| c.manifest.name.clone());
+        let hash = seen.hash.get_or_insert_with(|| version_hash(&files, &journaled(&name))).clone();
         if let Err(e) = escapes(root, manifest) {
             return Found::Bad { name, hash, reason: e, manifest: manifest.to_path_buf() };
         }
@@ -180,24 +188,110 @@ fn escapes(root: &Path, manifest: &Path) -> Result<(), String> {
     }
 }
 
-/// FNV-1a (64-bit) over the bytes of every file, in order: the version of a set.
+/// The version of a set: XXH3-128 over every file's name and bytes, in order (32 hex digits).
+/// The watcher used FNV-1a (64-bit, [`legacy_content_hash`]) until 17 December 2026; XXH3 reads
+/// a 1080p set in a tenth of the time (0.11 s of one core a set, a second before the first of a
+/// dozen sets dropped at once could start).
 fn content_hash(files: &[PathBuf]) -> String {
+    let mut hasher = xxhash_rust::xxh3::Xxh3::new();
+    each_byte_run(files, |bytes| hasher.update(bytes));
+    format!("{:032x}", hasher.digest128())
+}
+
+/// The version as the watcher hashed it before [`content_hash`] (16 hex digits): what its
+/// journal holds for sets ingested then, so that an upgraded watcher does not ingest them again.
+pub(crate) fn legacy_content_hash(files: &[PathBuf]) -> String {
     let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    each_byte_run(files, |bytes| {
+        for b in bytes {
+            hash = (hash ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3);
+        }
+    });
+    format!("{hash:016x}")
+}
+
+/// The hash of the version in `files`: [`content_hash`], unless the journal holds legacy hashes
+/// of the set (`journaled`) and one of them is this content's (then that one: the version is
+/// the one the journal knows, done or failed, not a new one).
+fn version_hash(files: &[PathBuf], journaled: &[String]) -> String {
+    let hash = content_hash(files);
+    if journaled.contains(&hash) || !journaled.iter().any(|h| is_legacy_hash(h)) {
+        return hash;
+    }
+    let legacy = legacy_content_hash(files);
+    if journaled.contains(&legacy) {
+        legacy
+    } else {
+        hash
+    }
+}
+
+/// Whether `hash` is one [`legacy_content_hash`] made.
+pub(crate) fn is_legacy_hash(hash: &str) -> bool {
+    hash.len() == 16
+}
+
+/// Every file's name and a 0 byte, then its bytes, in runs (a file that cannot be opened adds
+/// its name only).
+fn each_byte_run(files: &[PathBuf], mut take: impl FnMut(&[u8])) {
     let mut buffer = vec![0u8; 1 << 16];
     for file in files {
         let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        for b in name.bytes().chain([0]) {
-            hash = (hash ^ u64::from(b)).wrapping_mul(0x100_0000_01b3);
-        }
+        take(name.as_bytes());
+        take(&[0]);
         let Ok(mut f) = fs::File::open(file) else { continue };
         while let Ok(n) = f.read(&mut buffer) {
             if n == 0 {
                 break;
             }
-            for b in &buffer[..n] {
-                hash = (hash ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3);
-            }
+            take(&buffer[..n]);
         }
     }
-    format!("{hash:016x}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// FNV-1a (64-bit) as the watcher computed versions before XXH3, written out again here.
+    fn fnv1a(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3))
+    }
+
+    fn set() -> (tempfile::TempDir, Vec<PathBuf>) {
+        let dir = tempfile::tempdir().unwrap();
+        let files: Vec<PathBuf> = [("capture.json", &b"{\"frames\": []}"[..]), ("A.exr", &[7u8; 70_000][..])]
+            .iter()
+            .map(|(name, bytes)| {
+                let path = dir.path().join(name);
+                fs::write(&path, bytes).unwrap();
+                path
+            })
+            .collect();
+        (dir, files)
+    }
+
+    #[test]
+    fn the_legacy_hash_is_fnv1a_of_names_and_bytes() {
+        let (_dir, files) = set();
+        let mut stream = b"capture.json\0{\"frames\": []}A.exr\0".to_vec();
+        stream.extend([7u8; 70_000]);
+        assert_eq!(legacy_content_hash(&files), format!("{:016x}", fnv1a(&stream)));
+        assert!(is_legacy_hash(&legacy_content_hash(&files)) && !is_legacy_hash(&content_hash(&files)));
+    }
+
+    /// A set the journal knows by its legacy hash keeps it (an upgraded watcher finds it done,
+    /// not new); any other set gets the XXH3 hash, and a changed set a new version.
+    #[test]
+    fn a_version_journaled_by_its_legacy_hash_keeps_it() {
+        let (_dir, files) = set();
+        let (legacy, hash) = (legacy_content_hash(&files), content_hash(&files));
+        assert_ne!(legacy, hash);
+        assert_eq!(version_hash(&files, &[]), hash);
+        assert_eq!(version_hash(&files, &[legacy.clone()]), legacy);
+        assert_eq!(version_hash(&files, &["0123456789abcdef".into(), hash.clone()]), hash);
+        assert_eq!(version_hash(&files, &["0123456789abcdef".into()]), hash);
+        fs::write(&files[1], [8u8; 70_000]).unwrap();
+        assert_eq!(version_hash(&files, &[legacy]), content_hash(&files));
+    }
 }

@@ -288,7 +288,7 @@ mod tests {
         let (legacy, hash) = (legacy_content_hash(&files), content_hash(&files));
         assert_ne!(legacy, hash);
         assert_eq!(version_hash(&files, &[]), hash);
-        assert_eq!(version_hash(&files, &[legacy.clone()]), legacy);
+        assert_eq!(version_hash(&files, std::slice::from_ref(&legacy)), legacy);
         assert_eq!(version_hash(&files, &["0123456789abcdef".into(), hash.clone()]), hash);
         assert_eq!(version_hash(&files, &["0123456789abcdef".into()]), hash);
         fs::write(&files[1], [8u8; 70_000]).unwrap();

@@ -45,7 +45,7 @@ pub fn run(size: &str, runs: usize, json: bool, extras: Extras) -> anyhow::Resul
     let report = bench::run(w, h, runs.max(1), |step| bar.set_message(step.to_string()));
     let ingest = match ingest_size {
         Some((iw, ih)) => {
-            Some(bench_ingest::run(iw, ih, runs.clamp(1, 3), &mut |step| bar.set_message(step.to_string()))?)
+            Some(bench_ingest::run(iw, ih, runs.clamp(1, 5), &mut |step| bar.set_message(step.to_string()))?)
         }
         None => None,
     };

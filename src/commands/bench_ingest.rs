@@ -45,7 +45,7 @@ pub struct IngestTiming {
 }
 
 /// Write a sample capture of `width × height` and time `runs` ingests of it and `runs`
-/// OpenImageIO passes over the same I/O.
+/// OpenImageIO passes over the same I/O, alternating.
 pub fn run(width: usize, height: usize, runs: usize, step: &mut dyn FnMut(&str)) -> anyhow::Result<IngestTiming> {
     let scratch = tempfile::tempdir().context("cannot make a temporary folder")?;
     step("ingest: writing the sample capture");
@@ -56,7 +56,13 @@ pub fn run(width: usize, height: usize, runs: usize, step: &mut dyn FnMut(&str))
         ["A.exr", "B.exr", "dark.exr"].iter().map(|f| scratch.path().join("capture").join(f)).collect();
     let exe = std::env::current_exe().context("cannot find the symlight binary")?;
     let out = scratch.path().join("out");
-    let (mut times, mut peak) = (Vec::new(), 0u64);
+    let name = symlight_core::Capture::load(&manifest)?.manifest.name;
+    let solved = out.join(&name).join(format!("{name}.exr"));
+    let target = scratch.path().join("oiio.exr");
+    // The two alternate, an ingest then OpenImageIO, so that the machine's drifting speed (a
+    // shared host's) weighs on both alike: timed in two blocks, one ran up to 40% slower.
+    let (mut times, mut codec, mut peak) = (Vec::new(), Vec::new(), 0u64);
+    let mut reference: Option<Vec<String>> = None;
     for run in 0..runs {
         step(&format!("ingest {}/{runs}", run + 1));
         let mut command = Command::new(&exe);
@@ -64,23 +70,16 @@ pub fn run(width: usize, height: usize, runs: usize, step: &mut dyn FnMut(&str))
         let (seconds, rss) = timed_child(&mut command)?;
         times.push(seconds);
         peak = peak.max(rss);
-    }
-    let name = symlight_core::Capture::load(&manifest)?.manifest.name;
-    let solved = out.join(&name).join(format!("{name}.exr"));
-    let header = io::read_header(&solved)?;
-    let solved_bytes = std::fs::metadata(&solved).with_context(|| format!("{}", solved.display()))?.len();
-    let target = scratch.path().join("oiio.exr");
-    let codec_seconds = if on_path("oiiotool") {
-        let command = oiiotool_command(&frames, &header, &target)?;
-        let mut codec = Vec::new();
-        for run in 0..runs {
-            step(&format!("oiiotool {}/{runs}", run + 1));
-            codec.push(timed_child(&mut command_from(&command))?.0);
+        if run == 0 && on_path("oiiotool") {
+            reference = Some(oiiotool_command(&frames, &io::read_header(&solved)?, &target)?);
         }
-        Some(median(codec))
-    } else {
-        None
-    };
+        if let Some(reference) = &reference {
+            step(&format!("oiiotool {}/{runs}", run + 1));
+            codec.push(timed_child(&mut command_from(reference))?.0);
+        }
+    }
+    let solved_bytes = std::fs::metadata(&solved).with_context(|| format!("{}", solved.display()))?.len();
+    let codec_seconds = reference.map(|_| median(codec));
     let seconds = median(times);
     let decoded_frames_bytes = (frames.len() * 3 * width * height * 4) as u64;
     Ok(IngestTiming {

@@ -224,27 +224,25 @@ fn measure_at(view: &View, samples: &[usize], lit: f32) -> Measured {
         ..read_view
     };
     // Per separable channel and fixture, over all samples and over bands of brightness:
-    // `median |d|²` against the same of each probe's response.
-    let m = samples.len();
+    // `median |d|²` against the same of each probe's response. The triples measured, and
+    // their order by brightness, depend on the channel alone: found once for its fixtures.
     let (mut overall, mut bands, mut bound) = (Vec::new(), Vec::new(), f32::INFINITY);
+    let (mut d, mut r, mut h) = (Vec::new(), Vec::new(), Vec::new());
     for c in (0..3).filter(|&c| schedule.separable[c]) {
+        let (triples, levels) = lit_triples(view, &samples, c, lit);
+        let by_level = order_by_level(&levels);
         for i in 0..schedule.fixtures {
-            let deviation = |view: &View, j: usize, p: usize| {
-                view.separated(p, c, i) - view.beta.channels[i][j] * view.reflectance.channels[c][j]
+            deviations_at(view, c, i, &samples, &mut d);
+            deviations(&read_view, c, i, &mut r);
+            deviations(&shot_view, c, i, &mut h);
+            let second_difference = |f: &[f32], j: usize| f[j + 1] - 0.5 * (f[j] + f[j + 2]);
+            let point = |t: usize| {
+                let j = triples[t];
+                let d = second_difference(&d, j);
+                let (r, h) = (second_difference(&r, j), second_difference(&h, j));
+                [levels[t], d.abs(), (r - d).abs(), (h - d).abs()]
             };
-            let second_difference = |f: &dyn Fn(usize) -> f32, j: usize| f(j + 1) - 0.5 * (f(j) + f(j + 2));
-            let mut points: Vec<[f32; 4]> = Vec::with_capacity(m / 3);
-            for j in (0..m).step_by(3) {
-                let p = samples[j + 1];
-                if view.reflectance.channels[c][p] <= lit {
-                    continue;
-                }
-                let d = second_difference(&|j| deviation(view, samples[j], samples[j]), j);
-                let r = second_difference(&|j| deviation(&read_view, j, j), j);
-                let h = second_difference(&|j| deviation(&shot_view, j, j), j);
-                let level = (0..schedule.frames).map(|f| view.frames[f * 3 + c][p]).sum::<f32>();
-                points.push([level, d.abs(), (r - d).abs(), (h - d).abs()]);
-            }
+            let mut points: Vec<[f32; 4]> = (0..triples.len()).map(point).collect();
             if let Some([d, r, _]) = medians(&points) {
                 if r > 0.0 {
                     let read = (d / r).sqrt() as f32 * probe;
@@ -255,7 +253,7 @@ fn measure_at(view: &View, samples: &[usize], lit: f32) -> Measured {
                     }
                 }
             }
-            points.sort_unstable_by(|a, b| a[0].total_cmp(&b[0]));
+            points = by_level.iter().map(|&t| points[t]).collect();
             if points.len() >= BANDS * MIN_BAND {
                 for band in points.chunks(points.len() / BANDS).filter(|band| band.len() >= MIN_BAND) {
                     if let Some([d, r, h]) = medians(band) {
@@ -267,6 +265,45 @@ fn measure_at(view: &View, samples: &[usize], lit: f32) -> Measured {
     }
     let read = median(&mut overall).unwrap_or(0.0);
     Measured { model: fit_sensor_noise(&bands).unwrap_or(NoiseModel { read, shot: 0.0 }), bound }
+}
+
+/// The triples of `samples` (by the index of their first sample) whose middle pixel is lit in
+/// channel `c`, and each one's level there (the frames' samples summed).
+fn lit_triples(view: &View, samples: &[usize], c: usize, lit: f32) -> (Vec<usize>, Vec<f32>) {
+    let frames = view.schedule.frames;
+    (0..samples.len())
+        .step_by(3)
+        .filter(|&j| view.reflectance.channels[c][samples[j + 1]] > lit)
+        .map(|j| (j, (0..frames).map(|f| view.frames[f * 3 + c][samples[j + 1]]).sum::<f32>()))
+        .unzip()
+}
+
+/// The order of `levels` from least (ties by index, so the order is the same whatever the
+/// sort): the indices, sorted as 64-bit keys (the level's bits in `f32::total_cmp`'s order, then
+/// the index), which integer comparisons sort several times faster than an indirect sort.
+fn order_by_level(levels: &[f32]) -> Vec<usize> {
+    let ordered_bits = |x: f32| {
+        let bits = x.to_bits() as i32;
+        ((bits ^ (((bits >> 31) as u32) >> 1) as i32) as u32) ^ 0x8000_0000
+    };
+    let mut keys: Vec<u64> =
+        levels.iter().enumerate().map(|(t, &l)| (u64::from(ordered_bits(l)) << 32) | t as u64).collect();
+    keys.sort_unstable();
+    keys.into_iter().map(|k| (k & 0xffff_ffff) as usize).collect()
+}
+
+/// `d = X_sep,i(c) − β_i · S(c)` of `view` at the pixels `at`, into `out` (replaced).
+fn deviations_at(view: &View, c: usize, i: usize, at: &[usize], out: &mut Vec<f32>) {
+    let (beta, reflectance) = (&view.beta.channels[i], &view.reflectance.channels[c]);
+    out.clear();
+    out.extend(at.iter().map(|&p| view.separated(p, c, i) - beta[p] * reflectance[p]));
+}
+
+/// `d` of `view` at all its pixels (a probe's: the samples, one after another), into `out`.
+fn deviations(view: &View, c: usize, i: usize, out: &mut Vec<f32>) {
+    let (beta, reflectance) = (&view.beta.channels[i], &view.reflectance.channels[c]);
+    view.separated_span(0..beta.len(), c, i, out);
+    out.iter_mut().zip(beta.iter().zip(reflectance)).for_each(|(x, (b, s))| *x -= b * s);
 }
 
 /// The pixels the noise is measured at, in rows of three (p − lag, p, p + lag): the noise is

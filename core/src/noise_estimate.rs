@@ -24,11 +24,14 @@ use crate::solve::solve_span;
 use crate::unmix::{with_captured_view, FrameNoise, View};
 
 /// Every `SAMPLE`-th pixel feeds the noise estimate, or fewer on large images: at most about
-/// [`MOST_SAMPLED`] pixels. Two numbers are fitted to medians; a hundred thousand triples
-/// pin each median to a fraction of a percent, and more only cost time (the probes are the
-/// noise estimate's whole cost: 0.9 s of a 1080p ingest at every 7th pixel).
+/// [`MOST_SAMPLED`] pixels. Two numbers are fitted to medians; sixty thousand triples pin each
+/// median to under a percent, and more only cost time (the probes are the noise estimate's
+/// whole cost: 0.9 s of a 1080p ingest at every 7th pixel). Halved from 2¹⁷ on 18 December: on
+/// five 1080p–1440p captures of known noise (read 0.002, shot 0.001) the estimates moved less
+/// than they differ from capture to capture (read 0.00217–0.00260 before, 0.00228–0.00247
+/// after; shot 0.00093–0.00096 both), for 4% of an ingest's CPU.
 const SAMPLE: usize = 7;
-const MOST_SAMPLED: usize = 1 << 17;
+const MOST_SAMPLED: usize = 1 << 16;
 
 /// The stride between sampled pixels of an image of `pixels`: odd, so the samples alternate
 /// between even and odd columns and rows (a demosaic's colour phases) whatever the width.

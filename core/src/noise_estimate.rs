@@ -373,3 +373,20 @@ fn perturbed(view: &View, samples: &[usize], seed: u64, variance: &dyn Fn(f32) -
 fn lit_floor(view: &View) -> f32 {
     view.reflectance.channels.iter().flatten().fold(0.0f32, |m, v| m.max(*v)) * 1e-3
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 64-bit keys order levels as `f32::total_cmp` does (negatives, both zeros,
+    /// infinities), ties by index: the same order as a stable sort by level.
+    #[test]
+    fn levels_are_ordered_as_a_stable_sort_by_total_order() {
+        let mut levels = vec![0.5, -0.0, 0.0, -3.0, f32::INFINITY, 0.5, f32::NEG_INFINITY, 1e-30, -1e-30, 0.5, 7.0];
+        let mut rng = Rng(9);
+        levels.extend((0..1000).map(|_| (rng.uniform() * 20.0 - 10.0).round() / 4.0));
+        let mut want: Vec<usize> = (0..levels.len()).collect();
+        want.sort_by(|&a, &b| levels[a].total_cmp(&levels[b]));
+        assert_eq!(order_by_level(&levels), want);
+    }
+}

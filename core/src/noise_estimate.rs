@@ -281,18 +281,12 @@ fn lit_triples(view: &View, samples: &[usize], c: usize, lit: f32) -> (Vec<usize
         .unzip()
 }
 
-/// The order of `levels` from least (ties by index, so the order is the same whatever the
-/// sort): the indices, sorted as 64-bit keys (the level's bits in `f32::total_cmp`'s order, then
-/// the index), which integer comparisons sort several times faster than an indirect sort.
+/// The order of `levels` from least, ties by index (a stable sort, so the order is the same
+/// whatever the sort's algorithm).
 fn order_by_level(levels: &[f32]) -> Vec<usize> {
-    let ordered_bits = |x: f32| {
-        let bits = x.to_bits() as i32;
-        ((bits ^ (((bits >> 31) as u32) >> 1) as i32) as u32) ^ 0x8000_0000
-    };
-    let mut keys: Vec<u64> =
-        levels.iter().enumerate().map(|(t, &l)| (u64::from(ordered_bits(l)) << 32) | t as u64).collect();
-    keys.sort_unstable();
-    keys.into_iter().map(|k| (k & 0xffff_ffff) as usize).collect()
+    let mut order: Vec<usize> = (0..levels.len()).collect();
+    order.sort_by(|&a, &b| levels[a].total_cmp(&levels[b]));
+    order
 }
 
 /// `d = X_sep,i(c) − β_i · S(c)` of `view` at the pixels `at`, into `out` (replaced).
@@ -372,21 +366,4 @@ fn perturbed(view: &View, samples: &[usize], seed: u64, variance: &dyn Fn(f32) -
 /// `S` below this (a thousandth of the brightest) counts as unlit for the noise estimate.
 fn lit_floor(view: &View) -> f32 {
     view.reflectance.channels.iter().flatten().fold(0.0f32, |m, v| m.max(*v)) * 1e-3
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The 64-bit keys order levels as `f32::total_cmp` does (negatives, both zeros,
-    /// infinities), ties by index: the same order as a stable sort by level.
-    #[test]
-    fn levels_are_ordered_as_a_stable_sort_by_total_order() {
-        let mut levels = vec![0.5, -0.0, 0.0, -3.0, f32::INFINITY, 0.5, f32::NEG_INFINITY, 1e-30, -1e-30, 0.5, 7.0];
-        let mut rng = Rng(9);
-        levels.extend((0..1000).map(|_| (rng.uniform() * 20.0 - 10.0).round() / 4.0));
-        let mut want: Vec<usize> = (0..levels.len()).collect();
-        want.sort_by(|&a, &b| levels[a].total_cmp(&levels[b]));
-        assert_eq!(order_by_level(&levels), want);
-    }
 }

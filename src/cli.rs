@@ -327,7 +327,8 @@ pub struct WatchArgs {
     /// Jobs in flight at once: local ingests, or farm jobs submitted and not yet finished.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
-    /// Seconds a set must be unchanged (the quiet period) before it is ingested.
+    /// Seconds a set must be unchanged (the quiet period) before it is ingested; on a local
+    /// filesystem its files' own change times count (a set moved in whole starts at once).
     #[arg(long, default_value_t = 2.0, value_name = "SECS")]
     pub settle: f64,
     /// Seconds an incomplete set may stay unchanged before it is failed.

@@ -63,13 +63,17 @@ fn write_slowly(root: PathBuf, template: PathBuf, count: usize, seed: u64) -> th
 }
 
 fn start(root: &Path, out: &Path, poll: bool) -> Child {
+    start_settling(root, out, poll, "0.3")
+}
+
+fn start_settling(root: &Path, out: &Path, poll: bool, settle: &str) -> Child {
     let mut args: Vec<&OsStr> = vec![
         "watch".as_ref(),
         root.as_os_str(),
         "--out".as_ref(),
         out.as_os_str(),
         "--settle".as_ref(),
-        "0.3".as_ref(),
+        settle.as_ref(),
         "--give-up".as_ref(),
         "2".as_ref(),
     ];
@@ -169,6 +173,44 @@ fn a_burst_of_200_slow_sets_survives_20_kills_exactly_once() {
 #[test]
 fn poll_mode_passes_the_same_test() {
     burst(60, 5, true, 2);
+}
+
+/// A set written elsewhere and moved in whole starts at once (its files' own times show them
+/// unchanged for longer than `--settle`); one written in place still waits the settle out.
+#[test]
+fn a_set_moved_in_whole_is_ready_at_first_sight() {
+    let template = template();
+    let (staging, root, out) = (temp(), temp(), temp());
+    let write = |dir: &Path, name: &str| {
+        fs::create_dir_all(dir).unwrap();
+        for (file, bytes) in set_files(template.path(), name) {
+            fs::write(dir.join(file), bytes).unwrap();
+        }
+    };
+    let settle = Duration::from_secs(3);
+    write(&staging.path().join("moved"), "moved");
+    thread::sleep(settle + Duration::from_millis(200));
+    let child = start_settling(root.path(), out.path(), false, "3");
+    write(&root.path().join("in_place"), "in_place");
+    fs::rename(staging.path().join("moved"), root.path().join("moved")).unwrap();
+    let moved_at = Instant::now();
+    let state = |name: &str| {
+        let sets = status(out.path());
+        sets.iter().find(|s| s["name"] == name).map(|s| s["state"].as_str().unwrap_or_default().to_string())
+    };
+    while state("moved").as_deref() != Some("done") {
+        assert!(moved_at.elapsed() < Duration::from_secs(60), "{:?}", status(out.path()));
+        thread::sleep(Duration::from_millis(50));
+    }
+    let took = moved_at.elapsed();
+    assert!(took < settle, "the moved set took {took:?}, no sooner than the settle of {settle:?}");
+    assert_eq!(state("in_place"), None, "the set written in place started before its settle ({took:?})");
+    while state("in_place").as_deref() != Some("done") {
+        assert!(moved_at.elapsed() < Duration::from_secs(60), "{:?}", status(out.path()));
+        thread::sleep(Duration::from_millis(50));
+    }
+    assert!(moved_at.elapsed() >= settle, "the set written in place was ingested before its settle");
+    terminate(child);
 }
 
 #[test]

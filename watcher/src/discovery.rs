@@ -8,23 +8,40 @@ use std::time::Duration;
 
 use crate::{Error, Result};
 
-/// Network and FUSE filesystems deliver no inotify events for changes made elsewhere.
-pub(crate) fn network_filesystem(root: &Path) -> bool {
-    let Ok(root) = root.canonicalize() else { return false };
-    let Ok(mounts) = fs::read_to_string("/proc/mounts") else { return false };
+/// The type of the filesystem `path` is on (`/proc/mounts`' entry with the longest mount point
+/// above it), if it can be told.
+fn filesystem_type(path: &Path) -> Option<String> {
+    let path = path.canonicalize().ok()?;
+    let mounts = fs::read_to_string("/proc/mounts").ok()?;
     let mut best: Option<(usize, String)> = None;
     for line in mounts.lines() {
         let parts: Vec<&str> = line.split_whitespace().collect();
-        if parts.len() < 3 || !root.starts_with(parts[1]) {
+        if parts.len() < 3 || !path.starts_with(parts[1]) {
             continue;
         }
         if best.as_ref().is_none_or(|(len, _)| parts[1].len() > *len) {
             best = Some((parts[1].len(), parts[2].to_string()));
         }
     }
-    best.is_some_and(|(_, fs)| {
+    best.map(|(_, fs)| fs)
+}
+
+/// Network and FUSE filesystems deliver no inotify events for changes made elsewhere.
+pub(crate) fn network_filesystem(root: &Path) -> bool {
+    filesystem_type(root).is_some_and(|fs| {
         matches!(fs.as_str(), "nfs" | "nfs4" | "cifs" | "smb3" | "smbfs" | "9p" | "sshfs") || fs.starts_with("fuse")
     })
+}
+
+/// The device of `root` when its filesystem is a local one that keeps nanosecond change times
+/// from this machine's clock, so a file's own times say how long it has been unchanged
+/// ([`crate::scan::Scanner::new`]). Not a network filesystem (another machine's clock), nor FAT
+/// or exFAT (times in 2-second steps, a camera card's).
+pub(crate) fn change_times_device(root: &Path) -> Option<u64> {
+    use std::os::unix::fs::MetadataExt;
+    let fs = filesystem_type(root)?;
+    let local = matches!(fs.as_str(), "ext4" | "xfs" | "btrfs" | "zfs" | "f2fs" | "tmpfs" | "overlay");
+    local.then(|| fs::metadata(root).ok().map(|m| m.dev())).flatten()
 }
 
 /// Keeps the notify watcher alive.

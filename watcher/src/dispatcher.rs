@@ -60,11 +60,13 @@ impl<'a> Dispatcher<'a> {
         recover(&mut journal, &config.out)?;
         clean_staging(&journal, &staging_root, executor.as_ref())?;
         let farm = executor.jobs_survive_restarts();
+        let change_times = crate::discovery::change_times_device(&config.root);
+        tracing::info!(trusted = change_times.is_some(), "files' own change times count towards --settle");
         Ok(Dispatcher {
             config,
             executor,
             journal,
-            scanner: Scanner::default(),
+            scanner: Scanner::new(change_times),
             queue: VecDeque::new(),
             in_flight: Vec::new(),
             active: HashSet::new(),

@@ -1,7 +1,9 @@
 //! Finding capture sets under the watched root and deciding when each is ready: its manifest and
 //! every frame it names exist and have kept their size and modification time for a quiet period.
 //! (A debounced "created" event arrives while a large file is still being written, so events only
-//! say when to look again; stability says when to act.)
+//! say when to look again; stability says when to act.) On a local filesystem the files' own
+//! change times count towards that period: a set written elsewhere and moved in whole (the usual
+//! way to drop one) is ready at first sight, not a quiet period later.
 
 use std::collections::HashMap;
 use std::fs;
@@ -38,9 +40,22 @@ struct Seen {
 #[derive(Default)]
 pub struct Scanner {
     seen: HashMap<PathBuf, Seen>,
+    /// The device whose files' change times are trusted ([`Scanner::new`]).
+    change_times: Option<u64>,
 }
 
 impl Scanner {
+    /// A scanner that takes a file's change time (the later of its modification and status
+    /// change times) as when it was last changed, for files on `change_times_device` (a local
+    /// filesystem's, where the times come from this machine's clock in nanoseconds): a set
+    /// whose files all changed a quiet period ago is ready when first seen. Elsewhere (`None`,
+    /// or another device) only the scanner's own watching counts. A rename changes a file's
+    /// status time, and so does `cp -p` or `rsync` when it sets the old modification time; moving
+    /// a set's folder does not change its files'.
+    pub fn new(change_times_device: Option<u64>) -> Self {
+        Scanner { seen: HashMap::new(), change_times: change_times_device }
+    }
+
     /// Every manifest under `root` (files `*.json` whose object has `"frames"`, or that do not
     /// parse yet), skipping hidden folders and `exclude` (the output folder).
     pub fn manifests(root: &Path, exclude: &Path) -> Vec<PathBuf> {
@@ -111,7 +126,8 @@ impl Scanner {
             hash: None,
         });
         if seen.signature != signature {
-            *seen = Seen { signature, since: now, hash: None };
+            let unchanged = self.change_times.map_or(Duration::ZERO, |device| unchanged_for(&files, device));
+            *seen = Seen { signature, since: now.checked_sub(unchanged.min(quiet)).unwrap_or(now), hash: None };
         }
         let stable_for = now.duration_since(seen.since);
         if stable_for < quiet {
@@ -139,6 +155,23 @@ impl Scanner {
             Ok(_) => Found::Ready { name, hash, manifest: manifest.to_path_buf(), looks },
         }
     }
+}
+
+/// How long every one of `files` has been unchanged by its own times: zero if one is missing,
+/// on another device than `device`, or changed in the future. A time with no fraction of a
+/// second may have been cut to whole seconds (ext4's small inodes): it counts a second later.
+fn unchanged_for(files: &[PathBuf], device: u64) -> Duration {
+    use std::os::unix::fs::MetadataExt;
+    let now = SystemTime::now();
+    let changed_ago = |file: &PathBuf| -> Option<Duration> {
+        let meta = fs::metadata(file).ok().filter(|m| m.dev() == device)?;
+        let (seconds, nanos) = (meta.mtime(), meta.mtime_nsec()).max((meta.ctime(), meta.ctime_nsec()));
+        let whole = u64::from(nanos == 0);
+        let changed = SystemTime::UNIX_EPOCH
+            .checked_add(Duration::new(u64::try_from(seconds).ok()?.checked_add(whole)?, u32::try_from(nanos).ok()?))?;
+        now.duration_since(changed).ok()
+    };
+    files.iter().map(|f| changed_ago(f).unwrap_or(Duration::ZERO)).min().unwrap_or(Duration::ZERO)
 }
 
 /// The looks file a capture set may hold beside its manifest: its looks become the rig's
@@ -293,5 +326,33 @@ mod tests {
         assert_eq!(version_hash(&files, &["0123456789abcdef".into()]), hash);
         fs::write(&files[1], [8u8; 70_000]).unwrap();
         assert_eq!(version_hash(&files, &[legacy]), content_hash(&files));
+    }
+
+    /// Where the files' times are trusted, a set that has been unchanged for the quiet period
+    /// is ready when first seen; a set just written, a changed frame, untrusted times or
+    /// another device's files wait for the scanner's own watching.
+    #[test]
+    fn a_set_unchanged_by_its_files_own_times_is_ready_at_first_sight() {
+        use std::os::unix::fs::MetadataExt;
+        let dir = tempfile::tempdir().unwrap();
+        let manifest = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "frames": [{"image": "A.exr", "emit": {"key": [0.8, 0.1, 0.2], "fill": [0.1, 0.1, 0.2]}},
+                       {"image": "B.exr", "emit": {"key": [0.1, 0.1, 0.2], "fill": [0.8, 0.1, 0.2]}}]});
+        let path = dir.path().join("capture.json");
+        fs::write(&path, manifest.to_string()).unwrap();
+        fs::write(dir.path().join("A.exr"), [1u8; 100]).unwrap();
+        fs::write(dir.path().join("B.exr"), [2u8; 100]).unwrap();
+        let device = fs::metadata(dir.path()).unwrap().dev();
+        let periods = (Duration::from_millis(300), Duration::from_secs(60));
+        let check = |scanner: &mut Scanner| scanner.check(dir.path(), &path, periods, &|_| Vec::new());
+        let ready = |found: Found| matches!(found, Found::Ready { .. });
+        assert_eq!(check(&mut Scanner::new(Some(device))), Found::Waiting, "just written");
+        std::thread::sleep(Duration::from_millis(400));
+        let mut trusting = Scanner::new(Some(device));
+        assert!(ready(check(&mut trusting)), "unchanged for 400 ms by its files' times");
+        assert_eq!(check(&mut Scanner::new(None)), Found::Waiting, "times not trusted");
+        assert_eq!(check(&mut Scanner::new(Some(device ^ 1))), Found::Waiting, "another device's times");
+        fs::write(dir.path().join("B.exr"), [3u8; 100]).unwrap();
+        assert_eq!(check(&mut trusting), Found::Waiting, "a frame changed");
     }
 }

@@ -47,7 +47,8 @@ pub(super) fn compress(data: &[u16]) -> Option<Vec<u8>> {
     let (out, _) = table.finish();
     let table_length = out.len() - 20;
     let mut bits = Bits::new(out);
-    encode(&codes, data, run_symbol, &mut bits);
+    let pairs = lengths.iter().all(|l| *l <= PAIRED_CODE);
+    encode(&codes, data, run_symbol, pairs, &mut bits);
     let (mut out, bit_count) = bits.finish();
     let data_bits = bit_count - 8 * (20 + table_length) as u64;
     let header = [first as u32, run_symbol as u32, table_length as u32, u32::try_from(data_bits).ok()?, 0];
@@ -62,9 +63,9 @@ pub(super) fn compress(data: &[u16]) -> Option<Vec<u8>> {
 /// (leaves, and the merged nodes, which are made in order of weight), each node's depth its
 /// parent's plus one.
 fn code_lengths(frequencies: &[u32]) -> Option<Vec<u8>> {
-    let mut leaves: Vec<(u32, u32)> =
+    let leaves: Vec<(u32, u32)> =
         frequencies.iter().enumerate().filter(|(_, f)| **f > 0).map(|(s, f)| (*f, s as u32)).collect();
-    leaves.sort_unstable();
+    let leaves = by_frequency(leaves);
     let mut lengths = vec![0u8; frequencies.len()];
     let n = leaves.len();
     if n == 1 {
@@ -99,6 +100,35 @@ fn code_lengths(frequencies: &[u32]) -> Option<Vec<u8>> {
         lengths[*symbol as usize] = depth[leaf];
     }
     Some(lengths)
+}
+
+/// `leaves` (frequency, symbol) in symbol order, sorted by frequency then symbol: a stable radix
+/// sort on the frequency's bytes, skipping a byte every leaf shares. A block of noisy floats
+/// uses all 65 536 symbols; `sort_unstable` took 1.7 ms of the block's 14 ms.
+fn by_frequency(leaves: Vec<(u32, u32)>) -> Vec<(u32, u32)> {
+    let (mut from, mut to) = (leaves, Vec::new());
+    for shift in [0, 8, 16, 24] {
+        let digit = |frequency: u32| (frequency >> shift) as usize & 255;
+        let mut count = [0usize; 256];
+        for &(frequency, _) in &from {
+            count[digit(frequency)] += 1;
+        }
+        if count.contains(&from.len()) {
+            continue;
+        }
+        let mut start = 0;
+        for c in count.iter_mut() {
+            (*c, start) = (start, start + *c);
+        }
+        to.resize(from.len(), (0, 0));
+        for &leaf in &from {
+            let slot = &mut count[digit(leaf.0)];
+            to[*slot] = leaf;
+            *slot += 1;
+        }
+        std::mem::swap(&mut from, &mut to);
+    }
+    from
 }
 
 /// Canonical codes for these lengths as OpenEXR assigns them (`hufCanonicalCodeTable`): longer
@@ -230,11 +260,17 @@ fn pack_table(codes: &[u64], first: usize, last: usize, out: &mut Bits) {
     }
 }
 
+/// Codes at most this long are written two at a time (two fit [`Bits::put`]'s 56 bits).
+const PAIRED_CODE: u8 = 28;
+
 /// The codes of `data`, runs of a symbol coded with the run pseudo-symbol where that is shorter
 /// (`hufEncode`, `sendCode`). The codes are looked up a chunk of symbols ahead of the bit
 /// writer: the table (half a megabyte) misses the cache on noisy data, and inline each lookup
-/// waited behind the writer; a chunk's lookups are independent loads the CPU overlaps.
-fn encode(codes: &[u64], data: &[u16], run_symbol: usize, out: &mut Bits) {
+/// waited behind the writer; a chunk's lookups are independent loads the CPU overlaps. With
+/// `pairs` (no code longer than [`PAIRED_CODE`]), a chunk without a repeat (nearly every chunk
+/// of noisy data, where one word in a thousand repeats its neighbour) is written two codes at a
+/// time, half the writer's dependent steps, the same bits.
+fn encode(codes: &[u64], data: &[u16], run_symbol: usize, pairs: bool, out: &mut Bits) {
     const CHUNK: usize = 256;
     let run_code = codes[run_symbol];
     let mut looked_up = [0u64; CHUNK];
@@ -245,6 +281,22 @@ fn encode(codes: &[u64], data: &[u16], run_symbol: usize, out: &mut Bits) {
         out.reserve(ROOM);
         for (entry, value) in looked_up.iter_mut().zip(chunk) {
             *entry = codes[usize::from(*value)];
+        }
+        let last = chunk.len() - 1;
+        if pairs && chunk[0] != symbol && chunk[..last].iter().zip(&chunk[1..]).filter(|(a, b)| a == b).count() == 0 {
+            // Each value differs from the one before: the carried symbol's run ends here, and
+            // every value but the last is sent once.
+            send(code, repeats, run_code, out);
+            let once = &looked_up[..last];
+            for pair in once.chunks_exact(2) {
+                let (a, b) = (pair[0], pair[1]);
+                out.put(((a & 63) + (b & 63)) as u32, (a >> 6) << (b & 63) | b >> 6);
+            }
+            if last % 2 == 1 {
+                out.code(once[last - 1]);
+            }
+            (symbol, code, repeats) = (chunk[last], looked_up[last], 0);
+            continue;
         }
         for (&value, &entry) in chunk.iter().zip(&looked_up) {
             if value == symbol && repeats < 255 {
@@ -317,6 +369,49 @@ mod tests {
                 let shorter = (*la).min(*lb);
                 assert_ne!(a >> (la - shorter), b >> (lb - shorter), "one code is a prefix of another");
             }
+        }
+    }
+
+    /// The radix sort orders leaves as a comparison sort of (frequency, symbol) does: ties
+    /// by symbol, frequencies spanning every byte, and ones sharing some bytes (skipped passes).
+    #[test]
+    fn leaves_sort_by_frequency_then_symbol() {
+        let mut rng = Rng(5);
+        for (count, largest) in [(1usize, 9u64), (2, 1), (300, 4), (5000, 300), (70_000, 1 << 20), (20_000, 1 << 32)] {
+            let leaves: Vec<(u32, u32)> = (0..count).map(|s| (rng.below(largest) as u32 | 0x0100, s as u32)).collect();
+            let mut expected = leaves.clone();
+            expected.sort_unstable();
+            assert_eq!(by_frequency(leaves), expected, "{count} leaves below {largest}");
+        }
+    }
+
+    /// Codes written two at a time are the bits written one at a time: on data with runs of
+    /// every length (to past the longest run code), chunks with and without repeats, odd
+    /// lengths, and the longest codes that may be paired.
+    #[test]
+    fn paired_codes_are_the_same_bits_as_single_ones() {
+        let mut rng = Rng(11);
+        let cases =
+            [(2u64, 1usize, 0.02), (40, 257, 0.02), (3000, 10_001, 0.001), (60_000, 50_000, 0.001), (7, 3, 0.0)];
+        for (symbols, length, runs) in cases {
+            let mut data: Vec<u16> = Vec::with_capacity(length);
+            while data.len() < length {
+                let value = rng.below(symbols) as u16;
+                let repeats = if rng.uniform() < runs { rng.below(600) as usize } else { 1 };
+                data.extend(std::iter::repeat_n(value, repeats.min(length - data.len())));
+            }
+            let mut frequencies = vec![0u32; usize::from(*data.iter().max().unwrap()) + 2];
+            data.iter().for_each(|v| frequencies[usize::from(*v)] += 1);
+            *frequencies.last_mut().unwrap() = 1;
+            let lengths = code_lengths(&frequencies).unwrap();
+            assert!(lengths.iter().all(|l| *l <= PAIRED_CODE));
+            let codes = canonical_codes(&lengths);
+            let written = |pairs: bool| {
+                let mut bits = Bits::new(Vec::new());
+                encode(&codes, &data, frequencies.len() - 1, pairs, &mut bits);
+                bits.finish()
+            };
+            assert_eq!(written(true), written(false), "{symbols} symbols, {length} words");
         }
     }
 }

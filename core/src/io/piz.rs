@@ -67,6 +67,28 @@ fn compress(channels: &[(String, &[f32], PixelType)], width: usize, top: usize, 
     if width == 0 || lines == 0 {
         return None;
     }
+    let (words, bitmap, first_byte, last_byte) = transformed_words(channels, width, top, lines);
+    let coded = huffman::compress(&words)?;
+    let mut out = Vec::with_capacity(8 + last_byte + 1 - first_byte + coded.len());
+    out.extend_from_slice(&(first_byte as u16).to_le_bytes());
+    out.extend_from_slice(&(last_byte as u16).to_le_bytes());
+    if first_byte <= last_byte {
+        out.extend_from_slice(&bitmap[first_byte..=last_byte]);
+    }
+    out.extend_from_slice(&i32::try_from(coded.len()).ok()?.to_le_bytes());
+    out.extend_from_slice(&coded);
+    Some(out)
+}
+
+/// The block's words as the Huffman coder takes them: per channel its lines' 16-bit words,
+/// mapped to their ranks among the used values and wavelet-transformed; with the used values'
+/// bitmap and its first and last non-zero bytes.
+fn transformed_words(
+    channels: &[(String, &[f32], PixelType)],
+    width: usize,
+    top: usize,
+    lines: usize,
+) -> (Vec<u16>, Vec<u8>, usize, usize) {
     // Per channel, its lines' 16-bit words in a row (a float is its low word, then its high).
     let words_per_sample = |pixel: &PixelType| pixel.bytes() / 2;
     let total: usize = channels.iter().map(|(_, _, pixel)| words_per_sample(pixel) * width * lines).sum();
@@ -97,16 +119,7 @@ fn compress(channels: &[(String, &[f32], PixelType)], width: usize, top: usize, 
         }
         start = end;
     }
-    let coded = huffman::compress(&words)?;
-    let mut out = Vec::with_capacity(8 + last_byte + 1 - first_byte + coded.len());
-    out.extend_from_slice(&(first_byte as u16).to_le_bytes());
-    out.extend_from_slice(&(last_byte as u16).to_le_bytes());
-    if first_byte <= last_byte {
-        out.extend_from_slice(&bitmap[first_byte..=last_byte]);
-    }
-    out.extend_from_slice(&i32::try_from(coded.len()).ok()?.to_le_bytes());
-    out.extend_from_slice(&coded);
-    Some(out)
+    (words, bitmap, first_byte, last_byte)
 }
 
 /// The set of values `words` uses, one bit each, without 0 (always taken to be used), and its

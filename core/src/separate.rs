@@ -202,6 +202,10 @@ struct Scratch {
     /// Per pixel, the kept deviations' sum over fixtures, and `Σ_c weight_c S_c²`.
     sum: Vec<f32>,
     den: Vec<f32>,
+    /// Per pixel of the channel, `(weight_c S_c / den)²`: how a fixture's variance in the
+    /// channel reaches β's (the same for every fixture). And the lights' total over fixtures.
+    reach: Vec<f32>,
+    total: Vec<f32>,
     /// Where no window statistics are kept (no noise, or a channel the schedule does not
     /// separate): one fixture's separated light and its variance over the row.
     separated: Vec<f32>,
@@ -217,6 +221,8 @@ impl Scratch {
             beta_variance: planes(counted),
             sum: vec![0.0; width],
             den: vec![0.0; width],
+            reach: vec![0.0; width],
+            total: vec![0.0; width],
             separated: Vec::with_capacity(width),
             variance: Vec::with_capacity(width),
         }
@@ -258,6 +264,10 @@ fn separate_line<P: Plane<Value = f32>>(
         let separable = view.schedule.separable[c];
         let cached = coherent.filter(|_| separable);
         scratch.sum.fill(0.0);
+        for ((reach, den), s) in scratch.reach.iter_mut().zip(&scratch.den).zip(s[c]) {
+            let w = weight[c] * s / den;
+            *reach = w * w;
+        }
         // Only the first 16 fixtures' deviations are kept (β's variance too); the rest keep
         // the β model.
         for i in 0..n {
@@ -275,11 +285,10 @@ fn separate_line<P: Plane<Value = f32>>(
                     &scratch.variance
                 }
             };
-            let (den, accumulated) = (&scratch.den, &mut scratch.beta_variance[i]);
+            let (den, reach, accumulated) = (&scratch.den, &scratch.reach, &mut scratch.beta_variance[i]);
             for (x, v) in accumulated.iter_mut().enumerate() {
                 if den[x] > 0.0 {
-                    let w = weight[c] * s[c][x] / den[x];
-                    *v += w * w * variance[x];
+                    *v += reach[x] * variance[x];
                 }
             }
             if !separable {
@@ -312,7 +321,8 @@ fn separate_line<P: Plane<Value = f32>>(
             }
         }
         if separable {
-            largest = largest.max(keep_summing_to_s(&scratch.kept, &scratch.sum, s[c], out, c, n));
+            let (kept, sum, total) = (&scratch.kept, &scratch.sum, &mut scratch.total);
+            largest = largest.max(keep_summing_to_s(kept, sum, s[c], out, c, n, total));
         }
     }
     largest
@@ -320,22 +330,32 @@ fn separate_line<P: Plane<Value = f32>>(
 
 /// Keep `Σ_i X_i = S` in channel `c`: the kept deviations (`kept[i]`, summing to `sum`) made
 /// to sum to zero over the `n` fixtures, each light kept ≥ 0 (rescaled to `S` where that moved
-/// it). Returns the largest deviation kept.
-fn keep_summing_to_s(kept: &[Vec<f32>], sum: &[f32], s: &[f32], out: &mut [&mut [f32]], c: usize, n: usize) -> f32 {
+/// it). Returns the largest deviation kept. A fixture at a time over the row (`total` holds the
+/// lights' sum), each pixel's arithmetic in the order of a pixel at a time.
+fn keep_summing_to_s(
+    kept: &[Vec<f32>],
+    sum: &[f32],
+    s: &[f32],
+    out: &mut [&mut [f32]],
+    c: usize,
+    n: usize,
+    total: &mut [f32],
+) -> f32 {
     let mut largest = 0.0f32;
-    for x in 0..s.len() {
-        let mean = sum[x] / n as f32;
-        let mut total = 0.0f32;
-        for (i, kept) in kept.iter().enumerate() {
-            let value = (out[3 * i + c][x] + kept[x] - mean).max(0.0);
-            largest = largest.max((kept[x] - mean).abs());
-            out[3 * i + c][x] = value;
-            total += value;
+    total.fill(0.0);
+    let mean = |x: usize| sum[x] / n as f32;
+    for (i, kept) in kept.iter().enumerate() {
+        for (x, (light, total)) in out[3 * i + c].iter_mut().zip(total.iter_mut()).enumerate() {
+            let value = (*light + kept[x] - mean(x)).max(0.0);
+            largest = largest.max((kept[x] - mean(x)).abs());
+            *light = value;
+            *total += value;
         }
-        if total > 0.0 && s[x] > 0.0 {
-            let scale = s[x] / total;
-            for i in 0..kept.len() {
-                out[3 * i + c][x] *= scale;
+    }
+    for i in 0..kept.len() {
+        for (x, light) in out[3 * i + c].iter_mut().enumerate() {
+            if total[x] > 0.0 && s[x] > 0.0 {
+                *light *= s[x] / total[x];
             }
         }
     }

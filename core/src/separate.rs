@@ -228,6 +228,14 @@ impl Scratch {
         }
     }
 
+    /// `reach` in a channel weighted `weight`, where the row's `S` is `s`.
+    fn reach_in(&mut self, weight: f32, s: &[f32]) {
+        for ((reach, den), s) in self.reach.iter_mut().zip(&self.den).zip(s) {
+            let w = weight * s / den;
+            *reach = w * w;
+        }
+    }
+
     /// β's predicted standard deviation at each pixel of the row (the largest over fixtures);
     /// 1 where no light reaches.
     fn beta_sigma_into(&self, out: &mut [f32]) {
@@ -264,10 +272,7 @@ fn separate_line<P: Plane<Value = f32>>(
         let separable = view.schedule.separable[c];
         let cached = coherent.filter(|_| separable);
         scratch.sum.fill(0.0);
-        for ((reach, den), s) in scratch.reach.iter_mut().zip(&scratch.den).zip(s[c]) {
-            let w = weight[c] * s / den;
-            *reach = w * w;
-        }
+        scratch.reach_in(weight[c], s[c]);
         // Only the first 16 fixtures' deviations are kept (β's variance too); the rest keep
         // the β model.
         for i in 0..n {

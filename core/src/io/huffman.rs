@@ -72,22 +72,27 @@ fn code_lengths(frequencies: &[u32]) -> Option<Vec<u8>> {
         lengths[leaves[0].1 as usize] = 1;
         return Some(lengths);
     }
-    // Nodes 0..n are the leaves, n.. the merged ones in the order they are made.
-    let mut weight: Vec<u64> = leaves.iter().map(|(f, _)| u64::from(*f)).collect();
-    weight.reserve(n - 1);
+    // Nodes 0..n are the leaves, n.. the merged ones in the order they are made. Each queue's
+    // next weight past its end reads as `u64::MAX`, so the smaller of the two heads is a
+    // select, not a branch (on a block of noise the heads' order is a coin toss).
+    let mut leaf_weight: Vec<u64> = leaves.iter().map(|(f, _)| u64::from(*f)).collect();
+    leaf_weight.push(u64::MAX);
+    let mut node_weight = vec![u64::MAX; n];
     let mut parent = vec![0u32; 2 * n - 1];
-    let (mut next_leaf, mut next_node) = (0usize, n);
-    let mut smallest = |weight: &Vec<u64>| {
-        let take_leaf = next_leaf < n && (next_node >= weight.len() || weight[next_leaf] <= weight[next_node]);
-        let node = if take_leaf { &mut next_leaf } else { &mut next_node };
-        *node += 1;
-        *node - 1
-    };
-    for made in n..2 * n - 1 {
-        let (a, b) = (smallest(&weight), smallest(&weight));
-        weight.push(weight[a] + weight[b]);
-        parent[a] = made as u32;
-        parent[b] = made as u32;
+    let (mut next_leaf, mut next_node) = (0usize, 0usize);
+    for made in 0..n - 1 {
+        let mut smallest = || {
+            let (leaf, node) = (leaf_weight[next_leaf], node_weight[next_node]);
+            let take_leaf = leaf <= node;
+            let index = if take_leaf { next_leaf } else { n + next_node };
+            next_leaf += usize::from(take_leaf);
+            next_node += usize::from(!take_leaf);
+            (index, leaf.min(node))
+        };
+        let ((a, weight_a), (b, weight_b)) = (smallest(), smallest());
+        node_weight[made] = weight_a + weight_b;
+        parent[a] = (n + made) as u32;
+        parent[b] = (n + made) as u32;
     }
     let mut depth = vec![0u8; 2 * n - 1];
     for node in (0..2 * n - 2).rev() {

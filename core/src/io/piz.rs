@@ -125,10 +125,14 @@ fn transformed_words(
 /// The set of values `words` uses, one bit each, without 0 (always taken to be used), and its
 /// first and last non-zero bytes (both 0 if none).
 fn bitmap(words: &[u16]) -> (Vec<u8>, usize, usize) {
-    let mut bitmap = vec![0u8; 1 << 13];
+    // A byte a value, then packed: a bit set in place is a read-modify-write whose load waits
+    // for the last store to the same byte, which on noisy words is nearly every other word.
+    let mut used = vec![0u8; 1 << 16];
     for &v in words {
-        bitmap[usize::from(v >> 3)] |= 1 << (v & 7);
+        used[usize::from(v)] = 1;
     }
+    let mut bitmap: Vec<u8> =
+        used.chunks_exact(8).map(|bits| bits.iter().enumerate().fold(0u8, |byte, (k, b)| byte | b << k)).collect();
     bitmap[0] &= !1;
     let first = bitmap.iter().position(|b| *b != 0).unwrap_or(0);
     let last = bitmap.iter().rposition(|b| *b != 0).unwrap_or(0);
@@ -138,6 +142,10 @@ fn bitmap(words: &[u16]) -> (Vec<u8>, usize, usize) {
 /// Each word replaced by its rank among the used values (0 and those in `bitmap`); returns the
 /// largest rank.
 fn map_to_used_values(words: &mut [u16], bitmap: &[u8]) -> u16 {
+    // Every value used (noisy floats' low words): each is its own rank.
+    if bitmap[0] == 0xfe && bitmap[1..].iter().all(|b| *b == 0xff) {
+        return u16::MAX;
+    }
     let mut rank = vec![0u16; 1 << 16];
     let mut next = 0u16;
     for (value, r) in rank.iter_mut().enumerate() {
@@ -311,6 +319,34 @@ mod tests {
             let b2 = (m - (d >> 1)) & 0xffff;
             let a2 = (d + b2 - (1 << 15)) & 0xffff;
             assert_eq!((a2 as u16, b2 as u16), (a, b));
+        }
+    }
+
+    /// The used values' bitmap and ranks against a set written out again: every value used
+    /// (each its own rank), all but one, and a few, 0 always counted as used.
+    #[test]
+    fn words_map_to_their_ranks_among_the_used_values() {
+        let mut rng = Rng(4);
+        let every: Vec<u16> = (0..=u16::MAX).collect();
+        let all_but_one: Vec<u16> = every.iter().copied().filter(|v| *v != 40_000).collect();
+        let few: Vec<u16> = (0..5000).map(|_| rng.below(300) as u16 * 7 + 1).collect();
+        for (name, mut words) in [("every", every), ("all but one", all_but_one), ("few", few)] {
+            for i in (1..words.len()).rev() {
+                words.swap(i, rng.below(i as u64 + 1) as usize);
+            }
+            let mut used: Vec<u16> = words.clone();
+            used.push(0);
+            used.sort_unstable();
+            used.dedup();
+            let (bits, first, last) = bitmap(&words);
+            for v in 1..=u16::MAX {
+                let set = bits[usize::from(v >> 3)] & (1 << (v & 7)) != 0;
+                assert_eq!(set, used.binary_search(&v).is_ok(), "{name}: value {v}");
+            }
+            assert_eq!((bits[0] & 1, bits[first] != 0, bits[last] != 0), (0, true, true), "{name}");
+            let expected: Vec<u16> = words.iter().map(|w| used.binary_search(w).unwrap() as u16).collect();
+            let largest = map_to_used_values(&mut words, &bits);
+            assert_eq!((words, largest), (expected, (used.len() - 1) as u16), "{name}");
         }
     }
 }

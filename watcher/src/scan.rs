@@ -354,5 +354,13 @@ mod tests {
         assert_eq!(check(&mut Scanner::new(Some(device ^ 1))), Found::Waiting, "another device's times");
         fs::write(dir.path().join("B.exr"), [3u8; 100]).unwrap();
         assert_eq!(check(&mut trusting), Found::Waiting, "a frame changed");
+        // As `cp -p` leaves a copy: old modification times set just now. Setting them changes
+        // the status time, which counts.
+        std::thread::sleep(Duration::from_millis(400));
+        let an_hour_ago = SystemTime::now() - Duration::from_secs(3600);
+        for name in ["capture.json", "A.exr", "B.exr"] {
+            fs::File::options().write(true).open(dir.path().join(name)).unwrap().set_modified(an_hour_ago).unwrap();
+        }
+        assert_eq!(check(&mut Scanner::new(Some(device))), Found::Waiting, "old times set just now");
     }
 }

@@ -226,10 +226,24 @@ impl<T: Copy + Default> RowRing<T> {
 /// One row of one plane's window sums, from the window's `rows` of samples (top to bottom):
 /// columns summed from 0 down the rows, then across ([`row_sums`]): the order every window is
 /// summed in, so interior and edge pixels, and either way of summing, round alike.
-fn window_sum<'a>(rows: impl Iterator<Item = &'a [f64]>, columns: &mut [f64], out: &mut [f64]) {
-    columns.fill(0.0);
-    for source in rows {
-        columns.iter_mut().zip(source).for_each(|(c, s)| *c += s);
+fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f64]>, columns: &mut [f64], out: &mut [f64]) {
+    let full: [Option<&[f64]>; 2 * RADIUS + 1] = std::array::from_fn(|_| rows.next());
+    match (full, rows.next()) {
+        // A whole window's rows (all but the image's edge rows): summed in one pass, each
+        // column from 0 down the rows as below.
+        ([Some(a), Some(b), Some(c), Some(d), Some(e)], None) => {
+            let width = columns.len();
+            let (a, b, c, d, e) = (&a[..width], &b[..width], &c[..width], &d[..width], &e[..width]);
+            for (x, column) in columns.iter_mut().enumerate() {
+                *column = 0.0 + a[x] + b[x] + c[x] + d[x] + e[x];
+            }
+        }
+        (full, rest) => {
+            columns.fill(0.0);
+            for source in full.into_iter().flatten().chain(rest).chain(rows) {
+                columns.iter_mut().zip(source).for_each(|(c, s)| *c += s);
+            }
+        }
     }
     row_sums(columns, out);
 }

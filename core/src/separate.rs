@@ -263,8 +263,10 @@ fn separate_line<P: Plane<Value = f32>>(
     let (line, start) = (y..y + 1, y * width);
     let weight = view.schedule.weight;
     let s: [&[f32]; 3] = std::array::from_fn(|c| reflectance.rows_of(c, &line));
-    for (x, den) in scratch.den.iter_mut().enumerate() {
-        *den = (0..3).map(|c| weight[c] * s[c][x] * s[c][x]).sum();
+    // `Σ_c weight_c S_c²` in the order an iterator's `sum()` adds it up, zipped to vectorise.
+    let empty: f32 = std::iter::empty::<f32>().sum();
+    for (den, ((r, g), b)) in scratch.den.iter_mut().zip(s[0].iter().zip(s[1]).zip(s[2])) {
+        *den = empty + weight[0] * r * r + weight[1] * g * g + weight[2] * b * b;
     }
     scratch.beta_variance.iter_mut().for_each(|v| v.fill(0.0));
     let mut largest = 0.0f32;
@@ -291,10 +293,10 @@ fn separate_line<P: Plane<Value = f32>>(
                 }
             };
             let (den, reach, accumulated) = (&scratch.den, &scratch.reach, &mut scratch.beta_variance[i]);
-            for (x, v) in accumulated.iter_mut().enumerate() {
-                if den[x] > 0.0 {
-                    *v += reach[x] * variance[x];
-                }
+            for (v, ((den, reach), variance)) in accumulated.iter_mut().zip(den.iter().zip(reach).zip(variance)) {
+                // Both sides computed, one kept: a select, which vectorises where a branch did not.
+                let added = *v + reach * variance;
+                *v = if *den > 0.0 { added } else { *v };
             }
             if !separable {
                 continue;
@@ -309,24 +311,27 @@ fn separate_line<P: Plane<Value = f32>>(
                         coherent.mean.rows_of(plane, &line),
                         coherent.mean_variance.rows_of(plane, &line),
                     );
-                    for x in 0..width {
-                        kept[x] = soft(mean[x], THRESHOLD * mean_variance[x].sqrt())
-                            + soft(d[x] - mean[x], THRESHOLD * variance[x].sqrt());
-                        sum[x] += kept[x];
+                    let sums = sum.iter_mut().zip(kept.iter_mut());
+                    let deviations = d.iter().zip(mean).zip(mean_variance.iter().zip(variance));
+                    for ((sum, kept), ((d, mean), (mean_variance, variance))) in sums.zip(deviations) {
+                        *kept =
+                            soft(*mean, THRESHOLD * mean_variance.sqrt()) + soft(d - mean, THRESHOLD * variance.sqrt());
+                        *sum += *kept;
                     }
                 }
                 None => {
                     view.separated_span(start..start + width, c, i, &mut scratch.separated);
-                    for x in 0..width {
-                        let d = scratch.separated[x] - out[plane][x];
-                        kept[x] = soft(0.0, 0.0) + soft(d, THRESHOLD * variance[x].sqrt());
-                        sum[x] += kept[x];
+                    let sums = sum.iter_mut().zip(kept.iter_mut());
+                    let deviations = scratch.separated.iter().zip(out[plane].iter()).zip(variance);
+                    for ((sum, kept), ((separated, light), variance)) in sums.zip(deviations) {
+                        *kept = soft(0.0, 0.0) + soft(separated - light, THRESHOLD * variance.sqrt());
+                        *sum += *kept;
                     }
                 }
             }
         }
         if separable {
-            let (kept, sum, total) = (&scratch.kept, &scratch.sum, &mut scratch.total);
+            let (kept, sum, total) = (&scratch.kept, &mut scratch.sum, &mut scratch.total);
             largest = largest.max(keep_summing_to_s(kept, sum, s[c], out, c, n, total));
         }
     }
@@ -335,36 +340,60 @@ fn separate_line<P: Plane<Value = f32>>(
 
 /// Keep `Σ_i X_i = S` in channel `c`: the kept deviations (`kept[i]`, summing to `sum`) made
 /// to sum to zero over the `n` fixtures, each light kept ≥ 0 (rescaled to `S` where that moved
-/// it). Returns the largest deviation kept. A fixture at a time over the row (`total` holds the
-/// lights' sum), each pixel's arithmetic in the order of a pixel at a time.
+/// it). Returns the largest deviation kept. A fixture at a time over the row (`sum` and `total`
+/// are scratch: the mean deviation, then the scale; the lights' sum, then where to rescale),
+/// each pixel's arithmetic in the order of a pixel at a time, each loop one that vectorises.
 fn keep_summing_to_s(
     kept: &[Vec<f32>],
-    sum: &[f32],
+    sum: &mut [f32],
     s: &[f32],
     out: &mut [&mut [f32]],
     c: usize,
     n: usize,
     total: &mut [f32],
 ) -> f32 {
+    // Per pixel, the kept deviations' mean (in place of their sum).
+    let mean = sum;
+    mean.iter_mut().for_each(|m| *m /= n as f32);
     let mut largest = 0.0f32;
     total.fill(0.0);
-    let mean = |x: usize| sum[x] / n as f32;
     for (i, kept) in kept.iter().enumerate() {
-        for (x, (light, total)) in out[3 * i + c].iter_mut().zip(total.iter_mut()).enumerate() {
-            let value = (*light + kept[x] - mean(x)).max(0.0);
-            largest = largest.max((kept[x] - mean(x)).abs());
+        largest = largest.max(largest_difference(kept, mean));
+        let light = out[3 * i + c].iter_mut().zip(total.iter_mut());
+        for ((light, total), (kept, mean)) in light.zip(kept.iter().zip(mean.iter())) {
+            let value = (*light + kept - mean).max(0.0);
             *light = value;
             *total += value;
         }
     }
+    // Where the non-negative lights no longer sum to `S`, rescaled to it: the scale in place of
+    // the mean, and in place of the total whether to apply it.
+    let (scale, rescaled) = (mean, total);
+    for ((scale, rescaled), s) in scale.iter_mut().zip(rescaled.iter_mut()).zip(s) {
+        let apply = *rescaled > 0.0 && *s > 0.0;
+        *scale = s / *rescaled;
+        *rescaled = if apply { 1.0 } else { 0.0 };
+    }
     for i in 0..kept.len() {
-        for (x, light) in out[3 * i + c].iter_mut().enumerate() {
-            if total[x] > 0.0 && s[x] > 0.0 {
-                *light *= s[x] / total[x];
-            }
+        for (light, (scale, rescaled)) in out[3 * i + c].iter_mut().zip(scale.iter().zip(rescaled.iter())) {
+            *light = if *rescaled != 0.0 { *light * scale } else { *light };
         }
     }
     largest
+}
+
+/// The largest `|a − b|` (0 for none; NaNs ignored, as `f32::max` does), eight lanes at a
+/// time: a maximum is the same in any order.
+fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
+    let mut lanes = [0.0f32; 8];
+    let (whole_a, whole_b) = (a.chunks_exact(8), b.chunks_exact(8));
+    let rest = whole_a.remainder().iter().zip(whole_b.remainder());
+    for (a, b) in whole_a.zip(whole_b) {
+        for l in 0..8 {
+            lanes[l] = lanes[l].max((a[l] - b[l]).abs());
+        }
+    }
+    rest.fold(lanes.into_iter().fold(0.0, f32::max), |m, (a, b)| m.max((a - b).abs()))
 }
 
 /// Per fixture `i` and separable channel `c` (plane `3i + c`; other planes empty): the
@@ -435,6 +464,22 @@ mod tests {
     use super::*;
     use crate::scene::{add_sensor_noise, compose, render, SceneSpec};
     use crate::ResolvedManifest;
+
+    /// Eight lanes at a time give the maximum a pixel at a time does, NaNs ignored, at every
+    /// length around the lanes' width.
+    #[test]
+    fn the_largest_difference_is_the_running_maximums() {
+        let mut rng = crate::rng::Rng(17);
+        for len in 0..40 {
+            let mut a: Vec<f32> = (0..len).map(|_| rng.gaussian()).collect();
+            let b: Vec<f32> = (0..len).map(|_| rng.gaussian()).collect();
+            if len % 3 == 1 {
+                a[len / 2] = f32::NAN;
+            }
+            let running = a.iter().zip(&b).fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+            assert_eq!(largest_difference(&a, &b).to_bits(), running.to_bits(), "length {len}");
+        }
+    }
 
     /// Every strip reads the halo it needs: cut into strips of 64 rows, or of 3 (thinner than
     /// the halo), the estimate is the whole image's in one strip, bit for bit.

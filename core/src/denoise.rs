@@ -41,10 +41,11 @@ use std::ops::Range;
 #[cfg(test)]
 use rayon::prelude::*;
 
+use crate::lanes::{three, Lanes};
 #[cfg(doc)]
 use crate::shrink::shrink;
-use crate::shrink::{shrink_covariance, shrink_each};
-use crate::window::{around, Band, Plane, RowRing, RowSums, RADIUS};
+use crate::shrink::{cholesky_lanes, semi_definite, shrink_covariance, shrink_each};
+use crate::window::{around, Band, RowRing, RowSums, RADIUS};
 #[cfg(test)]
 use crate::Image;
 
@@ -273,7 +274,11 @@ fn centred_products(
     }
 }
 
-/// A row's whitened samples, gathered to be shrunk together: kept across rows (and steps).
+/// Pixels of a row whose windows are corrected at once (the row's last few one at a time).
+const PIXELS: usize = 4;
+
+/// A row's windows the lanes left (the first step's indefinite ones, and any Cholesky did not
+/// solve), gathered to be shrunk together: kept across rows (and steps).
 #[derive(Default)]
 struct Gathered {
     /// Per whitened sample: its pixel in the row and what undoes the whitening.
@@ -283,10 +288,48 @@ struct Gathered {
     shrunk: Vec<[f64; 3]>,
 }
 
+impl Gathered {
+    fn clear(&mut self) {
+        self.samples.clear();
+        self.k.clear();
+        self.e.clear();
+    }
+
+    /// The gathered samples shrunk (the first step's [`shrink_each`] takes the indefinite
+    /// windows a few at a time) and corrected into `out`'s three planes.
+    fn shrink_into(&mut self, first_step: bool, out: &mut [f32], width: usize) {
+        let Gathered { samples, k, e, shrunk } = self;
+        shrunk.resize(k.len(), [0.0; 3]);
+        if first_step {
+            shrink_each(k, e, shrunk);
+        } else {
+            shrunk.iter_mut().zip(k.iter().zip(e.iter())).for_each(|(s, (k, e))| *s = shrink_covariance(k, *e));
+        }
+        for ((x, unwhitening), shrunk) in samples.iter().zip(shrunk.iter()) {
+            for (c, v) in unwhitening.corrected(*shrunk).into_iter().enumerate() {
+                out[c * width + x] = v as f32;
+            }
+        }
+    }
+}
+
+/// What [`correct_row`] reads of one row: the samples, their noise variances, and the planes of
+/// the windows' moments and the signal's centred products.
+struct Row<'a> {
+    values: [&'a [f32]; 3],
+    noise: [&'a [f32]; 3],
+    moments: &'a [f64],
+    products: &'a [f64],
+    width: usize,
+    /// The row's first pixel in the image.
+    start: usize,
+}
+
 /// Row `y` of `noisy` corrected by its windows (`moments` and the signal's centred `products`
-/// over row `y`) into `out`'s three planes: the first step's (the pilot) or the second's. The
-/// samples are whitened first and shrunk together ([`shrink_each`] takes the first step's
-/// indefinite windows a few at a time).
+/// over row `y`) into `out`'s three planes: the first step's (the pilot) or the second's.
+/// [`PIXELS`] windows at a time through the whitening and, where `K` is semi-definite (the
+/// second step's everywhere; the first step's in texture), Cholesky's solve; the rest are
+/// gathered and shrunk together. Each pixel to the bit as alone.
 #[allow(clippy::too_many_arguments)] // one row of one step: the inputs, where, and the scratch
 fn correct_row(
     noisy: &Band<&[f32]>,
@@ -298,114 +341,216 @@ fn correct_row(
     gathered: &mut Gathered,
     out: &mut [f32],
 ) {
-    let width = noisy.width;
-    let Gathered { samples, k, e, shrunk } = gathered;
-    samples.clear();
-    k.clear();
-    e.clear();
-    for x in 0..width {
-        let p = y * width + x;
-        let value = rgb(noisy, p);
-        let window = usable(p).then(|| window_at(moments, products, width, x)).flatten();
-        match window.and_then(|window| whiten(value, rgb(variance, p), &window, first_step)) {
-            Some((unwhitening, matrix, deviation)) => {
-                samples.push((x, unwhitening));
-                k.push(matrix);
-                e.push(deviation);
-            }
-            None => (0..3).for_each(|c| out[c * width + x] = value[c] as f32),
-        }
+    let (width, line) = (noisy.width, y..y + 1);
+    let row = Row {
+        values: std::array::from_fn(|c| noisy.rows_of(c, &line)),
+        noise: std::array::from_fn(|c| variance.rows_of(c, &line)),
+        moments,
+        products,
+        width,
+        start: y * width,
+    };
+    gathered.clear();
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, all that `correct_pixels_avx2` asks of it beyond safe code.
+        #[allow(unsafe_code)]
+        unsafe {
+            correct_pixels_avx2(&row, usable, first_step, gathered, out)
+        };
+        gathered.shrink_into(first_step, out, width);
+        return;
     }
-    shrunk.resize(k.len(), [0.0; 3]);
-    if first_step {
-        shrink_each(k, e, shrunk);
+    correct_pixels(&row, usable, first_step, gathered, out);
+    gathered.shrink_into(first_step, out, width);
+}
+
+/// [`correct_pixels`] compiled for AVX2: a lane group's four f64 in one register, not two (the
+/// same operations, so the same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn correct_pixels_avx2(
+    row: &Row,
+    usable: &impl Fn(usize) -> bool,
+    first_step: bool,
+    gathered: &mut Gathered,
+    out: &mut [f32],
+) {
+    correct_pixels(row, usable, first_step, gathered, out);
+}
+
+/// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time.
+#[inline(always)]
+fn correct_pixels(
+    row: &Row,
+    usable: &impl Fn(usize) -> bool,
+    first_step: bool,
+    gathered: &mut Gathered,
+    out: &mut [f32],
+) {
+    let whole = row.width - row.width % PIXELS;
+    for x in (0..whole).step_by(PIXELS) {
+        correct_at::<PIXELS>(row, usable, first_step, x, gathered, out);
+    }
+    for x in whole..row.width {
+        correct_at::<1>(row, usable, first_step, x, gathered, out);
+    }
+}
+
+/// Pixels `x..x + N` of `row` corrected into `out`, or gathered (their samples kept in `out`
+/// until [`Gathered::shrink_into`]).
+#[inline(always)]
+fn correct_at<const N: usize>(
+    row: &Row,
+    usable: &impl Fn(usize) -> bool,
+    first_step: bool,
+    x: usize,
+    gathered: &mut Gathered,
+    out: &mut [f32],
+) {
+    let samples = |planes: &[&[f32]; 3]| -> [Lanes<N>; 3] { three(|c| Lanes::load(&planes[c][x..], f64::from)) };
+    let value = samples(&row.values);
+    let window = Statistics::<N>::at(row.moments, row.products, row.width, x);
+    let whitened = Whitened::of(value, samples(&row.noise), &window, first_step);
+    let mut open = [false; N];
+    for (l, open) in open.iter_mut().enumerate() {
+        *open = window.valid[l] && whitened.valid[l] && usable(row.start + x + l);
+    }
+    // The first step takes Cholesky's solve where `K` passes Sylvester's test; the second
+    // (a covariance: semi-definite but for rounding) where the solve is finite.
+    let semi_definite = if first_step { semi_definite(&whitened.k) } else { [true; N] };
+    let mut tried = open;
+    tried.iter_mut().zip(semi_definite).for_each(|(tried, semi_definite)| *tried &= semi_definite);
+    let (shrunk, solved) = if tried.contains(&true) {
+        cholesky_lanes(&whitened.k, whitened.e)
     } else {
-        shrunk.iter_mut().zip(k.iter().zip(e.iter())).for_each(|(s, (k, e))| *s = shrink_covariance(k, *e));
-    }
-    for ((x, unwhitening), shrunk) in samples.iter().zip(shrunk.iter()) {
-        for (c, v) in unwhitening.corrected(*shrunk).into_iter().enumerate() {
-            out[c * width + x] = v as f32;
+        ([Lanes::splat(0.0); 3], [false; N])
+    };
+    let corrected = whitened.corrected(value, shrunk);
+    for l in 0..N {
+        let done = tried[l] && solved[l] && (first_step || shrunk.iter().all(|s| s.0[l].is_finite()));
+        if open[l] && !done {
+            gathered.samples.push((x + l, whitened.unwhitening(value, l)));
+            gathered.k.push(whitened.k.map(|row| Lanes::lane(&row, l)));
+            gathered.e.push(Lanes::lane(&whitened.e, l));
+        }
+        let kept = Lanes::lane(if done { &corrected } else { &value }, l);
+        for (c, v) in kept.into_iter().enumerate() {
+            out[c * row.width + x + l] = v as f32;
         }
     }
 }
 
-fn rgb<P: Plane<Value = f32>>(band: &Band<P>, p: usize) -> [f64; 3] {
-    std::array::from_fn(|c| f64::from(band.at(c, p)))
-}
-
-/// What a pixel's window tells of its neighbourhood.
-struct Statistics {
+/// What `N` pixels' windows tell of their neighbourhoods.
+struct Statistics<const N: usize> {
     /// The noisy values' mean.
-    mean: [f64; 3],
+    mean: [Lanes<N>; 3],
     /// The noise variances' mean.
-    noise: [f64; 3],
+    noise: [Lanes<N>; 3],
     /// The covariance of the signal (the noisy values, or the pilot), centred: the mean over
     /// the window of `h hᵀ`, `h` each sample less its own window's mean. A sum of outer
     /// products, so positive semi-definite; and no large terms cancel, so a flat window's is
     /// 0 to the rounding of its own (tiny) deviations, not of the values squared.
-    covariance: [[f64; 3]; 3],
+    covariance: [[Lanes<N>; 3]; 3],
+    /// Per lane, whether the window holds two usable samples or more and everything above is
+    /// finite.
+    valid: [bool; N],
 }
 
-/// The statistics of the window at `x` of a row (`moments` and `products` its planes, each
-/// `width` long), `None` where the window holds under two usable samples or anything not
-/// finite. Made as the pixel is filtered, not kept: kept for a whole strip they were the
-/// filter's largest buffer (128 bytes a pixel).
-fn window_at(moments: &[f64], products: &[f64], width: usize, x: usize) -> Option<Statistics> {
-    let count = moments[x];
-    if count < 2.0 {
-        return None;
+impl<const N: usize> Statistics<N> {
+    /// The statistics of the windows at `x..x + N` of a row (`moments` and `products` its
+    /// planes, each `width` long). Made as the pixels are filtered, not kept: kept for a whole
+    /// strip they were the filter's largest buffer (128 bytes a pixel).
+    #[inline(always)]
+    fn at(moments: &[f64], products: &[f64], width: usize, x: usize) -> Self {
+        let plane = |planes: &[f64], k: usize| Lanes::<N>::load(&planes[k * width + x..], |v| v);
+        let count = plane(moments, 0);
+        // Twelve means of one count: one division (the filter is bound by its divisions).
+        let inverse = Lanes::splat(1.0) / count;
+        let product = |k: usize| plane(products, k) * inverse;
+        let [xx, yy, zz, xy, xz, yz] = [product(0), product(1), product(2), product(3), product(4), product(5)];
+        let mean = |first: usize| -> [Lanes<N>; 3] { three(|c| plane(moments, first + c) * inverse) };
+        let (mean, noise, covariance) = (mean(1), mean(4), [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]);
+        let mut valid = count.ge(Lanes::splat(2.0));
+        for v in mean.iter().chain(&noise).chain(covariance.iter().flatten()) {
+            valid.iter_mut().zip(v.finite()).for_each(|(valid, finite)| *valid &= finite);
+        }
+        Statistics { mean, noise, covariance, valid }
     }
-    // Twelve means of one count: one division (the filter is bound by its divisions).
-    let inverse = 1.0 / count;
-    let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| products[k * width + x] * inverse);
-    let mean = |first: usize| -> [f64; 3] { std::array::from_fn(|c| moments[(first + c) * width + x] * inverse) };
-    let statistics =
-        Statistics { mean: mean(1), noise: mean(4), covariance: [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]] };
-    let mut values = statistics.mean.iter().chain(&statistics.noise).chain(statistics.covariance.iter().flatten());
-    values.all(|v| v.is_finite()).then_some(statistics)
+}
+
+/// `N` samples whitened (in units of their own noise): the windows' signal covariances `K` and
+/// the samples' deviations from the window means `e`, and what undoes the whitening. The
+/// correction `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)` is `−D` times `e` shrunk by `K`.
+struct Whitened<const N: usize> {
+    k: [[Lanes<N>; 3]; 3],
+    e: [Lanes<N>; 3],
+    /// The samples' own noise `σ_c`, and `D`'s diagonal (`σ_c`, at least 1e-6 of the largest).
+    sigma: [Lanes<N>; 3],
+    whitening: [Lanes<N>; 3],
+    /// Per lane, whether the sample is whitened: not where it is kept as it is (no noise, or
+    /// not finite).
+    valid: [bool; N],
+}
+
+impl<const N: usize> Whitened<N> {
+    /// The samples `value` (own noise variances `own_noise`) whitened against their windows.
+    /// The first step's signal covariance is the window's less its mean noise; the second
+    /// step's, the pilot's.
+    #[inline(always)]
+    fn of(value: [Lanes<N>; 3], own_noise: [Lanes<N>; 3], window: &Statistics<N>, first_step: bool) -> Self {
+        let (zero, one) = (Lanes::splat(0.0), Lanes::splat(1.0));
+        let sigma = three(|c| Lanes::select(own_noise[c].finite(), own_noise[c].max(zero).sqrt(), zero));
+        let largest = sigma.iter().fold(zero, |m, s| m.max(*s));
+        let mut valid = largest.gt(zero);
+        for v in &value {
+            valid.iter_mut().zip(v.finite()).for_each(|(valid, finite)| *valid &= finite);
+        }
+        // A channel without noise is whitened by a tiny σ (it is then known far better than
+        // the others, which is what it is) and, bounded by its true σ = 0, never moves.
+        let whitening = three(|c| sigma[c].max(largest * Lanes::splat(1e-6)));
+        // Multiplied by reciprocals: the filter's per-pixel arithmetic is bound by its divisions.
+        let inverse = three(|c| one / whitening[c]);
+        let mut k = window.covariance;
+        for a in 0..3 {
+            if first_step {
+                k[a][a] = k[a][a] - window.noise[a];
+            }
+            for b in 0..3 {
+                k[a][b] = k[a][b] * (inverse[a] * inverse[b]);
+            }
+        }
+        let e = three(|c| (value[c] - window.mean[c]) * inverse[c]);
+        Whitened { k, e, sigma, whitening, valid }
+    }
+
+    /// The samples moved by `−D · shrunk`, as [`Unwhitening::corrected`] does each.
+    #[inline(always)]
+    fn corrected(&self, value: [Lanes<N>; 3], shrunk: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
+        three(|c| {
+            let delta = -self.whitening[c] * shrunk[c];
+            let bound = Lanes::splat(BOUND) * self.sigma[c];
+            Lanes::select(delta.finite(), value[c] + delta.clamp(-bound, bound), value[c])
+        })
+    }
+
+    /// Lane `l`'s [`Unwhitening`].
+    fn unwhitening(&self, value: [Lanes<N>; 3], l: usize) -> Unwhitening {
+        Unwhitening {
+            value: Lanes::lane(&value, l),
+            sigma: Lanes::lane(&self.sigma, l),
+            whitening: Lanes::lane(&self.whitening, l),
+        }
+    }
 }
 
 /// A sample whitened (in units of its own noise): what moves it back once its deviation is
-/// shrunk. The correction `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)` is `−D` times `e` shrunk by `K`.
+/// shrunk.
 struct Unwhitening {
     value: [f64; 3],
     /// The sample's own noise `σ_c`, and `D`'s diagonal (`σ_c`, at least 1e-6 of the largest).
     sigma: [f64; 3],
     whitening: [f64; 3],
-}
-
-/// The sample `value` (own noise variances `own_noise`) whitened: what undoes it, the
-/// window's signal covariance `K` and the sample's deviation from the window mean `e`, in
-/// units of the noise; `None` where the sample is kept as it is (no noise, or not finite). The
-/// first step's signal covariance is the window's less its mean noise; the second step's, the
-/// pilot's.
-fn whiten(
-    value: [f64; 3],
-    own_noise: [f64; 3],
-    window: &Statistics,
-    first_step: bool,
-) -> Option<(Unwhitening, [[f64; 3]; 3], [f64; 3])> {
-    let sigma = own_noise.map(|v| if v.is_finite() { v.max(0.0).sqrt() } else { 0.0 });
-    let largest = sigma.iter().fold(0.0f64, |m, s| m.max(*s));
-    if largest <= 0.0 || !value.iter().all(|v| v.is_finite()) {
-        return None;
-    }
-    // A channel without noise is whitened by a tiny σ (it is then known far better than the
-    // others, which is what it is) and, bounded by its true σ = 0, never moves.
-    let whitening = sigma.map(|s| s.max(largest * 1e-6));
-    // Multiplied by reciprocals: the filter's per-pixel arithmetic is bound by its divisions.
-    let inverse = whitening.map(|w| 1.0 / w);
-    let mut k = window.covariance;
-    for a in 0..3 {
-        if first_step {
-            k[a][a] -= window.noise[a];
-        }
-        for b in 0..3 {
-            k[a][b] *= inverse[a] * inverse[b];
-        }
-    }
-    let e = std::array::from_fn(|c| (value[c] - window.mean[c]) * inverse[c]);
-    Some((Unwhitening { value, sigma, whitening }, k, e))
 }
 
 impl Unwhitening {
@@ -444,6 +589,68 @@ mod tests {
             }
         }
         image
+    }
+
+    /// The AVX2 build of a row's correction is the portable one to the bit (CI's machines take
+    /// the AVX2 one in every other test): a row of windows of 25 random samples each, some
+    /// noise-free, flat, unusable or not finite, through both steps.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_correction_is_the_portable_one_to_the_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (width, mut rng) = (203, Rng(23));
+        let (mut moments, mut products) = (vec![0.0f64; MOMENTS * width], vec![0.0f64; PRODUCTS * width]);
+        let (mut values, mut noise) = (vec![vec![0.0f32; width]; 3], vec![vec![0.0f32; width]; 3]);
+        for x in 0..width {
+            let spread = [0.0, 1e-3, 0.05, 1.0][x % 4];
+            let level = [0.4f32, 0.2, 0.1].map(|l| l * (1.0 + rng.uniform()));
+            let samples: Vec<[f64; 3]> = (0..25)
+                .map(|_| std::array::from_fn(|c| f64::from(level[c] * (1.0 + spread * rng.gaussian()))))
+                .collect();
+            let mean: [f64; 3] = std::array::from_fn(|c| samples.iter().map(|s| s[c]).sum::<f64>() / 25.0);
+            moments[x] = if x % 17 == 3 { 1.0 } else { 25.0 };
+            for c in 0..3 {
+                moments[(1 + c) * width + x] = mean[c] * 25.0;
+                let sigma = if x % 13 == 5 { 0.0 } else { 0.02 * (1.0 + rng.uniform()) };
+                noise[c][x] = sigma * sigma;
+                moments[(4 + c) * width + x] = f64::from(sigma * sigma) * 25.0;
+                values[c][x] = if x % 19 == 7 && c == 1 { f32::NAN } else { samples[0][c] as f32 };
+            }
+            for (k, (a, b)) in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)].into_iter().enumerate() {
+                products[k * width + x] = samples.iter().map(|s| (s[a] - mean[a]) * (s[b] - mean[b])).sum();
+            }
+        }
+        let row = Row {
+            values: std::array::from_fn(|c| values[c].as_slice()),
+            noise: std::array::from_fn(|c| noise[c].as_slice()),
+            moments: &moments,
+            products: &products,
+            width,
+            start: 0,
+        };
+        let usable = |p: usize| p % 11 != 2;
+        for first_step in [true, false] {
+            let (mut portable, mut wide) =
+                ((Gathered::default(), vec![0.0f32; 3 * width]), (Gathered::default(), vec![0.0f32; 3 * width]));
+            correct_pixels(&row, &usable, first_step, &mut portable.0, &mut portable.1);
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU has AVX2 (tested above).
+            unsafe {
+                correct_pixels_avx2(&row, &usable, first_step, &mut wide.0, &mut wide.1)
+            };
+            let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&portable.1), bits(&wide.1), "first step: {first_step}");
+            let gathered =
+                |g: &Gathered| (g.samples.iter().map(|(x, _)| *x).collect::<Vec<_>>(), g.k.clone(), g.e.clone());
+            assert_eq!(gathered(&portable.0), gathered(&wide.0), "first step: {first_step}");
+            // Both ways taken: windows solved in the lanes, and (the first step's indefinite
+            // ones) gathered.
+            let corrected = portable.1.iter().zip(values.concat()).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+            assert!(corrected > 30, "first step {first_step}: only {corrected} samples corrected in the lanes");
+            assert!(!first_step || portable.0.k.len() > 30, "only {} windows gathered", portable.0.k.len());
+        }
     }
 
     #[test]

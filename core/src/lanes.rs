@@ -17,14 +17,32 @@ impl<const N: usize> Lanes<N> {
         Lanes([v; N])
     }
 
+    // Each lane operation is a loop over the lanes, not `array::map` or `array::from_fn`: their
+    // machinery (`try_map`) was sometimes left a call by the inliner, and a lane group's values
+    // then went through memory.
     #[inline(always)]
-    fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        Lanes(self.0.map(f))
+    fn map(mut self, f: impl Fn(f64) -> f64) -> Self {
+        for v in &mut self.0 {
+            *v = f(*v);
+        }
+        self
     }
 
     #[inline(always)]
-    fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        Lanes(std::array::from_fn(|i| f(self.0[i], other.0[i])))
+    fn zip(mut self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        for (v, o) in self.0.iter_mut().zip(other.0) {
+            *v = f(*v, o);
+        }
+        self
+    }
+
+    #[inline(always)]
+    fn test(self, other: Self, f: impl Fn(f64, f64) -> bool) -> [bool; N] {
+        let mut mask = [false; N];
+        for ((m, v), o) in mask.iter_mut().zip(self.0).zip(other.0) {
+            *m = f(v, o);
+        }
+        mask
     }
 
     #[inline(always)]
@@ -56,24 +74,69 @@ impl<const N: usize> Lanes<N> {
 
     /// Per lane, `if_true` where `mask` holds, else `if_false`.
     #[inline(always)]
-    pub(crate) fn select(mask: [bool; N], if_true: Self, if_false: Self) -> Self {
-        Lanes(std::array::from_fn(|i| if mask[i] { if_true.0[i] } else { if_false.0[i] }))
+    pub(crate) fn select(mask: [bool; N], if_true: Self, mut if_false: Self) -> Self {
+        for ((v, t), m) in if_false.0.iter_mut().zip(if_true.0).zip(mask) {
+            *v = if m { t } else { *v };
+        }
+        if_false
     }
 
     #[inline(always)]
     pub(crate) fn ge(self, other: Self) -> [bool; N] {
-        std::array::from_fn(|i| self.0[i] >= other.0[i])
+        self.test(other, |a, b| a >= b)
     }
 
     #[inline(always)]
     pub(crate) fn gt(self, other: Self) -> [bool; N] {
-        std::array::from_fn(|i| self.0[i] > other.0[i])
+        self.test(other, |a, b| a > b)
+    }
+
+    #[inline(always)]
+    pub(crate) fn lt(self, other: Self) -> [bool; N] {
+        self.test(other, |a, b| a < b)
     }
 
     #[inline(always)]
     pub(crate) fn eq(self, other: Self) -> [bool; N] {
-        std::array::from_fn(|i| self.0[i] == other.0[i])
+        self.test(other, |a, b| a == b)
     }
+
+    /// Per lane, whether it is finite.
+    #[inline(always)]
+    pub(crate) fn finite(self) -> [bool; N] {
+        self.test(self, |a, _| a.is_finite())
+    }
+
+    /// [`f64::clamp`] per lane (`min ≤ max`): the same comparisons in the same order, so a
+    /// signed zero comes out as it does there.
+    #[inline(always)]
+    pub(crate) fn clamp(self, min: Self, max: Self) -> Self {
+        let low = Lanes::select(self.lt(min), min, self);
+        Lanes::select(low.gt(max), max, low)
+    }
+
+    /// The first `N` of `values`, each made an f64 by `widen`.
+    #[inline(always)]
+    pub(crate) fn load<T: Copy>(values: &[T], widen: impl Fn(T) -> f64) -> Self {
+        let mut lanes = [0.0; N];
+        for (lane, v) in lanes.iter_mut().zip(&values[..N]) {
+            *lane = widen(*v);
+        }
+        Lanes(lanes)
+    }
+
+    /// Lane `l` of each.
+    #[inline(always)]
+    pub(crate) fn lane<const M: usize>(values: &[Self; M], l: usize) -> [f64; M] {
+        values.map(|v| v.0[l])
+    }
+}
+
+/// `[f(0), f(1), f(2)]`, for the lane code's vectors and matrices: as `array::from_fn` makes
+/// it, without the machinery the inliner sometimes left a call (see [`Lanes`]'s operations).
+#[inline(always)]
+pub(crate) fn three<T>(mut f: impl FnMut(usize) -> T) -> [T; 3] {
+    [f(0), f(1), f(2)]
 }
 
 macro_rules! element_wise {
@@ -118,5 +181,18 @@ mod tests {
         let signed = a.copysign(-b).0;
         assert_eq!([signed[0], signed[1], signed[3]].map(f64::to_bits), [-1.5f64, -0.0, 3.0].map(f64::to_bits));
         assert!(signed[2].is_nan() && signed[2].is_sign_negative());
+        assert_eq!(a.finite(), [true, true, false, true]);
+        assert_eq!(a.lt(b), [true, false, false, false]);
+    }
+
+    #[test]
+    fn clamp_is_f64_clamp_to_the_bit() {
+        let values = [-2.0, -1.0, -0.5, -0.0, 0.0, 0.5, 1.0, 2.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN];
+        for bound in [0.0, 0.5, 1.0, f64::INFINITY] {
+            for v in values {
+                let lane = Lanes([v]).clamp(Lanes([-bound]), Lanes([bound])).0[0];
+                assert_eq!(lane.to_bits(), v.clamp(-bound, bound).to_bits(), "{v} within ±{bound}");
+            }
+        }
     }
 }

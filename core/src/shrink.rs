@@ -232,32 +232,57 @@ fn normalised<const N: usize>(x: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
 /// for semi-definiteness). Rounding may call a barely indefinite matrix semi-definite; `I + K`
 /// is then still positive definite and the solve the same to rounding.
 fn positive_semi_definite(k: &[[f64; 3]; 3]) -> bool {
+    semi_definite(&lanes_of(k))[0]
+}
+
+/// [`positive_semi_definite`] of `N` matrices at once.
+#[inline(always)]
+pub(crate) fn semi_definite<const N: usize>(k: &[[Lanes<N>; 3]; 3]) -> [bool; N] {
     let minor = |a: usize, b: usize| k[a][a] * k[b][b] - k[a][b] * k[a][b];
     let det = k[0][0] * (k[1][1] * k[2][2] - k[1][2] * k[1][2]) - k[0][1] * (k[0][1] * k[2][2] - k[1][2] * k[0][2])
         + k[0][2] * (k[0][1] * k[1][2] - k[1][1] * k[0][2]);
-    (0..3).all(|a| k[a][a] >= 0.0) && minor(0, 1) >= 0.0 && minor(0, 2) >= 0.0 && minor(1, 2) >= 0.0 && det >= 0.0
+    let zero = Lanes::splat(0.0);
+    let mut semi_definite = [true; N];
+    for m in [k[0][0], k[1][1], k[2][2], minor(0, 1), minor(0, 2), minor(1, 2), det] {
+        semi_definite.iter_mut().zip(m.ge(zero)).for_each(|(s, non_negative)| *s &= non_negative);
+    }
+    semi_definite
 }
 
 /// Solve `(I + K) x = e` by Cholesky (`None` if a pivot is not positive).
 fn cholesky_solve(k: &[[f64; 3]; 3], e: [f64; 3]) -> Option<[f64; 3]> {
-    let a = |i: usize, j: usize| k[i][j] + if i == j { 1.0 } else { 0.0 };
+    let (x, solved) = cholesky_lanes(&lanes_of(k), e.map(|v| Lanes([v])));
+    solved[0].then(|| Lanes::lane(&x, 0))
+}
+
+/// [`cholesky_solve`] of `N` systems at once: each lane's `x`, and whether its pivots were
+/// positive (where not, its `x` means nothing).
+#[inline(always)]
+pub(crate) fn cholesky_lanes<const N: usize>(k: &[[Lanes<N>; 3]; 3], e: [Lanes<N>; 3]) -> ([Lanes<N>; 3], [bool; N]) {
+    let (zero, one) = (Lanes::splat(0.0), Lanes::splat(1.0));
+    let a = |i: usize, j: usize| k[i][j] + if i == j { one } else { zero };
     let l00 = a(0, 0).sqrt();
     let l10 = a(1, 0) / l00;
     let l20 = a(2, 0) / l00;
     let l11 = (a(1, 1) - l10 * l10).sqrt();
     let l21 = (a(2, 1) - l20 * l10) / l11;
     let l22 = (a(2, 2) - l20 * l20 - l21 * l21).sqrt();
-    if !(l00 > 0.0 && l11 > 0.0 && l22 > 0.0) {
-        return None;
+    let mut solved = [true; N];
+    for pivot in [l00, l11, l22] {
+        solved.iter_mut().zip(pivot.gt(zero)).for_each(|(s, positive)| *s &= positive);
     }
-    let (i00, i11, i22) = (1.0 / l00, 1.0 / l11, 1.0 / l22);
+    let (i00, i11, i22) = (one / l00, one / l11, one / l22);
     let y0 = e[0] * i00;
     let y1 = (e[1] - l10 * y0) * i11;
     let y2 = (e[2] - l20 * y0 - l21 * y1) * i22;
     let x2 = y2 * i22;
     let x1 = (y1 - l21 * x2) * i11;
     let x0 = (y0 - l10 * x1 - l20 * x2) * i00;
-    Some([x0, x1, x2])
+    ([x0, x1, x2], solved)
+}
+
+fn lanes_of(k: &[[f64; 3]; 3]) -> [[Lanes<1>; 3]; 3] {
+    k.map(|row| row.map(|v| Lanes([v])))
 }
 
 /// The eigenvalues of a symmetric 3 × 3 matrix and its eigenvectors (the columns of the

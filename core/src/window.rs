@@ -60,7 +60,8 @@ impl<T: Copy> Plane for &[T] {
 }
 
 impl<P: Plane> Band<P> {
-    /// Plane `plane` at the image's pixel `p`.
+    /// Plane `plane` at the image's pixel `p` (the tests' reference reads).
+    #[cfg(test)]
     pub(crate) fn at(&self, plane: usize, p: usize) -> P::Value {
         self.planes[plane].values()[self.index(p)]
     }

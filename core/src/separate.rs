@@ -292,12 +292,7 @@ fn separate_line<P: Plane<Value = f32>>(
                     &scratch.variance
                 }
             };
-            let (den, reach, accumulated) = (&scratch.den, &scratch.reach, &mut scratch.beta_variance[i]);
-            for (v, ((den, reach), variance)) in accumulated.iter_mut().zip(den.iter().zip(reach).zip(variance)) {
-                // Both sides computed, one kept: a select, which vectorises where a branch did not.
-                let added = *v + reach * variance;
-                *v = if *den > 0.0 { added } else { *v };
-            }
+            add_beta_variance(&scratch.den, &scratch.reach, variance, &mut scratch.beta_variance[i]);
             if !separable {
                 continue;
             }
@@ -336,6 +331,16 @@ fn separate_line<P: Plane<Value = f32>>(
         }
     }
     largest
+}
+
+/// A fixture's `variance` in a channel through its `reach` added to β's `accumulated` variance,
+/// where light reaches (`den > 0`). Both sides computed, one kept: a select, which vectorises
+/// where a branch did not.
+fn add_beta_variance(den: &[f32], reach: &[f32], variance: &[f32], accumulated: &mut [f32]) {
+    for (v, ((den, reach), variance)) in accumulated.iter_mut().zip(den.iter().zip(reach).zip(variance)) {
+        let added = *v + reach * variance;
+        *v = if *den > 0.0 { added } else { *v };
+    }
 }
 
 /// Keep `Σ_i X_i = S` in channel `c`: the kept deviations (`kept[i]`, summing to `sum`) made

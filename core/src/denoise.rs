@@ -351,18 +351,28 @@ fn correct_row(
         start: y * width,
     };
     gathered.clear();
+    correct_pixels_widest(&row, usable, first_step, gathered, out);
+    gathered.shrink_into(first_step, out, width);
+}
+
+/// [`correct_pixels`], compiled for AVX2 where the CPU has it.
+fn correct_pixels_widest(
+    row: &Row,
+    usable: &impl Fn(usize) -> bool,
+    first_step: bool,
+    gathered: &mut Gathered,
+    out: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, all that `correct_pixels_avx2` asks of it beyond safe code.
         #[allow(unsafe_code)]
         unsafe {
-            correct_pixels_avx2(&row, usable, first_step, gathered, out)
+            correct_pixels_avx2(row, usable, first_step, gathered, out)
         };
-        gathered.shrink_into(first_step, out, width);
         return;
     }
-    correct_pixels(&row, usable, first_step, gathered, out);
-    gathered.shrink_into(first_step, out, width);
+    correct_pixels(row, usable, first_step, gathered, out);
 }
 
 /// [`correct_pixels`] compiled for AVX2: a lane group's four f64 in one register, not two (the
@@ -524,14 +534,10 @@ impl<const N: usize> Whitened<N> {
         Whitened { k, e, sigma, whitening, valid }
     }
 
-    /// The samples moved by `−D · shrunk`, as [`Unwhitening::corrected`] does each.
+    /// The samples moved by `−D · shrunk` ([`moved`]).
     #[inline(always)]
     fn corrected(&self, value: [Lanes<N>; 3], shrunk: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
-        three(|c| {
-            let delta = -self.whitening[c] * shrunk[c];
-            let bound = Lanes::splat(BOUND) * self.sigma[c];
-            Lanes::select(delta.finite(), value[c] + delta.clamp(-bound, bound), value[c])
-        })
+        moved(value, self.sigma, self.whitening, shrunk)
     }
 
     /// Lane `l`'s [`Unwhitening`].
@@ -558,16 +564,26 @@ impl Unwhitening {
     /// `K` clamped to positive semi-definite: the pilot's covariance is a sum of outer products
     /// ([`shrink_covariance`]); the noisy window's less the noise is not ([`shrink`]).
     fn corrected(&self, shrunk: [f64; 3]) -> [f64; 3] {
-        std::array::from_fn(|c| {
-            let delta = -self.whitening[c] * shrunk[c];
-            let bound = BOUND * self.sigma[c];
-            if delta.is_finite() {
-                self.value[c] + delta.clamp(-bound, bound)
-            } else {
-                self.value[c]
-            }
-        })
+        let lane = |v: [f64; 3]| v.map(|v| Lanes([v]));
+        Lanes::lane(&moved(lane(self.value), lane(self.sigma), lane(self.whitening), lane(shrunk)), 0)
     }
+}
+
+/// The samples `value` moved by `−D · shrunk` (`D`'s diagonal `whitening`), each
+/// `|δ_c| ≤ BOUND·σ_c`, and kept where `δ_c` is not finite: the one correction of the lanes
+/// ([`Whitened::corrected`]) and of the gathered samples ([`Unwhitening::corrected`]).
+#[inline(always)]
+fn moved<const N: usize>(
+    value: [Lanes<N>; 3],
+    sigma: [Lanes<N>; 3],
+    whitening: [Lanes<N>; 3],
+    shrunk: [Lanes<N>; 3],
+) -> [Lanes<N>; 3] {
+    three(|c| {
+        let delta = -whitening[c] * shrunk[c];
+        let bound = Lanes::splat(BOUND) * sigma[c];
+        Lanes::select(delta.finite(), value[c] + delta.clamp(-bound, bound), value[c])
+    })
 }
 
 #[cfg(test)]

@@ -100,7 +100,7 @@ fn shrunk_by<const N: usize>(values: [Lanes<N>; 3], vectors: [[Lanes<N>; 3]; 3],
 /// ([`closed_form`]); `None` where it does not serve (a matrix of zeros or of equal
 /// eigenvalues is answered here; something not finite is for Jacobi).
 fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
-    let closed = closed_form(&k.map(|row| row.map(|v| Lanes([v]))));
+    let closed = closed_form(&lanes_of(k));
     let scale = closed.scale.0[0];
     if !scale.is_finite() {
         return None;

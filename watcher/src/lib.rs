@@ -10,8 +10,8 @@
 //!   every tick, so an overflowed or lost event costs at most a tick.
 //! - **Readiness** ([`scan`]): the manifest parses and every frame it names exists with a size and
 //!   modification time unchanged for the quiet period (on a local filesystem, counted from the
-//!   files' own change times, so a set moved in whole is ready at once). The version of a set is a hash of the
-//!   manifest and frame bytes.
+//!   files' own change times, so a set moved in whole is ready at once). The version of a set is
+//!   a hash of the manifest and frame bytes.
 //! - **Exactly once** ([`journal`]): an fsynced append-only journal records queued → running →
 //!   done/failed per (set, hash). A job writes into a staging folder named by set and hash; the
 //!   commit writes the hash into it, moves any previous version's folder to

@@ -163,8 +163,7 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
         while self.moments.needs_samples() {
             self.moments.push_with(|row, samples| moment_samples(noisy, variance, usable, row, samples));
             while let Some(row) = self.moments.ready() {
-                self.moments.sum_next();
-                self.kept_moments.row_mut(row).copy_from_slice(self.moments.sums());
+                self.moments.sum_next_into(self.kept_moments.row_mut(row));
                 self.noisy_products_from(row);
             }
         }

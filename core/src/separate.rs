@@ -33,7 +33,7 @@ use crate::noise::NoiseModel;
 use crate::noise_estimate::measure;
 use crate::schedule::Schedule;
 use crate::unmix::{reflectance_variance, with_captured_view, View};
-use crate::window::{around, box_sums, Band, Plane, RADIUS};
+use crate::window::{around, Band, Plane, WindowWeights, RADIUS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
 const THRESHOLD: f32 = 3.0;
@@ -441,26 +441,59 @@ impl Coherent {
             view.variance_span(pixels, c, i, noise, &mut variance.planes[plane]);
         }
         // Window sums of the usable pixels' count, then of each deviation and variance plane,
-        // one plane at a time (a strip's worth of f64 samples is 4 MB a plane at 8K).
-        let weights: Vec<f64> =
-            reflectance.pixels().map(|p| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 }).collect();
-        let window_sums = |samples: Vec<f64>| -> Vec<f64> {
-            box_sums(&Band { width, height, rows: near.clone(), planes: vec![samples] }, rows.clone()).planes.remove(0)
-        };
-        let weighted =
-            |values: &[f32]| -> Vec<f64> { weights.iter().zip(values).map(|(w, v)| w * f64::from(*v)).collect() };
-        let count = window_sums(weights.clone());
-        let means = |sum: Vec<f64>| -> Vec<f32> {
-            sum.iter().zip(&count).map(|(s, count)| if *count > 0.0 { (s / count) as f32 } else { 0.0 }).collect()
-        };
+        // a row at a time, each sample weighted as it is summed.
+        let weights = reflectance.pixels().map(|p| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 }).collect();
+        let window = WindowWeights::new(width, height, near.clone(), weights);
+        let (mut columns, mut count, mut sums) = (vec![0.0; width], vec![0.0; rows.len() * width], vec![0.0; width]);
+        for (y, count) in rows.clone().zip(count.chunks_exact_mut(width.max(1))) {
+            window.count_row(y, &mut columns, count);
+        }
         let (mut mean, mut mean_variance) = (band(vec![Vec::new(); 3 * n]), band(vec![Vec::new(); 3 * n]));
         (mean.rows, mean_variance.rows) = (rows.clone(), rows.clone());
         for &plane in &separable {
-            mean.planes[plane] = means(window_sums(weighted(&deviation.planes[plane])));
-            let variances = means(window_sums(weighted(&variance.planes[plane])));
-            mean_variance.planes[plane] = variances.iter().zip(&count).map(|(v, c)| v / (*c as f32).max(1.0)).collect();
+            let (mut means, mut variances) = (Vec::with_capacity(count.len()), Vec::with_capacity(count.len()));
+            for (y, count) in rows.clone().zip(count.chunks_exact(width.max(1))) {
+                window.sums_row(&deviation.planes[plane], y, &mut columns, &mut sums);
+                window_means(&sums, count, false, &mut means);
+                window.sums_row(&variance.planes[plane], y, &mut columns, &mut sums);
+                window_means(&sums, count, true, &mut variances);
+            }
+            (mean.planes[plane], mean_variance.planes[plane]) = (means, variances);
         }
         Coherent { deviation, variance, mean, mean_variance }
+    }
+}
+
+/// A row's window means (`sums` over their `count`; 0 where a window counts nothing) appended
+/// to `out` as f32; `per_count`, each divided once more by its count (at least 1): a mean
+/// variance made the variance of the mean. Two divisions a pixel, so compiled for AVX2 where
+/// the CPU has it (four lanes a division, not two; the same operations, so the same bits).
+fn window_means(sums: &[f64], count: &[f64], per_count: bool, out: &mut Vec<f32>) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, all that `window_means_avx2` asks of it beyond safe code.
+        #[allow(unsafe_code)]
+        unsafe {
+            window_means_avx2(sums, count, per_count, out)
+        };
+        return;
+    }
+    window_means_portable(sums, count, per_count, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn window_means_avx2(sums: &[f64], count: &[f64], per_count: bool, out: &mut Vec<f32>) {
+    window_means_portable(sums, count, per_count, out);
+}
+
+#[inline(always)]
+fn window_means_portable(sums: &[f64], count: &[f64], per_count: bool, out: &mut Vec<f32>) {
+    let mean = |sum: &f64, count: &f64| if *count > 0.0 { (sum / count) as f32 } else { 0.0 };
+    let pixels = sums.iter().zip(count);
+    match per_count {
+        false => out.extend(pixels.map(|(s, c)| mean(s, c))),
+        true => out.extend(pixels.map(|(s, c)| mean(s, c) / (*c as f32).max(1.0))),
     }
 }
 

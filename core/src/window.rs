@@ -3,7 +3,7 @@
 //!
 //! The noise-aware estimate is streamed: each strip of output rows reads its rows of the inputs
 //! and a halo around them, and makes nothing the size of the image that is not an output. A
-//! [`Band`] is such rows of some planes; [`box_sums`] reads a band and gives rows inside it.
+//! [`Band`] is such rows of some planes; [`WindowWeights`] sums planes of a band a row at a time.
 //! Within a strip, [`RowSums`] sums a row at a time as its samples come in, and [`RowRing`]
 //! keeps the few rows a later stage still reads, so a chain of windowed stages (the S filter's
 //! two steps) runs in cache.
@@ -93,29 +93,81 @@ pub(crate) fn around(rows: &Range<usize>, by: usize, height: usize) -> Range<usi
     rows.start.saturating_sub(by)..(rows.end + by).min(height)
 }
 
-/// For each pixel of `rows`, each plane of `samples` summed over the pixel's window (clipped to
-/// the image). `samples` must hold `rows` and [`RADIUS`] rows around them (clipped).
-pub(crate) fn box_sums(samples: &Band<Vec<f64>>, rows: Range<usize>) -> Band<Vec<f64>> {
-    let (width, height) = (samples.width, samples.height);
-    assert!(
-        samples.rows.start <= rows.start.saturating_sub(RADIUS) && samples.rows.end >= (rows.end + RADIUS).min(height),
-        "box sums of rows {rows:?} need samples around them, not {:?}",
-        samples.rows
-    );
-    let mut columns = vec![0.0f64; width];
-    let planes = samples
-        .planes
-        .iter()
-        .map(|plane| {
-            let mut out = vec![0.0f64; rows.len() * width];
-            for (y, line) in rows.clone().zip(out.chunks_exact_mut(width.max(1))) {
-                let row = |v: usize| &plane[(v - samples.rows.start) * width..][..width];
-                window_sum(around(&(y..y + 1), RADIUS, height).map(row), &mut columns, line);
+/// Per-pixel weights (1 for a pixel a window counts, 0 for one it leaves out) over some rows of
+/// an image, and the window sums of planes weighted by them, a row at a time: each sample is
+/// weighted as it is summed, so no strip's worth of weighted samples (f64, twice the plane) is
+/// ever made. Sums round as [`window_sum`] rounds the weighted samples.
+pub(crate) struct WindowWeights {
+    width: usize,
+    height: usize,
+    /// The rows the weights (and the planes summed) hold.
+    rows: Range<usize>,
+    weights: Vec<f64>,
+    /// Per row held, whether every weight in it is 1 (the usual row: its sums need no weighting).
+    every: Vec<bool>,
+}
+
+impl WindowWeights {
+    /// `weights` over `rows` of an image `width × height`.
+    pub(crate) fn new(width: usize, height: usize, rows: Range<usize>, weights: Vec<f64>) -> Self {
+        let every = weights.chunks(width.max(1)).map(|row| row.iter().all(|w| *w == 1.0)).collect();
+        WindowWeights { width, height, rows, weights, every }
+    }
+
+    /// The rows of the window around row `y` (clipped to the image), which must be held.
+    fn window(&self, y: usize) -> Range<usize> {
+        let window = around(&(y..y + 1), RADIUS, self.height);
+        assert!(
+            self.rows.start <= window.start && window.end <= self.rows.end,
+            "window sums of row {y} need rows {window:?}, not {:?}",
+            self.rows
+        );
+        window
+    }
+
+    fn row<'a, T>(&self, plane: &'a [T], v: usize) -> &'a [T] {
+        &plane[(v - self.rows.start) * self.width..][..self.width]
+    }
+
+    /// Row `y`'s window sums of the weights (how many pixels each window counts) into `out`.
+    pub(crate) fn count_row(&self, y: usize, columns: &mut [f64], out: &mut [f64]) {
+        window_sum(self.window(y).map(|v| self.row(&self.weights, v)), columns, out);
+    }
+
+    /// Row `y`'s window sums of `values · weight` into `out` (`values` over the weights' rows).
+    pub(crate) fn sums_row(&self, values: &[f32], y: usize, columns: &mut [f64], out: &mut [f64]) {
+        let window = self.window(y);
+        let mut rows = window.clone().map(|v| (self.row(&self.weights, v), self.row(values, v)));
+        let width = columns.len();
+        let whole = (std::array::from_fn(|_| rows.next()), rows.next());
+        if let ([Some(a), Some(b), Some(c), Some(d), Some(e)], None) = whole {
+            let (a, b, c, d, e) = (cut(a, width), cut(b, width), cut(c, width), cut(d, width), cut(e, width));
+            if window.clone().all(|v| self.every[v - self.rows.start]) {
+                // Every weight 1: `1 · v` is `v`, to the bit.
+                let (a, b, c, d, e) = (a.1, b.1, c.1, d.1, e.1);
+                for (x, column) in columns.iter_mut().enumerate() {
+                    let [a, b, c, d, e] = [a[x], b[x], c[x], d[x], e[x]].map(f64::from);
+                    *column = 0.0 + a + b + c + d + e;
+                }
+            } else {
+                let weighted = |(w, v): (&[f64], &[f32]), x: usize| w[x] * f64::from(v[x]);
+                for (x, column) in columns.iter_mut().enumerate() {
+                    *column = 0.0 + weighted(a, x) + weighted(b, x) + weighted(c, x) + weighted(d, x) + weighted(e, x);
+                }
             }
-            out
-        })
-        .collect();
-    Band { width, height, rows, planes }
+        } else {
+            columns.fill(0.0);
+            for (w, v) in self.window(y).map(|v| (self.row(&self.weights, v), self.row(values, v))) {
+                columns.iter_mut().zip(w.iter().zip(v)).for_each(|(c, (w, v))| *c += w * f64::from(*v));
+            }
+        }
+        row_sums(columns, out);
+    }
+}
+
+/// Both rows cut to `width` (so the compiler knows every index below it is in).
+fn cut<'a>((w, v): (&'a [f64], &'a [f32]), width: usize) -> (&'a [f64], &'a [f32]) {
+    (&w[..width], &v[..width])
 }
 
 /// Window sums streamed down an image: sample rows go in top to bottom, and a row's sums come
@@ -174,6 +226,14 @@ impl RowSums {
 
     /// Sum the row [`Self::ready`] names (then read by [`Self::sums`]; [`window_sum`]).
     pub(crate) fn sum_next(&mut self) {
+        let mut sums = std::mem::take(&mut self.sums);
+        self.sum_next_into(&mut sums);
+        self.sums = sums;
+    }
+
+    /// Sum the row [`Self::ready`] names into `sums` (its planes, as [`Self::sums`] holds
+    /// them): for a stage that keeps the rows, with no copy.
+    pub(crate) fn sum_next_into(&mut self, sums: &mut [f64]) {
         let (width, size) = (self.width, self.planes * self.width);
         let window = around(&(self.next..self.next + 1), RADIUS, self.height);
         debug_assert!(
@@ -183,7 +243,7 @@ impl RowSums {
         );
         for q in 0..self.planes {
             let rows = window.clone().map(|v| &self.ring[v % Self::SLOTS * size + q * width..][..width]);
-            window_sum(rows, &mut self.columns, &mut self.sums[q * width..][..width]);
+            window_sum(rows, &mut self.columns, &mut sums[q * width..][..width]);
         }
         self.next += 1;
     }
@@ -279,28 +339,33 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
+    /// Weighted window sums are the direct sums of `weight · value` over each pixel's window
+    /// (clipped to the image), at every edge, in a band of the image or the whole of it; the
+    /// counts are the weights' sums.
     #[test]
-    fn box_sums_match_a_direct_sum_at_every_edge_and_band() {
+    fn weighted_window_sums_match_a_direct_sum_at_every_edge_and_band() {
         let mut rng = Rng(5);
         for (width, height) in [(1usize, 1usize), (3, 2), (5, 9), (13, 40)] {
-            let values: Vec<f64> = (0..width * height).map(|_| f64::from(rng.uniform())).collect();
+            let values: Vec<f32> = (0..width * height).map(|_| rng.uniform() - 0.3).collect();
+            let weights: Vec<f64> = (0..width * height).map(|p| if p % 7 == 3 { 0.0 } else { 1.0 }).collect();
             for rows in [0..height, height / 2..height, 0..height.div_ceil(3)] {
                 let near = around(&rows, RADIUS, height);
-                let span = &values[near.start * width..near.end * width];
-                let planes = vec![span.to_vec(), span.iter().map(|v| -v).collect()];
-                let samples = Band { width, height, rows: near, planes };
-                let sums = box_sums(&samples, rows.clone());
+                let span = near.start * width..near.end * width;
+                let window = WindowWeights::new(width, height, near, weights[span.clone()].to_vec());
+                let (mut columns, mut sums, mut count) = (vec![0.0; width], vec![0.0; width], vec![0.0; width]);
                 for y in rows.clone() {
+                    window.sums_row(&values[span.clone()], y, &mut columns, &mut sums);
+                    window.count_row(y, &mut columns, &mut count);
                     for x in 0..width {
-                        let mut want = 0.0f64;
+                        let (mut want, mut want_count) = (0.0f64, 0.0);
                         for v in around(&(y..y + 1), RADIUS, height) {
                             for u in x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width) {
-                                want += values[v * width + u];
+                                want += weights[v * width + u] * f64::from(values[v * width + u]);
+                                want_count += weights[v * width + u];
                             }
                         }
-                        let p = y * width + x;
-                        assert!((sums.at(0, p) - want).abs() < 1e-12, "{width}×{height} at {x},{y}");
-                        assert_eq!(sums.at(1, p), -sums.at(0, p));
+                        assert!((sums[x] - want).abs() < 1e-12, "{width}×{height} at {x},{y}");
+                        assert_eq!(count[x], want_count, "{width}×{height} at {x},{y}");
                     }
                 }
             }

@@ -177,7 +177,7 @@ fn cut<'a>((w, v): (&'a [f64], &'a [f32]), width: usize) -> (&'a [f64], &'a [f32
 /// megabytes, each written once and read once from memory, in buffers the kernel zeroed first.
 ///
 /// A row holds `planes` planes of `width` values, plane `q` at `q · width`.
-pub(crate) struct RowSums {
+pub(crate) struct RowSums<T> {
     width: usize,
     height: usize,
     planes: usize,
@@ -187,21 +187,31 @@ pub(crate) struct RowSums {
     /// Sample rows from `around(wanted, RADIUS)`'s start up to (not including) `pushed` are in;
     /// row `v` is kept at slot `v % (2 · RADIUS + 1)`.
     pushed: usize,
-    ring: Vec<f64>,
-    columns: Vec<f64>,
+    ring: Vec<T>,
+    columns: Vec<T>,
     /// The last row summed.
-    sums: Vec<f64>,
+    sums: Vec<T>,
 }
 
-impl RowSums {
+impl<T: Summand> RowSums<T> {
     const SLOTS: usize = 2 * RADIUS + 1;
 
     /// Sums of `planes` planes over the rows `wanted` of an image `width × height`; the
     /// samples go in over `around(wanted, RADIUS, height)`.
     pub(crate) fn new(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
         let pushed = around(&wanted, RADIUS, height).start;
-        let (ring, sums) = (vec![0.0; Self::SLOTS * planes * width], vec![0.0; planes * width]);
-        RowSums { width, height, planes, next: wanted.start, wanted, pushed, ring, columns: vec![0.0; width], sums }
+        let (ring, sums) = (vec![T::default(); Self::SLOTS * planes * width], vec![T::default(); planes * width]);
+        RowSums {
+            width,
+            height,
+            planes,
+            next: wanted.start,
+            wanted,
+            pushed,
+            ring,
+            columns: vec![T::default(); width],
+            sums,
+        }
     }
 
     /// Whether sample rows are still to come (they go in over `around(wanted, RADIUS)`).
@@ -210,7 +220,7 @@ impl RowSums {
     }
 
     /// The next sample row, filled by `fill(row, samples)` (its planes, zeroed or stale).
-    pub(crate) fn push_with(&mut self, fill: impl FnOnce(usize, &mut [f64])) {
+    pub(crate) fn push_with(&mut self, fill: impl FnOnce(usize, &mut [T])) {
         let row = self.pushed;
         debug_assert!(self.needs_samples(), "sample row {row} is past the window");
         let size = self.planes * self.width;
@@ -233,7 +243,7 @@ impl RowSums {
 
     /// Sum the row [`Self::ready`] names into `sums` (its planes, as [`Self::sums`] holds
     /// them): for a stage that keeps the rows, with no copy.
-    pub(crate) fn sum_next_into(&mut self, sums: &mut [f64]) {
+    pub(crate) fn sum_next_into(&mut self, sums: &mut [T]) {
         let (width, size) = (self.width, self.planes * self.width);
         let window = around(&(self.next..self.next + 1), RADIUS, self.height);
         debug_assert!(
@@ -249,7 +259,7 @@ impl RowSums {
     }
 
     /// The planes of the row last summed.
-    pub(crate) fn sums(&self) -> &[f64] {
+    pub(crate) fn sums(&self) -> &[T] {
         &self.sums
     }
 }
@@ -287,8 +297,13 @@ impl<T: Copy + Default> RowRing<T> {
 /// One row of one plane's window sums, from the window's `rows` of samples (top to bottom):
 /// columns summed from 0 down the rows, then across ([`row_sums`]): the order every window is
 /// summed in, so interior and edge pixels, and either way of summing, round alike.
-fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f64]>, columns: &mut [f64], out: &mut [f64]) {
-    let full: [Option<&[f64]>; 2 * RADIUS + 1] = std::array::from_fn(|_| rows.next());
+/// What window sums add: f32 or f64 (zero is `default()`), each sum from zero in one order.
+pub(crate) trait Summand: Copy + Default + std::ops::Add<Output = Self> {}
+
+impl<T: Copy + Default + std::ops::Add<Output = T>> Summand for T {}
+
+fn window_sum<'a, T: Summand + 'a>(mut rows: impl Iterator<Item = &'a [T]>, columns: &mut [T], out: &mut [T]) {
+    let full: [Option<&[T]>; 2 * RADIUS + 1] = std::array::from_fn(|_| rows.next());
     match (full, rows.next()) {
         // A whole window's rows (all but the image's edge rows): summed in one pass, each
         // column from 0 down the rows as below.
@@ -296,13 +311,13 @@ fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f64]>, columns: &mut [f64]
             let width = columns.len();
             let (a, b, c, d, e) = (&a[..width], &b[..width], &c[..width], &d[..width], &e[..width]);
             for (x, column) in columns.iter_mut().enumerate() {
-                *column = 0.0 + a[x] + b[x] + c[x] + d[x] + e[x];
+                *column = T::default() + a[x] + b[x] + c[x] + d[x] + e[x];
             }
         }
         (full, rest) => {
-            columns.fill(0.0);
+            columns.fill(T::default());
             for source in full.into_iter().flatten().chain(rest).chain(rows) {
-                columns.iter_mut().zip(source).for_each(|(c, s)| *c += s);
+                columns.iter_mut().zip(source).for_each(|(c, s)| *c = *c + *s);
             }
         }
     }
@@ -311,9 +326,11 @@ fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f64]>, columns: &mut [f64]
 
 /// `out[x]`: the sum of `columns` over `x`'s window, left to right from 0 (as every window is
 /// summed, so interior and edge pixels round alike).
-fn row_sums(columns: &[f64], out: &mut [f64]) {
+fn row_sums<T: Summand>(columns: &[T], out: &mut [T]) {
     let width = columns.len();
-    let edge = |x: usize| columns[x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width)].iter().fold(0.0, |s, v| s + v);
+    let edge = |x: usize| {
+        columns[x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width)].iter().fold(T::default(), |s, v| s + *v)
+    };
     if width <= 2 * RADIUS {
         out.iter_mut().enumerate().for_each(|(x, o)| *o = edge(x));
         return;
@@ -327,7 +344,7 @@ fn row_sums(columns: &[f64], out: &mut [f64]) {
         &columns[4..][..interior],
     );
     for (x, o) in out[RADIUS..][..interior].iter_mut().enumerate() {
-        *o = 0.0 + a[x] + b[x] + c[x] + d[x] + e[x];
+        *o = T::default() + a[x] + b[x] + c[x] + d[x] + e[x];
     }
     for x in (0..RADIUS).chain(width - RADIUS..width) {
         out[x] = edge(x);

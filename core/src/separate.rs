@@ -468,7 +468,7 @@ impl Coherent {
 /// to `out` as f32; `per_count`, each divided once more by its count (at least 1): a mean
 /// variance made the variance of the mean. Two divisions a pixel, so compiled for AVX2 where
 /// the CPU has it (four lanes a division, not two; the same operations, so the same bits).
-fn window_means(sums: &[f64], count: &[f64], per_count: bool, out: &mut Vec<f32>) {
+fn window_means(sums: &[f32], count: &[f32], per_count: bool, out: &mut Vec<f32>) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, all that `window_means_avx2` asks of it beyond safe code.
@@ -483,17 +483,17 @@ fn window_means(sums: &[f64], count: &[f64], per_count: bool, out: &mut Vec<f32>
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn window_means_avx2(sums: &[f64], count: &[f64], per_count: bool, out: &mut Vec<f32>) {
+fn window_means_avx2(sums: &[f32], count: &[f32], per_count: bool, out: &mut Vec<f32>) {
     window_means_portable(sums, count, per_count, out);
 }
 
 #[inline(always)]
-fn window_means_portable(sums: &[f64], count: &[f64], per_count: bool, out: &mut Vec<f32>) {
-    let mean = |sum: &f64, count: &f64| if *count > 0.0 { (sum / count) as f32 } else { 0.0 };
+fn window_means_portable(sums: &[f32], count: &[f32], per_count: bool, out: &mut Vec<f32>) {
+    let mean = |sum: &f32, count: &f32| if *count > 0.0 { sum / count } else { 0.0 };
     let pixels = sums.iter().zip(count);
     match per_count {
         false => out.extend(pixels.map(|(s, c)| mean(s, c))),
-        true => out.extend(pixels.map(|(s, c)| mean(s, c) / (*c as f32).max(1.0))),
+        true => out.extend(pixels.map(|(s, c)| mean(s, c) / c.max(1.0))),
     }
 }
 

@@ -95,21 +95,20 @@ pub(crate) fn around(rows: &Range<usize>, by: usize, height: usize) -> Range<usi
 
 /// Per-pixel weights (1 for a pixel a window counts, 0 for one it leaves out) over some rows of
 /// an image, and the window sums of planes weighted by them, a row at a time: each sample is
-/// weighted as it is summed, so no strip's worth of weighted samples (f64, twice the plane) is
-/// ever made. Sums round as [`window_sum`] rounds the weighted samples.
+/// weighted as it is summed, so no strip's worth of weighted samples is ever made. Sums round as [`window_sum`] rounds the weighted samples.
 pub(crate) struct WindowWeights {
     width: usize,
     height: usize,
     /// The rows the weights (and the planes summed) hold.
     rows: Range<usize>,
-    weights: Vec<f64>,
+    weights: Vec<f32>,
     /// Per row held, whether every weight in it is 1 (the usual row: its sums need no weighting).
     every: Vec<bool>,
 }
 
 impl WindowWeights {
     /// `weights` over `rows` of an image `width × height`.
-    pub(crate) fn new(width: usize, height: usize, rows: Range<usize>, weights: Vec<f64>) -> Self {
+    pub(crate) fn new(width: usize, height: usize, rows: Range<usize>, weights: Vec<f32>) -> Self {
         let every = weights.chunks(width.max(1)).map(|row| row.iter().all(|w| *w == 1.0)).collect();
         WindowWeights { width, height, rows, weights, every }
     }
@@ -130,12 +129,12 @@ impl WindowWeights {
     }
 
     /// Row `y`'s window sums of the weights (how many pixels each window counts) into `out`.
-    pub(crate) fn count_row(&self, y: usize, columns: &mut [f64], out: &mut [f64]) {
+    pub(crate) fn count_row(&self, y: usize, columns: &mut [f32], out: &mut [f32]) {
         window_sum(self.window(y).map(|v| self.row(&self.weights, v)), columns, out);
     }
 
     /// Row `y`'s window sums of `values · weight` into `out` (`values` over the weights' rows).
-    pub(crate) fn sums_row(&self, values: &[f32], y: usize, columns: &mut [f64], out: &mut [f64]) {
+    pub(crate) fn sums_row(&self, values: &[f32], y: usize, columns: &mut [f32], out: &mut [f32]) {
         let window = self.window(y);
         let mut rows = window.clone().map(|v| (self.row(&self.weights, v), self.row(values, v)));
         let width = columns.len();
@@ -146,11 +145,11 @@ impl WindowWeights {
                 // Every weight 1: `1 · v` is `v`, to the bit.
                 let (a, b, c, d, e) = (a.1, b.1, c.1, d.1, e.1);
                 for (x, column) in columns.iter_mut().enumerate() {
-                    let [a, b, c, d, e] = [a[x], b[x], c[x], d[x], e[x]].map(f64::from);
+                    let [a, b, c, d, e] = [a[x], b[x], c[x], d[x], e[x]];
                     *column = 0.0 + a + b + c + d + e;
                 }
             } else {
-                let weighted = |(w, v): (&[f64], &[f32]), x: usize| w[x] * f64::from(v[x]);
+                let weighted = |(w, v): (&[f32], &[f32]), x: usize| w[x] * v[x];
                 for (x, column) in columns.iter_mut().enumerate() {
                     *column = 0.0 + weighted(a, x) + weighted(b, x) + weighted(c, x) + weighted(d, x) + weighted(e, x);
                 }
@@ -158,7 +157,7 @@ impl WindowWeights {
         } else {
             columns.fill(0.0);
             for (w, v) in self.window(y).map(|v| (self.row(&self.weights, v), self.row(values, v))) {
-                columns.iter_mut().zip(w.iter().zip(v)).for_each(|(c, (w, v))| *c += w * f64::from(*v));
+                columns.iter_mut().zip(w.iter().zip(v)).for_each(|(c, (w, v))| *c += w * v);
             }
         }
         row_sums(columns, out);
@@ -166,7 +165,7 @@ impl WindowWeights {
 }
 
 /// Both rows cut to `width` (so the compiler knows every index below it is in).
-fn cut<'a>((w, v): (&'a [f64], &'a [f32]), width: usize) -> (&'a [f64], &'a [f32]) {
+fn cut<'a>((w, v): (&'a [f32], &'a [f32]), width: usize) -> (&'a [f32], &'a [f32]) {
     (&w[..width], &v[..width])
 }
 
@@ -364,7 +363,7 @@ mod tests {
         let mut rng = Rng(5);
         for (width, height) in [(1usize, 1usize), (3, 2), (5, 9), (13, 40)] {
             let values: Vec<f32> = (0..width * height).map(|_| rng.uniform() - 0.3).collect();
-            let weights: Vec<f64> = (0..width * height).map(|p| if p % 7 == 3 { 0.0 } else { 1.0 }).collect();
+            let weights: Vec<f32> = (0..width * height).map(|p| if p % 7 == 3 { 0.0 } else { 1.0 }).collect();
             for rows in [0..height, height / 2..height, 0..height.div_ceil(3)] {
                 let near = around(&rows, RADIUS, height);
                 let span = near.start * width..near.end * width;
@@ -374,15 +373,18 @@ mod tests {
                     window.sums_row(&values[span.clone()], y, &mut columns, &mut sums);
                     window.count_row(y, &mut columns, &mut count);
                     for x in 0..width {
-                        let (mut want, mut want_count) = (0.0f64, 0.0);
+                        let (mut want, mut magnitude, mut want_count) = (0.0f64, 0.0f64, 0.0);
                         for v in around(&(y..y + 1), RADIUS, height) {
                             for u in x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width) {
-                                want += weights[v * width + u] * f64::from(values[v * width + u]);
-                                want_count += weights[v * width + u];
+                                let term = f64::from(weights[v * width + u] * values[v * width + u]);
+                                (want, magnitude) = (want + term, magnitude + term.abs());
+                                want_count += f64::from(weights[v * width + u]);
                             }
                         }
-                        assert!((sums[x] - want).abs() < 1e-12, "{width}×{height} at {x},{y}");
-                        assert_eq!(count[x], want_count, "{width}×{height} at {x},{y}");
+                        // At most 25 f32 roundings of partial sums no larger than the magnitudes'.
+                        let error = (f64::from(sums[x]) - want).abs();
+                        assert!(error <= 25.0 * f64::from(f32::EPSILON) * magnitude, "{width}×{height} at {x},{y}");
+                        assert_eq!(f64::from(count[x]), want_count, "{width}×{height} at {x},{y}");
                     }
                 }
             }

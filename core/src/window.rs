@@ -95,7 +95,8 @@ pub(crate) fn around(rows: &Range<usize>, by: usize, height: usize) -> Range<usi
 
 /// Per-pixel weights (1 for a pixel a window counts, 0 for one it leaves out) over some rows of
 /// an image, and the window sums of planes weighted by them, a row at a time: each sample is
-/// weighted as it is summed, so no strip's worth of weighted samples is ever made. Sums round as [`window_sum`] rounds the weighted samples.
+/// weighted as it is summed, so no strip's worth of weighted samples is ever made. Summed in
+/// [`window_sum`]'s order: columns from 0 down the rows, then across.
 pub(crate) struct WindowWeights {
     width: usize,
     height: usize,
@@ -156,7 +157,7 @@ impl WindowWeights {
             }
         } else {
             columns.fill(0.0);
-            for (w, v) in self.window(y).map(|v| (self.row(&self.weights, v), self.row(values, v))) {
+            for (w, v) in whole.0.into_iter().flatten().chain(whole.1).chain(rows) {
                 columns.iter_mut().zip(w.iter().zip(v)).for_each(|(c, (w, v))| *c += w * v);
             }
         }

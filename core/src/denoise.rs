@@ -107,12 +107,6 @@ pub(crate) fn filter_rows(
     Streams::new(noisy, variance, usable, rows).run()
 }
 
-/// What the window sums hold: f32. Sums of 25 samples (the counts exact, the products of
-/// deviations from the window mean all of one sign), so f32's 1e-7 is far below any noise the
-/// filter is told of, and half the bytes and twice the lanes of f64; each window's statistics and
-/// everything after them are f64.
-type Moment = f32;
-
 /// Planes of the window moments (count, the values, the noise variances) and of the centred
 /// products (xx, yy, zz, xy, xz, yz).
 const MOMENTS: usize = 7;
@@ -129,14 +123,14 @@ struct Streams<'a, U> {
     usable: &'a U,
     /// Over the pilot's rows and [`RADIUS`] around them: the second step's windows' moments
     /// are among the first step's.
-    moments: RowSums<Moment>,
+    moments: RowSums,
     /// Moment rows from the newest back to the second step's (`3 · RADIUS` rows behind).
-    kept_moments: RowRing<Moment>,
-    noisy_products: RowSums<Moment>,
+    kept_moments: RowRing<f32>,
+    noisy_products: RowSums,
     /// Pilot rows back to the one the pilot's products read (`RADIUS` behind).
     pilot: RowRing<f32>,
-    pilot_sums: RowSums<Moment>,
-    pilot_products: RowSums<Moment>,
+    pilot_sums: RowSums,
+    pilot_products: RowSums,
     /// The filtered row, before it joins `filtered`, and the rows' whitened samples.
     line: Vec<f32>,
     gathered: Gathered,
@@ -182,7 +176,7 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     fn noisy_products_from(&mut self, y: usize) {
         let (noisy, usable, moments) = (self.noisy, self.usable, self.kept_moments.row(y));
         let count = &moments[..noisy.width];
-        let sums: [&[Moment]; 3] = std::array::from_fn(|c| &moments[(1 + c) * noisy.width..][..noisy.width]);
+        let sums: [&[f32]; 3] = std::array::from_fn(|c| &moments[(1 + c) * noisy.width..][..noisy.width]);
         let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &(y..y + 1)));
         self.noisy_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
         while let Some(row) = self.noisy_products.ready() {
@@ -201,7 +195,7 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
             for x in 0..width {
                 let w = if usable(row * width + x) { 1.0 } else { 0.0 };
                 for c in 0..3 {
-                    samples[c * width + x] = w * Moment::from(pilot[c * width + x]);
+                    samples[c * width + x] = w * pilot[c * width + x];
                 }
             }
         });
@@ -216,7 +210,7 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     fn pilot_products_from(&mut self, y: usize) {
         let (width, usable) = (self.noisy.width, self.usable);
         let (sums, pilot, count) = (self.pilot_sums.sums(), self.pilot.row(y), &self.kept_moments.row(y)[..width]);
-        let sums: [&[Moment]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
+        let sums: [&[f32]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
         let values: [&[f32]; 3] = std::array::from_fn(|c| &pilot[c * width..][..width]);
         self.pilot_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
         while let Some(row) = self.pilot_products.ready() {
@@ -238,7 +232,7 @@ fn moment_samples(
     variance: &Band<&[f32]>,
     usable: &impl Fn(usize) -> bool,
     row: usize,
-    samples: &mut [Moment],
+    samples: &mut [f32],
 ) {
     let (width, line) = (noisy.width, row..row + 1);
     let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &line));
@@ -247,8 +241,8 @@ fn moment_samples(
         let w = if usable(row * width + x) { 1.0 } else { 0.0 };
         samples[x] = w;
         for c in 0..3 {
-            samples[(1 + c) * width + x] = w * Moment::from(values[c][x]);
-            samples[(4 + c) * width + x] = w * Moment::from(noise[c][x]);
+            samples[(1 + c) * width + x] = w * values[c][x];
+            samples[(4 + c) * width + x] = w * noise[c][x];
         }
     }
 }
@@ -259,10 +253,10 @@ fn moment_samples(
 fn centred_products(
     row: usize,
     values: [&[f32]; 3],
-    count: &[Moment],
-    sums: [&[Moment]; 3],
+    count: &[f32],
+    sums: [&[f32]; 3],
     usable: &impl Fn(usize) -> bool,
-    products: &mut [Moment],
+    products: &mut [f32],
 ) {
     let width = count.len();
     for x in 0..width {
@@ -274,7 +268,7 @@ fn centred_products(
         };
         let entries = [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]];
         for (k, v) in entries.into_iter().enumerate() {
-            products[k * width + x] = v as Moment;
+            products[k * width + x] = v as f32;
         }
     }
 }
@@ -323,8 +317,8 @@ impl Gathered {
 struct Row<'a> {
     values: [&'a [f32]; 3],
     noise: [&'a [f32]; 3],
-    moments: &'a [Moment],
-    products: &'a [Moment],
+    moments: &'a [f32],
+    products: &'a [f32],
     width: usize,
     /// The row's first pixel in the image.
     start: usize,
@@ -340,7 +334,7 @@ fn correct_row(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
     usable: &impl Fn(usize) -> bool,
-    (moments, products): (&[Moment], &[Moment]),
+    (moments, products): (&[f32], &[f32]),
     first_step: bool,
     y: usize,
     gathered: &mut Gathered,
@@ -477,8 +471,8 @@ impl<const N: usize> Statistics<N> {
     /// planes, each `width` long). Made as the pixels are filtered, not kept: kept for a whole
     /// strip they were the filter's largest buffer (128 bytes a pixel).
     #[inline(always)]
-    fn at(moments: &[Moment], products: &[Moment], width: usize, x: usize) -> Self {
-        let plane = |planes: &[Moment], k: usize| Lanes::<N>::load(&planes[k * width + x..], f64::from);
+    fn at(moments: &[f32], products: &[f32], width: usize, x: usize) -> Self {
+        let plane = |planes: &[f32], k: usize| Lanes::<N>::load(&planes[k * width + x..], f64::from);
         let count = plane(moments, 0);
         // Twelve means of one count: one division (the filter is bound by its divisions).
         let inverse = Lanes::splat(1.0) / count;
@@ -633,7 +627,7 @@ mod tests {
             let mean: [f64; 3] = std::array::from_fn(|c| samples.iter().map(|s| s[c]).sum::<f64>() / 25.0);
             moments[x] = if x % 17 == 3 { 1.0 } else { 25.0 };
             for c in 0..3 {
-                moments[(1 + c) * width + x] = (mean[c] * 25.0) as Moment;
+                moments[(1 + c) * width + x] = (mean[c] * 25.0) as f32;
                 let sigma = if x % 13 == 5 { 0.0 } else { 0.02 * (1.0 + rng.uniform()) };
                 noise[c][x] = sigma * sigma;
                 moments[(4 + c) * width + x] = sigma * sigma * 25.0;
@@ -641,7 +635,7 @@ mod tests {
             }
             for (k, (a, b)) in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)].into_iter().enumerate() {
                 products[k * width + x] =
-                    samples.iter().map(|s| (s[a] - mean[a]) * (s[b] - mean[b])).sum::<f64>() as Moment;
+                    samples.iter().map(|s| (s[a] - mean[a]) * (s[b] - mean[b])).sum::<f64>() as f32;
             }
         }
         let row = Row {

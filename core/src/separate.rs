@@ -465,30 +465,9 @@ impl Coherent {
 }
 
 /// A row's window means (`sums` over their `count`; 0 where a window counts nothing) appended
-/// to `out` as f32; `per_count`, each divided once more by its count (at least 1): a mean
-/// variance made the variance of the mean. Two divisions a pixel, so compiled for AVX2 where
-/// the CPU has it (four lanes a division, not two; the same operations, so the same bits).
+/// to `out`; `per_count`, each divided once more by its count (at least 1): a mean variance
+/// made the variance of the mean.
 fn window_means(sums: &[f32], count: &[f32], per_count: bool, out: &mut Vec<f32>) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, all that `window_means_avx2` asks of it beyond safe code.
-        #[allow(unsafe_code)]
-        unsafe {
-            window_means_avx2(sums, count, per_count, out)
-        };
-        return;
-    }
-    window_means_portable(sums, count, per_count, out);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn window_means_avx2(sums: &[f32], count: &[f32], per_count: bool, out: &mut Vec<f32>) {
-    window_means_portable(sums, count, per_count, out);
-}
-
-#[inline(always)]
-fn window_means_portable(sums: &[f32], count: &[f32], per_count: bool, out: &mut Vec<f32>) {
     let mean = |sum: &f32, count: &f32| if *count > 0.0 { sum / count } else { 0.0 };
     let pixels = sums.iter().zip(count);
     match per_count {

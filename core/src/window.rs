@@ -12,6 +12,11 @@
 //! residue of every large value it has seen, and next to a bright edge that residue can
 //! outweigh a flat region's whole window. Planes are summed one at a time over contiguous rows,
 //! so the compiler vectorises both directions.
+//!
+//! Sums are f32: each is of 25 terms (counts, exact; values and variances; the S filter's
+//! products of deviations from the window's own mean, all of one sign, so nothing cancels), and
+//! f32's 1e-7 of them is far below any noise the estimate is told of, at half the bytes and twice
+//! the lanes of f64. What is made of them (each window's statistics, the solves) is f64.
 
 use std::ops::Range;
 
@@ -137,23 +142,19 @@ impl WindowWeights {
     /// Row `y`'s window sums of `values · weight` into `out` (`values` over the weights' rows).
     pub(crate) fn sums_row(&self, values: &[f32], y: usize, columns: &mut [f32], out: &mut [f32]) {
         let window = self.window(y);
-        let mut rows = window.clone().map(|v| (self.row(&self.weights, v), self.row(values, v)));
+        if window.clone().all(|v| self.every[v - self.rows.start]) {
+            // Every weight 1: `1 · v` is `v`, to the bit.
+            window_sum(window.map(|v| self.row(values, v)), columns, out);
+            return;
+        }
+        let mut rows = window.map(|v| (self.row(&self.weights, v), self.row(values, v)));
         let width = columns.len();
         let whole = (std::array::from_fn(|_| rows.next()), rows.next());
         if let ([Some(a), Some(b), Some(c), Some(d), Some(e)], None) = whole {
             let (a, b, c, d, e) = (cut(a, width), cut(b, width), cut(c, width), cut(d, width), cut(e, width));
-            if window.clone().all(|v| self.every[v - self.rows.start]) {
-                // Every weight 1: `1 · v` is `v`, to the bit.
-                let (a, b, c, d, e) = (a.1, b.1, c.1, d.1, e.1);
-                for (x, column) in columns.iter_mut().enumerate() {
-                    let [a, b, c, d, e] = [a[x], b[x], c[x], d[x], e[x]];
-                    *column = 0.0 + a + b + c + d + e;
-                }
-            } else {
-                let weighted = |(w, v): (&[f32], &[f32]), x: usize| w[x] * v[x];
-                for (x, column) in columns.iter_mut().enumerate() {
-                    *column = 0.0 + weighted(a, x) + weighted(b, x) + weighted(c, x) + weighted(d, x) + weighted(e, x);
-                }
+            let weighted = |(w, v): (&[f32], &[f32]), x: usize| w[x] * v[x];
+            for (x, column) in columns.iter_mut().enumerate() {
+                *column = 0.0 + weighted(a, x) + weighted(b, x) + weighted(c, x) + weighted(d, x) + weighted(e, x);
             }
         } else {
             columns.fill(0.0);
@@ -177,7 +178,7 @@ fn cut<'a>((w, v): (&'a [f32], &'a [f32]), width: usize) -> (&'a [f32], &'a [f32
 /// megabytes, each written once and read once from memory, in buffers the kernel zeroed first.
 ///
 /// A row holds `planes` planes of `width` values, plane `q` at `q · width`.
-pub(crate) struct RowSums<T> {
+pub(crate) struct RowSums {
     width: usize,
     height: usize,
     planes: usize,
@@ -187,31 +188,21 @@ pub(crate) struct RowSums<T> {
     /// Sample rows from `around(wanted, RADIUS)`'s start up to (not including) `pushed` are in;
     /// row `v` is kept at slot `v % (2 · RADIUS + 1)`.
     pushed: usize,
-    ring: Vec<T>,
-    columns: Vec<T>,
+    ring: Vec<f32>,
+    columns: Vec<f32>,
     /// The last row summed.
-    sums: Vec<T>,
+    sums: Vec<f32>,
 }
 
-impl<T: Summand> RowSums<T> {
+impl RowSums {
     const SLOTS: usize = 2 * RADIUS + 1;
 
     /// Sums of `planes` planes over the rows `wanted` of an image `width × height`; the
     /// samples go in over `around(wanted, RADIUS, height)`.
     pub(crate) fn new(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
         let pushed = around(&wanted, RADIUS, height).start;
-        let (ring, sums) = (vec![T::default(); Self::SLOTS * planes * width], vec![T::default(); planes * width]);
-        RowSums {
-            width,
-            height,
-            planes,
-            next: wanted.start,
-            wanted,
-            pushed,
-            ring,
-            columns: vec![T::default(); width],
-            sums,
-        }
+        let (ring, sums) = (vec![0.0; Self::SLOTS * planes * width], vec![0.0; planes * width]);
+        RowSums { width, height, planes, next: wanted.start, wanted, pushed, ring, columns: vec![0.0; width], sums }
     }
 
     /// Whether sample rows are still to come (they go in over `around(wanted, RADIUS)`).
@@ -220,7 +211,7 @@ impl<T: Summand> RowSums<T> {
     }
 
     /// The next sample row, filled by `fill(row, samples)` (its planes, zeroed or stale).
-    pub(crate) fn push_with(&mut self, fill: impl FnOnce(usize, &mut [T])) {
+    pub(crate) fn push_with(&mut self, fill: impl FnOnce(usize, &mut [f32])) {
         let row = self.pushed;
         debug_assert!(self.needs_samples(), "sample row {row} is past the window");
         let size = self.planes * self.width;
@@ -243,7 +234,7 @@ impl<T: Summand> RowSums<T> {
 
     /// Sum the row [`Self::ready`] names into `sums` (its planes, as [`Self::sums`] holds
     /// them): for a stage that keeps the rows, with no copy.
-    pub(crate) fn sum_next_into(&mut self, sums: &mut [T]) {
+    pub(crate) fn sum_next_into(&mut self, sums: &mut [f32]) {
         let (width, size) = (self.width, self.planes * self.width);
         let window = around(&(self.next..self.next + 1), RADIUS, self.height);
         debug_assert!(
@@ -259,7 +250,7 @@ impl<T: Summand> RowSums<T> {
     }
 
     /// The planes of the row last summed.
-    pub(crate) fn sums(&self) -> &[T] {
+    pub(crate) fn sums(&self) -> &[f32] {
         &self.sums
     }
 }
@@ -297,13 +288,8 @@ impl<T: Copy + Default> RowRing<T> {
 /// One row of one plane's window sums, from the window's `rows` of samples (top to bottom):
 /// columns summed from 0 down the rows, then across ([`row_sums`]): the order every window is
 /// summed in, so interior and edge pixels, and either way of summing, round alike.
-/// What window sums add: f32 or f64 (zero is `default()`), each sum from zero in one order.
-pub(crate) trait Summand: Copy + Default + std::ops::Add<Output = Self> {}
-
-impl<T: Copy + Default + std::ops::Add<Output = T>> Summand for T {}
-
-fn window_sum<'a, T: Summand + 'a>(mut rows: impl Iterator<Item = &'a [T]>, columns: &mut [T], out: &mut [T]) {
-    let full: [Option<&[T]>; 2 * RADIUS + 1] = std::array::from_fn(|_| rows.next());
+fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f32]>, columns: &mut [f32], out: &mut [f32]) {
+    let full: [Option<&[f32]>; 2 * RADIUS + 1] = std::array::from_fn(|_| rows.next());
     match (full, rows.next()) {
         // A whole window's rows (all but the image's edge rows): summed in one pass, each
         // column from 0 down the rows as below.
@@ -311,13 +297,13 @@ fn window_sum<'a, T: Summand + 'a>(mut rows: impl Iterator<Item = &'a [T]>, colu
             let width = columns.len();
             let (a, b, c, d, e) = (&a[..width], &b[..width], &c[..width], &d[..width], &e[..width]);
             for (x, column) in columns.iter_mut().enumerate() {
-                *column = T::default() + a[x] + b[x] + c[x] + d[x] + e[x];
+                *column = 0.0 + a[x] + b[x] + c[x] + d[x] + e[x];
             }
         }
         (full, rest) => {
-            columns.fill(T::default());
+            columns.fill(0.0);
             for source in full.into_iter().flatten().chain(rest).chain(rows) {
-                columns.iter_mut().zip(source).for_each(|(c, s)| *c = *c + *s);
+                columns.iter_mut().zip(source).for_each(|(c, s)| *c += s);
             }
         }
     }
@@ -326,11 +312,10 @@ fn window_sum<'a, T: Summand + 'a>(mut rows: impl Iterator<Item = &'a [T]>, colu
 
 /// `out[x]`: the sum of `columns` over `x`'s window, left to right from 0 (as every window is
 /// summed, so interior and edge pixels round alike).
-fn row_sums<T: Summand>(columns: &[T], out: &mut [T]) {
+fn row_sums(columns: &[f32], out: &mut [f32]) {
     let width = columns.len();
-    let edge = |x: usize| {
-        columns[x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width)].iter().fold(T::default(), |s, v| s + *v)
-    };
+    let edge =
+        |x: usize| columns[x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width)].iter().fold(0.0, |s, v| s + *v);
     if width <= 2 * RADIUS {
         out.iter_mut().enumerate().for_each(|(x, o)| *o = edge(x));
         return;
@@ -344,7 +329,7 @@ fn row_sums<T: Summand>(columns: &[T], out: &mut [T]) {
         &columns[4..][..interior],
     );
     for (x, o) in out[RADIUS..][..interior].iter_mut().enumerate() {
-        *o = T::default() + a[x] + b[x] + c[x] + d[x] + e[x];
+        *o = 0.0 + a[x] + b[x] + c[x] + d[x] + e[x];
     }
     for x in (0..RADIUS).chain(width - RADIUS..width) {
         out[x] = edge(x);

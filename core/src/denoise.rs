@@ -41,7 +41,7 @@ use std::ops::Range;
 #[cfg(test)]
 use rayon::prelude::*;
 
-use crate::lanes::{three, Lanes};
+use crate::lanes::{three, Element, Lanes, Mask};
 #[cfg(doc)]
 use crate::shrink::shrink;
 use crate::shrink::{cholesky_lanes, semi_definite, shrink_covariance, shrink_each};
@@ -273,8 +273,15 @@ fn centred_products(
     }
 }
 
-/// Pixels of a row whose windows are corrected at once (the row's last few one at a time).
-const PIXELS: usize = 4;
+/// Pixels of a row whose windows are corrected at once (the row's last few one at a time):
+/// eight f32 lanes, one AVX2 register.
+const PIXELS: usize = 8;
+
+/// The filter's lanes: f32, as its windows' sums are (`crate::window`). Each window's
+/// statistics carry those sums' rounding (a few f32 ulps of each entry), and the whitening and
+/// solve in f32 add rounding of the same order, in half the instructions of f64 and with the
+/// divisions and square roots eight to a register.
+type Lane<const N: usize> = Lanes<N, f32>;
 
 /// A row's windows the lanes left (the first step's indefinite ones, and any Cholesky did not
 /// solve), gathered to be shrunk together: kept across rows (and steps).
@@ -374,7 +381,7 @@ fn correct_pixels_widest(
     correct_pixels(row, usable, first_step, gathered, out);
 }
 
-/// [`correct_pixels`] compiled for AVX2: a lane group's four f64 in one register, not two (the
+/// [`correct_pixels`] compiled for AVX2: a lane group's eight f32 in one register, not two (the
 /// same operations, so the same bits).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -417,35 +424,34 @@ fn correct_at<const N: usize>(
     gathered: &mut Gathered,
     out: &mut [f32],
 ) {
-    let samples = |planes: &[&[f32]; 3]| -> [Lanes<N>; 3] { three(|c| Lanes::load(&planes[c][x..], f64::from)) };
+    let samples = |planes: &[&[f32]; 3]| -> [Lane<N>; 3] { three(|c| Lanes::load(&planes[c][x..], |v| v)) };
     let value = samples(&row.values);
     let window = Statistics::<N>::at(row.moments, row.products, row.width, x);
     let whitened = Whitened::of(value, samples(&row.noise), &window, first_step);
-    let mut open = [false; N];
-    for (l, open) in open.iter_mut().enumerate() {
-        *open = window.valid[l] && whitened.valid[l] && usable(row.start + x + l);
-    }
+    let open = window.valid & whitened.valid & Mask::of(|l| usable(row.start + x + l));
     // The first step takes Cholesky's solve where `K` passes Sylvester's test; the second
     // (a covariance: semi-definite but for rounding) where the solve is finite.
-    let semi_definite = if first_step { semi_definite(&whitened.k) } else { [true; N] };
-    let mut tried = open;
-    tried.iter_mut().zip(semi_definite).for_each(|(tried, semi_definite)| *tried &= semi_definite);
-    let (shrunk, solved) = if tried.contains(&true) {
+    let tried = if first_step { open & semi_definite(&whitened.k) } else { open };
+    let (shrunk, solved) = if tried.any() {
         cholesky_lanes(&whitened.k, whitened.e)
     } else {
-        ([Lanes::splat(0.0); 3], [false; N])
+        ([Lanes::splat(0.0); 3], Mask::splat(false))
     };
+    let finite = match first_step {
+        true => Mask::splat(true),
+        false => Mask::splat(true).and_finite(&shrunk),
+    };
+    let done = tried & solved & finite;
     let corrected = whitened.corrected(value, shrunk);
-    for l in 0..N {
-        let done = tried[l] && solved[l] && (first_step || shrunk.iter().all(|s| s.0[l].is_finite()));
-        if open[l] && !done {
+    for c in 0..3 {
+        out[c * row.width + x..][..N].copy_from_slice(&Lanes::select(done, corrected[c], value[c]).0);
+    }
+    let left = open & !done;
+    if left.any() {
+        for l in (0..N).filter(|l| left.lane(*l)) {
             gathered.samples.push((x + l, whitened.unwhitening(value, l)));
-            gathered.k.push(whitened.k.map(|row| Lanes::lane(&row, l)));
-            gathered.e.push(Lanes::lane(&whitened.e, l));
-        }
-        let kept = Lanes::lane(if done { &corrected } else { &value }, l);
-        for (c, v) in kept.into_iter().enumerate() {
-            out[c * row.width + x + l] = v as f32;
+            gathered.k.push(whitened.k.map(|row| Lanes::lane(&row, l).map(f64::from)));
+            gathered.e.push(Lanes::lane(&whitened.e, l).map(f64::from));
         }
     }
 }
@@ -453,17 +459,17 @@ fn correct_at<const N: usize>(
 /// What `N` pixels' windows tell of their neighbourhoods.
 struct Statistics<const N: usize> {
     /// The noisy values' mean.
-    mean: [Lanes<N>; 3],
+    mean: [Lane<N>; 3],
     /// The noise variances' mean.
-    noise: [Lanes<N>; 3],
+    noise: [Lane<N>; 3],
     /// The covariance of the signal (the noisy values, or the pilot), centred: the mean over
     /// the window of `h hᵀ`, `h` each sample less its own window's mean. A sum of outer
     /// products, so positive semi-definite; and no large terms cancel, so a flat window's is
     /// 0 to the rounding of its own (tiny) deviations, not of the values squared.
-    covariance: [[Lanes<N>; 3]; 3],
+    covariance: [[Lane<N>; 3]; 3],
     /// Per lane, whether the window holds two usable samples or more and everything above is
     /// finite.
-    valid: [bool; N],
+    valid: Mask<N, f32>,
 }
 
 impl<const N: usize> Statistics<N> {
@@ -472,18 +478,16 @@ impl<const N: usize> Statistics<N> {
     /// strip they were the filter's largest buffer (128 bytes a pixel).
     #[inline(always)]
     fn at(moments: &[f32], products: &[f32], width: usize, x: usize) -> Self {
-        let plane = |planes: &[f32], k: usize| Lanes::<N>::load(&planes[k * width + x..], f64::from);
+        let plane = |planes: &[f32], k: usize| Lane::<N>::load(&planes[k * width + x..], |v| v);
         let count = plane(moments, 0);
         // Twelve means of one count: one division (the filter is bound by its divisions).
         let inverse = Lanes::splat(1.0) / count;
         let product = |k: usize| plane(products, k) * inverse;
         let [xx, yy, zz, xy, xz, yz] = [product(0), product(1), product(2), product(3), product(4), product(5)];
-        let mean = |first: usize| -> [Lanes<N>; 3] { three(|c| plane(moments, first + c) * inverse) };
+        let mean = |first: usize| -> [Lane<N>; 3] { three(|c| plane(moments, first + c) * inverse) };
         let (mean, noise, covariance) = (mean(1), mean(4), [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]);
-        let mut valid = count.ge(Lanes::splat(2.0));
-        for v in mean.iter().chain(&noise).chain(covariance.iter().flatten()) {
-            valid.iter_mut().zip(v.finite()).for_each(|(valid, finite)| *valid &= finite);
-        }
+        let valid = count.ge(Lanes::splat(2.0)).and_finite(&mean).and_finite(&noise);
+        let valid = covariance.iter().fold(valid, |valid, row| valid.and_finite(row));
         Statistics { mean, noise, covariance, valid }
     }
 }
@@ -492,14 +496,14 @@ impl<const N: usize> Statistics<N> {
 /// the samples' deviations from the window means `e`, and what undoes the whitening. The
 /// correction `δ = −D (I + K)⁻¹ D⁻¹ (S − μ)` is `−D` times `e` shrunk by `K`.
 struct Whitened<const N: usize> {
-    k: [[Lanes<N>; 3]; 3],
-    e: [Lanes<N>; 3],
+    k: [[Lane<N>; 3]; 3],
+    e: [Lane<N>; 3],
     /// The samples' own noise `σ_c`, and `D`'s diagonal (`σ_c`, at least 1e-6 of the largest).
-    sigma: [Lanes<N>; 3],
-    whitening: [Lanes<N>; 3],
+    sigma: [Lane<N>; 3],
+    whitening: [Lane<N>; 3],
     /// Per lane, whether the sample is whitened: not where it is kept as it is (no noise, or
     /// not finite).
-    valid: [bool; N],
+    valid: Mask<N, f32>,
 }
 
 impl<const N: usize> Whitened<N> {
@@ -507,14 +511,11 @@ impl<const N: usize> Whitened<N> {
     /// The first step's signal covariance is the window's less its mean noise; the second
     /// step's, the pilot's.
     #[inline(always)]
-    fn of(value: [Lanes<N>; 3], own_noise: [Lanes<N>; 3], window: &Statistics<N>, first_step: bool) -> Self {
+    fn of(value: [Lane<N>; 3], own_noise: [Lane<N>; 3], window: &Statistics<N>, first_step: bool) -> Self {
         let (zero, one) = (Lanes::splat(0.0), Lanes::splat(1.0));
         let sigma = three(|c| Lanes::select(own_noise[c].finite(), own_noise[c].max(zero).sqrt(), zero));
         let largest = sigma.iter().fold(zero, |m, s| m.max(*s));
-        let mut valid = largest.gt(zero);
-        for v in &value {
-            valid.iter_mut().zip(v.finite()).for_each(|(valid, finite)| *valid &= finite);
-        }
+        let valid = largest.gt(zero).and_finite(&value);
         // A channel without noise is whitened by a tiny σ (it is then known far better than
         // the others, which is what it is) and, bounded by its true σ = 0, never moves.
         let whitening = three(|c| sigma[c].max(largest * Lanes::splat(1e-6)));
@@ -535,16 +536,16 @@ impl<const N: usize> Whitened<N> {
 
     /// The samples moved by `−D · shrunk` ([`moved`]).
     #[inline(always)]
-    fn corrected(&self, value: [Lanes<N>; 3], shrunk: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
+    fn corrected(&self, value: [Lane<N>; 3], shrunk: [Lane<N>; 3]) -> [Lane<N>; 3] {
         moved(value, self.sigma, self.whitening, shrunk)
     }
 
     /// Lane `l`'s [`Unwhitening`].
-    fn unwhitening(&self, value: [Lanes<N>; 3], l: usize) -> Unwhitening {
+    fn unwhitening(&self, value: [Lane<N>; 3], l: usize) -> Unwhitening {
         Unwhitening {
-            value: Lanes::lane(&value, l),
-            sigma: Lanes::lane(&self.sigma, l),
-            whitening: Lanes::lane(&self.whitening, l),
+            value: Lanes::lane(&value, l).map(f64::from),
+            sigma: Lanes::lane(&self.sigma, l).map(f64::from),
+            whitening: Lanes::lane(&self.whitening, l).map(f64::from),
         }
     }
 }
@@ -572,15 +573,15 @@ impl Unwhitening {
 /// `|δ_c| ≤ BOUND·σ_c`, and kept where `δ_c` is not finite: the one correction of the lanes
 /// ([`Whitened::corrected`]) and of the gathered samples ([`Unwhitening::corrected`]).
 #[inline(always)]
-fn moved<const N: usize>(
-    value: [Lanes<N>; 3],
-    sigma: [Lanes<N>; 3],
-    whitening: [Lanes<N>; 3],
-    shrunk: [Lanes<N>; 3],
-) -> [Lanes<N>; 3] {
+fn moved<const N: usize, T: Element>(
+    value: [Lanes<N, T>; 3],
+    sigma: [Lanes<N, T>; 3],
+    whitening: [Lanes<N, T>; 3],
+    shrunk: [Lanes<N, T>; 3],
+) -> [Lanes<N, T>; 3] {
     three(|c| {
         let delta = -whitening[c] * shrunk[c];
-        let bound = Lanes::splat(BOUND) * sigma[c];
+        let bound = Lanes::splat(T::of(BOUND)) * sigma[c];
         Lanes::select(delta.finite(), value[c] + delta.clamp(-bound, bound), value[c])
     })
 }

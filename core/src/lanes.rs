@@ -1,19 +1,172 @@
-//! `N` f64 values that move together: element-wise arithmetic the compiler turns into vector
-//! instructions, so a per-pixel computation written once runs on one pixel (`N` = 1) or on a
-//! few at a time, each lane rounding exactly as the one-pixel code does (IEEE operations, one
-//! at a time, in the same order: no fused multiply-add, no reassociation).
+//! `N` floats (f64 unless said) that move together: element-wise arithmetic the compiler turns
+//! into vector instructions, so a per-pixel computation written once runs on one pixel (`N` = 1)
+//! or on a few at a time, each lane rounding exactly as the one-pixel code does (IEEE
+//! operations, one at a time, in the same order: no fused multiply-add, no reassociation).
 //!
 //! Branches become [`Lanes::select`]: both sides are computed and each lane keeps its own, so
-//! a side a lane does not take may hold anything (a division by 0), never looked at.
+//! a side a lane does not take may hold anything (a division by 0), never looked at. A lane's
+//! condition is a [`Mask`]: its bits all set or all clear, as a vector comparison leaves it, so
+//! conditions combine and choose in the registers (as arrays of `bool` they went through a byte
+//! per lane, and that shuffling was a third of the S filter's lane code).
 
-use std::ops::{Add, Div, Mul, Neg, Sub};
+use std::fmt::Debug;
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
+
+/// What a lane holds: f64, or f32 where the values are f32 to begin with and twice the lanes
+/// fit a register (the S filter's windows, whose sums are f32).
+pub(crate) trait Element:
+    Copy
+    + PartialOrd
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// An unsigned integer of the same width, for a lane's [`Mask`].
+    type Bits: Copy
+        + Debug
+        + PartialEq
+        + BitAnd<Output = Self::Bits>
+        + BitOr<Output = Self::Bits>
+        + Not<Output = Self::Bits>;
+    /// Every bit of [`Element::Bits`] set.
+    const ALL: Self::Bits;
+    const NONE: Self::Bits;
+    fn to_bits(self) -> Self::Bits;
+    fn from_bits(bits: Self::Bits) -> Self;
+    /// A constant in this precision.
+    fn of(v: f64) -> Self;
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    fn max(self, other: Self) -> Self;
+    fn min(self, other: Self) -> Self;
+    fn copysign(self, sign: Self) -> Self;
+    fn is_finite(self) -> bool;
+}
+
+macro_rules! element {
+    ($t:ident, $bits:ident) => {
+        impl Element for $t {
+            type Bits = $bits;
+            const ALL: $bits = $bits::MAX;
+            const NONE: $bits = 0;
+            #[inline(always)]
+            fn to_bits(self) -> $bits {
+                $t::to_bits(self)
+            }
+            #[inline(always)]
+            fn from_bits(bits: $bits) -> Self {
+                $t::from_bits(bits)
+            }
+            #[inline(always)]
+            fn of(v: f64) -> Self {
+                v as $t
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                $t::sqrt(self)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                $t::abs(self)
+            }
+            #[inline(always)]
+            fn max(self, other: Self) -> Self {
+                $t::max(self, other)
+            }
+            #[inline(always)]
+            fn min(self, other: Self) -> Self {
+                $t::min(self, other)
+            }
+            #[inline(always)]
+            fn copysign(self, sign: Self) -> Self {
+                $t::copysign(self, sign)
+            }
+            #[inline(always)]
+            fn is_finite(self) -> bool {
+                $t::is_finite(self)
+            }
+        }
+    };
+}
+
+element!(f32, u32);
+element!(f64, u64);
+
+/// Per lane of a [`Lanes`] of `T`, whether a condition holds: all of the lane's bits set, or
+/// none.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Mask<const N: usize, T: Element = f64>([T::Bits; N]);
+
+impl<const N: usize, T: Element> Mask<N, T> {
+    /// Every lane, or none.
+    #[inline(always)]
+    pub(crate) fn splat(holds: bool) -> Self {
+        Mask([if holds { T::ALL } else { T::NONE }; N])
+    }
+
+    /// Lane `l` holds where `holds(l)`.
+    #[inline(always)]
+    pub(crate) fn of(holds: impl Fn(usize) -> bool) -> Self {
+        let mut mask = [T::NONE; N];
+        for (l, m) in mask.iter_mut().enumerate() {
+            *m = if holds(l) { T::ALL } else { T::NONE };
+        }
+        Mask(mask)
+    }
+
+    /// Whether lane `l` holds.
+    #[inline(always)]
+    pub(crate) fn lane(&self, l: usize) -> bool {
+        self.0[l] != T::NONE
+    }
+
+    /// Where this holds and every one of `values` is finite: a loop, not an iterator chain
+    /// (whose `fold` the inliner left a call, in the S filter's innermost code).
+    #[inline(always)]
+    pub(crate) fn and_finite(mut self, values: &[Lanes<N, T>]) -> Self {
+        for v in values {
+            self = self & v.finite();
+        }
+        self
+    }
+
+    /// Whether any lane holds.
+    #[inline(always)]
+    pub(crate) fn any(&self) -> bool {
+        self.0.iter().fold(T::NONE, |any, m| any | *m) != T::NONE
+    }
+}
+
+impl<const N: usize, T: Element> Not for Mask<N, T> {
+    type Output = Self;
+    #[inline(always)]
+    fn not(mut self) -> Self {
+        for m in &mut self.0 {
+            *m = !*m;
+        }
+        self
+    }
+}
+
+impl<const N: usize, T: Element> BitAnd for Mask<N, T> {
+    type Output = Self;
+    #[inline(always)]
+    fn bitand(mut self, other: Self) -> Self {
+        for (m, o) in self.0.iter_mut().zip(other.0) {
+            *m = *m & o;
+        }
+        self
+    }
+}
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct Lanes<const N: usize>(pub(crate) [f64; N]);
+pub(crate) struct Lanes<const N: usize, T: Element = f64>(pub(crate) [T; N]);
 
-impl<const N: usize> Lanes<N> {
+impl<const N: usize, T: Element> Lanes<N, T> {
     #[inline(always)]
-    pub(crate) fn splat(v: f64) -> Self {
+    pub(crate) fn splat(v: T) -> Self {
         Lanes([v; N])
     }
 
@@ -21,7 +174,7 @@ impl<const N: usize> Lanes<N> {
     // machinery (`try_map`) was sometimes left a call by the inliner, and a lane group's values
     // then went through memory.
     #[inline(always)]
-    fn map(mut self, f: impl Fn(f64) -> f64) -> Self {
+    fn map(mut self, f: impl Fn(T) -> T) -> Self {
         for v in &mut self.0 {
             *v = f(*v);
         }
@@ -29,7 +182,7 @@ impl<const N: usize> Lanes<N> {
     }
 
     #[inline(always)]
-    fn zip(mut self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+    fn zip(mut self, other: Self, f: impl Fn(T, T) -> T) -> Self {
         for (v, o) in self.0.iter_mut().zip(other.0) {
             *v = f(*v, o);
         }
@@ -37,73 +190,73 @@ impl<const N: usize> Lanes<N> {
     }
 
     #[inline(always)]
-    fn test(self, other: Self, f: impl Fn(f64, f64) -> bool) -> [bool; N] {
-        let mut mask = [false; N];
+    fn test(self, other: Self, f: impl Fn(T, T) -> bool) -> Mask<N, T> {
+        let mut mask = [T::NONE; N];
         for ((m, v), o) in mask.iter_mut().zip(self.0).zip(other.0) {
-            *m = f(v, o);
+            *m = if f(v, o) { T::ALL } else { T::NONE };
         }
-        mask
+        Mask(mask)
     }
 
     #[inline(always)]
     pub(crate) fn sqrt(self) -> Self {
-        self.map(f64::sqrt)
+        self.map(T::sqrt)
     }
 
     #[inline(always)]
     pub(crate) fn abs(self) -> Self {
-        self.map(f64::abs)
+        self.map(T::abs)
     }
 
     /// [`f64::max`] per lane (a NaN lane takes the other value).
     #[inline(always)]
     pub(crate) fn max(self, other: Self) -> Self {
-        self.zip(other, f64::max)
+        self.zip(other, T::max)
     }
 
     #[inline(always)]
     pub(crate) fn min(self, other: Self) -> Self {
-        self.zip(other, f64::min)
+        self.zip(other, T::min)
     }
 
     /// `self`'s magnitudes with `sign`'s signs.
     #[inline(always)]
     pub(crate) fn copysign(self, sign: Self) -> Self {
-        self.zip(sign, f64::copysign)
+        self.zip(sign, T::copysign)
     }
 
     /// Per lane, `if_true` where `mask` holds, else `if_false`.
     #[inline(always)]
-    pub(crate) fn select(mask: [bool; N], if_true: Self, mut if_false: Self) -> Self {
-        for ((v, t), m) in if_false.0.iter_mut().zip(if_true.0).zip(mask) {
-            *v = if m { t } else { *v };
+    pub(crate) fn select(mask: Mask<N, T>, if_true: Self, mut if_false: Self) -> Self {
+        for ((v, t), m) in if_false.0.iter_mut().zip(if_true.0).zip(mask.0) {
+            *v = T::from_bits((t.to_bits() & m) | (v.to_bits() & !m));
         }
         if_false
     }
 
     #[inline(always)]
-    pub(crate) fn ge(self, other: Self) -> [bool; N] {
+    pub(crate) fn ge(self, other: Self) -> Mask<N, T> {
         self.test(other, |a, b| a >= b)
     }
 
     #[inline(always)]
-    pub(crate) fn gt(self, other: Self) -> [bool; N] {
+    pub(crate) fn gt(self, other: Self) -> Mask<N, T> {
         self.test(other, |a, b| a > b)
     }
 
     #[inline(always)]
-    pub(crate) fn lt(self, other: Self) -> [bool; N] {
+    pub(crate) fn lt(self, other: Self) -> Mask<N, T> {
         self.test(other, |a, b| a < b)
     }
 
     #[inline(always)]
-    pub(crate) fn eq(self, other: Self) -> [bool; N] {
+    pub(crate) fn eq(self, other: Self) -> Mask<N, T> {
         self.test(other, |a, b| a == b)
     }
 
     /// Per lane, whether it is finite.
     #[inline(always)]
-    pub(crate) fn finite(self) -> [bool; N] {
+    pub(crate) fn finite(self) -> Mask<N, T> {
         self.test(self, |a, _| a.is_finite())
     }
 
@@ -115,10 +268,10 @@ impl<const N: usize> Lanes<N> {
         Lanes::select(low.gt(max), max, low)
     }
 
-    /// The first `N` of `values`, each made an f64 by `widen`.
+    /// The first `N` of `values`, each made a lane's value by `widen`.
     #[inline(always)]
-    pub(crate) fn load<T: Copy>(values: &[T], widen: impl Fn(T) -> f64) -> Self {
-        let mut lanes = [0.0; N];
+    pub(crate) fn load<S: Copy>(values: &[S], widen: impl Fn(S) -> T) -> Self {
+        let mut lanes = [T::of(0.0); N];
         for (lane, v) in lanes.iter_mut().zip(&values[..N]) {
             *lane = widen(*v);
         }
@@ -127,7 +280,7 @@ impl<const N: usize> Lanes<N> {
 
     /// Lane `l` of each.
     #[inline(always)]
-    pub(crate) fn lane<const M: usize>(values: &[Self; M], l: usize) -> [f64; M] {
+    pub(crate) fn lane<const M: usize>(values: &[Self; M], l: usize) -> [T; M] {
         values.map(|v| v.0[l])
     }
 }
@@ -141,7 +294,7 @@ pub(crate) fn three<T>(mut f: impl FnMut(usize) -> T) -> [T; 3] {
 
 macro_rules! element_wise {
     ($trait:ident, $method:ident, $op:tt) => {
-        impl<const N: usize> $trait for Lanes<N> {
+        impl<const N: usize, T: Element> $trait for Lanes<N, T> {
             type Output = Self;
             #[inline(always)]
             fn $method(self, rhs: Self) -> Self {
@@ -156,7 +309,7 @@ element_wise!(Sub, sub, -);
 element_wise!(Mul, mul, *);
 element_wise!(Div, div, /);
 
-impl<const N: usize> Neg for Lanes<N> {
+impl<const N: usize, T: Element> Neg for Lanes<N, T> {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
@@ -168,6 +321,10 @@ impl<const N: usize> Neg for Lanes<N> {
 mod tests {
     use super::*;
 
+    fn bools<const N: usize>(mask: Mask<N>) -> [bool; N] {
+        std::array::from_fn(|l| mask.lane(l))
+    }
+
     #[test]
     fn each_lane_computes_what_one_value_does() {
         let (a, b) = (Lanes([1.5, -0.0, f64::NAN, 3.0]), Lanes([2.0, 0.0, 1.0, -f64::INFINITY]));
@@ -176,13 +333,16 @@ mod tests {
         assert_eq!((a * b).0[1].to_bits(), (-0.0f64 * 0.0).to_bits());
         assert_eq!((a / b).0[3].to_bits(), (3.0 / -f64::INFINITY).to_bits());
         assert_eq!(a.max(b).0[2], 1.0, "f64::max takes the number over a NaN");
-        assert_eq!(a.ge(b), [false, true, false, true]);
-        assert_eq!(Lanes::select([true, false, true, false], a, b).0[..2], [1.5, 0.0]);
+        assert_eq!(bools(a.ge(b)), [false, true, false, true]);
+        let mask = Mask::of(|l| l % 2 == 0);
+        assert_eq!(Lanes::select(mask, a, b).0[..2], [1.5, 0.0]);
+        assert!(mask.lane(2) && !mask.lane(3) && mask.any() && !Mask::<4>::splat(false).any());
+        assert_eq!(bools(mask & a.ge(b)), [false, false, false, false]);
         let signed = a.copysign(-b).0;
         assert_eq!([signed[0], signed[1], signed[3]].map(f64::to_bits), [-1.5f64, -0.0, 3.0].map(f64::to_bits));
         assert!(signed[2].is_nan() && signed[2].is_sign_negative());
-        assert_eq!(a.finite(), [true, true, false, true]);
-        assert_eq!(a.lt(b), [true, false, false, false]);
+        assert_eq!(bools(a.finite()), [true, true, false, true]);
+        assert_eq!(bools(a.lt(b)), [true, false, false, false]);
     }
 
     #[test]

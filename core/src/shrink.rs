@@ -7,7 +7,7 @@
 //! divisions are multiplications by a reciprocal wherever one is shared, and a row's windows
 //! are decomposed four at a time (`Lanes`), each lane to the bit as alone.
 
-use crate::lanes::Lanes;
+use crate::lanes::{Element, Lanes, Mask};
 use crate::numeric::jacobi;
 
 /// `(I + K⁺)⁻¹ e`, `K⁺` the symmetric `k` with its negative eigenvalues set to 0: each
@@ -75,7 +75,7 @@ fn shrink_indefinite<const N: usize>(k: &[[[f64; 3]; 3]; N], e: &[[f64; 3]; N]) 
     std::array::from_fn(|l| {
         debug_assert!(!positive_semi_definite(&k[l]), "{:?} is semi-definite: Cholesky's, not this", k[l]);
         let scale = closed.scale.0[l];
-        let served = scale.is_finite() && scale != 0.0 && closed.spread.0[l] != 0.0 && closed.finite[l];
+        let served = scale.is_finite() && scale != 0.0 && closed.spread.0[l] != 0.0 && closed.finite.lane(l);
         served.then(|| std::array::from_fn(|c| shrunk[c].0[l]))
     })
 }
@@ -113,7 +113,7 @@ fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
         return Some(([closed.mean.0[0] * scale; 3], identity));
     }
     let unlane = |m: [Lanes<1>; 3]| m.map(|v| v.0[0]);
-    closed.finite[0].then(|| (unlane(closed.values), closed.vectors.map(unlane)))
+    closed.finite.lane(0).then(|| (unlane(closed.values), closed.vectors.map(unlane)))
 }
 
 /// What [`closed_form`] makes of `N` matrices.
@@ -126,7 +126,7 @@ struct ClosedForm<const N: usize> {
     mean: Lanes<N>,
     spread: Lanes<N>,
     /// Whether every eigenvalue and vector entry is finite.
-    finite: [bool; N],
+    finite: Mask<N>,
 }
 
 /// The closed-form eigen-decomposition of `N` symmetric 3 × 3 matrices (Smith 1961, shifted
@@ -191,8 +191,7 @@ fn closed_form<const N: usize>(k: &[[Lanes<N>; 3]; 3]) -> ClosedForm<N> {
     let second: [Lanes<N>; 3] = std::array::from_fn(|i| s * u[i] + c * w[i]);
     let values = [uu - t * uw, ww + t * uw, dot(v, times(v))].map(|l| l * scale);
     let vectors = std::array::from_fn(|i| [first[i], second[i], v[i]]);
-    let finite =
-        std::array::from_fn(|l| values.iter().chain(vectors.iter().flatten()).all(|x: &Lanes<N>| x.0[l].is_finite()));
+    let finite = vectors.iter().fold(Mask::splat(true).and_finite(&values), |finite, row| finite.and_finite(row));
     ClosedForm { values, vectors, scale, mean: q, spread, finite }
 }
 
@@ -232,34 +231,34 @@ fn normalised<const N: usize>(x: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
 /// for semi-definiteness). Rounding may call a barely indefinite matrix semi-definite; `I + K`
 /// is then still positive definite and the solve the same to rounding.
 fn positive_semi_definite(k: &[[f64; 3]; 3]) -> bool {
-    semi_definite(&lanes_of(k))[0]
+    semi_definite(&lanes_of(k)).lane(0)
 }
 
 /// [`positive_semi_definite`] of `N` matrices at once.
 #[inline(always)]
-pub(crate) fn semi_definite<const N: usize>(k: &[[Lanes<N>; 3]; 3]) -> [bool; N] {
+pub(crate) fn semi_definite<const N: usize, T: Element>(k: &[[Lanes<N, T>; 3]; 3]) -> Mask<N, T> {
     let minor = |a: usize, b: usize| k[a][a] * k[b][b] - k[a][b] * k[a][b];
     let det = k[0][0] * (k[1][1] * k[2][2] - k[1][2] * k[1][2]) - k[0][1] * (k[0][1] * k[2][2] - k[1][2] * k[0][2])
         + k[0][2] * (k[0][1] * k[1][2] - k[1][1] * k[0][2]);
-    let zero = Lanes::splat(0.0);
-    let mut semi_definite = [true; N];
-    for m in [k[0][0], k[1][1], k[2][2], minor(0, 1), minor(0, 2), minor(1, 2), det] {
-        semi_definite.iter_mut().zip(m.ge(zero)).for_each(|(s, non_negative)| *s &= non_negative);
-    }
-    semi_definite
+    let zero = Lanes::splat(T::of(0.0));
+    let minors = [k[0][0], k[1][1], k[2][2], minor(0, 1), minor(0, 2), minor(1, 2), det];
+    minors.into_iter().fold(Mask::splat(true), |semi_definite, m| semi_definite & m.ge(zero))
 }
 
 /// Solve `(I + K) x = e` by Cholesky (`None` if a pivot is not positive).
 fn cholesky_solve(k: &[[f64; 3]; 3], e: [f64; 3]) -> Option<[f64; 3]> {
     let (x, solved) = cholesky_lanes(&lanes_of(k), e.map(|v| Lanes([v])));
-    solved[0].then(|| Lanes::lane(&x, 0))
+    solved.lane(0).then(|| Lanes::lane(&x, 0))
 }
 
 /// [`cholesky_solve`] of `N` systems at once: each lane's `x`, and whether its pivots were
 /// positive (where not, its `x` means nothing).
 #[inline(always)]
-pub(crate) fn cholesky_lanes<const N: usize>(k: &[[Lanes<N>; 3]; 3], e: [Lanes<N>; 3]) -> ([Lanes<N>; 3], [bool; N]) {
-    let (zero, one) = (Lanes::splat(0.0), Lanes::splat(1.0));
+pub(crate) fn cholesky_lanes<const N: usize, T: Element>(
+    k: &[[Lanes<N, T>; 3]; 3],
+    e: [Lanes<N, T>; 3],
+) -> ([Lanes<N, T>; 3], Mask<N, T>) {
+    let (zero, one) = (Lanes::splat(T::of(0.0)), Lanes::splat(T::of(1.0)));
     let a = |i: usize, j: usize| k[i][j] + if i == j { one } else { zero };
     let l00 = a(0, 0).sqrt();
     let l10 = a(1, 0) / l00;
@@ -267,10 +266,7 @@ pub(crate) fn cholesky_lanes<const N: usize>(k: &[[Lanes<N>; 3]; 3], e: [Lanes<N
     let l11 = (a(1, 1) - l10 * l10).sqrt();
     let l21 = (a(2, 1) - l20 * l10) / l11;
     let l22 = (a(2, 2) - l20 * l20 - l21 * l21).sqrt();
-    let mut solved = [true; N];
-    for pivot in [l00, l11, l22] {
-        solved.iter_mut().zip(pivot.gt(zero)).for_each(|(s, positive)| *s &= positive);
-    }
+    let solved = [l00, l11, l22].into_iter().fold(Mask::splat(true), |solved, pivot| solved & pivot.gt(zero));
     let (i00, i11, i22) = (one / l00, one / l11, one / l22);
     let y0 = e[0] * i00;
     let y1 = (e[1] - l10 * y0) * i11;

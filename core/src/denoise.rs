@@ -94,6 +94,7 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
 
 /// The filtered RGB of `rows`, from `noisy` and its `variance`, which hold [`REACH`] rows
 /// around them (clipped to the image). The identity where every variance is 0.
+#[inline(always)]
 pub(crate) fn filter_rows(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
@@ -138,6 +139,7 @@ struct Streams<'a, U> {
 }
 
 impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
+    #[inline(always)]
     fn new(noisy: &'a Band<&'a [f32]>, variance: &'a Band<&'a [f32]>, usable: &'a U, rows: Range<usize>) -> Self {
         let (width, height) = (noisy.width, noisy.height);
         let pilot_rows = around(&rows, 2 * RADIUS, height);
@@ -158,10 +160,12 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
         }
     }
 
+    #[inline(always)]
     fn run(mut self) -> Band<Vec<f32>> {
         let (noisy, variance, usable) = (self.noisy, self.variance, self.usable);
         while self.moments.needs_samples() {
-            self.moments.push_with(|row, samples| moment_samples(noisy, variance, usable, row, samples));
+            let (row, samples) = self.moments.push();
+            moment_samples(noisy, variance, usable, row, samples);
             while let Some(row) = self.moments.ready() {
                 self.moments.sum_next_into(self.kept_moments.row_mut(row));
                 self.noisy_products_from(row);
@@ -173,12 +177,14 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     }
 
     /// Moment row `y`'s centred noisy products in, and the pilot rows they complete out.
+    #[inline(always)]
     fn noisy_products_from(&mut self, y: usize) {
         let (noisy, usable, moments) = (self.noisy, self.usable, self.kept_moments.row(y));
         let count = &moments[..noisy.width];
         let sums: [&[f32]; 3] = std::array::from_fn(|c| &moments[(1 + c) * noisy.width..][..noisy.width]);
         let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &(y..y + 1)));
-        self.noisy_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
+        let (row, products) = self.noisy_products.push();
+        centred_products(row, values, count, sums, usable, products);
         while let Some(row) = self.noisy_products.ready() {
             self.noisy_products.sum_next();
             let window = (self.kept_moments.row(row), self.noisy_products.sums());
@@ -189,16 +195,16 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     }
 
     /// Pilot row `y`'s samples in, and the rows of the pilot's window sums they complete out.
+    #[inline(always)]
     fn pilot_sums_from(&mut self, y: usize) {
         let (width, usable, pilot) = (self.noisy.width, self.usable, self.pilot.row(y));
-        self.pilot_sums.push_with(|row, samples| {
-            for x in 0..width {
-                let w = if usable(row * width + x) { 1.0 } else { 0.0 };
-                for c in 0..3 {
-                    samples[c * width + x] = w * pilot[c * width + x];
-                }
+        let (row, samples) = self.pilot_sums.push();
+        for x in 0..width {
+            let w = if usable(row * width + x) { 1.0 } else { 0.0 };
+            for c in 0..3 {
+                samples[c * width + x] = w * pilot[c * width + x];
             }
-        });
+        }
         while let Some(row) = self.pilot_sums.ready() {
             self.pilot_sums.sum_next();
             self.pilot_products_from(row);
@@ -207,12 +213,14 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
 
     /// Pilot row `y`'s centred products in (its window sums just made), and the filtered rows
     /// they complete out.
+    #[inline(always)]
     fn pilot_products_from(&mut self, y: usize) {
         let (width, usable) = (self.noisy.width, self.usable);
         let (sums, pilot, count) = (self.pilot_sums.sums(), self.pilot.row(y), &self.kept_moments.row(y)[..width]);
         let sums: [&[f32]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
         let values: [&[f32]; 3] = std::array::from_fn(|c| &pilot[c * width..][..width]);
-        self.pilot_products.push_with(|row, products| centred_products(row, values, count, sums, usable, products));
+        let (row, products) = self.pilot_products.push();
+        centred_products(row, values, count, sums, usable, products);
         while let Some(row) = self.pilot_products.ready() {
             self.pilot_products.sum_next();
             let window = (self.kept_moments.row(row), self.pilot_products.sums());
@@ -227,6 +235,7 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
 
 /// Row `row`'s window-moment samples (planes `[w, w·x₀..x₂, w·n₀..n₂]`, `w` 1 for a usable
 /// sample, else 0).
+#[inline(always)]
 fn moment_samples(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
@@ -250,6 +259,7 @@ fn moment_samples(
 /// Row `row`'s centred products (`h hᵀ`, `h` each usable sample of the signal `values` less
 /// its window's mean, the window `sums` over its usable `count`: planes xx, yy, zz, xy, xz,
 /// yz; 0 for an unusable sample or an empty window).
+#[inline(always)]
 fn centred_products(
     row: usize,
     values: [&[f32]; 3],
@@ -336,6 +346,7 @@ struct Row<'a> {
 /// [`PIXELS`] windows at a time through the whitening and, where `K` is semi-definite (the
 /// second step's everywhere; the first step's in texture), Cholesky's solve; the rest are
 /// gathered and shrunk together. Each pixel to the bit as alone.
+#[inline(always)]
 #[allow(clippy::too_many_arguments)] // one row of one step: the inputs, where, and the scratch
 fn correct_row(
     noisy: &Band<&[f32]>,

@@ -105,7 +105,7 @@ fn estimate_in_strips(
         .enumerate()
         .map(|(k, mut out)| {
             let rows = k * strip..((k + 1) * strip).min(height);
-            estimate_strip(view, &noise, filter, unusable, rows, &mut out)
+            estimate_strip_widest(view, &noise, filter, unusable, rows, &mut out)
         })
         .reduce(|| 0.0, f32::max);
     let brightest =
@@ -131,8 +131,44 @@ fn strip_rows(width: usize) -> usize {
     (STRIP_PIXELS / width.max(1)).max(64)
 }
 
+/// [`estimate_strip`], compiled for AVX2 where the CPU has it: its row loops eight f32 to a
+/// register, not four (the same operations, so the same bits). What it calls for its rows
+/// (the S filter's stages, the window sums, the unmixing spans, the separation's row steps) is
+/// `#[inline(always)]` for that: a function left a call is compiled for the baseline CPU, and
+/// a closure handed down was one (the window sums take their rows from a slot, not a closure).
+fn estimate_strip_widest(
+    view: &View,
+    noise: &NoiseModel,
+    filter: bool,
+    unusable: Option<&[bool]>,
+    rows: Range<usize>,
+    out: &mut [&mut [f32]],
+) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, all that `estimate_strip_avx2` asks of it beyond safe code.
+        #[allow(unsafe_code)]
+        return unsafe { estimate_strip_avx2(view, noise, filter, unusable, rows, out) };
+    }
+    estimate_strip(view, noise, filter, unusable, rows, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn estimate_strip_avx2(
+    view: &View,
+    noise: &NoiseModel,
+    filter: bool,
+    unusable: Option<&[bool]>,
+    rows: Range<usize>,
+    out: &mut [&mut [f32]],
+) -> f32 {
+    estimate_strip(view, noise, filter, unusable, rows, out)
+}
+
 /// The estimate of `rows` into `out` (the lights' planes, β's deviation, then with `filter`
 /// the filtered `S`'s, each cut to these rows); returns the largest kept deviation.
+#[inline(always)]
 fn estimate_strip(
     view: &View,
     noise: &NoiseModel,
@@ -169,6 +205,7 @@ fn estimate_strip(
 
 /// Separate `rows` around the β model with `reflectance` (which holds [`RADIUS`] rows around
 /// them) into `lights` and `beta_sigma` (cut to these rows); returns the largest kept deviation.
+#[inline(always)]
 fn separate_rows<P: Plane<Value = f32>>(
     view: &View,
     reflectance: &Band<P>,
@@ -178,8 +215,8 @@ fn separate_rows<P: Plane<Value = f32>>(
     lights: &mut [&mut [f32]],
     beta_sigma: &mut [f32],
 ) -> f32 {
-    let coherent =
-        (noise.read > 0.0 || noise.shot > 0.0).then(|| Coherent::of(view, reflectance, noise, unusable, rows.clone()));
+    let noisy = noise.read > 0.0 || noise.shot > 0.0;
+    let coherent = if noisy { Some(Coherent::of(view, reflectance, noise, unusable, rows.clone())) } else { None };
     let width = reflectance.width;
     let mut scratch = Scratch::new(view.schedule.fixtures, width);
     let mut largest = 0.0f32;
@@ -213,6 +250,7 @@ struct Scratch {
 }
 
 impl Scratch {
+    #[inline(always)]
     fn new(fixtures: usize, width: usize) -> Self {
         let planes = |count: usize| vec![vec![0.0f32; width]; count];
         let counted = fixtures.min(16);
@@ -229,6 +267,7 @@ impl Scratch {
     }
 
     /// `reach` in a channel weighted `weight`, where the row's `S` is `s`.
+    #[inline(always)]
     fn reach_in(&mut self, weight: f32, s: &[f32]) {
         for ((reach, den), s) in self.reach.iter_mut().zip(&self.den).zip(s) {
             let w = weight * s / den;
@@ -238,6 +277,7 @@ impl Scratch {
 
     /// β's predicted standard deviation at each pixel of the row (the largest over fixtures);
     /// 1 where no light reaches.
+    #[inline(always)]
     fn beta_sigma_into(&self, out: &mut [f32]) {
         for (x, out) in out.iter_mut().enumerate() {
             *out =
@@ -250,6 +290,7 @@ impl Scratch {
 /// variance into `scratch`; returns the largest kept deviation. Plane by plane over the row, so
 /// each step is a loop the compiler vectorises; each pixel's arithmetic is in the order a
 /// pixel-at-a-time estimate would do it.
+#[inline(always)]
 fn separate_line<P: Plane<Value = f32>>(
     view: &View,
     coherent: Option<&Coherent>,
@@ -336,6 +377,7 @@ fn separate_line<P: Plane<Value = f32>>(
 /// A fixture's `variance` in a channel through its `reach` added to β's `accumulated` variance,
 /// where light reaches (`den > 0`). Both sides computed, one kept: a select, which vectorises
 /// where a branch did not.
+#[inline(always)]
 fn add_beta_variance(den: &[f32], reach: &[f32], variance: &[f32], accumulated: &mut [f32]) {
     for (v, ((den, reach), variance)) in accumulated.iter_mut().zip(den.iter().zip(reach).zip(variance)) {
         let added = *v + reach * variance;
@@ -348,6 +390,7 @@ fn add_beta_variance(den: &[f32], reach: &[f32], variance: &[f32], accumulated: 
 /// it). Returns the largest deviation kept. A fixture at a time over the row (`sum` and `total`
 /// are scratch: the mean deviation, then the scale; the lights' sum, then where to rescale),
 /// each pixel's arithmetic in the order of a pixel at a time, each loop one that vectorises.
+#[inline(always)]
 fn keep_summing_to_s(
     kept: &[Vec<f32>],
     sum: &mut [f32],
@@ -389,6 +432,7 @@ fn keep_summing_to_s(
 
 /// The largest `|a − b|` (0 for none; NaNs ignored, as `f32::max` does), eight lanes at a
 /// time: a maximum is the same in any order.
+#[inline(always)]
 fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
     let mut lanes = [0.0f32; 8];
     let (whole_a, whole_b) = (a.chunks_exact(8), b.chunks_exact(8));
@@ -413,6 +457,7 @@ struct Coherent {
 }
 
 /// `v` shrunk towards 0 by `tau` (soft thresholding).
+#[inline(always)]
 fn soft(v: f32, tau: f32) -> f32 {
     v.signum() * (v.abs() - tau).max(0.0)
 }
@@ -420,6 +465,7 @@ fn soft(v: f32, tau: f32) -> f32 {
 impl Coherent {
     /// The deviations of the rows `reflectance` holds, and their window means over `rows`: what
     /// a single pixel's noise hides (in the channels the schedule separates poorly).
+    #[inline(always)]
     fn of<P: Plane<Value = f32>>(
         view: &View,
         reflectance: &Band<P>,
@@ -467,6 +513,7 @@ impl Coherent {
 /// A row's window means (`sums` over their `count`; 0 where a window counts nothing) appended
 /// to `out`; `per_count`, each divided once more by its count (at least 1): a mean variance
 /// made the variance of the mean.
+#[inline(always)]
 fn window_means(sums: &[f32], count: &[f32], per_count: bool, out: &mut Vec<f32>) {
     let mean = |sum: &f32, count: &f32| if *count > 0.0 { sum / count } else { 0.0 };
     let pixels = sums.iter().zip(count);
@@ -498,17 +545,47 @@ mod tests {
         }
     }
 
-    /// Every strip reads the halo it needs: cut into strips of 64 rows, or of 3 (thinner than
-    /// the halo), the estimate is the whole image's in one strip, bit for bit.
+    /// The AVX2 build of a strip is the portable one to the bit (CI's machines take the AVX2
+    /// one in every other test), with and without the S filter, some pixels unusable.
+    #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_estimate_does_not_depend_on_how_the_rows_are_cut() {
+    fn the_avx2_strip_is_the_portable_one_to_the_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (schedule, frames, beta, reflectance) = noisy_swap(37, 40);
+        let unusable: Vec<bool> = (0..37 * 40).map(|p| p % 29 == 4).collect();
+        let noise = NoiseModel { read: 0.004, shot: 0.002 };
+        with_captured_view(&schedule, &frames, None, &beta, &reflectance, |view| {
+            for filter in [true, false] {
+                let strip = |wide: bool| {
+                    let mut planes = vec![vec![0.0f32; 37 * 40]; 7 + if filter { 3 } else { 0 }];
+                    let mut out: Vec<&mut [f32]> = planes.iter_mut().map(Vec::as_mut_slice).collect();
+                    let (rows, usable) = (0..40, Some(&unusable[..]));
+                    #[allow(unsafe_code)]
+                    // SAFETY: the CPU has AVX2 (tested above).
+                    let deviation = match wide {
+                        true => unsafe { estimate_strip_avx2(view, &noise, filter, usable, rows, &mut out) },
+                        false => estimate_strip(view, &noise, filter, usable, rows, &mut out),
+                    };
+                    let bits: Vec<u32> = planes.iter().flatten().map(|v| v.to_bits()).collect();
+                    (deviation.to_bits(), bits)
+                };
+                let portable = strip(false);
+                assert!(portable.0 != 0, "nothing kept");
+                assert_eq!(strip(true), portable, "filter: {filter}");
+            }
+        });
+    }
+
+    /// A noisy rendered swap, `width × height`, solved: its schedule, frames, β and `S`.
+    fn noisy_swap(width: usize, height: usize) -> (Schedule, [Image; 2], Image, Image) {
         let (key, fill) = ([0.77, 0.11, 0.19], [0.07, 0.08, 0.23]);
         let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
             "frames": [{"image": "A.exr", "emit": {"key": key, "fill": fill}},
                        {"image": "B.exr", "emit": {"key": fill, "fill": key}}]});
         let schedule =
             Schedule::compile(&ResolvedManifest::parse(&text.to_string(), "t.json".as_ref()).unwrap()).unwrap();
-        let (width, height) = (37, 150);
         let scene = render(&SceneSpec::two_fixtures(width, height, 3));
         let mut frames = [compose(&scene, &[key, fill], false, 1.0), compose(&scene, &[fill, key], false, 1.0)];
         frames.iter_mut().enumerate().for_each(|(k, f)| add_sensor_noise(f, 0.004, 0.002, k as u64));
@@ -520,6 +597,15 @@ mod tests {
             &mut beta.channels,
             &mut reflectance.channels,
         );
+        (schedule, frames, beta, reflectance)
+    }
+
+    /// Every strip reads the halo it needs: cut into strips of 64 rows, or of 3 (thinner than
+    /// the halo), the estimate is the whole image's in one strip, bit for bit.
+    #[test]
+    fn the_estimate_does_not_depend_on_how_the_rows_are_cut() {
+        let (width, height) = (37, 150);
+        let (schedule, frames, beta, reflectance) = noisy_swap(width, height);
         let unusable: Vec<bool> = (0..width * height).map(|p| p % 29 == 4).collect();
         let noise = NoiseModel { read: 0.004, shot: 0.002 };
         with_captured_view(&schedule, &frames, None, &beta, &reflectance, |view| {

@@ -106,6 +106,7 @@ impl View<'_> {
 impl View<'_> {
     /// [`View::separated`] over the pixels `span`, into `out` (replaced): the same arithmetic
     /// in the same order, a frame at a time, so the loops vectorise.
+    #[inline(always)]
     pub(crate) fn separated_span(&self, span: Range<usize>, c: usize, i: usize, out: &mut Vec<f32>) {
         let k = self.schedule.frames;
         out.clear();
@@ -120,6 +121,7 @@ impl View<'_> {
     }
 
     /// [`View::variance`] over the pixels `span`, into `out` (replaced).
+    #[inline(always)]
     pub(crate) fn variance_span(&self, span: Range<usize>, c: usize, i: usize, noise: &NoiseModel, out: &mut Vec<f32>) {
         let k = self.schedule.frames;
         let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
@@ -127,6 +129,7 @@ impl View<'_> {
     }
 
     /// [`View::variance_through`] over the pixels `span`, into `out` (replaced).
+    #[inline(always)]
     fn variance_through_span(
         &self,
         span: Range<usize>,
@@ -167,6 +170,7 @@ fn empty_sum() -> f32 {
 /// Per pixel of `rows` and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` as
 /// `view` sees the frames: their variances through the schedule's unmixing, summed over
 /// fixtures.
+#[inline(always)]
 pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel, rows: Range<usize>) -> Band<Vec<f32>> {
     let (schedule, width, height) = (view.schedule, view.reflectance.width, view.reflectance.height);
     let (n, k) = (schedule.fixtures, schedule.frames);

@@ -135,11 +135,13 @@ impl WindowWeights {
     }
 
     /// Row `y`'s window sums of the weights (how many pixels each window counts) into `out`.
+    #[inline(always)]
     pub(crate) fn count_row(&self, y: usize, columns: &mut [f32], out: &mut [f32]) {
         window_sum(self.window(y).map(|v| self.row(&self.weights, v)), columns, out);
     }
 
     /// Row `y`'s window sums of `values · weight` into `out` (`values` over the weights' rows).
+    #[inline(always)]
     pub(crate) fn sums_row(&self, values: &[f32], y: usize, columns: &mut [f32], out: &mut [f32]) {
         let window = self.window(y);
         if window.clone().all(|v| self.every[v - self.rows.start]) {
@@ -167,6 +169,7 @@ impl WindowWeights {
 }
 
 /// Both rows cut to `width` (so the compiler knows every index below it is in).
+#[inline(always)]
 fn cut<'a>((w, v): (&'a [f32], &'a [f32]), width: usize) -> (&'a [f32], &'a [f32]) {
     (&w[..width], &v[..width])
 }
@@ -210,13 +213,15 @@ impl RowSums {
         self.pushed < around(&self.wanted, RADIUS, self.height).end
     }
 
-    /// The next sample row, filled by `fill(row, samples)` (its planes, zeroed or stale).
-    pub(crate) fn push_with(&mut self, fill: impl FnOnce(usize, &mut [f32])) {
+    /// The next sample row and its planes (zeroed or stale), for the caller to fill before it
+    /// asks for sums: a slot, not a closure, so the filling inlines where it is called.
+    #[inline(always)]
+    pub(crate) fn push(&mut self) -> (usize, &mut [f32]) {
         let row = self.pushed;
         debug_assert!(self.needs_samples(), "sample row {row} is past the window");
         let size = self.planes * self.width;
-        fill(row, &mut self.ring[row % Self::SLOTS * size..][..size]);
         self.pushed += 1;
+        (row, &mut self.ring[row % Self::SLOTS * size..][..size])
     }
 
     /// The next row whose sums are due and whose window's samples are all in.
@@ -226,6 +231,7 @@ impl RowSums {
     }
 
     /// Sum the row [`Self::ready`] names (then read by [`Self::sums`]; [`window_sum`]).
+    #[inline(always)]
     pub(crate) fn sum_next(&mut self) {
         let mut sums = std::mem::take(&mut self.sums);
         self.sum_next_into(&mut sums);
@@ -234,6 +240,7 @@ impl RowSums {
 
     /// Sum the row [`Self::ready`] names into `sums` (its planes, as [`Self::sums`] holds
     /// them): for a stage that keeps the rows, with no copy.
+    #[inline(always)]
     pub(crate) fn sum_next_into(&mut self, sums: &mut [f32]) {
         let (width, size) = (self.width, self.planes * self.width);
         let window = around(&(self.next..self.next + 1), RADIUS, self.height);
@@ -288,6 +295,7 @@ impl<T: Copy + Default> RowRing<T> {
 /// One row of one plane's window sums, from the window's `rows` of samples (top to bottom):
 /// columns summed from 0 down the rows, then across ([`row_sums`]): the order every window is
 /// summed in, so interior and edge pixels, and either way of summing, round alike.
+#[inline(always)]
 fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f32]>, columns: &mut [f32], out: &mut [f32]) {
     let full: [Option<&[f32]>; 2 * RADIUS + 1] = std::array::from_fn(|_| rows.next());
     match (full, rows.next()) {
@@ -312,6 +320,7 @@ fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f32]>, columns: &mut [f32]
 
 /// `out[x]`: the sum of `columns` over `x`'s window, left to right from 0 (as every window is
 /// summed, so interior and edge pixels round alike).
+#[inline(always)]
 fn row_sums(columns: &[f32], out: &mut [f32]) {
     let width = columns.len();
     let edge =

@@ -104,7 +104,10 @@ pub fn solve_surviving_channels(
 
 /// Pixels too dark to carry information: every channel of `S` at or below `floor`.
 pub fn too_dark(reflectance: &Image, floor: f32) -> Vec<bool> {
-    (0..reflectance.pixel_count()).map(|p| reflectance.channels.iter().all(|plane| plane[p] <= floor)).collect()
+    (0..reflectance.pixel_count())
+        .into_par_iter()
+        .map(|p| reflectance.channels.iter().all(|plane| plane[p] <= floor))
+        .collect()
 }
 
 /// Fill β at masked pixels from the unmasked ones: the harmonic (smoothest) interpolation of

@@ -108,8 +108,9 @@ fn estimate_in_strips(
             estimate_strip_widest(view, &noise, filter, unusable, rows, &mut out)
         })
         .reduce(|| 0.0, f32::max);
-    let brightest =
-        filtered.as_ref().unwrap_or(view.reflectance).channels.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+    // The largest |S| (a maximum is the same in any order, so in parallel).
+    let largest = |plane: &Vec<f32>| plane.par_iter().fold(|| 0.0f32, |m, v| m.max(v.abs())).reduce(|| 0.0, f32::max);
+    let brightest = filtered.as_ref().unwrap_or(view.reflectance).channels.iter().map(largest).fold(0.0f32, f32::max);
     let separation = Separation {
         lights,
         beta_sigma,

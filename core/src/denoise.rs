@@ -41,7 +41,7 @@ use std::ops::Range;
 #[cfg(test)]
 use rayon::prelude::*;
 
-use crate::lanes::{three, Element, Lanes, Mask};
+use crate::lanes::{three, widest, Element, Lanes, Mask};
 #[cfg(doc)]
 use crate::shrink::shrink;
 use crate::shrink::{cholesky_lanes, semi_definite, shrink_covariance, shrink_each};
@@ -372,38 +372,16 @@ fn correct_row(
     gathered.shrink_into(first_step, out, width);
 }
 
-/// [`correct_pixels`], compiled for AVX2 where the CPU has it.
-fn correct_pixels_widest(
-    row: &Row,
-    usable: &impl Fn(usize) -> bool,
-    first_step: bool,
-    gathered: &mut Gathered,
-    out: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, all that `correct_pixels_avx2` asks of it beyond safe code.
-        #[allow(unsafe_code)]
-        unsafe {
-            correct_pixels_avx2(row, usable, first_step, gathered, out)
-        };
-        return;
-    }
-    correct_pixels(row, usable, first_step, gathered, out);
-}
-
-/// [`correct_pixels`] compiled for AVX2: a lane group's eight f32 in one register, not two (the
-/// same operations, so the same bits).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn correct_pixels_avx2(
-    row: &Row,
-    usable: &impl Fn(usize) -> bool,
-    first_step: bool,
-    gathered: &mut Gathered,
-    out: &mut [f32],
-) {
-    correct_pixels(row, usable, first_step, gathered, out);
+widest! {
+    /// [`correct_pixels`], compiled for AVX2 where the CPU has it: a lane group's eight f32 in
+    /// one register, not two.
+    fn correct_pixels_widest, correct_pixels_avx2 => correct_pixels(
+        row: &Row,
+        usable: &impl Fn(usize) -> bool,
+        first_step: bool,
+        gathered: &mut Gathered,
+        out: &mut [f32],
+    )
 }
 
 /// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time.

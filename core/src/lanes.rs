@@ -285,6 +285,34 @@ impl<const N: usize, T: Element> Lanes<N, T> {
     }
 }
 
+/// `fn $widest(args) -> R` calling `$portable` (an `#[inline(always)]` function, and what it
+/// calls for its loops) built for AVX2 as `$avx2` where the CPU has it, as it is elsewhere:
+/// the same operations either way, so the same bits, with eight f32 lanes to a register where
+/// the baseline x86-64 has four. `$avx2` is there for the tests that hold it to the portable
+/// build.
+macro_rules! widest {
+    ($(#[$attr:meta])* fn $widest:ident, $avx2:ident => $portable:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
+        $(#[$attr])*
+        fn $widest($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, all that the AVX2 build asks of it beyond safe code.
+                #[allow(unsafe_code)]
+                return unsafe { $avx2($($arg),*) };
+            }
+            $portable($($arg),*)
+        }
+
+        #[doc = concat!("[`", stringify!($portable), "`] built for AVX2 (the caller checks the CPU has it).")]
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn $avx2($($arg: $ty),*) $(-> $ret)? {
+            $portable($($arg),*)
+        }
+    };
+}
+pub(crate) use widest;
+
 /// `[f(0), f(1), f(2)]`, for the lane code's vectors and matrices: as `array::from_fn` makes
 /// it, without the machinery the inliner sometimes left a call (see [`Lanes`]'s operations).
 #[inline(always)]

@@ -29,6 +29,7 @@ use std::ops::Range;
 
 use crate::denoise::{filter_rows, REACH};
 use crate::image::{chunk_planes_mut, Image};
+use crate::lanes::widest;
 use crate::noise::NoiseModel;
 use crate::noise_estimate::measure;
 use crate::schedule::Schedule;
@@ -132,39 +133,20 @@ fn strip_rows(width: usize) -> usize {
     (STRIP_PIXELS / width.max(1)).max(64)
 }
 
-/// [`estimate_strip`], compiled for AVX2 where the CPU has it: its row loops eight f32 to a
-/// register, not four (the same operations, so the same bits). What it calls for its rows
-/// (the S filter's stages, the window sums, the unmixing spans, the separation's row steps) is
-/// `#[inline(always)]` for that: a function left a call is compiled for the baseline CPU, and
-/// a closure handed down was one (the window sums take their rows from a slot, not a closure).
-fn estimate_strip_widest(
-    view: &View,
-    noise: &NoiseModel,
-    filter: bool,
-    unusable: Option<&[bool]>,
-    rows: Range<usize>,
-    out: &mut [&mut [f32]],
-) -> f32 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, all that `estimate_strip_avx2` asks of it beyond safe code.
-        #[allow(unsafe_code)]
-        return unsafe { estimate_strip_avx2(view, noise, filter, unusable, rows, out) };
-    }
-    estimate_strip(view, noise, filter, unusable, rows, out)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn estimate_strip_avx2(
-    view: &View,
-    noise: &NoiseModel,
-    filter: bool,
-    unusable: Option<&[bool]>,
-    rows: Range<usize>,
-    out: &mut [&mut [f32]],
-) -> f32 {
-    estimate_strip(view, noise, filter, unusable, rows, out)
+widest! {
+    /// [`estimate_strip`], compiled for AVX2 where the CPU has it: its row loops eight f32 to a
+    /// register, not four. What it calls for its rows (the S filter's stages, the window sums,
+    /// the unmixing spans, the separation's row steps) is `#[inline(always)]` for that: a
+    /// function left a call is compiled for the baseline CPU, and so was a closure handed down
+    /// (the window sums take their rows from a slot, not a closure).
+    fn estimate_strip_widest, estimate_strip_avx2 => estimate_strip(
+        view: &View,
+        noise: &NoiseModel,
+        filter: bool,
+        unusable: Option<&[bool]>,
+        rows: Range<usize>,
+        out: &mut [&mut [f32]],
+    ) -> f32
 }
 
 /// The estimate of `rows` into `out` (the lights' planes, β's deviation, then with `filter`

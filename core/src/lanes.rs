@@ -103,7 +103,17 @@ impl<const N: usize, T: Element> Mask<N, T> {
     /// Every lane, or none.
     #[inline(always)]
     pub(crate) fn splat(holds: bool) -> Self {
-        Mask([if holds { T::ALL } else { T::NONE }; N])
+        Mask([Self::bits(holds); N])
+    }
+
+    /// A lane's bits where it `holds`, or not.
+    #[inline(always)]
+    fn bits(holds: bool) -> T::Bits {
+        if holds {
+            T::ALL
+        } else {
+            T::NONE
+        }
     }
 
     /// Lane `l` holds where `holds(l)`.
@@ -111,7 +121,7 @@ impl<const N: usize, T: Element> Mask<N, T> {
     pub(crate) fn of(holds: impl Fn(usize) -> bool) -> Self {
         let mut mask = [T::NONE; N];
         for (l, m) in mask.iter_mut().enumerate() {
-            *m = if holds(l) { T::ALL } else { T::NONE };
+            *m = Self::bits(holds(l));
         }
         Mask(mask)
     }
@@ -193,7 +203,7 @@ impl<const N: usize, T: Element> Lanes<N, T> {
     fn test(self, other: Self, f: impl Fn(T, T) -> bool) -> Mask<N, T> {
         let mut mask = [T::NONE; N];
         for ((m, v), o) in mask.iter_mut().zip(self.0).zip(other.0) {
-            *m = if f(v, o) { T::ALL } else { T::NONE };
+            *m = Mask::<N, T>::bits(f(v, o));
         }
         Mask(mask)
     }

@@ -536,15 +536,16 @@ mod tests {
         if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
-        let (schedule, frames, beta, reflectance) = noisy_swap(37, 40);
-        let unusable: Vec<bool> = (0..37 * 40).map(|p| p % 29 == 4).collect();
+        let (width, height) = (37, 40);
+        let (schedule, frames, beta, reflectance) = noisy_swap(width, height);
+        let unusable: Vec<bool> = (0..width * height).map(|p| p % 29 == 4).collect();
         let noise = NoiseModel { read: 0.004, shot: 0.002 };
         with_captured_view(&schedule, &frames, None, &beta, &reflectance, |view| {
             for filter in [true, false] {
                 let strip = |wide: bool| {
-                    let mut planes = vec![vec![0.0f32; 37 * 40]; 7 + if filter { 3 } else { 0 }];
+                    let mut planes = vec![vec![0.0f32; width * height]; 7 + if filter { 3 } else { 0 }];
                     let mut out: Vec<&mut [f32]> = planes.iter_mut().map(Vec::as_mut_slice).collect();
-                    let (rows, usable) = (0..40, Some(&unusable[..]));
+                    let (rows, usable) = (0..height, Some(&unusable[..]));
                     #[allow(unsafe_code)]
                     // SAFETY: the CPU has AVX2 (tested above).
                     let deviation = match wide {

@@ -16,7 +16,9 @@
 //! Sums are f32: each is of 25 terms (counts, exact; values and variances; the S filter's
 //! products of deviations from the window's own mean, all of one sign, so nothing cancels), and
 //! f32's 1e-7 of them is far below any noise the estimate is told of, at half the bytes and twice
-//! the lanes of f64. What is made of them (each window's statistics, the solves) is f64.
+//! the lanes of f64. What is made of them stays of their precision: the S filter's window
+//! statistics, whitening and solves are f32 lanes too (`crate::denoise`), only the windows it
+//! gathers for the eigen-decomposition go on in f64.
 
 use std::ops::Range;
 

@@ -72,7 +72,6 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
     assert_eq!(image.channels.len(), 3, "wiener_rgb filters RGB images");
     assert_eq!((image.width, image.height), (variance.width, variance.height), "variance has another size");
     let (width, height) = (image.width, image.height);
-    let usable = |p: usize| unusable.is_none_or(|u| !u[p]);
     let (noisy, variance): (Vec<&[f32]>, Vec<&[f32]>) =
         (image.channels.iter().map(Vec::as_slice).collect(), variance.channels.iter().map(Vec::as_slice).collect());
     let strips: Vec<Band<Vec<f32>>> = (0..height.div_ceil(STRIP))
@@ -82,7 +81,8 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
             let reach = around(&rows, REACH, height);
             let (noisy, variance) =
                 (Band::of(&noisy, width, height, reach.clone()), Band::of(&variance, width, height, reach));
-            filter_rows(&noisy, &variance, &usable, rows)
+            let weights = Band::weights(unusable, width, height, noisy.rows.clone());
+            filter_rows(&noisy, &variance, &weights, rows)
         })
         .collect();
     for (c, plane) in image.channels.iter_mut().enumerate() {
@@ -92,20 +92,21 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
     }
 }
 
-/// The filtered RGB of `rows`, from `noisy` and its `variance`, which hold [`REACH`] rows
-/// around them (clipped to the image). The identity where every variance is 0.
+/// The filtered RGB of `rows`, from `noisy`, its `variance` and the pixels' window `weights`
+/// ([`Band::weights`]), which hold [`REACH`] rows around them (clipped to the image). The
+/// identity where every variance is 0.
 #[inline(always)]
 pub(crate) fn filter_rows(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
-    usable: &impl Fn(usize) -> bool,
+    weights: &Band<Vec<f32>>,
     rows: Range<usize>,
 ) -> Band<Vec<f32>> {
     if !variance.planes.iter().any(|plane| plane.iter().any(|v| *v > 0.0)) {
         let planes = (0..3).map(|c| noisy.rows_of(c, &rows).to_vec()).collect();
         return Band { width: noisy.width, height: noisy.height, rows, planes };
     }
-    Streams::new(noisy, variance, usable, rows).run()
+    Streams::new(noisy, variance, weights, rows).run()
 }
 
 /// Planes of the window moments (count, the values, the noise variances) and of the centred
@@ -118,10 +119,10 @@ const PRODUCTS: usize = 6;
 /// products, which give the pilot row (first step); the pilot's window sums; and the pilot's
 /// centred products, which give the filtered row (second step). The rows a later stage still
 /// reads are kept in rings; nothing the size of the strip is made but its output.
-struct Streams<'a, U> {
+struct Streams<'a> {
     noisy: &'a Band<&'a [f32]>,
     variance: &'a Band<&'a [f32]>,
-    usable: &'a U,
+    weights: &'a Band<Vec<f32>>,
     /// Over the pilot's rows and [`RADIUS`] around them: the second step's windows' moments
     /// are among the first step's.
     moments: RowSums,
@@ -138,16 +139,21 @@ struct Streams<'a, U> {
     filtered: Band<Vec<f32>>,
 }
 
-impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
+impl<'a> Streams<'a> {
     #[inline(always)]
-    fn new(noisy: &'a Band<&'a [f32]>, variance: &'a Band<&'a [f32]>, usable: &'a U, rows: Range<usize>) -> Self {
+    fn new(
+        noisy: &'a Band<&'a [f32]>,
+        variance: &'a Band<&'a [f32]>,
+        weights: &'a Band<Vec<f32>>,
+        rows: Range<usize>,
+    ) -> Self {
         let (width, height) = (noisy.width, noisy.height);
         let pilot_rows = around(&rows, 2 * RADIUS, height);
         let planes = (0..3).map(|_| Vec::with_capacity(rows.len() * width)).collect();
         Streams {
             noisy,
             variance,
-            usable,
+            weights,
             moments: RowSums::new(width, height, around(&pilot_rows, RADIUS, height), MOMENTS),
             kept_moments: RowRing::new(4 * RADIUS + 1, MOMENTS * width),
             noisy_products: RowSums::new(width, height, pilot_rows, PRODUCTS),
@@ -162,10 +168,10 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
 
     #[inline(always)]
     fn run(mut self) -> Band<Vec<f32>> {
-        let (noisy, variance, usable) = (self.noisy, self.variance, self.usable);
+        let (noisy, variance, weights) = (self.noisy, self.variance, self.weights);
         while self.moments.needs_samples() {
             let (row, samples) = self.moments.push();
-            moment_samples(noisy, variance, usable, row, samples);
+            moment_samples(noisy, variance, weights.rows_of(0, &(row..row + 1)), row, samples);
             while let Some(row) = self.moments.ready() {
                 self.moments.sum_next_into(self.kept_moments.row_mut(row));
                 self.noisy_products_from(row);
@@ -179,17 +185,17 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     /// Moment row `y`'s centred noisy products in, and the pilot rows they complete out.
     #[inline(always)]
     fn noisy_products_from(&mut self, y: usize) {
-        let (noisy, usable, moments) = (self.noisy, self.usable, self.kept_moments.row(y));
+        let (noisy, weights, moments) = (self.noisy, self.weights, self.kept_moments.row(y));
         let count = &moments[..noisy.width];
         let sums: [&[f32]; 3] = std::array::from_fn(|c| &moments[(1 + c) * noisy.width..][..noisy.width]);
         let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &(y..y + 1)));
         let (row, products) = self.noisy_products.push();
-        centred_products(row, values, count, sums, usable, products);
+        centred_products(values, count, sums, weights.rows_of(0, &(row..row + 1)), products);
         while let Some(row) = self.noisy_products.ready() {
             self.noisy_products.sum_next();
             let window = (self.kept_moments.row(row), self.noisy_products.sums());
             let pilot = self.pilot.row_mut(row);
-            correct_row(self.noisy, self.variance, self.usable, window, true, row, &mut self.gathered, pilot);
+            correct_row(self.noisy, self.variance, self.weights, window, true, row, &mut self.gathered, pilot);
             self.pilot_sums_from(row);
         }
     }
@@ -197,12 +203,12 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     /// Pilot row `y`'s samples in, and the rows of the pilot's window sums they complete out.
     #[inline(always)]
     fn pilot_sums_from(&mut self, y: usize) {
-        let (width, usable, pilot) = (self.noisy.width, self.usable, self.pilot.row(y));
+        let (width, pilot) = (self.noisy.width, self.pilot.row(y));
         let (row, samples) = self.pilot_sums.push();
+        let weights = self.weights.rows_of(0, &(row..row + 1));
         for x in 0..width {
-            let w = if usable(row * width + x) { 1.0 } else { 0.0 };
             for c in 0..3 {
-                samples[c * width + x] = w * pilot[c * width + x];
+                samples[c * width + x] = weights[x] * pilot[c * width + x];
             }
         }
         while let Some(row) = self.pilot_sums.ready() {
@@ -215,17 +221,17 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     /// they complete out.
     #[inline(always)]
     fn pilot_products_from(&mut self, y: usize) {
-        let (width, usable) = (self.noisy.width, self.usable);
+        let (width, weights) = (self.noisy.width, self.weights);
         let (sums, pilot, count) = (self.pilot_sums.sums(), self.pilot.row(y), &self.kept_moments.row(y)[..width]);
         let sums: [&[f32]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
         let values: [&[f32]; 3] = std::array::from_fn(|c| &pilot[c * width..][..width]);
         let (row, products) = self.pilot_products.push();
-        centred_products(row, values, count, sums, usable, products);
+        centred_products(values, count, sums, weights.rows_of(0, &(row..row + 1)), products);
         while let Some(row) = self.pilot_products.ready() {
             self.pilot_products.sum_next();
             let window = (self.kept_moments.row(row), self.pilot_products.sums());
             let (gathered, line) = (&mut self.gathered, &mut self.line);
-            correct_row(self.noisy, self.variance, self.usable, window, false, row, gathered, line);
+            correct_row(self.noisy, self.variance, self.weights, window, false, row, gathered, line);
             for (c, plane) in self.filtered.planes.iter_mut().enumerate() {
                 plane.extend_from_slice(&self.line[c * width..][..width]);
             }
@@ -233,21 +239,15 @@ impl<'a, U: Fn(usize) -> bool> Streams<'a, U> {
     }
 }
 
-/// Row `row`'s window-moment samples (planes `[w, w·x₀..x₂, w·n₀..n₂]`, `w` 1 for a usable
-/// sample, else 0).
+/// Row `row`'s window-moment samples (planes `[w, w·x₀..x₂, w·n₀..n₂]`, `w` the row's
+/// `weights`: 1 for a usable sample, else 0).
 #[inline(always)]
-fn moment_samples(
-    noisy: &Band<&[f32]>,
-    variance: &Band<&[f32]>,
-    usable: &impl Fn(usize) -> bool,
-    row: usize,
-    samples: &mut [f32],
-) {
+fn moment_samples(noisy: &Band<&[f32]>, variance: &Band<&[f32]>, weights: &[f32], row: usize, samples: &mut [f32]) {
     let (width, line) = (noisy.width, row..row + 1);
     let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &line));
     let noise: [&[f32]; 3] = std::array::from_fn(|c| variance.rows_of(c, &line));
     for x in 0..width {
-        let w = if usable(row * width + x) { 1.0 } else { 0.0 };
+        let w = weights[x];
         samples[x] = w;
         for c in 0..3 {
             samples[(1 + c) * width + x] = w * values[c][x];
@@ -256,26 +256,25 @@ fn moment_samples(
     }
 }
 
-/// Row `row`'s centred products (`h hᵀ`, `h` each usable sample of the signal `values` less
+/// A row's centred products (`h hᵀ`, `h` each usable sample of the signal `values` less
 /// its window's mean, the window `sums` over its usable `count`: planes xx, yy, zz, xy, xz,
-/// yz; 0 for an unusable sample or an empty window).
+/// yz; 0 for an unusable sample, one of `weights` 0, or an empty window). Both sides of the
+/// choice computed and one kept, so the loop vectorises (four f64 to a register).
 #[inline(always)]
-fn centred_products(
-    row: usize,
-    values: [&[f32]; 3],
-    count: &[f32],
-    sums: [&[f32]; 3],
-    usable: &impl Fn(usize) -> bool,
-    products: &mut [f32],
-) {
+fn centred_products(values: [&[f32]; 3], count: &[f32], sums: [&[f32]; 3], weights: &[f32], products: &mut [f32]) {
     let width = count.len();
+    let (weights, values, sums) = (&weights[..width], values.map(|v| &v[..width]), sums.map(|s| &s[..width]));
     for x in 0..width {
-        let h: [f64; 3] = if !usable(row * width + x) || count[x] == 0.0 {
-            [0.0; 3]
-        } else {
-            let inverse = 1.0 / f64::from(count[x]);
-            std::array::from_fn(|c| f64::from(values[c][x]) - f64::from(sums[c][x]) * inverse)
-        };
+        let kept = weights[x] != 0.0 && count[x] != 0.0;
+        let inverse = 1.0 / f64::from(count[x]);
+        let h: [f64; 3] = std::array::from_fn(|c| {
+            let h = f64::from(values[c][x]) - f64::from(sums[c][x]) * inverse;
+            if kept {
+                h
+            } else {
+                0.0
+            }
+        });
         let entries = [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]];
         for (k, v) in entries.into_iter().enumerate() {
             products[k * width + x] = v as f32;
@@ -329,16 +328,16 @@ impl Gathered {
     }
 }
 
-/// What [`correct_row`] reads of one row: the samples, their noise variances, and the planes of
-/// the windows' moments and the signal's centred products.
+/// What [`correct_row`] reads of one row: the samples, their noise variances, their window
+/// weights (0 for an unusable sample, never corrected), and the planes of the windows' moments
+/// and the signal's centred products.
 struct Row<'a> {
     values: [&'a [f32]; 3],
     noise: [&'a [f32]; 3],
+    weights: &'a [f32],
     moments: &'a [f32],
     products: &'a [f32],
     width: usize,
-    /// The row's first pixel in the image.
-    start: usize,
 }
 
 /// Row `y` of `noisy` corrected by its windows (`moments` and the signal's centred `products`
@@ -351,7 +350,7 @@ struct Row<'a> {
 fn correct_row(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
-    usable: &impl Fn(usize) -> bool,
+    weights: &Band<Vec<f32>>,
     (moments, products): (&[f32], &[f32]),
     first_step: bool,
     y: usize,
@@ -362,13 +361,13 @@ fn correct_row(
     let row = Row {
         values: std::array::from_fn(|c| noisy.rows_of(c, &line)),
         noise: std::array::from_fn(|c| variance.rows_of(c, &line)),
+        weights: weights.rows_of(0, &line),
         moments,
         products,
         width,
-        start: y * width,
     };
     gathered.clear();
-    correct_pixels_widest(&row, usable, first_step, gathered, out);
+    correct_pixels_widest(&row, first_step, gathered, out);
     gathered.shrink_into(first_step, out, width);
 }
 
@@ -377,7 +376,6 @@ widest! {
     /// one register, not two.
     fn correct_pixels_widest, correct_pixels_avx2 => correct_pixels(
         row: &Row,
-        usable: &impl Fn(usize) -> bool,
         first_step: bool,
         gathered: &mut Gathered,
         out: &mut [f32],
@@ -386,38 +384,26 @@ widest! {
 
 /// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time.
 #[inline(always)]
-fn correct_pixels(
-    row: &Row,
-    usable: &impl Fn(usize) -> bool,
-    first_step: bool,
-    gathered: &mut Gathered,
-    out: &mut [f32],
-) {
+fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mut [f32]) {
     let whole = row.width - row.width % PIXELS;
     for x in (0..whole).step_by(PIXELS) {
-        correct_at::<PIXELS>(row, usable, first_step, x, gathered, out);
+        correct_at::<PIXELS>(row, first_step, x, gathered, out);
     }
     for x in whole..row.width {
-        correct_at::<1>(row, usable, first_step, x, gathered, out);
+        correct_at::<1>(row, first_step, x, gathered, out);
     }
 }
 
 /// Pixels `x..x + N` of `row` corrected into `out`, or gathered (their samples kept in `out`
 /// until [`Gathered::shrink_into`]).
 #[inline(always)]
-fn correct_at<const N: usize>(
-    row: &Row,
-    usable: &impl Fn(usize) -> bool,
-    first_step: bool,
-    x: usize,
-    gathered: &mut Gathered,
-    out: &mut [f32],
-) {
+fn correct_at<const N: usize>(row: &Row, first_step: bool, x: usize, gathered: &mut Gathered, out: &mut [f32]) {
     let samples = |planes: &[&[f32]; 3]| -> [Lane<N>; 3] { three(|c| Lanes::load(&planes[c][x..], |v| v)) };
     let value = samples(&row.values);
     let window = Statistics::<N>::at(row.moments, row.products, row.width, x);
     let whitened = Whitened::of(value, samples(&row.noise), &window, first_step);
-    let open = window.valid & whitened.valid & Mask::of(|l| usable(row.start + x + l));
+    let usable = Lane::<N>::load(&row.weights[x..], |w| w).gt(Lanes::splat(0.0));
+    let open = window.valid & whitened.valid & usable;
     // The first step takes Cholesky's solve where `K` passes Sylvester's test; the second
     // (a covariance: semi-definite but for rounding) where the solve is finite.
     let tried = if first_step { open & semi_definite(&whitened.k) } else { open };
@@ -631,20 +617,19 @@ mod tests {
         let row = Row {
             values: std::array::from_fn(|c| values[c].as_slice()),
             noise: std::array::from_fn(|c| noise[c].as_slice()),
+            weights: &(0..width).map(|x| if x % 11 == 2 { 0.0 } else { 1.0 }).collect::<Vec<_>>(),
             moments: &moments,
             products: &products,
             width,
-            start: 0,
         };
-        let usable = |p: usize| p % 11 != 2;
         for first_step in [true, false] {
             let (mut portable, mut wide) =
                 ((Gathered::default(), vec![0.0f32; 3 * width]), (Gathered::default(), vec![0.0f32; 3 * width]));
-            correct_pixels(&row, &usable, first_step, &mut portable.0, &mut portable.1);
+            correct_pixels(&row, first_step, &mut portable.0, &mut portable.1);
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 (tested above).
             unsafe {
-                correct_pixels_avx2(&row, &usable, first_step, &mut wide.0, &mut wide.1)
+                correct_pixels_avx2(&row, first_step, &mut wide.0, &mut wide.1)
             };
             let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&portable.1), bits(&wide.1), "first step: {first_step}");

@@ -116,16 +116,6 @@ impl<const N: usize, T: Element> Mask<N, T> {
         }
     }
 
-    /// Lane `l` holds where `holds(l)`.
-    #[inline(always)]
-    pub(crate) fn of(holds: impl Fn(usize) -> bool) -> Self {
-        let mut mask = [T::NONE; N];
-        for (l, m) in mask.iter_mut().enumerate() {
-            *m = Self::bits(holds(l));
-        }
-        Mask(mask)
-    }
-
     /// Whether lane `l` holds.
     #[inline(always)]
     pub(crate) fn lane(&self, l: usize) -> bool {
@@ -372,7 +362,7 @@ mod tests {
         assert_eq!((a / b).0[3].to_bits(), (3.0 / -f64::INFINITY).to_bits());
         assert_eq!(a.max(b).0[2], 1.0, "f64::max takes the number over a NaN");
         assert_eq!(bools(a.ge(b)), [false, true, false, true]);
-        let mask = Mask::of(|l| l % 2 == 0);
+        let mask = Lanes([0.0, 1.0, 0.0, 1.0]).eq(Lanes::splat(0.0));
         assert_eq!(Lanes::select(mask, a, b).0[..2], [1.5, 0.0]);
         assert!(mask.lane(2) && !mask.lane(3) && mask.any() && !Mask::<4>::splat(false).any());
         assert_eq!(bools(mask & a.ge(b)), [false, false, false, false]);

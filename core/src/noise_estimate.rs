@@ -299,6 +299,7 @@ fn deviations_at(view: &View, c: usize, i: usize, at: &[usize], out: &mut Vec<f3
 /// `d` of `view` at all its pixels (a probe's: the samples, one after another), into `out`.
 fn deviations(view: &View, c: usize, i: usize, out: &mut Vec<f32>) {
     let (beta, reflectance) = (&view.beta.channels[i], &view.reflectance.channels[c]);
+    out.resize(beta.len(), 0.0);
     view.separated_span(0..beta.len(), c, i, out);
     out.iter_mut().zip(beta.iter().zip(reflectance)).for_each(|(x, (b, s))| *x -= b * s);
 }

@@ -34,7 +34,7 @@ use crate::noise::NoiseModel;
 use crate::noise_estimate::measure;
 use crate::schedule::Schedule;
 use crate::unmix::{reflectance_variance, with_captured_view, View};
-use crate::window::{around, Band, Plane, WindowWeights, RADIUS};
+use crate::window::{around, Band, Plane, RowSums, RADIUS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
 const THRESHOLD: f32 = 3.0;
@@ -161,56 +161,82 @@ fn estimate_strip(
     out: &mut [&mut [f32]],
 ) -> f32 {
     let (width, height) = (view.reflectance.width, view.reflectance.height);
-    let usable = |p: usize| unusable.is_none_or(|u| !u[p]);
     let reflectance: Vec<&[f32]> = view.reflectance.channels.iter().map(Vec::as_slice).collect();
     let near = around(&rows, RADIUS, height);
     let (lights, rest) = out.split_at_mut(3 * view.schedule.fixtures);
     let (beta_sigma, filtered_out) = rest.split_first_mut().expect("β's deviation plane");
     if !filter {
-        return separate_rows(
-            view,
-            &Band::of(&reflectance, width, height, near),
-            noise,
-            unusable,
-            rows,
-            lights,
-            beta_sigma,
-        );
+        let weights = Band::weights(unusable, width, height, near.clone());
+        let reflectance = Band::of(&reflectance, width, height, near);
+        return separate_rows(view, &reflectance, noise, &weights, rows, lights, beta_sigma);
     }
     let reach = around(&near, REACH, height);
+    let weights = Band::weights(unusable, width, height, reach.clone());
     let variance = reflectance_variance(view, noise, reach.clone());
-    let filtered = filter_rows(&Band::of(&reflectance, width, height, reach), &variance.borrowed(), &usable, near);
+    let filtered = filter_rows(&Band::of(&reflectance, width, height, reach), &variance.borrowed(), &weights, near);
     for (c, out) in filtered_out.iter_mut().enumerate() {
         out.copy_from_slice(filtered.rows_of(c, &rows));
     }
-    separate_rows(view, &filtered, noise, unusable, rows, lights, beta_sigma)
+    separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma)
 }
 
-/// Separate `rows` around the β model with `reflectance` (which holds [`RADIUS`] rows around
-/// them) into `lights` and `beta_sigma` (cut to these rows); returns the largest kept deviation.
+/// Separate `rows` around the β model with `reflectance` and the window `weights` (which hold
+/// [`RADIUS`] rows around them) into `lights` and `beta_sigma` (cut to these rows); returns
+/// the largest kept deviation.
 #[inline(always)]
 fn separate_rows<P: Plane<Value = f32>>(
     view: &View,
     reflectance: &Band<P>,
     noise: &NoiseModel,
-    unusable: Option<&[bool]>,
+    weights: &Band<Vec<f32>>,
     rows: Range<usize>,
     lights: &mut [&mut [f32]],
     beta_sigma: &mut [f32],
 ) -> f32 {
-    let noisy = noise.read > 0.0 || noise.shot > 0.0;
-    let coherent = if noisy { Some(Coherent::of(view, reflectance, noise, unusable, rows.clone())) } else { None };
-    let width = reflectance.width;
+    let (width, noisy) = (reflectance.width, noise.read > 0.0 || noise.shot > 0.0);
     let mut scratch = Scratch::new(view.schedule.fixtures, width);
     let mut largest = 0.0f32;
-    for y in rows.clone() {
-        let cut = (y - rows.start) * width..(y - rows.start + 1) * width;
-        let mut line: Vec<&mut [f32]> = lights.iter_mut().map(|plane| &mut plane[cut.clone()]).collect();
-        let deviation = separate_line(view, coherent.as_ref(), reflectance, noise, y, &mut scratch, &mut line);
-        largest = largest.max(deviation);
-        scratch.beta_sigma_into(&mut beta_sigma[cut]);
+    if !noisy {
+        for y in rows.clone() {
+            let deviation = separated_row(view, None, reflectance, noise, &rows, y, &mut scratch, lights, beta_sigma);
+            largest = largest.max(deviation);
+        }
+        return largest;
+    }
+    let mut coherent = Coherent::new(view, width, reflectance.height, rows.clone());
+    while coherent.needs_samples() {
+        coherent.push_row(view, reflectance, noise, weights);
+        while let Some(y) = coherent.ready() {
+            coherent.sum_next();
+            let cached = Some(&coherent);
+            let deviation = separated_row(view, cached, reflectance, noise, &rows, y, &mut scratch, lights, beta_sigma);
+            largest = largest.max(deviation);
+        }
     }
     largest
+}
+
+/// [`separate_line`] of row `y` (one of `rows`) into its rows of `lights` and `beta_sigma`
+/// (cut to `rows`); returns the largest kept deviation.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // one row: the inputs, where, and the outputs
+fn separated_row<P: Plane<Value = f32>>(
+    view: &View,
+    coherent: Option<&Coherent>,
+    reflectance: &Band<P>,
+    noise: &NoiseModel,
+    rows: &Range<usize>,
+    y: usize,
+    scratch: &mut Scratch,
+    lights: &mut [&mut [f32]],
+    beta_sigma: &mut [f32],
+) -> f32 {
+    let width = reflectance.width;
+    let cut = (y - rows.start) * width..(y - rows.start + 1) * width;
+    let mut line: Vec<&mut [f32]> = lights.iter_mut().map(|plane| &mut plane[cut.clone()]).collect();
+    let deviation = separate_line(view, coherent, reflectance, noise, y, scratch, &mut line);
+    scratch.beta_sigma_into(&mut beta_sigma[cut]);
+    deviation
 }
 
 /// One row's per-pixel working planes in [`separate_line`], kept across the rows of a strip.
@@ -244,8 +270,8 @@ impl Scratch {
             den: vec![0.0; width],
             reach: vec![0.0; width],
             total: vec![0.0; width],
-            separated: Vec::with_capacity(width),
-            variance: Vec::with_capacity(width),
+            separated: vec![0.0; width],
+            variance: vec![0.0; width],
         }
     }
 
@@ -310,7 +336,7 @@ fn separate_line<P: Plane<Value = f32>>(
                 continue;
             }
             let variance: &[f32] = match cached {
-                Some(coherent) => coherent.variance.rows_of(plane, &line),
+                Some(coherent) => coherent.variance(plane, y),
                 None => {
                     view.variance_span(start..start + width, c, i, noise, &mut scratch.variance);
                     &scratch.variance
@@ -325,11 +351,7 @@ fn separate_line<P: Plane<Value = f32>>(
             let (kept, sum) = (&mut scratch.kept[i], &mut scratch.sum);
             match cached {
                 Some(coherent) => {
-                    let (d, mean, mean_variance) = (
-                        coherent.deviation.rows_of(plane, &line),
-                        coherent.mean.rows_of(plane, &line),
-                        coherent.mean_variance.rows_of(plane, &line),
-                    );
+                    let (d, (mean, mean_variance)) = (coherent.deviation(plane, y), coherent.means(plane));
                     let sums = sum.iter_mut().zip(kept.iter_mut());
                     let deviations = d.iter().zip(mean).zip(mean_variance.iter().zip(variance));
                     for ((sum, kept), ((d, mean), (mean_variance, variance))) in sums.zip(deviations) {
@@ -428,15 +450,23 @@ fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
     rest.fold(lanes.into_iter().fold(0.0, f32::max), |m, (a, b)| m.max((a - b).abs()))
 }
 
-/// Per fixture `i` and separable channel `c` (plane `3i + c`; other planes empty): the
-/// deviation `d` from the β model and its variance under the noise model ([`RADIUS`] rows around
-/// the strip's), and over the strip's rows their window means (the mean's variance: the mean
-/// variance over the window's count).
+/// Per fixture `i` and separable channel `c` (plane `3i + c`): the deviation `d` from the β
+/// model and its variance under the noise model, streamed down a strip a row at a time (its
+/// rows and [`RADIUS`] around them), and for each of the strip's rows their window means (the
+/// mean's variance: the mean variance over the window's count). Only the window's rows are
+/// held: a strip's worth of these planes was tens of megabytes written once and read once
+/// from memory, in pages the kernel zeroed first.
 struct Coherent {
-    deviation: Band<Vec<f32>>,
-    variance: Band<Vec<f32>>,
-    mean: Band<Vec<f32>>,
-    mean_variance: Band<Vec<f32>>,
+    /// The planes `3i + c` of the separable channels, in the order the window holds them.
+    separable: Vec<usize>,
+    /// Per plane `3i + c`, where it is among `separable`.
+    slot: Vec<Option<usize>>,
+    /// Per sample row: the usable pixels' weights, then per separable plane its deviation and
+    /// its variance.
+    window: RowSums,
+    /// The row last summed: per separable plane the deviation's window mean, then the mean's
+    /// variance.
+    means: Vec<f32>,
 }
 
 /// `v` shrunk towards 0 by `tau` (soft thresholding).
@@ -446,63 +476,101 @@ fn soft(v: f32, tau: f32) -> f32 {
 }
 
 impl Coherent {
-    /// The deviations of the rows `reflectance` holds, and their window means over `rows`: what
-    /// a single pixel's noise hides (in the channels the schedule separates poorly).
+    /// The deviations of a strip `rows` of an image `width × height`, read from its rows and
+    /// [`RADIUS`] around them: what a single pixel's noise hides (in the channels the schedule
+    /// separates poorly).
     #[inline(always)]
-    fn of<P: Plane<Value = f32>>(
+    fn new(view: &View, width: usize, height: usize, rows: Range<usize>) -> Self {
+        let planes = 3 * view.schedule.fixtures;
+        let separable: Vec<usize> = (0..planes).filter(|plane| view.schedule.separable[plane % 3]).collect();
+        let mut slot = vec![None; planes];
+        separable.iter().enumerate().for_each(|(j, &plane)| slot[plane] = Some(j));
+        let window = RowSums::weighted(width, height, rows, 1 + 2 * separable.len());
+        Coherent { means: vec![0.0; 2 * separable.len() * width], separable, slot, window }
+    }
+
+    fn needs_samples(&self) -> bool {
+        self.window.needs_samples()
+    }
+
+    /// The next sample row in: its window `weights`, each separable plane's deviation from the
+    /// β model (with `S` from `reflectance`) and its variance under `noise`.
+    #[inline(always)]
+    fn push_row<P: Plane<Value = f32>>(
+        &mut self,
         view: &View,
         reflectance: &Band<P>,
         noise: &NoiseModel,
-        unusable: Option<&[bool]>,
-        rows: Range<usize>,
-    ) -> Self {
-        let (width, height, n) = (reflectance.width, reflectance.height, view.schedule.fixtures);
-        let near = reflectance.rows.clone();
-        let separable: Vec<usize> = (0..3 * n).filter(|plane| view.schedule.separable[plane % 3]).collect();
-        let band = |planes| Band { width, height, rows: near.clone(), planes };
-        let (mut deviation, mut variance) = (band(vec![Vec::new(); 3 * n]), band(vec![Vec::new(); 3 * n]));
-        for &plane in &separable {
+        weights: &Band<Vec<f32>>,
+    ) {
+        let width = reflectance.width;
+        let (v, samples) = self.window.push();
+        let pixels = v * width..(v + 1) * width;
+        let (row_weights, planes) = samples.split_at_mut(width);
+        row_weights.copy_from_slice(weights.rows_of(0, &(v..v + 1)));
+        for (&plane, planes) in self.separable.iter().zip(planes.chunks_exact_mut(2 * width)) {
             let (i, c) = (plane / 3, plane % 3);
-            let pixels = reflectance.pixels();
-            let (s, beta) = (reflectance.rows_of(c, &near), &view.beta.channels[i][pixels.clone()]);
-            view.separated_span(pixels.clone(), c, i, &mut deviation.planes[plane]);
-            deviation.planes[plane].iter_mut().zip(beta).zip(s).for_each(|((d, b), s)| *d -= b * s);
-            view.variance_span(pixels, c, i, noise, &mut variance.planes[plane]);
+            let (deviation, variance) = planes.split_at_mut(width);
+            let (s, beta) = (reflectance.rows_of(c, &(v..v + 1)), &view.beta.channels[i][pixels.clone()]);
+            view.separated_span(pixels.clone(), c, i, deviation);
+            deviation.iter_mut().zip(beta).zip(s).for_each(|((d, b), s)| *d -= b * s);
+            view.variance_span(pixels.clone(), c, i, noise, variance);
         }
-        // Window sums of the usable pixels' count, then of each deviation and variance plane,
-        // a row at a time, each sample weighted as it is summed.
-        let weights = reflectance.pixels().map(|p| if unusable.is_none_or(|u| !u[p]) { 1.0 } else { 0.0 }).collect();
-        let window = WindowWeights::new(width, height, near.clone(), weights);
-        let (mut columns, mut count, mut sums) = (vec![0.0; width], vec![0.0; rows.len() * width], vec![0.0; width]);
-        for (y, count) in rows.clone().zip(count.chunks_exact_mut(width.max(1))) {
-            window.count_row(y, &mut columns, count);
+    }
+
+    /// The next row whose window's samples are all in.
+    fn ready(&self) -> Option<usize> {
+        self.window.ready()
+    }
+
+    /// The window means of the row [`Self::ready`] names.
+    #[inline(always)]
+    fn sum_next(&mut self) {
+        self.window.sum_next();
+        let width = self.means.len() / (2 * self.separable.len()).max(1);
+        let (count, sums) = self.window.sums().split_at(width);
+        for (sums, means) in sums.chunks_exact(2 * width).zip(self.means.chunks_exact_mut(2 * width)) {
+            let (deviation, variance) = sums.split_at(width);
+            let (mean, mean_variance) = means.split_at_mut(width);
+            window_means(deviation, count, false, mean);
+            window_means(variance, count, true, mean_variance);
         }
-        let (mut mean, mut mean_variance) = (band(vec![Vec::new(); 3 * n]), band(vec![Vec::new(); 3 * n]));
-        (mean.rows, mean_variance.rows) = (rows.clone(), rows.clone());
-        for &plane in &separable {
-            let (mut means, mut variances) = (Vec::with_capacity(count.len()), Vec::with_capacity(count.len()));
-            for (y, count) in rows.clone().zip(count.chunks_exact(width.max(1))) {
-                window.sums_row(&deviation.planes[plane], y, &mut columns, &mut sums);
-                window_means(&sums, count, false, &mut means);
-                window.sums_row(&variance.planes[plane], y, &mut columns, &mut sums);
-                window_means(&sums, count, true, &mut variances);
-            }
-            (mean.planes[plane], mean_variance.planes[plane]) = (means, variances);
-        }
-        Coherent { deviation, variance, mean, mean_variance }
+    }
+
+    /// Row `y`'s samples of plane `plane`'s deviation and its variance (`y` still in the window).
+    fn samples(&self, plane: usize, y: usize) -> (&[f32], &[f32]) {
+        let j = self.slot[plane].expect("a separable plane");
+        let width = self.means.len() / (2 * self.separable.len());
+        self.window.samples(y)[(1 + 2 * j) * width..][..2 * width].split_at(width)
+    }
+
+    fn deviation(&self, plane: usize, y: usize) -> &[f32] {
+        self.samples(plane, y).0
+    }
+
+    fn variance(&self, plane: usize, y: usize) -> &[f32] {
+        self.samples(plane, y).1
+    }
+
+    /// The window means of plane `plane`'s deviation and of its variance over the row last
+    /// summed.
+    fn means(&self, plane: usize) -> (&[f32], &[f32]) {
+        let j = self.slot[plane].expect("a separable plane");
+        let width = self.means.len() / (2 * self.separable.len());
+        self.means[2 * j * width..][..2 * width].split_at(width)
     }
 }
 
-/// A row's window means (`sums` over their `count`; 0 where a window counts nothing) appended
-/// to `out`; `per_count`, each divided once more by its count (at least 1): a mean variance
-/// made the variance of the mean.
+/// A row's window means (`sums` over their `count`; 0 where a window counts nothing) into
+/// `out`; `per_count`, each divided once more by its count (at least 1): a mean variance made
+/// the variance of the mean.
 #[inline(always)]
-fn window_means(sums: &[f32], count: &[f32], per_count: bool, out: &mut Vec<f32>) {
+fn window_means(sums: &[f32], count: &[f32], per_count: bool, out: &mut [f32]) {
     let mean = |sum: &f32, count: &f32| if *count > 0.0 { sum / count } else { 0.0 };
-    let pixels = sums.iter().zip(count);
+    let pixels = out.iter_mut().zip(sums.iter().zip(count));
     match per_count {
-        false => out.extend(pixels.map(|(s, c)| mean(s, c))),
-        true => out.extend(pixels.map(|(s, c)| mean(s, c) / c.max(1.0))),
+        false => pixels.for_each(|(o, (s, c))| *o = mean(s, c)),
+        true => pixels.for_each(|(o, (s, c))| *o = mean(s, c) / c.max(1.0)),
     }
 }
 

@@ -104,13 +104,13 @@ impl View<'_> {
 }
 
 impl View<'_> {
-    /// [`View::separated`] over the pixels `span`, into `out` (replaced): the same arithmetic
-    /// in the same order, a frame at a time, so the loops vectorise.
+    /// [`View::separated`] over the pixels `span`, into `out` (as long as `span`): the same
+    /// arithmetic in the same order, a frame at a time, so the loops vectorise.
     #[inline(always)]
-    pub(crate) fn separated_span(&self, span: Range<usize>, c: usize, i: usize, out: &mut Vec<f32>) {
+    pub(crate) fn separated_span(&self, span: Range<usize>, c: usize, i: usize, out: &mut [f32]) {
         let k = self.schedule.frames;
-        out.clear();
-        out.resize(span.len(), empty_sum());
+        assert_eq!(out.len(), span.len(), "the separated light's span");
+        out.fill(empty_sum());
         for (f, u) in self.schedule.unmix[c][i * k..(i + 1) * k].iter().enumerate() {
             out.iter_mut().zip(&self.frames[f * 3 + c][span.clone()]).for_each(|(x, sample)| *x += u * sample);
         }
@@ -120,15 +120,15 @@ impl View<'_> {
         }
     }
 
-    /// [`View::variance`] over the pixels `span`, into `out` (replaced).
+    /// [`View::variance`] over the pixels `span`, into `out` (as long as `span`).
     #[inline(always)]
-    pub(crate) fn variance_span(&self, span: Range<usize>, c: usize, i: usize, noise: &NoiseModel, out: &mut Vec<f32>) {
+    pub(crate) fn variance_span(&self, span: Range<usize>, c: usize, i: usize, noise: &NoiseModel, out: &mut [f32]) {
         let k = self.schedule.frames;
         let unmix = &self.schedule.unmix[c][i * k..(i + 1) * k];
         self.variance_through_span(span, c, unmix, self.schedule.ambient[c][i], noise, out);
     }
 
-    /// [`View::variance_through`] over the pixels `span`, into `out` (replaced).
+    /// [`View::variance_through`] over the pixels `span`, into `out` (as long as `span`).
     #[inline(always)]
     fn variance_through_span(
         &self,
@@ -137,11 +137,11 @@ impl View<'_> {
         weights: &[f32],
         ambient_weight: f32,
         noise: &NoiseModel,
-        out: &mut Vec<f32>,
+        out: &mut [f32],
     ) {
         let read = noise.read * noise.read;
-        out.clear();
-        out.resize(span.len(), empty_sum());
+        assert_eq!(out.len(), span.len(), "the variance's span");
+        out.fill(empty_sum());
         for (f, u) in weights.iter().enumerate() {
             let (frame, scale) = (&self.frames[f * 3 + c][span.clone()], self.noise.scale[f]);
             let term = |sample: f32| scale * (read + noise.shot * sample.max(0.0));
@@ -179,7 +179,7 @@ pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel, rows: Range<
         .map(|c| {
             let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
             let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
-            let mut plane = Vec::new();
+            let mut plane = vec![0.0; span.len()];
             view.variance_through_span(span.clone(), c, &weights, ambient_weight, noise, &mut plane);
             plane
         })
@@ -226,8 +226,8 @@ mod tests {
             reflectance: &reflectance,
         };
         let noise = NoiseModel { read: 0.01, shot: 0.003 };
-        let (mut separated, mut variance) = (Vec::new(), Vec::new());
         let span = 7..width * height - 3;
+        let (mut separated, mut variance) = (vec![0.0; span.len()], vec![0.0; span.len()]);
         for (c, i) in (0..3).flat_map(|c| (0..3).map(move |i| (c, i))) {
             view.separated_span(span.clone(), c, i, &mut separated);
             view.variance_span(span.clone(), c, i, &noise, &mut variance);

@@ -3,7 +3,7 @@
 //!
 //! The noise-aware estimate is streamed: each strip of output rows reads its rows of the inputs
 //! and a halo around them, and makes nothing the size of the image that is not an output. A
-//! [`Band`] is such rows of some planes; [`WindowWeights`] sums planes of a band a row at a time.
+//! [`Band`] is such rows of some planes.
 //! Within a strip, [`RowSums`] sums a row at a time as its samples come in, and [`RowRing`]
 //! keeps the few rows a later stage still reads, so a chain of windowed stages (the S filter's
 //! two steps) runs in cache.
@@ -41,6 +41,7 @@ impl<P> Band<P> {
     }
 
     /// The image's pixel indices this band holds.
+    #[cfg(test)]
     pub(crate) fn pixels(&self) -> Range<usize> {
         self.rows.start * self.width..self.rows.end * self.width
     }
@@ -88,6 +89,18 @@ impl<'a> Band<&'a [f32]> {
 }
 
 impl Band<Vec<f32>> {
+    /// Per pixel of `rows` of an image `width × height`, its weight in the windows (one plane):
+    /// 1 for a pixel they count, 0 for one in `unusable` (clipped, or no light), which they
+    /// leave out. As numbers, not flags, so the loops that weight samples by them vectorise.
+    pub(crate) fn weights(unusable: Option<&[bool]>, width: usize, height: usize, rows: Range<usize>) -> Self {
+        let pixels = rows.start * width..rows.end * width;
+        let plane = match unusable {
+            Some(unusable) => unusable[pixels].iter().map(|u| if *u { 0.0 } else { 1.0 }).collect(),
+            None => vec![1.0; pixels.len()],
+        };
+        Band { width, height, rows, planes: vec![plane] }
+    }
+
     /// The same band, borrowed.
     pub(crate) fn borrowed(&self) -> Band<&[f32]> {
         let planes = self.planes.iter().map(Vec::as_slice).collect();
@@ -98,76 +111,6 @@ impl Band<Vec<f32>> {
 /// `rows` widened by `by` rows each side, within an image `height` rows high.
 pub(crate) fn around(rows: &Range<usize>, by: usize, height: usize) -> Range<usize> {
     rows.start.saturating_sub(by)..(rows.end + by).min(height)
-}
-
-/// Per-pixel weights (1 for a pixel a window counts, 0 for one it leaves out) over some rows of
-/// an image, and the window sums of planes weighted by them, a row at a time: each sample is
-/// weighted as it is summed, so no strip's worth of weighted samples is ever made. Summed in
-/// [`window_sum`]'s order: columns from 0 down the rows, then across.
-pub(crate) struct WindowWeights {
-    width: usize,
-    height: usize,
-    /// The rows the weights (and the planes summed) hold.
-    rows: Range<usize>,
-    weights: Vec<f32>,
-    /// Per row held, whether every weight in it is 1 (the usual row: its sums need no weighting).
-    every: Vec<bool>,
-}
-
-impl WindowWeights {
-    /// `weights` over `rows` of an image `width × height`.
-    pub(crate) fn new(width: usize, height: usize, rows: Range<usize>, weights: Vec<f32>) -> Self {
-        let every = weights.chunks(width.max(1)).map(|row| row.iter().all(|w| *w == 1.0)).collect();
-        WindowWeights { width, height, rows, weights, every }
-    }
-
-    /// The rows of the window around row `y` (clipped to the image), which must be held.
-    fn window(&self, y: usize) -> Range<usize> {
-        let window = around(&(y..y + 1), RADIUS, self.height);
-        assert!(
-            self.rows.start <= window.start && window.end <= self.rows.end,
-            "window sums of row {y} need rows {window:?}, not {:?}",
-            self.rows
-        );
-        window
-    }
-
-    fn row<'a, T>(&self, plane: &'a [T], v: usize) -> &'a [T] {
-        &plane[(v - self.rows.start) * self.width..][..self.width]
-    }
-
-    /// Row `y`'s window sums of the weights (how many pixels each window counts) into `out`.
-    #[inline(always)]
-    pub(crate) fn count_row(&self, y: usize, columns: &mut [f32], out: &mut [f32]) {
-        window_sum(self.window(y).map(|v| self.row(&self.weights, v)), columns, out);
-    }
-
-    /// Row `y`'s window sums of `values · weight` into `out` (`values` over the weights' rows).
-    #[inline(always)]
-    pub(crate) fn sums_row(&self, values: &[f32], y: usize, columns: &mut [f32], out: &mut [f32]) {
-        let window = self.window(y);
-        if window.clone().all(|v| self.every[v - self.rows.start]) {
-            // Every weight 1: `1 · v` is `v`, to the bit.
-            window_sum(window.map(|v| self.row(values, v)), columns, out);
-            return;
-        }
-        let mut rows = window.map(|v| (self.row(&self.weights, v), self.row(values, v)));
-        let width = columns.len();
-        let whole = (std::array::from_fn(|_| rows.next()), rows.next());
-        if let ([Some(a), Some(b), Some(c), Some(d), Some(e)], None) = whole {
-            let (a, b, c, d, e) = (cut(a, width), cut(b, width), cut(c, width), cut(d, width), cut(e, width));
-            let weighted = |(w, v): (&[f32], &[f32]), x: usize| w[x] * v[x];
-            for (x, column) in columns.iter_mut().enumerate() {
-                *column = 0.0 + weighted(a, x) + weighted(b, x) + weighted(c, x) + weighted(d, x) + weighted(e, x);
-            }
-        } else {
-            columns.fill(0.0);
-            for (w, v) in whole.0.into_iter().flatten().chain(whole.1).chain(rows) {
-                columns.iter_mut().zip(w.iter().zip(v)).for_each(|(c, (w, v))| *c += w * v);
-            }
-        }
-        row_sums(columns, out);
-    }
 }
 
 /// Both rows cut to `width` (so the compiler knows every index below it is in).
@@ -182,11 +125,18 @@ fn cut<'a>((w, v): (&'a [f32], &'a [f32]), width: usize) -> (&'a [f32], &'a [f32
 /// rows of cache: summed a band at a time, a 64-row strip's samples and sums were tens of
 /// megabytes, each written once and read once from memory, in buffers the kernel zeroed first.
 ///
-/// A row holds `planes` planes of `width` values, plane `q` at `q · width`.
+/// A row holds `planes` planes of `width` values, plane `q` at `q · width`. [`Self::weighted`]
+/// sums take plane 0 for per-pixel weights (1 for a pixel a window counts, 0 for one it leaves
+/// out) and weight the other planes' samples by it as they are summed, so the samples stay as
+/// they were pushed, for the stage that reads the row itself ([`Self::samples`]).
 pub(crate) struct RowSums {
     width: usize,
     height: usize,
     planes: usize,
+    weighted: bool,
+    /// Per slot, the row it held when its weights were last looked at, and whether every one
+    /// was 1 (the usual row: its sums need no weighting).
+    every: Vec<Option<(usize, bool)>>,
     /// The rows whose sums are wanted, and the next of them to come out.
     wanted: Range<usize>,
     next: usize,
@@ -207,7 +157,26 @@ impl RowSums {
     pub(crate) fn new(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
         let pushed = around(&wanted, RADIUS, height).start;
         let (ring, sums) = (vec![0.0; Self::SLOTS * planes * width], vec![0.0; planes * width]);
-        RowSums { width, height, planes, next: wanted.start, wanted, pushed, ring, columns: vec![0.0; width], sums }
+        let (columns, every) = (vec![0.0; width], vec![None; Self::SLOTS]);
+        RowSums {
+            width,
+            height,
+            planes,
+            weighted: false,
+            every,
+            next: wanted.start,
+            wanted,
+            pushed,
+            ring,
+            columns,
+            sums,
+        }
+    }
+
+    /// [`Self::new`], the planes after the first weighted by it as they are summed; the first's
+    /// sums are the windows' counts.
+    pub(crate) fn weighted(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
+        RowSums { weighted: true, ..Self::new(width, height, wanted, planes) }
     }
 
     /// Whether sample rows are still to come (they go in over `around(wanted, RADIUS)`).
@@ -251,11 +220,41 @@ impl RowSums {
             "row {} is not in",
             self.next
         );
+        let every = !self.weighted || window.clone().all(|v| self.every_weight_one(v));
         for q in 0..self.planes {
             let rows = window.clone().map(|v| &self.ring[v % Self::SLOTS * size + q * width..][..width]);
-            window_sum(rows, &mut self.columns, &mut sums[q * width..][..width]);
+            let out = &mut sums[q * width..][..width];
+            if q == 0 || every {
+                // Every weight 1: `1 · v` is `v`, to the bit.
+                window_sum(rows, &mut self.columns, out);
+            } else {
+                let weights = window.clone().map(|v| &self.ring[v % Self::SLOTS * size..][..width]);
+                weighted_window_sum(weights.zip(rows), &mut self.columns, out);
+            }
         }
         self.next += 1;
+    }
+
+    /// Whether every weight of sample row `v` (in the ring) is 1, looked at once per row.
+    fn every_weight_one(&mut self, v: usize) -> bool {
+        let slot = v % Self::SLOTS;
+        match self.every[slot] {
+            Some((row, every)) if row == v => every,
+            _ => {
+                let size = self.planes * self.width;
+                let every = self.ring[slot * size..][..self.width].iter().all(|w| *w == 1.0);
+                self.every[slot] = Some((v, every));
+                every
+            }
+        }
+    }
+
+    /// Sample row `v` as pushed, while it is still in the ring (up to `2 · RADIUS` rows behind
+    /// the newest).
+    pub(crate) fn samples(&self, v: usize) -> &[f32] {
+        assert!(v < self.pushed && v + Self::SLOTS >= self.pushed, "sample row {v} is no longer (or not yet) kept");
+        let size = self.planes * self.width;
+        &self.ring[v % Self::SLOTS * size..][..size]
     }
 
     /// The planes of the row last summed.
@@ -320,6 +319,31 @@ fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f32]>, columns: &mut [f32]
     row_sums(columns, out);
 }
 
+/// [`window_sum`] of `weight · value`, from the window's rows of weights and values (top to
+/// bottom), in the same order.
+#[inline(always)]
+fn weighted_window_sum<'a>(
+    mut rows: impl Iterator<Item = (&'a [f32], &'a [f32])>,
+    columns: &mut [f32],
+    out: &mut [f32],
+) {
+    let width = columns.len();
+    let whole = (std::array::from_fn(|_| rows.next()), rows.next());
+    if let ([Some(a), Some(b), Some(c), Some(d), Some(e)], None) = whole {
+        let (a, b, c, d, e) = (cut(a, width), cut(b, width), cut(c, width), cut(d, width), cut(e, width));
+        let weighted = |(w, v): (&[f32], &[f32]), x: usize| w[x] * v[x];
+        for (x, column) in columns.iter_mut().enumerate() {
+            *column = 0.0 + weighted(a, x) + weighted(b, x) + weighted(c, x) + weighted(d, x) + weighted(e, x);
+        }
+    } else {
+        columns.fill(0.0);
+        for (w, v) in whole.0.into_iter().flatten().chain(whole.1).chain(rows) {
+            columns.iter_mut().zip(w.iter().zip(v)).for_each(|(c, (w, v))| *c += w * v);
+        }
+    }
+    row_sums(columns, out);
+}
+
 /// `out[x]`: the sum of `columns` over `x`'s window, left to right from 0 (as every window is
 /// summed, so interior and edge pixels round alike).
 #[inline(always)]
@@ -353,37 +377,45 @@ mod tests {
     use crate::rng::Rng;
 
     /// Weighted window sums are the direct sums of `weight · value` over each pixel's window
-    /// (clipped to the image), at every edge, in a band of the image or the whole of it; the
-    /// counts are the weights' sums.
+    /// (clipped to the image), at every edge, in a band of the image or the whole of it, where
+    /// every weight is 1 (the image's top half) and where some are 0; the counts are the
+    /// weights' sums, and each row's samples read back as pushed.
     #[test]
     fn weighted_window_sums_match_a_direct_sum_at_every_edge_and_band() {
         let mut rng = Rng(5);
         for (width, height) in [(1usize, 1usize), (3, 2), (5, 9), (13, 40)] {
             let values: Vec<f32> = (0..width * height).map(|_| rng.uniform() - 0.3).collect();
-            let weights: Vec<f32> = (0..width * height).map(|p| if p % 7 == 3 { 0.0 } else { 1.0 }).collect();
+            let left_out = |p: usize| p % 7 == 3 && p / width >= height / 2;
+            let weights: Vec<f32> = (0..width * height).map(|p| if left_out(p) { 0.0 } else { 1.0 }).collect();
             for rows in [0..height, height / 2..height, 0..height.div_ceil(3)] {
-                let near = around(&rows, RADIUS, height);
-                let span = near.start * width..near.end * width;
-                let window = WindowWeights::new(width, height, near, weights[span.clone()].to_vec());
-                let (mut columns, mut sums, mut count) = (vec![0.0; width], vec![0.0; width], vec![0.0; width]);
-                for y in rows.clone() {
-                    window.sums_row(&values[span.clone()], y, &mut columns, &mut sums);
-                    window.count_row(y, &mut columns, &mut count);
-                    for x in 0..width {
-                        let (mut want, mut magnitude, mut want_count) = (0.0f64, 0.0f64, 0.0);
-                        for v in around(&(y..y + 1), RADIUS, height) {
-                            for u in x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width) {
-                                let term = f64::from(weights[v * width + u] * values[v * width + u]);
-                                (want, magnitude) = (want + term, magnitude + term.abs());
-                                want_count += f64::from(weights[v * width + u]);
+                let mut window = RowSums::weighted(width, height, rows.clone(), 2);
+                let mut summed = rows.clone();
+                while window.needs_samples() {
+                    let (v, samples) = window.push();
+                    samples[..width].copy_from_slice(&weights[v * width..][..width]);
+                    samples[width..].copy_from_slice(&values[v * width..][..width]);
+                    while let Some(y) = window.ready() {
+                        assert_eq!(Some(y), summed.next());
+                        window.sum_next();
+                        assert_eq!(window.samples(y)[width..], values[y * width..][..width]);
+                        let (count, sums) = window.sums().split_at(width);
+                        for x in 0..width {
+                            let (mut want, mut magnitude, mut want_count) = (0.0f64, 0.0f64, 0.0);
+                            for v in around(&(y..y + 1), RADIUS, height) {
+                                for u in x.saturating_sub(RADIUS)..(x + RADIUS + 1).min(width) {
+                                    let term = f64::from(weights[v * width + u] * values[v * width + u]);
+                                    (want, magnitude) = (want + term, magnitude + term.abs());
+                                    want_count += f64::from(weights[v * width + u]);
+                                }
                             }
+                            // At most 25 f32 roundings of partial sums no larger than the magnitudes'.
+                            let error = (f64::from(sums[x]) - want).abs();
+                            assert!(error <= 25.0 * f64::from(f32::EPSILON) * magnitude, "{width}×{height} at {x},{y}");
+                            assert_eq!(f64::from(count[x]), want_count, "{width}×{height} at {x},{y}");
                         }
-                        // At most 25 f32 roundings of partial sums no larger than the magnitudes'.
-                        let error = (f64::from(sums[x]) - want).abs();
-                        assert!(error <= 25.0 * f64::from(f32::EPSILON) * magnitude, "{width}×{height} at {x},{y}");
-                        assert_eq!(f64::from(count[x]), want_count, "{width}×{height} at {x},{y}");
                     }
                 }
+                assert_eq!(summed.next(), None, "every row of {rows:?} summed");
             }
         }
     }

@@ -554,11 +554,25 @@ fn moved<const N: usize, T: Element>(
     whitening: [Lanes<N, T>; 3],
     shrunk: [Lanes<N, T>; 3],
 ) -> [Lanes<N, T>; 3] {
-    three(|c| {
-        let delta = -whitening[c] * shrunk[c];
-        let bound = Lanes::splat(T::of(BOUND)) * sigma[c];
-        Lanes::select(delta.finite(), value[c] + delta.clamp(-bound, bound), value[c])
-    })
+    // Channel by channel through a function, not a closure: a closure the compiler leaves a
+    // call is built for the baseline CPU, outside the AVX2 build it is called from.
+    [0, 1, 2].map(
+        #[inline(always)]
+        |c| moved_channel(value[c], sigma[c], whitening[c], shrunk[c]),
+    )
+}
+
+/// [`moved`] in one channel.
+#[inline(always)]
+fn moved_channel<const N: usize, T: Element>(
+    value: Lanes<N, T>,
+    sigma: Lanes<N, T>,
+    whitening: Lanes<N, T>,
+    shrunk: Lanes<N, T>,
+) -> Lanes<N, T> {
+    let delta = -whitening * shrunk;
+    let bound = Lanes::splat(T::of(BOUND)) * sigma;
+    Lanes::select(delta.finite(), value + delta.clamp(-bound, bound), value)
 }
 
 #[cfg(test)]

@@ -102,12 +102,17 @@ pub fn solve_surviving_channels(
     solved
 }
 
-/// Pixels too dark to carry information: every channel of `S` at or below `floor`.
+/// Pixels too dark to carry information: every channel of `S` at or below `floor`. A plane at
+/// a time over chunks of pixels, so each comparison is a loop that vectorises.
 pub fn too_dark(reflectance: &Image, floor: f32) -> Vec<bool> {
-    (0..reflectance.pixel_count())
-        .into_par_iter()
-        .map(|p| reflectance.channels.iter().all(|plane| plane[p] <= floor))
-        .collect()
+    const CHUNK: usize = 1 << 16;
+    let mut dark = vec![true; reflectance.pixel_count()];
+    dark.par_chunks_mut(CHUNK).enumerate().for_each(|(k, dark)| {
+        for plane in &reflectance.channels {
+            dark.iter_mut().zip(&plane[k * CHUNK..]).for_each(|(dark, v)| *dark &= *v <= floor);
+        }
+    });
+    dark
 }
 
 /// Fill β at masked pixels from the unmasked ones: the harmonic (smoothest) interpolation of
@@ -160,6 +165,25 @@ pub fn fill_beta(beta: &mut Image, mask: &[bool]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A pixel is too dark where every channel is at or below the floor (a NaN is not), across
+    /// more than one of the chunks it is worked out in.
+    #[test]
+    fn too_dark_is_every_channel_at_or_below_the_floor() {
+        let (width, height) = (300, 250);
+        let mut rng = crate::rng::Rng(17);
+        let mut image = Image::zeros(width, height, 3);
+        for plane in &mut image.channels {
+            plane.iter_mut().for_each(|v| *v = if rng.uniform() < 0.3 { 0.01 } else { rng.uniform() * 0.02 });
+        }
+        image.channels[2][7] = f32::NAN;
+        let dark = too_dark(&image, 0.01);
+        for (p, dark) in dark.iter().enumerate() {
+            assert_eq!(*dark, image.channels.iter().all(|plane| plane[p] <= 0.01), "pixel {p}");
+        }
+        let count = dark.iter().filter(|d| **d).count();
+        assert!(count > 1000 && count < width * height / 2, "{count} dark pixels");
+    }
 
     #[test]
     fn a_plateau_at_the_maximum_is_the_white_level_and_a_smooth_image_has_none() {

@@ -101,17 +101,14 @@ fn estimate_in_strips(
     let mut filtered = filter.then(|| Image::zeros(width, height, 3));
     let outputs = lights.channels.iter_mut().chain(&mut beta_sigma.channels);
     let outputs = outputs.chain(filtered.iter_mut().flat_map(|f| f.channels.iter_mut()));
-    let deviation = chunk_planes_mut(outputs, strip * width.max(1))
+    let (deviation, brightest) = chunk_planes_mut(outputs, strip * width.max(1))
         .into_par_iter()
         .enumerate()
         .map(|(k, mut out)| {
             let rows = k * strip..((k + 1) * strip).min(height);
             estimate_strip_widest(view, &noise, filter, unusable, rows, &mut out)
         })
-        .reduce(|| 0.0, f32::max);
-    // The largest |S| (a maximum is the same in any order, so in parallel).
-    let largest = |plane: &Vec<f32>| plane.par_iter().fold(|| 0.0f32, |m, v| m.max(v.abs())).reduce(|| 0.0, f32::max);
-    let brightest = filtered.as_ref().unwrap_or(view.reflectance).channels.iter().map(largest).fold(0.0f32, f32::max);
+        .reduce(|| (0.0, 0.0), |(a, b), (c, d)| (a.max(c), b.max(d)));
     let separation = Separation {
         lights,
         beta_sigma,
@@ -146,11 +143,12 @@ widest! {
         unusable: Option<&[bool]>,
         rows: Range<usize>,
         out: &mut [&mut [f32]],
-    ) -> f32
+    ) -> (f32, f32)
 }
 
 /// The estimate of `rows` into `out` (the lights' planes, β's deviation, then with `filter`
-/// the filtered `S`'s, each cut to these rows); returns the largest kept deviation.
+/// the filtered `S`'s, each cut to these rows); returns the largest kept deviation and the
+/// largest |S| (filtered, with `filter`) over the rows: the deviation is told relative to it.
 #[inline(always)]
 fn estimate_strip(
     view: &View,
@@ -159,7 +157,7 @@ fn estimate_strip(
     unusable: Option<&[bool]>,
     rows: Range<usize>,
     out: &mut [&mut [f32]],
-) -> f32 {
+) -> (f32, f32) {
     let (width, height) = (view.reflectance.width, view.reflectance.height);
     let reflectance: Vec<&[f32]> = view.reflectance.channels.iter().map(Vec::as_slice).collect();
     let near = around(&rows, RADIUS, height);
@@ -168,7 +166,8 @@ fn estimate_strip(
     if !filter {
         let weights = Band::weights(unusable, width, height, near.clone());
         let reflectance = Band::of(&reflectance, width, height, near);
-        return separate_rows(view, &reflectance, noise, &weights, rows, lights, beta_sigma);
+        let brightest = (0..3).map(|c| largest_magnitude(reflectance.rows_of(c, &rows))).fold(0.0, f32::max);
+        return (separate_rows(view, &reflectance, noise, &weights, rows, lights, beta_sigma), brightest);
     }
     let reach = around(&near, REACH, height);
     let weights = Band::weights(unusable, width, height, reach.clone());
@@ -177,7 +176,23 @@ fn estimate_strip(
     for (c, out) in filtered_out.iter_mut().enumerate() {
         out.copy_from_slice(filtered.rows_of(c, &rows));
     }
-    separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma)
+    let brightest = filtered_out.iter().map(|plane| largest_magnitude(plane)).fold(0.0, f32::max);
+    (separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma), brightest)
+}
+
+/// The largest `|v|` of `values` (0 for none; NaNs ignored, as `f32::max` does), eight lanes
+/// at a time: a maximum is the same in any order.
+#[inline(always)]
+fn largest_magnitude(values: &[f32]) -> f32 {
+    let mut lanes = [0.0f32; 8];
+    let whole = values.chunks_exact(8);
+    let rest = whole.remainder().iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    for chunk in whole {
+        for l in 0..8 {
+            lanes[l] = lanes[l].max(chunk[l].abs());
+        }
+    }
+    lanes.into_iter().fold(rest, f32::max)
 }
 
 /// Separate `rows` around the β model with `reflectance` and the window `weights` (which hold
@@ -616,15 +631,15 @@ mod tests {
                     let (rows, usable) = (0..height, Some(&unusable[..]));
                     #[allow(unsafe_code)]
                     // SAFETY: the CPU has AVX2 (tested above).
-                    let deviation = match wide {
+                    let (deviation, brightest) = match wide {
                         true => unsafe { estimate_strip_avx2(view, &noise, filter, usable, rows, &mut out) },
                         false => estimate_strip(view, &noise, filter, usable, rows, &mut out),
                     };
                     let bits: Vec<u32> = planes.iter().flatten().map(|v| v.to_bits()).collect();
-                    (deviation.to_bits(), bits)
+                    (deviation.to_bits(), brightest.to_bits(), bits)
                 };
                 let portable = strip(false);
-                assert!(portable.0 != 0, "nothing kept");
+                assert!(portable.0 != 0 && portable.1 != 0, "nothing kept, or no light");
                 assert_eq!(strip(true), portable, "filter: {filter}");
             }
         });

@@ -18,7 +18,7 @@ impl Image {
     pub fn zeros(width: usize, height: usize, channel_count: usize) -> Self {
         // Each plane allocated zeroed (the allocator's fresh, untouched pages), not cloned from
         // the first: `vec![plane; n]` would copy the zeros into every other plane.
-        Image { width, height, channels: (0..channel_count).map(|_| zeroed_plane(width * height)).collect() }
+        Image { width, height, channels: (0..channel_count).map(|_| vec![0.0; width * height]).collect() }
     }
 
     /// Number of pixels in one plane.
@@ -92,39 +92,3 @@ pub(crate) fn chunk_planes_mut<'a>(
 pub(crate) fn window<'a, T>(planes: &[&'a [T]], start: usize, len: usize) -> Vec<&'a [T]> {
     planes.iter().map(|p| &p[start..start + len]).collect()
 }
-
-/// A plane of `len` zeros, in pages the kernel maps in 2 MiB at a time where it can.
-///
-/// The estimate's outputs are fresh planes the size of the image, and each 4 KiB page of them
-/// costs a fault the first time a strip writes to it: ten 4K planes were 80 000 faults a run,
-/// a fifth of the estimate's time on this machine's two cores. The zeros themselves cost
-/// nothing until then (`vec!` of zeros is `calloc`: untouched pages); advising huge pages
-/// makes each fault map 512 of them. Planes under 4 MiB, and systems without transparent huge
-/// pages, are left to the allocator.
-pub(crate) fn zeroed_plane(len: usize) -> Vec<f32> {
-    let plane = vec![0.0f32; len];
-    advise_huge_pages(&plane);
-    plane
-}
-
-#[cfg(target_os = "linux")]
-#[allow(unsafe_code)]
-fn advise_huge_pages(plane: &[f32]) {
-    const HUGE: usize = 2 << 20;
-    let (start, bytes) = (plane.as_ptr() as usize, std::mem::size_of_val(plane));
-    if bytes < 2 * HUGE {
-        return;
-    }
-    // The whole 2 MiB pages inside the plane (madvise takes page-aligned ranges).
-    let (first, end) = (start.next_multiple_of(HUGE), (start + bytes) / HUGE * HUGE);
-    if end > first {
-        // SAFETY: the range lies inside `plane`'s allocation; MADV_HUGEPAGE only tells the
-        // kernel how to back those pages, it neither moves nor changes their contents. A
-        // refusal (no transparent huge pages) leaves them as they were, so its result is not
-        // needed.
-        unsafe { libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE) };
-    }
-}
-
-#[cfg(not(target_os = "linux"))]
-fn advise_huge_pages(_plane: &[f32]) {}

@@ -55,9 +55,8 @@
 //! ```
 // Unsafe code is denied except where a module allows it: the cxx bridges (`colour::ocio`,
 // `io::oiio`), the F16C conversions of the half-float relight (`relight_half`: two
-// intrinsics and the one call that checks the CPU has them), the run-time AVX2 builds
-// (`lanes::widest!`: the call after the check), and the huge-page advice for image planes
-// (`image`: one `madvise`).
+// intrinsics and the one call that checks the CPU has them), and the run-time AVX2 builds
+// (`lanes::widest!`: the call after the check).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 

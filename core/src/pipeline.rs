@@ -547,4 +547,43 @@ mod tests {
             }
         }
     }
+
+    /// A channel the schedule does not tell the fixtures apart in (both lights' green the same)
+    /// keeps the β model there, `X_i = β_i S`, bit for bit, while the channels it does separate
+    /// are estimated from the windows as usual.
+    #[test]
+    fn a_channel_the_schedule_does_not_separate_keeps_the_beta_model() {
+        let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "frames": [{"image": "A.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.11, 0.23]}},
+                       {"image": "B.exr", "emit": {"key": [0.07, 0.11, 0.23], "fill": [0.77, 0.11, 0.19]}}]});
+        let schedule =
+            Schedule::compile(&ResolvedManifest::parse(&text.to_string(), "t.json".as_ref()).unwrap()).unwrap();
+        assert_eq!(schedule.separable, [true, false, true]);
+        let (width, height, mut rng) = (23, 17, Rng(31));
+        let mut frame = || Image {
+            width,
+            height,
+            channels: (0..3)
+                .map(|_| (0..width * height).map(|_| 0.3 * (1.0 + 0.2 * rng.gaussian())).collect())
+                .collect(),
+        };
+        let frames = [frame(), frame()];
+        let (mut beta, mut reflectance) = (Image::zeros(width, height, 2), Image::zeros(width, height, 3));
+        crate::solve::solve_planes(&schedule, &planes(&frames), None, &mut beta.channels, &mut reflectance.channels);
+        let options = EstimateOptions {
+            noise: Some(NoiseModel { read: 0.01, shot: 0.001 }),
+            filter_reflectance: true,
+            ..Default::default()
+        };
+        let separation = estimate(&schedule, &frames, None, &beta, &mut reflectance, &options);
+        for i in 0..2 {
+            for (p, green) in separation.lights.channels[3 * i + 1].iter().enumerate() {
+                let model = beta.channels[i][p] * reflectance.channels[1][p];
+                assert_eq!(green.to_bits(), model.to_bits(), "fixture {i}'s green at {p}");
+            }
+            let red = &separation.lights.channels[3 * i];
+            let moved = (0..width * height).filter(|&p| red[p] != beta.channels[i][p] * reflectance.channels[0][p]);
+            assert!(moved.count() > 0, "fixture {i}'s red is the β model everywhere: nothing separated");
+        }
+    }
 }

@@ -482,6 +482,7 @@ struct Coherent {
     /// The row last summed: per separable plane the deviation's window mean, then the mean's
     /// variance.
     means: Vec<f32>,
+    width: usize,
 }
 
 /// `v` shrunk towards 0 by `tau` (soft thresholding).
@@ -501,7 +502,7 @@ impl Coherent {
         let mut slot = vec![None; planes];
         separable.iter().enumerate().for_each(|(j, &plane)| slot[plane] = Some(j));
         let window = RowSums::weighted(width, height, rows, 1 + 2 * separable.len());
-        Coherent { means: vec![0.0; 2 * separable.len() * width], separable, slot, window }
+        Coherent { means: vec![0.0; 2 * separable.len() * width], separable, slot, window, width }
     }
 
     fn needs_samples(&self) -> bool {
@@ -523,7 +524,7 @@ impl Coherent {
         let pixels = v * width..(v + 1) * width;
         let (row_weights, planes) = samples.split_at_mut(width);
         row_weights.copy_from_slice(weights.rows_of(0, &(v..v + 1)));
-        for (&plane, planes) in self.separable.iter().zip(planes.chunks_exact_mut(2 * width)) {
+        for (&plane, planes) in self.separable.iter().zip(planes.chunks_exact_mut((2 * width).max(1))) {
             let (i, c) = (plane / 3, plane % 3);
             let (deviation, variance) = planes.split_at_mut(width);
             let (s, beta) = (reflectance.rows_of(c, &(v..v + 1)), &view.beta.channels[i][pixels.clone()]);
@@ -542,9 +543,10 @@ impl Coherent {
     #[inline(always)]
     fn sum_next(&mut self) {
         self.window.sum_next();
-        let width = self.means.len() / (2 * self.separable.len()).max(1);
+        let width = self.width;
         let (count, sums) = self.window.sums().split_at(width);
-        for (sums, means) in sums.chunks_exact(2 * width).zip(self.means.chunks_exact_mut(2 * width)) {
+        let planes = (2 * width).max(1);
+        for (sums, means) in sums.chunks_exact(planes).zip(self.means.chunks_exact_mut(planes)) {
             let (deviation, variance) = sums.split_at(width);
             let (mean, mean_variance) = means.split_at_mut(width);
             window_means(deviation, count, false, mean);
@@ -554,8 +556,7 @@ impl Coherent {
 
     /// Row `y`'s samples of plane `plane`'s deviation and its variance (`y` still in the window).
     fn samples(&self, plane: usize, y: usize) -> (&[f32], &[f32]) {
-        let j = self.slot[plane].expect("a separable plane");
-        let width = self.means.len() / (2 * self.separable.len());
+        let (j, width) = (self.slot[plane].expect("a separable plane"), self.width);
         self.window.samples(y)[(1 + 2 * j) * width..][..2 * width].split_at(width)
     }
 
@@ -570,8 +571,7 @@ impl Coherent {
     /// The window means of plane `plane`'s deviation and of its variance over the row last
     /// summed.
     fn means(&self, plane: usize) -> (&[f32], &[f32]) {
-        let j = self.slot[plane].expect("a separable plane");
-        let width = self.means.len() / (2 * self.separable.len());
+        let (j, width) = (self.slot[plane].expect("a separable plane"), self.width);
         self.means[2 * j * width..][..2 * width].split_at(width)
     }
 }

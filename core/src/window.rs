@@ -3,10 +3,10 @@
 //!
 //! The noise-aware estimate is streamed: each strip of output rows reads its rows of the inputs
 //! and a halo around them, and makes nothing the size of the image that is not an output. A
-//! [`Band`] is such rows of some planes.
-//! Within a strip, [`RowSums`] sums a row at a time as its samples come in, and [`RowRing`]
-//! keeps the few rows a later stage still reads, so a chain of windowed stages (the S filter's
-//! two steps) runs in cache.
+//! [`Band`] is such rows of some planes. Within a strip, [`RowSums`] sums a row at a time as
+//! its samples come in (weighted, where some pixels are left out), and [`RowRing`] keeps the few
+//! rows a later stage still reads, so a chain of windowed stages (the S filter's two steps, then
+//! the separation's deviations) runs in a few rows of cache.
 //!
 //! Sums are direct (columns, then rows), never running: a running sum keeps the rounding
 //! residue of every large value it has seen, and next to a bright edge that residue can

@@ -462,7 +462,7 @@ impl<const N: usize> Statistics<N> {
         let mean = |first: usize| -> [Lane<N>; 3] { three(|c| plane(moments, first + c) * inverse) };
         let (mean, noise, covariance) = (mean(1), mean(4), [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]);
         let valid = count.ge(Lanes::splat(2.0)).and_finite(&mean).and_finite(&noise);
-        let valid = covariance.iter().fold(valid, |valid, row| valid.and_finite(row));
+        let valid = valid.and_finite(&covariance[0]).and_finite(&covariance[1]).and_finite(&covariance[2]);
         Statistics { mean, noise, covariance, valid }
     }
 }
@@ -489,7 +489,7 @@ impl<const N: usize> Whitened<N> {
     fn of(value: [Lane<N>; 3], own_noise: [Lane<N>; 3], window: &Statistics<N>, first_step: bool) -> Self {
         let (zero, one) = (Lanes::splat(0.0), Lanes::splat(1.0));
         let sigma = three(|c| Lanes::select(own_noise[c].finite(), own_noise[c].max(zero).sqrt(), zero));
-        let largest = sigma.iter().fold(zero, |m, s| m.max(*s));
+        let largest = zero.max(sigma[0]).max(sigma[1]).max(sigma[2]);
         let valid = largest.gt(zero).and_finite(&value);
         // A channel without noise is whitened by a tiny σ (it is then known far better than
         // the others, which is what it is) and, bounded by its true σ = 0, never moves.
@@ -554,12 +554,14 @@ fn moved<const N: usize, T: Element>(
     whitening: [Lanes<N, T>; 3],
     shrunk: [Lanes<N, T>; 3],
 ) -> [Lanes<N, T>; 3] {
-    // Channel by channel through a function, not a closure: a closure the compiler leaves a
-    // call is built for the baseline CPU, outside the AVX2 build it is called from.
-    [0, 1, 2].map(
-        #[inline(always)]
-        |c| moved_channel(value[c], sigma[c], whitening[c], shrunk[c]),
-    )
+    // Channel by channel through a function, not a closure (not even `three`'s): a closure
+    // the compiler leaves a call is built for the baseline CPU, outside the AVX2 build it is
+    // called from, and `array::map`'s was left one (a sixteenth of the estimate's instructions).
+    [
+        moved_channel(value[0], sigma[0], whitening[0], shrunk[0]),
+        moved_channel(value[1], sigma[1], whitening[1], shrunk[1]),
+        moved_channel(value[2], sigma[2], whitening[2], shrunk[2]),
+    ]
 }
 
 /// [`moved`] in one channel.

@@ -135,7 +135,12 @@ impl<const N: usize, T: Element> Mask<N, T> {
     /// Whether any lane holds.
     #[inline(always)]
     pub(crate) fn any(&self) -> bool {
-        self.0.iter().fold(T::NONE, |any, m| any | *m) != T::NONE
+        // A loop, not `fold` (see [`Mask::and_finite`]).
+        let mut any = T::NONE;
+        for m in self.0 {
+            any = any | m;
+        }
+        any != T::NONE
     }
 }
 

@@ -242,7 +242,11 @@ pub(crate) fn semi_definite<const N: usize, T: Element>(k: &[[Lanes<N, T>; 3]; 3
         + k[0][2] * (k[0][1] * k[1][2] - k[1][1] * k[0][2]);
     let zero = Lanes::splat(T::of(0.0));
     let minors = [k[0][0], k[1][1], k[2][2], minor(0, 1), minor(0, 2), minor(1, 2), det];
-    minors.into_iter().fold(Mask::splat(true), |semi_definite, m| semi_definite & m.ge(zero))
+    let mut semi_definite = Mask::splat(true);
+    for m in minors {
+        semi_definite = semi_definite & m.ge(zero);
+    }
+    semi_definite
 }
 
 /// Solve `(I + K) x = e` by Cholesky (`None` if a pivot is not positive).
@@ -266,7 +270,7 @@ pub(crate) fn cholesky_lanes<const N: usize, T: Element>(
     let l11 = (a(1, 1) - l10 * l10).sqrt();
     let l21 = (a(2, 1) - l20 * l10) / l11;
     let l22 = (a(2, 2) - l20 * l20 - l21 * l21).sqrt();
-    let solved = [l00, l11, l22].into_iter().fold(Mask::splat(true), |solved, pivot| solved & pivot.gt(zero));
+    let solved = Mask::splat(true) & l00.gt(zero) & l11.gt(zero) & l22.gt(zero);
     let (i00, i11, i22) = (one / l00, one / l11, one / l22);
     let y0 = e[0] * i00;
     let y1 = (e[1] - l10 * y0) * i11;

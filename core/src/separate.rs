@@ -180,19 +180,12 @@ fn estimate_strip(
     (separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma), brightest)
 }
 
-/// The largest `|v|` of `values` (0 for none; NaNs ignored, as `f32::max` does), eight lanes
-/// at a time: a maximum is the same in any order.
+/// The largest `|v|` of `values` (0 for none; NaNs ignored, as `f32::max` does).
 #[inline(always)]
 fn largest_magnitude(values: &[f32]) -> f32 {
-    let mut lanes = [0.0f32; 8];
     let whole = values.chunks_exact(8);
-    let rest = whole.remainder().iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    for chunk in whole {
-        for l in 0..8 {
-            lanes[l] = lanes[l].max(chunk[l].abs());
-        }
-    }
-    lanes.into_iter().fold(rest, f32::max)
+    let rest = whole.remainder().iter().map(|v| v.abs());
+    largest_in_lanes(whole.map(|v| lanes_of(|l| v[l].abs())), rest)
 }
 
 /// Separate `rows` around the β model with `reflectance` and the window `weights` (which hold
@@ -303,9 +296,15 @@ impl Scratch {
     /// 1 where no light reaches.
     #[inline(always)]
     fn beta_sigma_into(&self, out: &mut [f32]) {
-        for (x, out) in out.iter_mut().enumerate() {
-            *out =
-                if self.den[x] > 0.0 { self.beta_variance.iter().fold(0.0f32, |m, v| m.max(v[x])).sqrt() } else { 1.0 };
+        // A fixture at a time, then the root where light reaches: loops that vectorise (a
+        // pixel at a time over the fixtures was a scalar loop with a scalar root).
+        out.fill(0.0);
+        for variance in &self.beta_variance {
+            out.iter_mut().zip(variance).for_each(|(largest, v)| *largest = largest.max(*v));
+        }
+        for (out, den) in out.iter_mut().zip(&self.den) {
+            let sigma = out.sqrt();
+            *out = if *den > 0.0 { sigma } else { 1.0 };
         }
     }
 }
@@ -450,19 +449,37 @@ fn keep_summing_to_s(
     largest
 }
 
-/// The largest `|a − b|` (0 for none; NaNs ignored, as `f32::max` does), eight lanes at a
-/// time: a maximum is the same in any order.
+/// The largest `|a − b|` (0 for none; NaNs ignored, as `f32::max` does).
 #[inline(always)]
 fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
-    let mut lanes = [0.0f32; 8];
     let (whole_a, whole_b) = (a.chunks_exact(8), b.chunks_exact(8));
-    let rest = whole_a.remainder().iter().zip(whole_b.remainder());
-    for (a, b) in whole_a.zip(whole_b) {
+    let rest = whole_a.remainder().iter().zip(whole_b.remainder()).map(|(a, b)| (a - b).abs());
+    largest_in_lanes(whole_a.zip(whole_b).map(|(a, b)| lanes_of(|l| (a[l] - b[l]).abs())), rest)
+}
+
+/// `[f(0), …, f(7)]`, by a loop: `array::from_fn`'s machinery was left a call, a value at a
+/// time.
+#[inline(always)]
+fn lanes_of(f: impl Fn(usize) -> f32) -> [f32; 8] {
+    let mut lanes = [0.0; 8];
+    for (l, lane) in lanes.iter_mut().enumerate() {
+        *lane = f(l);
+    }
+    lanes
+}
+
+/// The largest of some values (0 for none; NaNs ignored, as `f32::max` does): `whole` eight
+/// at a time, one lane each, so the loop vectorises, then the `rest`. A maximum is the same in
+/// any order.
+#[inline(always)]
+fn largest_in_lanes(whole: impl Iterator<Item = [f32; 8]>, rest: impl Iterator<Item = f32>) -> f32 {
+    let mut lanes = [0.0f32; 8];
+    for values in whole {
         for l in 0..8 {
-            lanes[l] = lanes[l].max((a[l] - b[l]).abs());
+            lanes[l] = lanes[l].max(values[l]);
         }
     }
-    rest.fold(lanes.into_iter().fold(0.0, f32::max), |m, (a, b)| m.max((a - b).abs()))
+    rest.fold(lanes.into_iter().fold(0.0, f32::max), f32::max)
 }
 
 /// Per fixture `i` and separable channel `c` (plane `3i + c`): the deviation `d` from the β
@@ -598,7 +615,7 @@ mod tests {
     /// Eight lanes at a time give the maximum a pixel at a time does, NaNs ignored, at every
     /// length around the lanes' width.
     #[test]
-    fn the_largest_difference_is_the_running_maximums() {
+    fn the_largest_difference_and_magnitude_are_the_running_maximums() {
         let mut rng = crate::rng::Rng(17);
         for len in 0..40 {
             let mut a: Vec<f32> = (0..len).map(|_| rng.gaussian()).collect();
@@ -608,6 +625,8 @@ mod tests {
             }
             let running = a.iter().zip(&b).fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
             assert_eq!(largest_difference(&a, &b).to_bits(), running.to_bits(), "length {len}");
+            let running = a.iter().fold(0.0f32, |m, a| m.max(a.abs()));
+            assert_eq!(largest_magnitude(&a).to_bits(), running.to_bits(), "length {len}");
         }
     }
 

@@ -242,7 +242,8 @@ impl RowSums {
             Some((row, every)) if row == v => every,
             _ => {
                 let size = self.planes * self.width;
-                let every = self.ring[slot * size..][..self.width].iter().all(|w| *w == 1.0);
+                // Every weight looked at, no early exit: a loop that vectorises.
+                let every = self.ring[slot * size..][..self.width].iter().fold(true, |every, w| every & (*w == 1.0));
                 self.every[slot] = Some((v, every));
                 every
             }

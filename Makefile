@@ -55,11 +55,13 @@ bench: setup venv ofx
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check $(BENCH_PACKAGES)
 	$(CARGO) run --release --quiet -- bench --scipy $(VENV)/bin/python --ofx $(OFX_OUT)
 
+# Every step in the release profile: the dependencies checked once for all three (a dev-profile
+# `cargo doc` checked them all again, five of CI's thirty minutes).
 lint:
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
 	$(CARGO) clippy --release -p symlight-core --all-targets -- -D warnings
-	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --workspace
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --release --no-deps --workspace
 
 setup:
 	@command -v $(CARGO) >/dev/null || { echo "error: cargo not found: install Rust 1.91 or newer (https://rustup.rs), then rerun make" >&2; exit 1; }

@@ -175,15 +175,15 @@ pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel, rows: Range<
     let (schedule, width, height) = (view.schedule, view.reflectance.width, view.reflectance.height);
     let (n, k) = (schedule.fixtures, schedule.frames);
     let span = rows.start * width..rows.end * width;
-    let planes = (0..3)
-        .map(|c| {
-            let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
-            let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
-            let mut plane = vec![0.0; span.len()];
-            view.variance_through_span(span.clone(), c, &weights, ambient_weight, noise, &mut plane);
-            plane
-        })
-        .collect();
+    // A loop, not a closure mapped: the closure was left a call, built for the baseline CPU.
+    let mut planes = Vec::with_capacity(3);
+    for c in 0..3 {
+        let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
+        let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
+        let mut plane = vec![0.0; span.len()];
+        view.variance_through_span(span.clone(), c, &weights, ambient_weight, noise, &mut plane);
+        planes.push(plane);
+    }
     Band { width, height, rows, planes }
 }
 

@@ -15,6 +15,7 @@ use crate::manifest::ResolvedManifest;
 use crate::relight::{relight_planes, Coefficients, Look};
 use crate::relight_half::relight_half_planes;
 use crate::schedule::Schedule;
+use crate::separate::Separation;
 use crate::solve::solve_planes;
 use crate::Image;
 
@@ -57,7 +58,8 @@ pub struct Report {
     /// Solve of three fixtures under a three-frame cyclic schedule (9 planes in, 6 out).
     pub solve3: Timing,
     /// The noise-aware estimate of the swap with a given noise model: the `S` filter (two
-    /// window passes) and the separation (one window pass), 11 planes in, 10 out. Compute-bound
+    /// window passes) and the separation (one window pass), 11 planes in, 10 out, written into
+    /// the same planes each run as the other kernels' outputs are. Compute-bound
     /// (per pixel two 3 × 3 inverses and three windows of sums), so its ratio says how far
     /// from streaming speed the windows are.
     pub estimate: Timing,
@@ -237,12 +239,13 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
         filter_reflectance: true,
         ..Default::default()
     };
-    let mut filtered = reflectance.clone();
+    // Into the same planes each run, as the solve and the relight are timed.
+    let (mut separation, mut filtered) = (Separation::empty(options.noise.unwrap_or_default()), Image::zeros(0, 0, 0));
     let estimate_seconds = time(runs.min(5), || {
-        filtered.channels.clone_from(&reflectance.channels);
-        crate::pipeline::estimate(&schedule, &images, None, &beta, &mut filtered, &options);
+        let outputs = (&mut separation, &mut filtered);
+        crate::pipeline::estimate_into(&schedule, &images, None, &beta, &reflectance, &options, outputs.0, outputs.1);
     });
-    drop((images, filtered));
+    drop((images, separation, filtered));
     let estimate_bytes = (11 + 10) * plane_bytes;
     step("noise-aware estimate floor");
     let estimate_floor = floor(estimate_bytes / 2, runs);

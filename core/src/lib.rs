@@ -116,7 +116,7 @@ pub use image::Image;
 pub use manifest::{Capture, Manifest, ResolvedManifest};
 pub use noise::NoiseModel;
 pub use noise_estimate::estimate_noise;
-pub use pipeline::{estimate, solve_capture, EstimateOptions, SolveOptions};
+pub use pipeline::{estimate, estimate_into, solve_capture, EstimateOptions, SolveOptions};
 pub use relight::{
     fixture_index, relight, relight_into, relight_pixel, relight_planes, relight_span, working_space, Coefficients,
     Look,

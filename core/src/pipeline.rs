@@ -478,6 +478,31 @@ pub fn estimate(
     reflectance: &mut Image,
     options: &EstimateOptions,
 ) -> Separation {
+    let (mut separation, mut filtered) = (Separation::empty(NoiseModel::default()), Image::zeros(0, 0, 0));
+    estimate_into(schedule, frames, ambient, beta, reflectance, options, &mut separation, &mut filtered);
+    if options.filter_reflectance {
+        *reflectance = filtered;
+    }
+    separation
+}
+
+/// [`estimate`] into the planes of an earlier estimate (`out`'s, and with
+/// `filter_reflectance` the filtered `S` into `filtered`, `reflectance` left as it is), made
+/// where they are not that size yet. As the solve and the relight write into their caller's
+/// planes, so that estimates one after another (the bench's, a loop over a camera's sets) do
+/// not each pay for fresh pages: at 4K the outputs are 330 MB the kernel faults in and zeroes
+/// on first touch, 7% of an estimate's CPU.
+#[allow(clippy::too_many_arguments)] // `estimate`'s inputs, and the two outputs it returns
+pub fn estimate_into(
+    schedule: &Schedule,
+    frames: &[Image],
+    ambient: Option<&Image>,
+    beta: &Image,
+    reflectance: &Image,
+    options: &EstimateOptions,
+    out: &mut Separation,
+    filtered: &mut Image,
+) {
     let scale: Vec<f32> = (0..frames.len()).map(|k| options.frame_variance.get(k).copied().unwrap_or(1.0)).collect();
     let resampling: Vec<Option<&Image>> =
         (0..frames.len()).map(|k| options.resampling.get(k).and_then(Option::as_ref)).collect();
@@ -498,13 +523,9 @@ pub fn estimate(
         Some(clipped) => clipped.iter().zip(&too_dark).map(|(c, d)| *c || *d).collect(),
         None => too_dark,
     };
-    let (mut separation, filtered) =
-        separate::estimate_by_strips(&view, noise, options.filter_reflectance, Some(&unusable));
-    if let Some(filtered) = filtered {
-        *reflectance = filtered;
-    }
-    separation.unusable = unusable;
-    separation
+    let filtered = options.filter_reflectance.then_some(filtered);
+    separate::estimate_by_strips(&view, noise, filtered, Some(&unusable), out);
+    out.unusable = unusable;
 }
 
 #[cfg(test)]

@@ -69,38 +69,64 @@ pub fn separate(
 ) -> Separation {
     with_captured_view(schedule, frames, ambient, beta, reflectance, |view| {
         let noise = noise.unwrap_or_else(|| measure(view, None));
-        estimate_by_strips(view, noise, false, None).0
+        let mut separation = Separation::empty(noise);
+        estimate_by_strips(view, noise, None, None, &mut separation);
+        separation
     })
 }
 
-/// The noise-aware estimate of `view`'s capture, strip by strip: per strip of rows, with
-/// `filter`, the variance of `S` and `S` filtered by it (`crate::denoise`), then each fixture's
-/// light separated around the (filtered) β model, the `unusable` pixels left out of the
-/// windows. Returns the separation and, with `filter`, the filtered `S`. Nothing the size of
-/// the image is made but these outputs: each strip reads its rows and a halo around them.
+impl Separation {
+    /// No planes yet, for [`crate::estimate_into`] to size and fill.
+    pub fn empty(noise: NoiseModel) -> Self {
+        let none = || Image { width: 0, height: 0, channels: Vec::new() };
+        Separation { lights: none(), beta_sigma: none(), noise, deviation: 0.0, unusable: Vec::new() }
+    }
+}
+
+/// `image` made `width × height` with `planes` planes, its own kept where they already are
+/// (their values stale, for a caller that writes every sample).
+pub(crate) fn fit(image: &mut Image, width: usize, height: usize, planes: usize) {
+    let fits = (image.width, image.height, image.channels.len()) == (width, height, planes);
+    if !fits {
+        *image = Image::zeros(width, height, planes);
+    }
+}
+
+/// The noise-aware estimate of `view`'s capture, strip by strip, into `out` (its lights, β's
+/// deviation, the noise and the largest deviation; its planes sized here where they are not
+/// already): per strip of rows, with `filtered`, the variance of `S` and `S` filtered by it
+/// (`crate::denoise`) into `filtered`, then each fixture's light separated around the
+/// (filtered) β model, the `unusable` pixels left out of the windows. Nothing the size of the
+/// image is made but the outputs, and those only where `out` and `filtered` do not hold them
+/// yet: each strip reads its rows and a halo around them.
 pub(crate) fn estimate_by_strips(
     view: &View,
     noise: NoiseModel,
-    filter: bool,
+    filtered: Option<&mut Image>,
     unusable: Option<&[bool]>,
-) -> (Separation, Option<Image>) {
-    estimate_in_strips(view, noise, filter, unusable, strip_rows(view.reflectance.width))
+    out: &mut Separation,
+) {
+    estimate_in_strips(view, noise, filtered, unusable, strip_rows(view.reflectance.width), out)
 }
 
 /// [`estimate_by_strips`] in strips of `strip` rows (the same for any height).
 fn estimate_in_strips(
     view: &View,
     noise: NoiseModel,
-    filter: bool,
+    mut filtered: Option<&mut Image>,
     unusable: Option<&[bool]>,
     strip: usize,
-) -> (Separation, Option<Image>) {
+    out: &mut Separation,
+) {
     let (width, height, n) = (view.reflectance.width, view.reflectance.height, view.schedule.fixtures);
-    let mut lights = Image::zeros(width, height, 3 * n);
-    let mut beta_sigma = Image::zeros(width, height, 1);
-    let mut filtered = filter.then(|| Image::zeros(width, height, 3));
-    let outputs = lights.channels.iter_mut().chain(&mut beta_sigma.channels);
-    let outputs = outputs.chain(filtered.iter_mut().flat_map(|f| f.channels.iter_mut()));
+    fit(&mut out.lights, width, height, 3 * n);
+    fit(&mut out.beta_sigma, width, height, 1);
+    if let Some(filtered) = filtered.as_deref_mut() {
+        fit(filtered, width, height, 3);
+    }
+    let filter = filtered.is_some();
+    let outputs = out.lights.channels.iter_mut().chain(&mut out.beta_sigma.channels);
+    let outputs = outputs.chain(filtered.into_iter().flat_map(|f| f.channels.iter_mut()));
     let (deviation, brightest) = chunk_planes_mut(outputs, strip * width.max(1))
         .into_par_iter()
         .enumerate()
@@ -109,14 +135,9 @@ fn estimate_in_strips(
             estimate_strip_widest(view, &noise, filter, unusable, rows, &mut out)
         })
         .reduce(|| (0.0, 0.0), |(a, b), (c, d)| (a.max(c), b.max(d)));
-    let separation = Separation {
-        lights,
-        beta_sigma,
-        noise,
-        deviation: if brightest > 0.0 { deviation / brightest } else { 0.0 },
-        unusable: Vec::new(),
-    };
-    (separation, filtered)
+    out.noise = noise;
+    out.deviation = if brightest > 0.0 { deviation / brightest } else { 0.0 };
+    out.unusable.clear();
 }
 
 /// Pixels per work item, about: each strip reads a halo of rows around its own (the S filter's
@@ -180,12 +201,16 @@ fn estimate_strip(
     (separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma), brightest)
 }
 
-/// The largest `|v|` of `values` (0 for none; NaNs ignored, as `f32::max` does).
+/// The largest `|v|` of `values` (0 for none; NaNs ignored, as `f32::max` does): the largest
+/// `|v − 0|`, a block at a time (`v − 0` is `v`, to the bit).
 #[inline(always)]
 fn largest_magnitude(values: &[f32]) -> f32 {
-    let whole = values.chunks_exact(8);
-    let rest = whole.remainder().iter().map(|v| v.abs());
-    largest_in_lanes(whole.map(|v| lanes_of(|l| v[l].abs())), rest)
+    const ZEROS: [f32; 256] = [0.0; 256];
+    let mut largest = 0.0f32;
+    for block in values.chunks(ZEROS.len()) {
+        largest = largest.max(largest_difference(block, &ZEROS[..block.len()]));
+    }
+    largest
 }
 
 /// Separate `rows` around the β model with `reflectance` and the window `weights` (which hold
@@ -449,37 +474,19 @@ fn keep_summing_to_s(
     largest
 }
 
-/// The largest `|a − b|` (0 for none; NaNs ignored, as `f32::max` does).
+/// The largest `|a − b|` (0 for none; NaNs ignored, as `f32::max` does), eight lanes at a
+/// time: a maximum is the same in any order.
 #[inline(always)]
 fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
-    let (whole_a, whole_b) = (a.chunks_exact(8), b.chunks_exact(8));
-    let rest = whole_a.remainder().iter().zip(whole_b.remainder()).map(|(a, b)| (a - b).abs());
-    largest_in_lanes(whole_a.zip(whole_b).map(|(a, b)| lanes_of(|l| (a[l] - b[l]).abs())), rest)
-}
-
-/// `[f(0), …, f(7)]`, by a loop: `array::from_fn`'s machinery was left a call, a value at a
-/// time.
-#[inline(always)]
-fn lanes_of(f: impl Fn(usize) -> f32) -> [f32; 8] {
-    let mut lanes = [0.0; 8];
-    for (l, lane) in lanes.iter_mut().enumerate() {
-        *lane = f(l);
-    }
-    lanes
-}
-
-/// The largest of some values (0 for none; NaNs ignored, as `f32::max` does): `whole` eight
-/// at a time, one lane each, so the loop vectorises, then the `rest`. A maximum is the same in
-/// any order.
-#[inline(always)]
-fn largest_in_lanes(whole: impl Iterator<Item = [f32; 8]>, rest: impl Iterator<Item = f32>) -> f32 {
     let mut lanes = [0.0f32; 8];
-    for values in whole {
+    let (whole_a, whole_b) = (a.chunks_exact(8), b.chunks_exact(8));
+    let rest = whole_a.remainder().iter().zip(whole_b.remainder());
+    for (a, b) in whole_a.zip(whole_b) {
         for l in 0..8 {
-            lanes[l] = lanes[l].max(values[l]);
+            lanes[l] = lanes[l].max((a[l] - b[l]).abs());
         }
     }
-    rest.fold(lanes.into_iter().fold(0.0, f32::max), f32::max)
+    rest.fold(lanes.into_iter().fold(0.0, f32::max), |m, (a, b)| m.max((a - b).abs()))
 }
 
 /// Per fixture `i` and separable channel `c` (plane `3i + c`): the deviation `d` from the β
@@ -696,17 +703,25 @@ mod tests {
         let noise = NoiseModel { read: 0.004, shot: 0.002 };
         with_captured_view(&schedule, &frames, None, &beta, &reflectance, |view| {
             for filter in [true, false] {
-                let whole = estimate_in_strips(view, noise, filter, Some(&unusable), height);
+                // Into fresh planes, and again into the planes of an earlier estimate (stale
+                // values that every sample must overwrite).
+                let (mut reused, mut reused_filtered) = (Separation::empty(noise), reflectance.clone());
+                let mut estimate = |strip: usize, fresh: bool| {
+                    let (mut out, mut filtered) = (Separation::empty(noise), Image::zeros(0, 0, 0));
+                    let (out, filtered) = match fresh {
+                        true => (&mut out, &mut filtered),
+                        false => (&mut reused, &mut reused_filtered),
+                    };
+                    estimate_in_strips(view, noise, filter.then_some(&mut *filtered), Some(&unusable), strip, out);
+                    (out.clone(), filter.then(|| filtered.clone()))
+                };
+                let whole = estimate(height, true);
                 assert!(
                     whole.0.deviation > 0.0 && whole.1.as_ref().is_none_or(|f| f != &reflectance),
                     "nothing to compare"
                 );
-                for strip in [64, 3] {
-                    assert_eq!(
-                        estimate_in_strips(view, noise, filter, Some(&unusable), strip),
-                        whole,
-                        "strips of {strip}"
-                    );
+                for (strip, fresh) in [(64, true), (3, true), (3, false), (64, false)] {
+                    assert_eq!(estimate(strip, fresh), whole, "strips of {strip}, fresh planes: {fresh}");
                 }
             }
         });

@@ -259,16 +259,18 @@ fn moment_samples(noisy: &Band<&[f32]>, variance: &Band<&[f32]>, weights: &[f32]
 /// A row's centred products (`h hᵀ`, `h` each usable sample of the signal `values` less
 /// its window's mean, the window `sums` over its usable `count`: planes xx, yy, zz, xy, xz,
 /// yz; 0 for an unusable sample, one of `weights` 0, or an empty window). Both sides of the
-/// choice computed and one kept, so the loop vectorises (four f64 to a register).
+/// choice computed and one kept, so the loop vectorises (eight f32 to a register: `h` carries
+/// the rounding of the window's f32 sum, a few ulps of the mean, far below any noise the filter
+/// is told of, and the products are summed in f32 anyway).
 #[inline(always)]
 fn centred_products(values: [&[f32]; 3], count: &[f32], sums: [&[f32]; 3], weights: &[f32], products: &mut [f32]) {
     let width = count.len();
     let (weights, values, sums) = (&weights[..width], values.map(|v| &v[..width]), sums.map(|s| &s[..width]));
     for x in 0..width {
         let kept = weights[x] != 0.0 && count[x] != 0.0;
-        let inverse = 1.0 / f64::from(count[x]);
-        let h: [f64; 3] = std::array::from_fn(|c| {
-            let h = f64::from(values[c][x]) - f64::from(sums[c][x]) * inverse;
+        let inverse = 1.0 / count[x];
+        let h: [f32; 3] = std::array::from_fn(|c| {
+            let h = values[c][x] - sums[c][x] * inverse;
             if kept {
                 h
             } else {
@@ -277,7 +279,7 @@ fn centred_products(values: [&[f32]; 3], count: &[f32], sums: [&[f32]; 3], weigh
         });
         let entries = [h[0] * h[0], h[1] * h[1], h[2] * h[2], h[0] * h[1], h[0] * h[2], h[1] * h[2]];
         for (k, v) in entries.into_iter().enumerate() {
-            products[k * width + x] = v as f32;
+            products[k * width + x] = v;
         }
     }
 }

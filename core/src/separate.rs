@@ -504,8 +504,9 @@ struct Coherent {
     /// its variance.
     window: RowSums,
     /// The row last summed: per separable plane the deviation's window mean, then the mean's
-    /// variance.
+    /// variance; and per pixel its window count's inverse (0 for none).
     means: Vec<f32>,
+    inverse: Vec<f32>,
     width: usize,
 }
 
@@ -526,7 +527,8 @@ impl Coherent {
         let mut slot = vec![None; planes];
         separable.iter().enumerate().for_each(|(j, &plane)| slot[plane] = Some(j));
         let window = RowSums::weighted(width, height, rows, 1 + 2 * separable.len());
-        Coherent { means: vec![0.0; 2 * separable.len() * width], separable, slot, window, width }
+        let (means, inverse) = (vec![0.0; 2 * separable.len() * width], vec![0.0; width]);
+        Coherent { means, inverse, separable, slot, window, width }
     }
 
     fn needs_samples(&self) -> bool {
@@ -569,12 +571,17 @@ impl Coherent {
         self.window.sum_next();
         let width = self.width;
         let (count, sums) = self.window.sums().split_at(width);
+        // One division a pixel for all its planes' means (the separation's rows were bound by
+        // their divisions, three for each plane).
+        for (inverse, count) in self.inverse.iter_mut().zip(count) {
+            *inverse = if *count > 0.0 { 1.0 / count } else { 0.0 };
+        }
         let planes = (2 * width).max(1);
         for (sums, means) in sums.chunks_exact(planes).zip(self.means.chunks_exact_mut(planes)) {
             let (deviation, variance) = sums.split_at(width);
             let (mean, mean_variance) = means.split_at_mut(width);
-            window_means(deviation, count, false, mean);
-            window_means(variance, count, true, mean_variance);
+            window_means(deviation, &self.inverse, false, mean);
+            window_means(variance, &self.inverse, true, mean_variance);
         }
     }
 
@@ -600,16 +607,15 @@ impl Coherent {
     }
 }
 
-/// A row's window means (`sums` over their `count`; 0 where a window counts nothing) into
-/// `out`; `per_count`, each divided once more by its count (at least 1): a mean variance made
+/// A row's window means (`sums` times their count's `inverse`, 0 where a window counts
+/// nothing) into `out`; `per_count`, each times the inverse once more: a mean variance made
 /// the variance of the mean.
 #[inline(always)]
-fn window_means(sums: &[f32], count: &[f32], per_count: bool, out: &mut [f32]) {
-    let mean = |sum: &f32, count: &f32| if *count > 0.0 { sum / count } else { 0.0 };
-    let pixels = out.iter_mut().zip(sums.iter().zip(count));
+fn window_means(sums: &[f32], inverse: &[f32], per_count: bool, out: &mut [f32]) {
+    let pixels = out.iter_mut().zip(sums.iter().zip(inverse));
     match per_count {
-        false => pixels.for_each(|(o, (s, c))| *o = mean(s, c)),
-        true => pixels.for_each(|(o, (s, c))| *o = mean(s, c) / c.max(1.0)),
+        false => pixels.for_each(|(o, (s, i))| *o = s * i),
+        true => pixels.for_each(|(o, (s, i))| *o = s * i * i),
     }
 }
 

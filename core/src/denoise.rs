@@ -387,24 +387,62 @@ widest! {
 /// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time.
 #[inline(always)]
 fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mut [f32]) {
-    let whole = row.width - row.width % PIXELS;
-    for x in (0..whole).step_by(PIXELS) {
-        correct_at::<PIXELS>(row, first_step, x, gathered, out);
+    let (width, row) = (row.width, Cut::of(row));
+    let (red, rest) = out[..3 * width].split_at_mut(width);
+    let (green, blue) = rest.split_at_mut(width);
+    let mut out = [red, green, blue];
+    let mut x = 0;
+    while x + PIXELS <= width {
+        correct_at::<PIXELS>(&row, first_step, x, gathered, &mut out);
+        x += PIXELS;
     }
-    for x in whole..row.width {
-        correct_at::<1>(row, first_step, x, gathered, out);
+    while x < width {
+        correct_at::<1>(&row, first_step, x, gathered, &mut out);
+        x += 1;
     }
 }
 
-/// Pixels `x..x + N` of `row` corrected into `out`, or gathered (their samples kept in `out`
-/// until [`Gathered::shrink_into`]).
+/// A [`Row`]'s planes, each one cut to the row's width: loads of a lane group at `x` (with
+/// `x + N` at most the width, the loop's own test) then need no bounds checks, which were a
+/// tenth of the estimate's instructions.
+struct Cut<'a> {
+    values: [&'a [f32]; 3],
+    noise: [&'a [f32]; 3],
+    weights: &'a [f32],
+    moments: [&'a [f32]; MOMENTS],
+    products: [&'a [f32]; PRODUCTS],
+}
+
+impl<'a> Cut<'a> {
+    #[inline(always)]
+    fn of(row: &Row<'a>) -> Self {
+        let width = row.width;
+        let plane = |planes: &'a [f32], k: usize| &planes[k * width..][..width];
+        Cut {
+            values: three(|c| &row.values[c][..width]),
+            noise: three(|c| &row.noise[c][..width]),
+            weights: &row.weights[..width],
+            moments: [0, 1, 2, 3, 4, 5, 6].map(|k| plane(row.moments, k)),
+            products: [0, 1, 2, 3, 4, 5].map(|k| plane(row.products, k)),
+        }
+    }
+}
+
+/// Pixels `x..x + N` of `row` corrected into `out` (its three planes), or gathered (their
+/// samples kept in `out` until [`Gathered::shrink_into`]).
 #[inline(always)]
-fn correct_at<const N: usize>(row: &Row, first_step: bool, x: usize, gathered: &mut Gathered, out: &mut [f32]) {
-    let samples = |planes: &[&[f32]; 3]| -> [Lane<N>; 3] { three(|c| Lanes::load(&planes[c][x..], |v| v)) };
+fn correct_at<const N: usize>(
+    row: &Cut,
+    first_step: bool,
+    x: usize,
+    gathered: &mut Gathered,
+    out: &mut [&mut [f32]; 3],
+) {
+    let samples = |planes: &[&[f32]; 3]| -> [Lane<N>; 3] { three(|c| Lanes::load(&planes[c][x..x + N], |v| v)) };
     let value = samples(&row.values);
-    let window = Statistics::<N>::at(row.moments, row.products, row.width, x);
+    let window = Statistics::<N>::at(&row.moments, &row.products, x);
     let whitened = Whitened::of(value, samples(&row.noise), &window, first_step);
-    let usable = Lane::<N>::load(&row.weights[x..], |w| w).gt(Lanes::splat(0.0));
+    let usable = Lane::<N>::load(&row.weights[x..x + N], |w| w).gt(Lanes::splat(0.0));
     let open = window.valid & whitened.valid & usable;
     // The first step takes Cholesky's solve where `K` passes Sylvester's test; the second
     // (a covariance: semi-definite but for rounding) where the solve is finite.
@@ -421,7 +459,7 @@ fn correct_at<const N: usize>(row: &Row, first_step: bool, x: usize, gathered: &
     let done = tried & solved & finite;
     let corrected = whitened.corrected(value, shrunk);
     for c in 0..3 {
-        out[c * row.width + x..][..N].copy_from_slice(&Lanes::select(done, corrected[c], value[c]).0);
+        out[c][x..x + N].copy_from_slice(&Lanes::select(done, corrected[c], value[c]).0);
     }
     let left = open & !done;
     if left.any() {
@@ -451,11 +489,11 @@ struct Statistics<const N: usize> {
 
 impl<const N: usize> Statistics<N> {
     /// The statistics of the windows at `x..x + N` of a row (`moments` and `products` its
-    /// planes, each `width` long). Made as the pixels are filtered, not kept: kept for a whole
-    /// strip they were the filter's largest buffer (128 bytes a pixel).
+    /// planes). Made as the pixels are filtered, not kept: kept for a whole strip they were the
+    /// filter's largest buffer (128 bytes a pixel).
     #[inline(always)]
-    fn at(moments: &[f32], products: &[f32], width: usize, x: usize) -> Self {
-        let plane = |planes: &[f32], k: usize| Lane::<N>::load(&planes[k * width + x..], |v| v);
+    fn at(moments: &[&[f32]; MOMENTS], products: &[&[f32]; PRODUCTS], x: usize) -> Self {
+        let plane = |planes: &[&[f32]], k: usize| Lane::<N>::load(&planes[k][x..x + N], |v| v);
         let count = plane(moments, 0);
         // Twelve means of one count: one division (the filter is bound by its divisions).
         let inverse = Lanes::splat(1.0) / count;

@@ -419,21 +419,23 @@ fn separate_line<P: Plane<Value = f32>>(
 }
 
 /// A fixture's `variance` in a channel through its `reach` added to β's `accumulated` variance,
-/// where light reaches (`den > 0`). Both sides computed, one kept: a select, which vectorises
-/// where a branch did not.
+/// where light reaches (`den > 0`), and 0 added elsewhere (the same: the sums are never −0).
+/// Every value stored: a select between old and new compiled to a masked store, microcoded on
+/// AMD's cores and the separation's slowest instruction.
 #[inline(always)]
 fn add_beta_variance(den: &[f32], reach: &[f32], variance: &[f32], accumulated: &mut [f32]) {
     for (v, ((den, reach), variance)) in accumulated.iter_mut().zip(den.iter().zip(reach).zip(variance)) {
-        let added = *v + reach * variance;
-        *v = if *den > 0.0 { added } else { *v };
+        *v += if *den > 0.0 { reach * variance } else { 0.0 };
     }
 }
 
 /// Keep `Σ_i X_i = S` in channel `c`: the kept deviations (`kept[i]`, summing to `sum`) made
 /// to sum to zero over the `n` fixtures, each light kept ≥ 0 (rescaled to `S` where that moved
 /// it). Returns the largest deviation kept. A fixture at a time over the row (`sum` and `total`
-/// are scratch: the mean deviation, then the scale; the lights' sum, then where to rescale),
-/// each pixel's arithmetic in the order of a pixel at a time, each loop one that vectorises.
+/// are scratch: the mean deviation, then the scale; the lights' sum), each pixel's arithmetic in
+/// the order of a pixel at a time, each loop one that vectorises and stores every value (a
+/// select between a stored value and a new one compiled to a masked store, microcoded on AMD's
+/// cores).
 #[inline(always)]
 fn keep_summing_to_s(
     kept: &[Vec<f32>],
@@ -459,17 +461,14 @@ fn keep_summing_to_s(
         }
     }
     // Where the non-negative lights no longer sum to `S`, rescaled to it: the scale in place of
-    // the mean, and in place of the total whether to apply it.
-    let (scale, rescaled) = (mean, total);
-    for ((scale, rescaled), s) in scale.iter_mut().zip(rescaled.iter_mut()).zip(s) {
-        let apply = *rescaled > 0.0 && *s > 0.0;
-        *scale = s / *rescaled;
-        *rescaled = if apply { 1.0 } else { 0.0 };
+    // the mean, 1 where not rescaled (times 1 is the same bits).
+    let scale = mean;
+    for (scale, (total, s)) in scale.iter_mut().zip(total.iter().zip(s)) {
+        let (apply, rescale) = ((*total > 0.0) & (*s > 0.0), s / total);
+        *scale = if apply { rescale } else { 1.0 };
     }
     for i in 0..kept.len() {
-        for (light, (scale, rescaled)) in out[3 * i + c].iter_mut().zip(scale.iter().zip(rescaled.iter())) {
-            *light = if *rescaled != 0.0 { *light * scale } else { *light };
-        }
+        out[3 * i + c].iter_mut().zip(scale.iter()).for_each(|(light, scale)| *light *= scale);
     }
     largest
 }

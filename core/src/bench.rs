@@ -240,10 +240,10 @@ pub fn run(width: usize, height: usize, runs: usize, mut step: impl FnMut(&str))
         ..Default::default()
     };
     // Into the same planes each run, as the solve and the relight are timed.
-    let (mut separation, mut filtered) = (Separation::empty(options.noise.unwrap_or_default()), Image::zeros(0, 0, 0));
+    let (mut separation, mut filtered) = (Separation::empty(), Image::zeros(0, 0, 0));
     let estimate_seconds = time(runs.min(5), || {
-        let outputs = (&mut separation, &mut filtered);
-        crate::pipeline::estimate_into(&schedule, &images, None, &beta, &reflectance, &options, outputs.0, outputs.1);
+        let out = &mut separation;
+        crate::pipeline::estimate_into(&schedule, &images, None, &beta, &reflectance, &options, out, &mut filtered);
     });
     drop((images, separation, filtered));
     let estimate_bytes = (11 + 10) * plane_bytes;

@@ -478,7 +478,7 @@ pub fn estimate(
     reflectance: &mut Image,
     options: &EstimateOptions,
 ) -> Separation {
-    let (mut separation, mut filtered) = (Separation::empty(NoiseModel::default()), Image::zeros(0, 0, 0));
+    let (mut separation, mut filtered) = (Separation::empty(), Image::zeros(0, 0, 0));
     estimate_into(schedule, frames, ambient, beta, reflectance, options, &mut separation, &mut filtered);
     if options.filter_reflectance {
         *reflectance = filtered;

@@ -69,23 +69,29 @@ pub fn separate(
 ) -> Separation {
     with_captured_view(schedule, frames, ambient, beta, reflectance, |view| {
         let noise = noise.unwrap_or_else(|| measure(view, None));
-        let mut separation = Separation::empty(noise);
+        let mut separation = Separation::empty();
         estimate_by_strips(view, noise, None, None, &mut separation);
         separation
     })
 }
 
 impl Separation {
-    /// No planes yet, for [`crate::estimate_into`] to size and fill.
-    pub fn empty(noise: NoiseModel) -> Self {
-        let none = || Image { width: 0, height: 0, channels: Vec::new() };
-        Separation { lights: none(), beta_sigma: none(), noise, deviation: 0.0, unusable: Vec::new() }
+    /// No planes yet, for [`crate::estimate_into`] to size and fill (it sets every field).
+    pub fn empty() -> Self {
+        let none = || Image::zeros(0, 0, 0);
+        Separation {
+            lights: none(),
+            beta_sigma: none(),
+            noise: NoiseModel::default(),
+            deviation: 0.0,
+            unusable: Vec::new(),
+        }
     }
 }
 
 /// `image` made `width × height` with `planes` planes, its own kept where they already are
 /// (their values stale, for a caller that writes every sample).
-pub(crate) fn fit(image: &mut Image, width: usize, height: usize, planes: usize) {
+fn fit(image: &mut Image, width: usize, height: usize, planes: usize) {
     let fits = (image.width, image.height, image.channels.len()) == (width, height, planes);
     if !fits {
         *image = Image::zeros(width, height, planes);
@@ -710,9 +716,9 @@ mod tests {
             for filter in [true, false] {
                 // Into fresh planes, and again into the planes of an earlier estimate (stale
                 // values that every sample must overwrite).
-                let (mut reused, mut reused_filtered) = (Separation::empty(noise), reflectance.clone());
+                let (mut reused, mut reused_filtered) = (Separation::empty(), reflectance.clone());
                 let mut estimate = |strip: usize, fresh: bool| {
-                    let (mut out, mut filtered) = (Separation::empty(noise), Image::zeros(0, 0, 0));
+                    let (mut out, mut filtered) = (Separation::empty(), Image::zeros(0, 0, 0));
                     let (out, filtered) = match fresh {
                         true => (&mut out, &mut filtered),
                         false => (&mut reused, &mut reused_filtered),

@@ -337,9 +337,41 @@ struct Row<'a> {
     values: [&'a [f32]; 3],
     noise: [&'a [f32]; 3],
     weights: &'a [f32],
-    moments: &'a [f32],
-    products: &'a [f32],
+    moments: [&'a [f32]; MOMENTS],
+    products: [&'a [f32]; PRODUCTS],
     width: usize,
+}
+
+impl<'a> Row<'a> {
+    /// The row of the moments and products held plane after plane in `moments` and `products`.
+    fn of_planes(
+        values: [&'a [f32]; 3],
+        noise: [&'a [f32]; 3],
+        weights: &'a [f32],
+        (moments, products): (&'a [f32], &'a [f32]),
+        width: usize,
+    ) -> Self {
+        let plane = |planes: &'a [f32], k: usize| &planes[k * width..][..width];
+        let (moments, products) =
+            (std::array::from_fn(|k| plane(moments, k)), std::array::from_fn(|k| plane(products, k)));
+        Row { values, noise, weights, moments, products, width }
+    }
+
+    /// The same row with every plane cut to its width, where it is read: a lane group's loads at
+    /// `x` (with `x + N` at most the width, the loop's own test) then need no bounds checks,
+    /// which were a tenth of the estimate's instructions.
+    #[inline(always)]
+    fn cut(&self) -> Self {
+        let width = self.width;
+        Row {
+            values: three(|c| &self.values[c][..width]),
+            noise: three(|c| &self.noise[c][..width]),
+            weights: &self.weights[..width],
+            moments: [0, 1, 2, 3, 4, 5, 6].map(|k| &self.moments[k][..width]),
+            products: [0, 1, 2, 3, 4, 5].map(|k| &self.products[k][..width]),
+            width,
+        }
+    }
 }
 
 /// Row `y` of `noisy` corrected by its windows (`moments` and the signal's centred `products`
@@ -360,14 +392,13 @@ fn correct_row(
     out: &mut [f32],
 ) {
     let (width, line) = (noisy.width, y..y + 1);
-    let row = Row {
-        values: std::array::from_fn(|c| noisy.rows_of(c, &line)),
-        noise: std::array::from_fn(|c| variance.rows_of(c, &line)),
-        weights: weights.rows_of(0, &line),
-        moments,
-        products,
+    let row = Row::of_planes(
+        std::array::from_fn(|c| noisy.rows_of(c, &line)),
+        std::array::from_fn(|c| variance.rows_of(c, &line)),
+        weights.rows_of(0, &line),
+        (moments, products),
         width,
-    };
+    );
     gathered.clear();
     correct_pixels_widest(&row, first_step, gathered, out);
     gathered.shrink_into(first_step, out, width);
@@ -387,7 +418,7 @@ widest! {
 /// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time.
 #[inline(always)]
 fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mut [f32]) {
-    let (width, row) = (row.width, Cut::of(row));
+    let (width, row) = (row.width, row.cut());
     let (red, rest) = out[..3 * width].split_at_mut(width);
     let (green, blue) = rest.split_at_mut(width);
     let mut out = [red, green, blue];
@@ -402,37 +433,11 @@ fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mu
     }
 }
 
-/// A [`Row`]'s planes, each one cut to the row's width: loads of a lane group at `x` (with
-/// `x + N` at most the width, the loop's own test) then need no bounds checks, which were a
-/// tenth of the estimate's instructions.
-struct Cut<'a> {
-    values: [&'a [f32]; 3],
-    noise: [&'a [f32]; 3],
-    weights: &'a [f32],
-    moments: [&'a [f32]; MOMENTS],
-    products: [&'a [f32]; PRODUCTS],
-}
-
-impl<'a> Cut<'a> {
-    #[inline(always)]
-    fn of(row: &Row<'a>) -> Self {
-        let width = row.width;
-        let plane = |planes: &'a [f32], k: usize| &planes[k * width..][..width];
-        Cut {
-            values: three(|c| &row.values[c][..width]),
-            noise: three(|c| &row.noise[c][..width]),
-            weights: &row.weights[..width],
-            moments: [0, 1, 2, 3, 4, 5, 6].map(|k| plane(row.moments, k)),
-            products: [0, 1, 2, 3, 4, 5].map(|k| plane(row.products, k)),
-        }
-    }
-}
-
 /// Pixels `x..x + N` of `row` corrected into `out` (its three planes), or gathered (their
 /// samples kept in `out` until [`Gathered::shrink_into`]).
 #[inline(always)]
 fn correct_at<const N: usize>(
-    row: &Cut,
+    row: &Row,
     first_step: bool,
     x: usize,
     gathered: &mut Gathered,
@@ -670,14 +675,14 @@ mod tests {
                     samples.iter().map(|s| (s[a] - mean[a]) * (s[b] - mean[b])).sum::<f64>() as f32;
             }
         }
-        let row = Row {
-            values: std::array::from_fn(|c| values[c].as_slice()),
-            noise: std::array::from_fn(|c| noise[c].as_slice()),
-            weights: &(0..width).map(|x| if x % 11 == 2 { 0.0 } else { 1.0 }).collect::<Vec<_>>(),
-            moments: &moments,
-            products: &products,
+        let weights: Vec<f32> = (0..width).map(|x| if x % 11 == 2 { 0.0 } else { 1.0 }).collect();
+        let row = Row::of_planes(
+            std::array::from_fn(|c| values[c].as_slice()),
+            std::array::from_fn(|c| noise[c].as_slice()),
+            &weights,
+            (&moments, &products),
             width,
-        };
+        );
         for first_step in [true, false] {
             let (mut portable, mut wide) =
                 ((Gathered::default(), vec![0.0f32; 3 * width]), (Gathered::default(), vec![0.0f32; 3 * width]));

@@ -36,6 +36,7 @@
 //! what the model says is noise: the grain left is the frames' own, no longer amplified unevenly
 //! by the schedule's colours.
 
+#[cfg(test)]
 use std::ops::Range;
 
 #[cfg(test)]
@@ -45,7 +46,7 @@ use crate::lanes::{three, widest, Element, Lanes, Mask};
 #[cfg(doc)]
 use crate::shrink::shrink;
 use crate::shrink::{cholesky_lanes, semi_definite, shrink_covariance, shrink_each};
-use crate::window::{around, Band, RowRing, RowSums, RADIUS};
+use crate::window::{around, Band, RowRing, RowSums, StripRows, RADIUS};
 #[cfg(test)]
 use crate::Image;
 
@@ -74,7 +75,7 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
     let (width, height) = (image.width, image.height);
     let (noisy, variance): (Vec<&[f32]>, Vec<&[f32]>) =
         (image.channels.iter().map(Vec::as_slice).collect(), variance.channels.iter().map(Vec::as_slice).collect());
-    let strips: Vec<Band<Vec<f32>>> = (0..height.div_ceil(STRIP))
+    let strips: Vec<(Range<usize>, [Vec<f32>; 3])> = (0..height.div_ceil(STRIP))
         .into_par_iter()
         .map(|k| {
             let rows = k * STRIP..((k + 1) * STRIP).min(height);
@@ -82,31 +83,43 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
             let (noisy, variance) =
                 (Band::of(&noisy, width, height, reach.clone()), Band::of(&variance, width, height, reach));
             let weights = Band::weights(unusable, width, height, noisy.rows.clone());
-            filter_rows(&noisy, &variance, &weights, rows)
+            let mut planes: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; rows.len() * width]);
+            let own = planes.each_mut().map(|plane| plane.as_mut_slice());
+            filter_rows(
+                &noisy,
+                &variance,
+                &weights,
+                &mut StripRows::new(width, height, rows.clone(), rows.clone(), own),
+            );
+            (rows, planes)
         })
         .collect();
     for (c, plane) in image.channels.iter_mut().enumerate() {
-        for strip in &strips {
-            plane[strip.pixels()].copy_from_slice(&strip.planes[c]);
+        for (rows, planes) in &strips {
+            plane[rows.start * width..rows.end * width].copy_from_slice(&planes[c]);
         }
     }
 }
 
-/// The filtered RGB of `rows`, from `noisy`, its `variance` and the pixels' window `weights`
-/// ([`Band::weights`]), which hold [`REACH`] rows around them (clipped to the image). The
-/// identity where every variance is 0.
+/// The filtered RGB of `out`'s rows into it, from `noisy`, its `variance` and the pixels'
+/// window `weights` ([`Band::weights`]), which hold [`REACH`] rows around them (clipped to the
+/// image). The identity where every variance is 0.
 #[inline(always)]
 pub(crate) fn filter_rows(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
     weights: &Band<Vec<f32>>,
-    rows: Range<usize>,
-) -> Band<Vec<f32>> {
+    out: &mut StripRows,
+) {
     if !variance.planes.iter().any(|plane| plane.iter().any(|v| *v > 0.0)) {
-        let planes = (0..3).map(|c| noisy.rows_of(c, &rows).to_vec()).collect();
-        return Band { width: noisy.width, height: noisy.height, rows, planes };
+        for y in out.near().clone() {
+            for (c, line) in out.line_mut(y).into_iter().enumerate() {
+                line.copy_from_slice(noisy.rows_of(c, &(y..y + 1)));
+            }
+        }
+        return;
     }
-    Streams::new(noisy, variance, weights, rows).run()
+    Streams::new(noisy, variance, weights, out).run()
 }
 
 /// Planes of the window moments (count, the values, the noise variances) and of the centred
@@ -118,8 +131,9 @@ const PRODUCTS: usize = 6;
 /// a few rows behind the one it reads: the noisy samples' window moments; their centred
 /// products, which give the pilot row (first step); the pilot's window sums; and the pilot's
 /// centred products, which give the filtered row (second step). The rows a later stage still
-/// reads are kept in rings; nothing the size of the strip is made but its output.
-struct Streams<'a> {
+/// reads are kept in rings; nothing the size of the strip is made, and each filtered row goes
+/// where it ends up ([`StripRows`]).
+struct Streams<'a, 'o> {
     noisy: &'a Band<&'a [f32]>,
     variance: &'a Band<&'a [f32]>,
     weights: &'a Band<Vec<f32>>,
@@ -133,23 +147,21 @@ struct Streams<'a> {
     pilot: RowRing<f32>,
     pilot_sums: RowSums,
     pilot_products: RowSums,
-    /// The filtered row, before it joins `filtered`, and the rows' whitened samples.
-    line: Vec<f32>,
+    /// The rows' whitened samples, and where the filtered rows go.
     gathered: Gathered,
-    filtered: Band<Vec<f32>>,
+    filtered: &'a mut StripRows<'o>,
 }
 
-impl<'a> Streams<'a> {
+impl<'a, 'o> Streams<'a, 'o> {
     #[inline(always)]
     fn new(
         noisy: &'a Band<&'a [f32]>,
         variance: &'a Band<&'a [f32]>,
         weights: &'a Band<Vec<f32>>,
-        rows: Range<usize>,
+        filtered: &'a mut StripRows<'o>,
     ) -> Self {
-        let (width, height) = (noisy.width, noisy.height);
+        let (width, height, rows) = (noisy.width, noisy.height, filtered.near().clone());
         let pilot_rows = around(&rows, 2 * RADIUS, height);
-        let planes = (0..3).map(|_| Vec::with_capacity(rows.len() * width)).collect();
         Streams {
             noisy,
             variance,
@@ -159,15 +171,14 @@ impl<'a> Streams<'a> {
             noisy_products: RowSums::new(width, height, pilot_rows, PRODUCTS),
             pilot: RowRing::new(2 * RADIUS + 1, 3 * width),
             pilot_sums: RowSums::new(width, height, around(&rows, RADIUS, height), 3),
-            pilot_products: RowSums::new(width, height, rows.clone(), PRODUCTS),
-            line: vec![0.0; 3 * width],
+            pilot_products: RowSums::new(width, height, rows, PRODUCTS),
             gathered: Gathered::default(),
-            filtered: Band { width, height, rows, planes },
+            filtered,
         }
     }
 
     #[inline(always)]
-    fn run(mut self) -> Band<Vec<f32>> {
+    fn run(mut self) {
         let (noisy, variance, weights) = (self.noisy, self.variance, self.weights);
         while self.moments.needs_samples() {
             let (row, samples) = self.moments.push();
@@ -177,9 +188,6 @@ impl<'a> Streams<'a> {
                 self.noisy_products_from(row);
             }
         }
-        let width = self.noisy.width;
-        debug_assert!(self.filtered.planes.iter().all(|plane| plane.len() == self.filtered.rows.len() * width));
-        self.filtered
     }
 
     /// Moment row `y`'s centred noisy products in, and the pilot rows they complete out.
@@ -194,7 +202,7 @@ impl<'a> Streams<'a> {
         while let Some(row) = self.noisy_products.ready() {
             self.noisy_products.sum_next();
             let window = (self.kept_moments.row(row), self.noisy_products.sums());
-            let pilot = self.pilot.row_mut(row);
+            let pilot = planes_mut(self.pilot.row_mut(row), self.noisy.width);
             correct_row(self.noisy, self.variance, self.weights, window, true, row, &mut self.gathered, pilot);
             self.pilot_sums_from(row);
         }
@@ -230,11 +238,8 @@ impl<'a> Streams<'a> {
         while let Some(row) = self.pilot_products.ready() {
             self.pilot_products.sum_next();
             let window = (self.kept_moments.row(row), self.pilot_products.sums());
-            let (gathered, line) = (&mut self.gathered, &mut self.line);
-            correct_row(self.noisy, self.variance, self.weights, window, false, row, gathered, line);
-            for (c, plane) in self.filtered.planes.iter_mut().enumerate() {
-                plane.extend_from_slice(&self.line[c * width..][..width]);
-            }
+            let line = self.filtered.line_mut(row);
+            correct_row(self.noisy, self.variance, self.weights, window, false, row, &mut self.gathered, line);
         }
     }
 }
@@ -314,7 +319,7 @@ impl Gathered {
 
     /// The gathered samples shrunk (the first step's [`shrink_each`] takes the indefinite
     /// windows a few at a time) and corrected into `out`'s three planes.
-    fn shrink_into(&mut self, first_step: bool, out: &mut [f32], width: usize) {
+    fn shrink_into(&mut self, first_step: bool, out: &mut [&mut [f32]; 3]) {
         let Gathered { samples, k, e, shrunk } = self;
         shrunk.resize(k.len(), [0.0; 3]);
         if first_step {
@@ -324,7 +329,7 @@ impl Gathered {
         }
         for ((x, unwhitening), shrunk) in samples.iter().zip(shrunk.iter()) {
             for (c, v) in unwhitening.corrected(*shrunk).into_iter().enumerate() {
-                out[c * width + x] = v as f32;
+                out[c][*x] = v as f32;
             }
         }
     }
@@ -375,7 +380,7 @@ impl<'a> Row<'a> {
 }
 
 /// Row `y` of `noisy` corrected by its windows (`moments` and the signal's centred `products`
-/// over row `y`) into `out`'s three planes: the first step's (the pilot) or the second's.
+/// over row `y`) into `out` (the row of each plane): the first step's (the pilot) or the second's.
 /// [`PIXELS`] windows at a time through the whitening and, where `K` is semi-definite (the
 /// second step's everywhere; the first step's in texture), Cholesky's solve; the rest are
 /// gathered and shrunk together. Each pixel to the bit as alone.
@@ -389,7 +394,7 @@ fn correct_row(
     first_step: bool,
     y: usize,
     gathered: &mut Gathered,
-    out: &mut [f32],
+    mut out: [&mut [f32]; 3],
 ) {
     let (width, line) = (noisy.width, y..y + 1);
     let row = Row::of_planes(
@@ -400,8 +405,8 @@ fn correct_row(
         width,
     );
     gathered.clear();
-    correct_pixels_widest(&row, first_step, gathered, out);
-    gathered.shrink_into(first_step, out, width);
+    correct_pixels_widest(&row, first_step, gathered, &mut out);
+    gathered.shrink_into(first_step, &mut out);
 }
 
 widest! {
@@ -411,17 +416,16 @@ widest! {
         row: &Row,
         first_step: bool,
         gathered: &mut Gathered,
-        out: &mut [f32],
+        out: &mut [&mut [f32]; 3],
     )
 }
 
 /// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time.
 #[inline(always)]
-fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mut [f32]) {
+fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mut [&mut [f32]; 3]) {
     let (width, row) = (row.width, row.cut());
-    let (red, rest) = out[..3 * width].split_at_mut(width);
-    let (green, blue) = rest.split_at_mut(width);
-    let mut out = [red, green, blue];
+    let [red, green, blue] = out;
+    let mut out = [&mut red[..width], &mut green[..width], &mut blue[..width]];
     let mut x = 0;
     while x + PIXELS <= width {
         correct_at::<PIXELS>(&row, first_step, x, gathered, &mut out);
@@ -431,6 +435,13 @@ fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mu
         correct_at::<1>(&row, first_step, x, gathered, &mut out);
         x += 1;
     }
+}
+
+/// A row of three planes held plane after plane (`3 · width` values), as the three planes' rows.
+fn planes_mut(row: &mut [f32], width: usize) -> [&mut [f32]; 3] {
+    let (red, rest) = row[..3 * width].split_at_mut(width);
+    let (green, blue) = rest.split_at_mut(width);
+    [red, green, blue]
 }
 
 /// Pixels `x..x + N` of `row` corrected into `out` (its three planes), or gathered (their
@@ -686,11 +697,11 @@ mod tests {
         for first_step in [true, false] {
             let (mut portable, mut wide) =
                 ((Gathered::default(), vec![0.0f32; 3 * width]), (Gathered::default(), vec![0.0f32; 3 * width]));
-            correct_pixels(&row, first_step, &mut portable.0, &mut portable.1);
+            correct_pixels(&row, first_step, &mut portable.0, &mut planes_mut(&mut portable.1, width));
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 (tested above).
             unsafe {
-                correct_pixels_avx2(&row, first_step, &mut wide.0, &mut wide.1)
+                correct_pixels_avx2(&row, first_step, &mut wide.0, &mut planes_mut(&mut wide.1, width))
             };
             let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&portable.1), bits(&wide.1), "first step: {first_step}");

@@ -34,7 +34,7 @@ use crate::noise::NoiseModel;
 use crate::noise_estimate::measure;
 use crate::schedule::Schedule;
 use crate::unmix::{reflectance_variance, with_captured_view, View};
-use crate::window::{around, Band, Plane, RowSums, RADIUS};
+use crate::window::{around, Band, RowSums, Rows, StripRows, RADIUS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
 const THRESHOLD: f32 = 3.0;
@@ -199,11 +199,10 @@ fn estimate_strip(
     let reach = around(&near, REACH, height);
     let weights = Band::weights(unusable, width, height, reach.clone());
     let variance = reflectance_variance(view, noise, reach.clone());
-    let filtered = filter_rows(&Band::of(&reflectance, width, height, reach), &variance.borrowed(), &weights, near);
-    for (c, out) in filtered_out.iter_mut().enumerate() {
-        out.copy_from_slice(filtered.rows_of(c, &rows));
-    }
-    let brightest = filtered_out.iter().map(|plane| largest_magnitude(plane)).fold(0.0, f32::max);
+    let [red, green, blue] = filtered_out else { unreachable!("the filtered S is three planes") };
+    let mut filtered = StripRows::new(width, height, rows.clone(), near, [red, green, blue]);
+    filter_rows(&Band::of(&reflectance, width, height, reach), &variance.borrowed(), &weights, &mut filtered);
+    let brightest = (0..3).map(|c| largest_magnitude(filtered.own(c))).fold(0.0, f32::max);
     (separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma), brightest)
 }
 
@@ -223,16 +222,16 @@ fn largest_magnitude(values: &[f32]) -> f32 {
 /// [`RADIUS`] rows around them) into `lights` and `beta_sigma` (cut to these rows); returns
 /// the largest kept deviation.
 #[inline(always)]
-fn separate_rows<P: Plane<Value = f32>>(
+fn separate_rows<R: Rows>(
     view: &View,
-    reflectance: &Band<P>,
+    reflectance: &R,
     noise: &NoiseModel,
     weights: &Band<Vec<f32>>,
     rows: Range<usize>,
     lights: &mut [&mut [f32]],
     beta_sigma: &mut [f32],
 ) -> f32 {
-    let (width, noisy) = (reflectance.width, noise.read > 0.0 || noise.shot > 0.0);
+    let (width, noisy) = (reflectance.width(), noise.read > 0.0 || noise.shot > 0.0);
     let mut scratch = Scratch::new(view.schedule.fixtures, width);
     let mut largest = 0.0f32;
     if !noisy {
@@ -242,7 +241,7 @@ fn separate_rows<P: Plane<Value = f32>>(
         }
         return largest;
     }
-    let mut coherent = Coherent::new(view, width, reflectance.height, rows.clone());
+    let mut coherent = Coherent::new(view, width, reflectance.height(), rows.clone());
     while coherent.needs_samples() {
         coherent.push_row(view, reflectance, noise, weights);
         while let Some(y) = coherent.ready() {
@@ -259,10 +258,10 @@ fn separate_rows<P: Plane<Value = f32>>(
 /// (cut to `rows`); returns the largest kept deviation.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // one row: the inputs, where, and the outputs
-fn separated_row<P: Plane<Value = f32>>(
+fn separated_row<R: Rows>(
     view: &View,
     coherent: Option<&Coherent>,
-    reflectance: &Band<P>,
+    reflectance: &R,
     noise: &NoiseModel,
     rows: &Range<usize>,
     y: usize,
@@ -270,7 +269,7 @@ fn separated_row<P: Plane<Value = f32>>(
     lights: &mut [&mut [f32]],
     beta_sigma: &mut [f32],
 ) -> f32 {
-    let width = reflectance.width;
+    let width = reflectance.width();
     let cut = (y - rows.start) * width..(y - rows.start + 1) * width;
     let mut line: Vec<&mut [f32]> = lights.iter_mut().map(|plane| &mut plane[cut.clone()]).collect();
     let deviation = separate_line(view, coherent, reflectance, noise, y, scratch, &mut line);
@@ -345,19 +344,19 @@ impl Scratch {
 /// each step is a loop the compiler vectorises; each pixel's arithmetic is in the order a
 /// pixel-at-a-time estimate would do it.
 #[inline(always)]
-fn separate_line<P: Plane<Value = f32>>(
+fn separate_line<R: Rows>(
     view: &View,
     coherent: Option<&Coherent>,
-    reflectance: &Band<P>,
+    reflectance: &R,
     noise: &NoiseModel,
     y: usize,
     scratch: &mut Scratch,
     out: &mut [&mut [f32]],
 ) -> f32 {
-    let (n, width) = (view.schedule.fixtures, reflectance.width);
-    let (line, start) = (y..y + 1, y * width);
+    let (n, width) = (view.schedule.fixtures, reflectance.width());
+    let start = y * width;
     let weight = view.schedule.weight;
-    let s: [&[f32]; 3] = std::array::from_fn(|c| reflectance.rows_of(c, &line));
+    let s: [&[f32]; 3] = std::array::from_fn(|c| reflectance.row(c, y));
     // `Σ_c weight_c S_c²` in the order an iterator's `sum()` adds it up, zipped to vectorise.
     let empty: f32 = std::iter::empty::<f32>().sum();
     for (den, ((r, g), b)) in scratch.den.iter_mut().zip(s[0].iter().zip(s[1]).zip(s[2])) {
@@ -543,14 +542,8 @@ impl Coherent {
     /// The next sample row in: its window `weights`, each separable plane's deviation from the
     /// β model (with `S` from `reflectance`) and its variance under `noise`.
     #[inline(always)]
-    fn push_row<P: Plane<Value = f32>>(
-        &mut self,
-        view: &View,
-        reflectance: &Band<P>,
-        noise: &NoiseModel,
-        weights: &Band<Vec<f32>>,
-    ) {
-        let width = reflectance.width;
+    fn push_row<R: Rows>(&mut self, view: &View, reflectance: &R, noise: &NoiseModel, weights: &Band<Vec<f32>>) {
+        let width = reflectance.width();
         let (v, samples) = self.window.push();
         let pixels = v * width..(v + 1) * width;
         let (row_weights, planes) = samples.split_at_mut(width);
@@ -558,7 +551,7 @@ impl Coherent {
         for (&plane, planes) in self.separable.iter().zip(planes.chunks_exact_mut((2 * width).max(1))) {
             let (i, c) = (plane / 3, plane % 3);
             let (deviation, variance) = planes.split_at_mut(width);
-            let (s, beta) = (reflectance.rows_of(c, &(v..v + 1)), &view.beta.channels[i][pixels.clone()]);
+            let (s, beta) = (reflectance.row(c, v), &view.beta.channels[i][pixels.clone()]);
             view.separated_span(pixels.clone(), c, i, deviation);
             deviation.iter_mut().zip(beta).zip(s).for_each(|((d, b), s)| *d -= b * s);
             view.variance_span(pixels.clone(), c, i, noise, variance);

@@ -108,6 +108,107 @@ impl Band<Vec<f32>> {
     }
 }
 
+/// Rows of three planes of an image, a row of one plane at a time: what the separation reads
+/// `S` from (a [`Band`] of the reflectance, or the S filter's output, [`StripRows`]).
+pub(crate) trait Rows {
+    fn width(&self) -> usize;
+    fn height(&self) -> usize;
+    /// Plane `plane`'s row `y` (one the rows hold).
+    fn row(&self, plane: usize, y: usize) -> &[f32];
+}
+
+impl<P: Plane<Value = f32>> Rows for Band<P> {
+    fn width(&self) -> usize {
+        self.width
+    }
+
+    fn height(&self) -> usize {
+        self.height
+    }
+
+    fn row(&self, plane: usize, y: usize) -> &[f32] {
+        self.rows_of(plane, &(y..y + 1))
+    }
+}
+
+/// A strip's rows of three planes and the halo around them (`near`), each where it ends up: the
+/// strip's own rows in the caller's planes (the filtered `S` the estimate returns), the halo's
+/// in planes of their own (the rows above the strip's, then those below). Written a row at a
+/// time, so the S filter's rows go straight to the output, with no strip-size band to copy
+/// them from.
+pub(crate) struct StripRows<'a> {
+    width: usize,
+    height: usize,
+    rows: Range<usize>,
+    near: Range<usize>,
+    own: [&'a mut [f32]; 3],
+    halo: [Vec<f32>; 3],
+}
+
+impl<'a> StripRows<'a> {
+    /// Rows `near` of an image `width × height`, those of `rows` (among them) in `own` (its
+    /// planes cut to `rows`).
+    pub(crate) fn new(
+        width: usize,
+        height: usize,
+        rows: Range<usize>,
+        near: Range<usize>,
+        own: [&'a mut [f32]; 3],
+    ) -> Self {
+        assert!(near.start <= rows.start && rows.end <= near.end, "rows {rows:?} are not among {near:?}");
+        assert!(own.iter().all(|plane| plane.len() == rows.len() * width), "the strip's planes are not its rows");
+        let halo = std::array::from_fn(|_| vec![0.0; (near.len() - rows.len()) * width]);
+        StripRows { width, height, rows, near, own, halo }
+    }
+
+    /// The rows held: the strip's and its halo.
+    pub(crate) fn near(&self) -> &Range<usize> {
+        &self.near
+    }
+
+    /// Plane `plane` over the strip's own rows.
+    pub(crate) fn own(&self, plane: usize) -> &[f32] {
+        self.own[plane]
+    }
+
+    /// Where row `y` starts: in the strip's planes (`Ok`), or in the halo's (`Err`).
+    fn start(&self, y: usize) -> Result<usize, usize> {
+        assert!(self.near.contains(&y), "row {y} is not among {:?}", self.near);
+        match y {
+            y if self.rows.contains(&y) => Ok((y - self.rows.start) * self.width),
+            y if y < self.rows.start => Err((y - self.near.start) * self.width),
+            y => Err((self.rows.start - self.near.start + y - self.rows.end) * self.width),
+        }
+    }
+
+    /// Row `y` of each plane, to write.
+    pub(crate) fn line_mut(&mut self, y: usize) -> [&mut [f32]; 3] {
+        let width = self.width;
+        let [red, green, blue] = match self.start(y) {
+            Ok(start) => self.own.each_mut().map(|plane| &mut plane[start..]),
+            Err(start) => self.halo.each_mut().map(|plane| &mut plane[start..]),
+        };
+        [&mut red[..width], &mut green[..width], &mut blue[..width]]
+    }
+}
+
+impl Rows for StripRows<'_> {
+    fn width(&self) -> usize {
+        self.width
+    }
+
+    fn height(&self) -> usize {
+        self.height
+    }
+
+    fn row(&self, plane: usize, y: usize) -> &[f32] {
+        match self.start(y) {
+            Ok(start) => &self.own[plane][start..][..self.width],
+            Err(start) => &self.halo[plane][start..][..self.width],
+        }
+    }
+}
+
 /// `rows` widened by `by` rows each side, within an image `height` rows high.
 pub(crate) fn around(rows: &Range<usize>, by: usize, height: usize) -> Range<usize> {
     rows.start.saturating_sub(by)..(rows.end + by).min(height)
@@ -376,6 +477,38 @@ fn row_sums(columns: &[f32], out: &mut [f32]) {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    /// A strip's rows written a row at a time read back as written, the strip's own in the
+    /// caller's planes (in order) and the halo's apart, at the image's edges and inside it.
+    #[test]
+    fn strip_rows_keep_the_strips_rows_in_its_planes_and_the_halo_apart() {
+        let (width, height) = (3, 20);
+        let value = |c: usize, y: usize, x: usize| (100 * c + 10 * y + x) as f32;
+        for rows in [0..4, 6..11, 17..20] {
+            let near = around(&rows, 2, height);
+            let mut planes: [Vec<f32>; 3] = std::array::from_fn(|_| vec![-1.0; rows.len() * width]);
+            let mut strip =
+                StripRows::new(width, height, rows.clone(), near.clone(), planes.each_mut().map(|p| p.as_mut_slice()));
+            for y in near.clone().rev() {
+                for (c, line) in strip.line_mut(y).into_iter().enumerate() {
+                    line.iter_mut().enumerate().for_each(|(x, v)| *v = value(c, y, x));
+                }
+            }
+            for y in near.clone() {
+                for c in 0..3 {
+                    assert_eq!(
+                        strip.row(c, y),
+                        (0..width).map(|x| value(c, y, x)).collect::<Vec<_>>(),
+                        "{rows:?} row {y}"
+                    );
+                }
+            }
+            for (c, plane) in planes.iter().enumerate() {
+                let want: Vec<f32> = rows.clone().flat_map(|y| (0..width).map(move |x| value(c, y, x))).collect();
+                assert_eq!(*plane, want, "{rows:?}");
+            }
+        }
+    }
 
     /// Weighted window sums are the direct sums of `weight · value` over each pixel's window
     /// (clipped to the image), at every edge, in a band of the image or the whole of it, where

@@ -410,9 +410,9 @@ fn correct_row(
 }
 
 widest! {
-    /// [`correct_pixels`], compiled for AVX2 where the CPU has it: a lane group's eight f32 in
-    /// one register, not two.
-    fn correct_pixels_widest, correct_pixels_avx2 => correct_pixels(
+    /// [`correct_pixels`], compiled for the widest vectors the CPU has: a lane group's eight f32
+    /// in one register, not two (with AVX-512, its selects through mask registers).
+    fn correct_pixels_widest, correct_pixels_avx512, correct_pixels_avx2 => correct_pixels(
         row: &Row,
         first_step: bool,
         gathered: &mut Gathered,
@@ -637,6 +637,7 @@ fn moved_channel<const N: usize, T: Element>(
 #[allow(clippy::needless_range_loop)] // channel × pixel tables read best indexed
 mod tests {
     use super::*;
+    use crate::lanes::Build;
     use crate::rng::Rng;
 
     /// A textured image (a shared shading pattern with distinct albedos per channel).
@@ -654,12 +655,12 @@ mod tests {
         image
     }
 
-    /// The AVX2 build of a row's correction is the portable one to the bit (CI's machines take
-    /// the AVX2 one in every other test): a row of windows of 25 random samples each, some
-    /// noise-free, flat, unusable or not finite, through both steps.
+    /// The AVX-512 and AVX2 builds of a row's correction are the portable one to the bit (CI's
+    /// machines take the widest in every other test): a row of windows of 25 random samples
+    /// each, some noise-free, flat, unusable or not finite, through both steps.
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_avx2_correction_is_the_portable_one_to_the_bit() {
+    fn the_avx512_and_avx2_corrections_are_the_portable_one_to_the_bit() {
         if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
@@ -695,19 +696,28 @@ mod tests {
             width,
         );
         for first_step in [true, false] {
-            let (mut portable, mut wide) =
-                ((Gathered::default(), vec![0.0f32; 3 * width]), (Gathered::default(), vec![0.0f32; 3 * width]));
-            correct_pixels(&row, first_step, &mut portable.0, &mut planes_mut(&mut portable.1, width));
-            #[allow(unsafe_code)]
-            // SAFETY: the CPU has AVX2 (tested above).
-            unsafe {
-                correct_pixels_avx2(&row, first_step, &mut wide.0, &mut planes_mut(&mut wide.1, width))
+            let correct = |build: Build| {
+                let (mut gathered, mut out) = (Gathered::default(), vec![0.0f32; 3 * width]);
+                let planes = &mut planes_mut(&mut out, width);
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU has AVX2 (tested above), and AVX-512 where it is asked for.
+                match build {
+                    Build::Avx512 => unsafe { correct_pixels_avx512(&row, first_step, &mut gathered, planes) },
+                    Build::Avx2 => unsafe { correct_pixels_avx2(&row, first_step, &mut gathered, planes) },
+                    Build::Portable => correct_pixels(&row, first_step, &mut gathered, planes),
+                }
+                (gathered, out)
             };
             let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&portable.1), bits(&wide.1), "first step: {first_step}");
             let gathered =
                 |g: &Gathered| (g.samples.iter().map(|(x, _)| *x).collect::<Vec<_>>(), g.k.clone(), g.e.clone());
-            assert_eq!(gathered(&portable.0), gathered(&wide.0), "first step: {first_step}");
+            let portable = correct(Build::Portable);
+            let builds = [Build::Avx2, Build::Avx512];
+            for build in builds.into_iter().filter(|b| !matches!(b, Build::Avx512) || crate::lanes::has_avx512()) {
+                let wide = correct(build);
+                assert_eq!(bits(&portable.1), bits(&wide.1), "{build:?}, first step: {first_step}");
+                assert_eq!(gathered(&portable.0), gathered(&wide.0), "{build:?}, first step: {first_step}");
+            }
             // Both ways taken: windows solved in the lanes, and (the first step's indefinite
             // ones) gathered.
             let corrected = portable.1.iter().zip(values.concat()).filter(|(a, b)| a.to_bits() != b.to_bits()).count();

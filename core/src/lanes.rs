@@ -291,20 +291,36 @@ impl<const N: usize, T: Element> Lanes<N, T> {
 }
 
 /// `fn $widest(args) -> R` calling `$portable` (an `#[inline(always)]` function, and what it
-/// calls for its loops) built for AVX2 as `$avx2` where the CPU has it, as it is elsewhere:
-/// the same operations either way, so the same bits, with eight f32 lanes to a register where
-/// the baseline x86-64 has four. `$avx2` is there for the tests that hold it to the portable
-/// build.
+/// calls for its loops) built for the widest vectors the CPU has: AVX-512 (x86-64-v4: F, VL,
+/// DQ, BW) as `$avx512`, else AVX2 as `$avx2`, else as it is elsewhere. The same operations
+/// every way, so the same bits, with sixteen f32 lanes to a register in the loops the compiler
+/// vectorises (eight in the lane code, with mask registers for its selects), eight in AVX2's,
+/// where the baseline x86-64 has four. (On this Zen 4 the AVX-512 build of the estimate took 8%
+/// less time than the AVX2 one.) `$avx512` and `$avx2` are there for the tests that hold them
+/// to the portable build.
 macro_rules! widest {
-    ($(#[$attr:meta])* fn $widest:ident, $avx2:ident => $portable:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
+    ($(#[$attr:meta])* fn $widest:ident, $avx512:ident, $avx2:ident => $portable:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
         $(#[$attr])*
         fn $widest($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if $crate::lanes::has_avx512() {
+                // SAFETY: the CPU has what the AVX-512 build asks of it beyond safe code.
+                #[allow(unsafe_code)]
+                return unsafe { $avx512($($arg),*) };
+            }
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU has AVX2, all that the AVX2 build asks of it beyond safe code.
                 #[allow(unsafe_code)]
                 return unsafe { $avx2($($arg),*) };
             }
+            $portable($($arg),*)
+        }
+
+        #[doc = concat!("[`", stringify!($portable), "`] built for AVX-512 (the caller checks the CPU has it: [`crate::lanes::has_avx512`]).")]
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq,avx512bw")]
+        fn $avx512($($arg: $ty),*) $(-> $ret)? {
             $portable($($arg),*)
         }
 
@@ -315,6 +331,22 @@ macro_rules! widest {
             $portable($($arg),*)
         }
     };
+}
+
+/// Which build of a [`widest`] function a test calls.
+#[cfg(test)]
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Build {
+    Avx512,
+    Avx2,
+    Portable,
+}
+
+/// Whether the CPU has the AVX-512 that [`widest`]'s AVX-512 builds are compiled for.
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn has_avx512() -> bool {
+    use std::arch::is_x86_feature_detected as has;
+    has!("avx2") && has!("avx512f") && has!("avx512vl") && has!("avx512dq") && has!("avx512bw")
 }
 pub(crate) use widest;
 

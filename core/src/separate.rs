@@ -158,12 +158,12 @@ fn strip_rows(width: usize) -> usize {
 }
 
 widest! {
-    /// [`estimate_strip`], compiled for AVX2 where the CPU has it: its row loops eight f32 to a
-    /// register, not four. What it calls for its rows (the S filter's stages, the window sums,
+    /// [`estimate_strip`], compiled for the widest vectors the CPU has: its row loops sixteen
+    /// f32 to a register with AVX-512, eight with AVX2, not four. What it calls for its rows (the S filter's stages, the window sums,
     /// the unmixing spans, the separation's row steps) is `#[inline(always)]` for that: a
     /// function left a call is compiled for the baseline CPU, and so was a closure handed down
     /// (the window sums take their rows from a slot, not a closure).
-    fn estimate_strip_widest, estimate_strip_avx2 => estimate_strip(
+    fn estimate_strip_widest, estimate_strip_avx512, estimate_strip_avx2 => estimate_strip(
         view: &View,
         noise: &NoiseModel,
         filter: bool,
@@ -620,6 +620,7 @@ fn window_means(sums: &[f32], inverse: &[f32], per_count: bool, out: &mut [f32])
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lanes::Build;
     use crate::scene::{add_sensor_noise, compose, render, SceneSpec};
     use crate::ResolvedManifest;
 
@@ -641,11 +642,12 @@ mod tests {
         }
     }
 
-    /// The AVX2 build of a strip is the portable one to the bit (CI's machines take the AVX2
-    /// one in every other test), with and without the S filter, some pixels unusable.
+    /// The AVX-512 and AVX2 builds of a strip are the portable one to the bit (CI's machines
+    /// take the widest in every other test), with and without the S filter, some pixels
+    /// unusable.
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_avx2_strip_is_the_portable_one_to_the_bit() {
+    fn the_avx512_and_avx2_strips_are_the_portable_one_to_the_bit() {
         if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
@@ -655,22 +657,26 @@ mod tests {
         let noise = NoiseModel { read: 0.004, shot: 0.002 };
         with_captured_view(&schedule, &frames, None, &beta, &reflectance, |view| {
             for filter in [true, false] {
-                let strip = |wide: bool| {
+                let strip = |build: Build| {
                     let mut planes = vec![vec![0.0f32; width * height]; 7 + if filter { 3 } else { 0 }];
                     let mut out: Vec<&mut [f32]> = planes.iter_mut().map(Vec::as_mut_slice).collect();
                     let (rows, usable) = (0..height, Some(&unusable[..]));
                     #[allow(unsafe_code)]
-                    // SAFETY: the CPU has AVX2 (tested above).
-                    let (deviation, brightest) = match wide {
-                        true => unsafe { estimate_strip_avx2(view, &noise, filter, usable, rows, &mut out) },
-                        false => estimate_strip(view, &noise, filter, usable, rows, &mut out),
+                    // SAFETY: the CPU has AVX2 (tested above), and AVX-512 where it is asked for.
+                    let (deviation, brightest) = match build {
+                        Build::Avx512 => unsafe { estimate_strip_avx512(view, &noise, filter, usable, rows, &mut out) },
+                        Build::Avx2 => unsafe { estimate_strip_avx2(view, &noise, filter, usable, rows, &mut out) },
+                        Build::Portable => estimate_strip(view, &noise, filter, usable, rows, &mut out),
                     };
                     let bits: Vec<u32> = planes.iter().flatten().map(|v| v.to_bits()).collect();
                     (deviation.to_bits(), brightest.to_bits(), bits)
                 };
-                let portable = strip(false);
+                let portable = strip(Build::Portable);
                 assert!(portable.0 != 0 && portable.1 != 0, "nothing kept, or no light");
-                assert_eq!(strip(true), portable, "filter: {filter}");
+                assert_eq!(strip(Build::Avx2), portable, "AVX2, filter: {filter}");
+                if crate::lanes::has_avx512() {
+                    assert_eq!(strip(Build::Avx512), portable, "AVX-512, filter: {filter}");
+                }
             }
         });
     }

@@ -514,10 +514,10 @@ struct Coherent {
     width: usize,
 }
 
-/// `v` shrunk towards 0 by `tau` (soft thresholding).
+/// `v` shrunk towards 0 by `tau` (soft thresholding); 0 for a NaN (no deviation kept).
 #[inline(always)]
 fn soft(v: f32, tau: f32) -> f32 {
-    v.signum() * (v.abs() - tau).max(0.0)
+    (v.abs() - tau).max(0.0).copysign(v)
 }
 
 impl Coherent {

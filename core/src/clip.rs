@@ -6,6 +6,7 @@
 
 use rayon::prelude::*;
 
+use crate::lanes::widest;
 use crate::schedule::Schedule;
 use crate::Image;
 
@@ -107,12 +108,28 @@ pub fn solve_surviving_channels(
 pub fn too_dark(reflectance: &Image, floor: f32) -> Vec<bool> {
     const CHUNK: usize = 1 << 16;
     let mut dark = vec![true; reflectance.pixel_count()];
-    dark.par_chunks_mut(CHUNK).enumerate().for_each(|(k, dark)| {
-        for plane in &reflectance.channels {
-            dark.iter_mut().zip(&plane[k * CHUNK..]).for_each(|(dark, v)| *dark &= *v <= floor);
-        }
-    });
+    let planes = &reflectance.channels;
+    dark.par_chunks_mut(CHUNK).enumerate().for_each(|(k, dark)| too_dark_chunk_widest(planes, k * CHUNK, floor, dark));
     dark
+}
+
+widest! {
+    /// [`too_dark_chunk`], built for the widest vectors the CPU has (the baseline build
+    /// compared four samples at a time and packed the flags a byte at a time).
+    fn too_dark_chunk_widest, too_dark_chunk_avx512, too_dark_chunk_avx2 => too_dark_chunk(
+        planes: &[Vec<f32>],
+        start: usize,
+        floor: f32,
+        dark: &mut [bool],
+    )
+}
+
+/// [`too_dark`] of the pixels from `start` on (as many as `dark` holds), into `dark` (all true).
+#[inline(always)]
+fn too_dark_chunk(planes: &[Vec<f32>], start: usize, floor: f32, dark: &mut [bool]) {
+    for plane in planes {
+        dark.iter_mut().zip(&plane[start..]).for_each(|(dark, v)| *dark &= *v <= floor);
+    }
 }
 
 /// Fill β at masked pixels from the unmasked ones: the harmonic (smoothest) interpolation of

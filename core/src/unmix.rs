@@ -108,11 +108,19 @@ impl View<'_> {
     /// arithmetic in the same order, a frame at a time, so the loops vectorise.
     #[inline(always)]
     pub(crate) fn separated_span(&self, span: Range<usize>, c: usize, i: usize, out: &mut [f32]) {
-        let k = self.schedule.frames;
+        let (k, frames) = (self.schedule.frames, self.frames);
         assert_eq!(out.len(), span.len(), "the separated light's span");
-        out.fill(empty_sum());
+        if k == 0 {
+            out.fill(empty_sum());
+        }
         for (f, u) in self.schedule.unmix[c][i * k..(i + 1) * k].iter().enumerate() {
-            out.iter_mut().zip(&self.frames[f * 3 + c][span.clone()]).for_each(|(x, sample)| *x += u * sample);
+            let pixels = out.iter_mut().zip(&frames[f * 3 + c][span.clone()]);
+            // The sum's first term written, not added to the empty sum's −0: `−0 + v` is `v`
+            // to the bit, and the span is not filled first.
+            match f {
+                0 => pixels.for_each(|(x, sample)| *x = u * sample),
+                _ => pixels.for_each(|(x, sample)| *x += u * sample),
+            }
         }
         if let Some(ambient) = self.ambient {
             let weight = self.schedule.ambient[c][i];
@@ -141,17 +149,23 @@ impl View<'_> {
     ) {
         let read = noise.read * noise.read;
         assert_eq!(out.len(), span.len(), "the variance's span");
-        out.fill(empty_sum());
+        if weights.is_empty() {
+            out.fill(empty_sum());
+        }
         for (f, u) in weights.iter().enumerate() {
             let (frame, scale) = (&self.frames[f * 3 + c][span.clone()], self.noise.scale[f]);
             let term = |sample: f32| scale * (read + noise.shot * sample.max(0.0));
-            match self.noise.resampling[f] {
-                Some(resampling) => out
-                    .iter_mut()
-                    .zip(frame)
+            // The first term written, not added to the empty sum's −0 (the same bits).
+            let pixels = out.iter_mut().zip(frame);
+            match (self.noise.resampling[f], f) {
+                (Some(resampling), 0) => pixels
+                    .zip(&resampling.channels[c][span.clone()])
+                    .for_each(|((v, sample), r)| *v = u * u * (term(*sample) + r)),
+                (Some(resampling), _) => pixels
                     .zip(&resampling.channels[c][span.clone()])
                     .for_each(|((v, sample), r)| *v += u * u * (term(*sample) + r)),
-                None => out.iter_mut().zip(frame).for_each(|(v, sample)| *v += u * u * (term(*sample) + 0.0)),
+                (None, 0) => pixels.for_each(|(v, sample)| *v = u * u * (term(*sample) + 0.0)),
+                (None, _) => pixels.for_each(|(v, sample)| *v += u * u * (term(*sample) + 0.0)),
             }
         }
         if let Some(ambient) = self.ambient {

@@ -92,6 +92,7 @@ impl Band<Vec<f32>> {
     /// Per pixel of `rows` of an image `width × height`, its weight in the windows (one plane):
     /// 1 for a pixel they count, 0 for one in `unusable` (clipped, or no light), which they
     /// leave out. As numbers, not flags, so the loops that weight samples by them vectorise.
+    #[inline(always)]
     pub(crate) fn weights(unusable: Option<&[bool]>, width: usize, height: usize, rows: Range<usize>) -> Self {
         let pixels = rows.start * width..rows.end * width;
         let plane = match unusable {

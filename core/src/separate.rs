@@ -395,12 +395,17 @@ fn separate_line<R: Rows>(
             let (kept, sum) = (&mut scratch.kept[i], &mut scratch.sum);
             match cached {
                 Some(coherent) => {
-                    let (d, (mean, mean_variance)) = (coherent.deviation(plane, y), coherent.means(plane));
+                    let (d, (sums_of_d, sums_of_variance), inverse) =
+                        (coherent.deviation(plane, y), coherent.window_sums(plane), coherent.inverse());
                     let sums = sum.iter_mut().zip(kept.iter_mut());
-                    let deviations = d.iter().zip(mean).zip(mean_variance.iter().zip(variance));
-                    for ((sum, kept), ((d, mean), (mean_variance, variance))) in sums.zip(deviations) {
+                    let windows = sums_of_d.iter().zip(sums_of_variance).zip(inverse);
+                    let deviations = d.iter().zip(variance).zip(windows);
+                    for ((sum, kept), ((d, variance), ((sum_of_d, sum_of_variance), inverse))) in sums.zip(deviations) {
+                        // The window's mean deviation, and the mean's variance (the mean
+                        // variance over the count).
+                        let (mean, mean_variance) = (sum_of_d * inverse, sum_of_variance * inverse * inverse);
                         *kept =
-                            soft(*mean, THRESHOLD * mean_variance.sqrt()) + soft(d - mean, THRESHOLD * variance.sqrt());
+                            soft(mean, THRESHOLD * mean_variance.sqrt()) + soft(d - mean, THRESHOLD * variance.sqrt());
                         *sum += *kept;
                     }
                 }
@@ -495,8 +500,9 @@ fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
 
 /// Per fixture `i` and separable channel `c` (plane `3i + c`): the deviation `d` from the β
 /// model and its variance under the noise model, streamed down a strip a row at a time (its
-/// rows and [`RADIUS`] around them), and for each of the strip's rows their window means (the
-/// mean's variance: the mean variance over the window's count). Only the window's rows are
+/// rows and [`RADIUS`] around them), and for each of the strip's rows their window sums and
+/// the inverse of the window's count, which make the window means where they are read (the
+/// mean's variance: the mean variance over the count). Only the window's rows are
 /// held: a strip's worth of these planes was tens of megabytes written once and read once
 /// from memory, in pages the kernel zeroed first.
 struct Coherent {
@@ -507,9 +513,7 @@ struct Coherent {
     /// Per sample row: the usable pixels' weights, then per separable plane its deviation and
     /// its variance.
     window: RowSums,
-    /// The row last summed: per separable plane the deviation's window mean, then the mean's
-    /// variance; and per pixel its window count's inverse (0 for none).
-    means: Vec<f32>,
+    /// Per pixel of the row last summed, its window count's inverse (0 for none).
     inverse: Vec<f32>,
     width: usize,
 }
@@ -531,8 +535,8 @@ impl Coherent {
         let mut slot = vec![None; planes];
         separable.iter().enumerate().for_each(|(j, &plane)| slot[plane] = Some(j));
         let window = RowSums::weighted(width, height, rows, 1 + 2 * separable.len());
-        let (means, inverse) = (vec![0.0; 2 * separable.len() * width], vec![0.0; width]);
-        Coherent { means, inverse, separable, slot, window, width }
+        let inverse = vec![0.0; width];
+        Coherent { inverse, separable, slot, window, width }
     }
 
     fn needs_samples(&self) -> bool {
@@ -563,23 +567,15 @@ impl Coherent {
         self.window.ready()
     }
 
-    /// The window means of the row [`Self::ready`] names.
+    /// The window sums of the row [`Self::ready`] names, and its counts' inverses.
     #[inline(always)]
     fn sum_next(&mut self) {
         self.window.sum_next();
-        let width = self.width;
-        let (count, sums) = self.window.sums().split_at(width);
+        let count = &self.window.sums()[..self.width];
         // One division a pixel for all its planes' means (the separation's rows were bound by
         // their divisions, three for each plane).
         for (inverse, count) in self.inverse.iter_mut().zip(count) {
             *inverse = if *count > 0.0 { 1.0 / count } else { 0.0 };
-        }
-        let planes = (2 * width).max(1);
-        for (sums, means) in sums.chunks_exact(planes).zip(self.means.chunks_exact_mut(planes)) {
-            let (deviation, variance) = sums.split_at(width);
-            let (mean, mean_variance) = means.split_at_mut(width);
-            window_means(deviation, &self.inverse, false, mean);
-            window_means(variance, &self.inverse, true, mean_variance);
         }
     }
 
@@ -597,23 +593,16 @@ impl Coherent {
         self.samples(plane, y).1
     }
 
-    /// The window means of plane `plane`'s deviation and of its variance over the row last
-    /// summed.
-    fn means(&self, plane: usize) -> (&[f32], &[f32]) {
+    /// The window sums of plane `plane`'s deviation and of its variance over the row last
+    /// summed: times [`Self::inverse`], their means (0 where a window counts nothing).
+    fn window_sums(&self, plane: usize) -> (&[f32], &[f32]) {
         let (j, width) = (self.slot[plane].expect("a separable plane"), self.width);
-        self.means[2 * j * width..][..2 * width].split_at(width)
+        self.window.sums()[(1 + 2 * j) * width..][..2 * width].split_at(width)
     }
-}
 
-/// A row's window means (`sums` times their count's `inverse`, 0 where a window counts
-/// nothing) into `out`; `per_count`, each times the inverse once more: a mean variance made
-/// the variance of the mean.
-#[inline(always)]
-fn window_means(sums: &[f32], inverse: &[f32], per_count: bool, out: &mut [f32]) {
-    let pixels = out.iter_mut().zip(sums.iter().zip(inverse));
-    match per_count {
-        false => pixels.for_each(|(o, (s, i))| *o = s * i),
-        true => pixels.for_each(|(o, (s, i))| *o = s * i * i),
+    /// Per pixel of the row last summed, its window count's inverse (0 for none).
+    fn inverse(&self) -> &[f32] {
+        &self.inverse
     }
 }
 

@@ -105,12 +105,20 @@ pub fn solve_surviving_channels(
 
 /// Pixels too dark to carry information: every channel of `S` at or below `floor`. A plane at
 /// a time over chunks of pixels, so each comparison is a loop that vectorises.
+#[cfg(test)]
 pub fn too_dark(reflectance: &Image, floor: f32) -> Vec<bool> {
+    let mut dark = Vec::new();
+    too_dark_into(reflectance, floor, &mut dark);
+    dark
+}
+
+/// [`too_dark`] into `dark` (resized; its allocation reused where it holds the pixels).
+pub fn too_dark_into(reflectance: &Image, floor: f32, dark: &mut Vec<bool>) {
     const CHUNK: usize = 1 << 16;
-    let mut dark = vec![true; reflectance.pixel_count()];
+    dark.clear();
+    dark.resize(reflectance.pixel_count(), true);
     let planes = &reflectance.channels;
     dark.par_chunks_mut(CHUNK).enumerate().for_each(|(k, dark)| too_dark_chunk_widest(planes, k * CHUNK, floor, dark));
-    dark
 }
 
 widest! {

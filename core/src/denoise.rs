@@ -141,10 +141,10 @@ struct Streams<'a, 'o> {
     /// are among the first step's.
     moments: RowSums,
     /// Moment rows from the newest back to the second step's (`3 · RADIUS` rows behind).
-    kept_moments: RowRing<f32>,
+    kept_moments: RowRing,
     noisy_products: RowSums,
     /// Pilot rows back to the one the pilot's products read (`RADIUS` behind).
-    pilot: RowRing<f32>,
+    pilot: RowRing,
     pilot_sums: RowSums,
     pilot_products: RowSums,
     /// The rows' whitened samples, and where the filtered rows go.

@@ -55,8 +55,8 @@
 //! ```
 // Unsafe code is denied except where a module allows it: the cxx bridges (`colour::ocio`,
 // `io::oiio`), the F16C conversions of the half-float relight (`relight_half`: two
-// intrinsics and the one call that checks the CPU has them), and the run-time AVX2 builds
-// (`lanes::widest!`: the call after the check).
+// intrinsics and the one call that checks the CPU has them), and the run-time AVX-512 and
+// AVX2 builds (`lanes::widest!`: the calls after the checks).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -67,6 +67,7 @@ mod lanes;
 pub mod manifest;
 mod noise;
 mod numeric;
+mod recycle;
 mod rng;
 mod schedule;
 mod schema;

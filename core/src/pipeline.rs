@@ -518,11 +518,12 @@ pub fn estimate_into(
         }
     });
     // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
-    let too_dark = clip::too_dark(reflectance, 3.0 * noise.read);
-    let unusable: Vec<bool> = match &options.clipped {
-        Some(clipped) => clipped.iter().zip(&too_dark).map(|(c, d)| *c || *d).collect(),
-        None => too_dark,
-    };
+    // Into the planes of the last estimate where `out` holds them, as the lights are.
+    let mut unusable = std::mem::take(&mut out.unusable);
+    clip::too_dark_into(reflectance, 3.0 * noise.read, &mut unusable);
+    if let Some(clipped) = &options.clipped {
+        unusable.iter_mut().zip(clipped).for_each(|(u, c)| *u |= *c);
+    }
     let filtered = options.filter_reflectance.then_some(filtered);
     separate::estimate_by_strips(&view, noise, filtered, Some(&unusable), out);
     out.unusable = unusable;

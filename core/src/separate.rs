@@ -194,7 +194,9 @@ fn estimate_strip(
         let weights = Band::weights(unusable, width, height, near.clone());
         let reflectance = Band::of(&reflectance, width, height, near);
         let brightest = (0..3).map(|c| largest_magnitude(reflectance.rows_of(c, &rows))).fold(0.0, f32::max);
-        return (separate_rows(view, &reflectance, noise, &weights, rows, lights, beta_sigma), brightest);
+        let deviation = separate_rows(view, &reflectance, noise, &weights, rows, lights, beta_sigma);
+        weights.recycle();
+        return (deviation, brightest);
     }
     let reach = around(&near, REACH, height);
     let weights = Band::weights(unusable, width, height, reach.clone());
@@ -202,8 +204,11 @@ fn estimate_strip(
     let [red, green, blue] = filtered_out else { unreachable!("the filtered S is three planes") };
     let mut filtered = StripRows::new(width, height, rows.clone(), near, [red, green, blue]);
     filter_rows(&Band::of(&reflectance, width, height, reach), &variance.borrowed(), &weights, &mut filtered);
+    variance.recycle();
     let brightest = (0..3).map(|c| largest_magnitude(filtered.own(c))).fold(0.0, f32::max);
-    (separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma), brightest)
+    let deviation = separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma);
+    weights.recycle();
+    (deviation, brightest)
 }
 
 /// The largest `|v|` of `values` (0 for none; NaNs ignored, as `f32::max` does): the largest

@@ -194,7 +194,7 @@ pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel, rows: Range<
     for c in 0..3 {
         let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
         let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
-        let mut plane = vec![0.0; span.len()];
+        let mut plane = crate::recycle::stale(span.len());
         view.variance_through_span(span.clone(), c, &weights, ambient_weight, noise, &mut plane);
         planes.push(plane);
     }

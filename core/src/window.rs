@@ -22,6 +22,8 @@
 
 use std::ops::Range;
 
+use crate::recycle::{keep, stale};
+
 /// The window is `2 · RADIUS + 1` pixels square (5 × 5: measured best of 3, 5 and 7 on the
 /// generated sets at every noise level from 0.0005 to 0.01).
 pub const RADIUS: usize = 2;
@@ -95,11 +97,19 @@ impl Band<Vec<f32>> {
     #[inline(always)]
     pub(crate) fn weights(unusable: Option<&[bool]>, width: usize, height: usize, rows: Range<usize>) -> Self {
         let pixels = rows.start * width..rows.end * width;
-        let plane = match unusable {
-            Some(unusable) => unusable[pixels].iter().map(|u| if *u { 0.0 } else { 1.0 }).collect(),
-            None => vec![1.0; pixels.len()],
-        };
+        let mut plane = stale(pixels.len());
+        match unusable {
+            Some(unusable) => {
+                plane.iter_mut().zip(&unusable[pixels]).for_each(|(w, u)| *w = if *u { 0.0 } else { 1.0 })
+            }
+            None => plane.fill(1.0),
+        }
         Band { width, height, rows, planes: vec![plane] }
+    }
+
+    /// The band's planes kept for a later strip ([`crate::recycle`]).
+    pub(crate) fn recycle(self) {
+        self.planes.into_iter().for_each(keep);
     }
 
     /// The same band, borrowed.
@@ -158,7 +168,7 @@ impl<'a> StripRows<'a> {
     ) -> Self {
         assert!(near.start <= rows.start && rows.end <= near.end, "rows {rows:?} are not among {near:?}");
         assert!(own.iter().all(|plane| plane.len() == rows.len() * width), "the strip's planes are not its rows");
-        let halo = std::array::from_fn(|_| vec![0.0; (near.len() - rows.len()) * width]);
+        let halo = std::array::from_fn(|_| stale((near.len() - rows.len()) * width));
         StripRows { width, height, rows, near, own, halo }
     }
 
@@ -190,6 +200,12 @@ impl<'a> StripRows<'a> {
             Err(start) => self.halo.each_mut().map(|plane| &mut plane[start..]),
         };
         [&mut red[..width], &mut green[..width], &mut blue[..width]]
+    }
+}
+
+impl Drop for StripRows<'_> {
+    fn drop(&mut self) {
+        self.halo.iter_mut().for_each(|buffer| keep(std::mem::take(buffer)));
     }
 }
 
@@ -258,8 +274,9 @@ impl RowSums {
     /// samples go in over `around(wanted, RADIUS, height)`.
     pub(crate) fn new(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
         let pushed = around(&wanted, RADIUS, height).start;
-        let (ring, sums) = (vec![0.0; Self::SLOTS * planes * width], vec![0.0; planes * width]);
-        let (columns, every) = (vec![0.0; width], vec![None; Self::SLOTS]);
+        // Stale: each sample row is filled before it is summed, each sum row written whole.
+        let (ring, sums, columns) = (stale(Self::SLOTS * planes * width), stale(planes * width), stale(width));
+        let every = vec![None; Self::SLOTS];
         RowSums {
             width,
             height,
@@ -278,7 +295,9 @@ impl RowSums {
     /// [`Self::new`], the planes after the first weighted by it as they are summed; the first's
     /// sums are the windows' counts.
     pub(crate) fn weighted(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
-        RowSums { weighted: true, ..Self::new(width, height, wanted, planes) }
+        let mut sums = Self::new(width, height, wanted, planes);
+        sums.weighted = true;
+        sums
     }
 
     /// Whether sample rows are still to come (they go in over `around(wanted, RADIUS)`).
@@ -366,33 +385,45 @@ impl RowSums {
     }
 }
 
+impl Drop for RowSums {
+    fn drop(&mut self) {
+        [&mut self.ring, &mut self.sums, &mut self.columns].into_iter().for_each(|buffer| keep(std::mem::take(buffer)));
+    }
+}
+
 /// The last rows of some stage of a streamed filter, kept for the stages that read them a few
 /// rows later: row `y` at slot `y % slots`, tagged so that reading a row overwritten or never
 /// written fails instead of reading another row's values.
-pub(crate) struct RowRing<T> {
+pub(crate) struct RowRing {
     size: usize,
     rows: Vec<Option<usize>>,
-    values: Vec<T>,
+    values: Vec<f32>,
 }
 
-impl<T: Copy + Default> RowRing<T> {
+impl RowRing {
     /// `slots` rows of `size` values.
     pub(crate) fn new(slots: usize, size: usize) -> Self {
-        RowRing { size, rows: vec![None; slots], values: vec![T::default(); slots * size] }
+        RowRing { size, rows: vec![None; slots], values: stale(slots * size) }
     }
 
     /// Row `y`'s values to write (stale until written).
-    pub(crate) fn row_mut(&mut self, y: usize) -> &mut [T] {
+    pub(crate) fn row_mut(&mut self, y: usize) -> &mut [f32] {
         let slot = y % self.rows.len();
         self.rows[slot] = Some(y);
         &mut self.values[slot * self.size..][..self.size]
     }
 
     /// Row `y`'s values.
-    pub(crate) fn row(&self, y: usize) -> &[T] {
+    pub(crate) fn row(&self, y: usize) -> &[f32] {
         let slot = y % self.rows.len();
         assert_eq!(self.rows[slot], Some(y), "row {y} is no longer (or not yet) kept");
         &self.values[slot * self.size..][..self.size]
+    }
+}
+
+impl Drop for RowRing {
+    fn drop(&mut self) {
+        keep(std::mem::take(&mut self.values));
     }
 }
 
@@ -504,6 +535,7 @@ mod tests {
                     );
                 }
             }
+            drop(strip);
             for (c, plane) in planes.iter().enumerate() {
                 let want: Vec<f32> = rows.clone().flat_map(|y| (0..width).map(move |x| value(c, y, x))).collect();
                 assert_eq!(*plane, want, "{rows:?}");

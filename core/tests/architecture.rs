@@ -12,7 +12,10 @@ use std::path::{Path, PathBuf};
 /// The layers, bottom first. A module may import from its own layer or any below; within a
 /// layer the imports must still form no cycle.
 const LAYERS: &[(&str, &[&str])] = &[
-    ("foundation", &["error", "spelling", "schema", "image", "rng", "numeric", "lanes", "shrink", "colour", "recycle", "window"]),
+    (
+        "foundation",
+        &["error", "spelling", "schema", "image", "rng", "numeric", "lanes", "shrink", "colour", "recycle", "window"],
+    ),
     ("data", &["noise", "manifest", "schedule", "solved"]),
     ("edges", &["io", "eval"]),
     ("kernels", &["solve", "relight", "relight_half", "unmix"]),

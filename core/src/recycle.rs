@@ -73,6 +73,7 @@ mod tests {
         assert!(again.iter().all(|v| *v == 1.0), "the values are the last strip's");
         let bigger = stale(5000);
         assert!(bigger.iter().all(|v| *v == 0.0) && bigger.len() == 5000);
-        assert_eq!(stale(1000).as_ptr(), large_at);
+        let large_again = stale(1000);
+        assert_eq!(large_again.as_ptr(), large_at);
     }
 }

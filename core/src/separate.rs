@@ -636,6 +636,20 @@ mod tests {
         }
     }
 
+    /// Soft thresholding shrinks towards 0 by `tau` and keeps the sign (a zero's too, as the
+    /// product with `signum` did); a NaN deviation is none kept.
+    #[test]
+    fn soft_thresholding_shrinks_by_tau_keeps_the_sign_and_drops_a_nan() {
+        let bits = |v: f32| v.to_bits();
+        assert_eq!(bits(soft(0.75, 0.25)), bits(0.5));
+        assert_eq!(bits(soft(-0.75, 0.25)), bits(-0.5));
+        assert_eq!(bits(soft(0.125, 0.25)), bits(0.0));
+        assert_eq!(bits(soft(-0.125, 0.25)), bits(-0.0));
+        assert_eq!(bits(soft(-0.0, 0.0)), bits(-0.0));
+        assert_eq!(soft(f32::NAN, 0.25), 0.0);
+        assert_eq!(bits(soft(f32::INFINITY, 1e30)), bits(f32::INFINITY));
+    }
+
     /// The AVX-512 and AVX2 builds of a strip are the portable one to the bit (CI's machines
     /// take the widest in every other test), with and without the S filter, some pixels
     /// unusable.

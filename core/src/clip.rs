@@ -103,16 +103,9 @@ pub fn solve_surviving_channels(
     solved
 }
 
-/// Pixels too dark to carry information: every channel of `S` at or below `floor`. A plane at
-/// a time over chunks of pixels, so each comparison is a loop that vectorises.
-#[cfg(test)]
-pub fn too_dark(reflectance: &Image, floor: f32) -> Vec<bool> {
-    let mut dark = Vec::new();
-    too_dark_into(reflectance, floor, &mut dark);
-    dark
-}
-
-/// [`too_dark`] into `dark` (resized; its allocation reused where it holds the pixels).
+/// Pixels too dark to carry information: every channel of `S` at or below `floor`, into `dark`
+/// (resized; its allocation reused where it holds the pixels). A plane at a time over chunks of
+/// pixels, so each comparison is a loop that vectorises.
 pub fn too_dark_into(reflectance: &Image, floor: f32, dark: &mut Vec<bool>) {
     const CHUNK: usize = 1 << 16;
     dark.clear();
@@ -132,7 +125,7 @@ widest! {
     )
 }
 
-/// [`too_dark`] of the pixels from `start` on (as many as `dark` holds), into `dark` (all true).
+/// [`too_dark_into`] of the pixels from `start` on (as many as `dark` holds), into `dark` (all true).
 #[inline(always)]
 fn too_dark_chunk(planes: &[Vec<f32>], start: usize, floor: f32, dark: &mut [bool]) {
     for plane in planes {
@@ -192,7 +185,8 @@ mod tests {
     use super::*;
 
     /// A pixel is too dark where every channel is at or below the floor (a NaN is not), across
-    /// more than one of the chunks it is worked out in.
+    /// more than one of the chunks it is worked out in, and into flags of an earlier, larger
+    /// image (every one of them overwritten, the rest dropped).
     #[test]
     fn too_dark_is_every_channel_at_or_below_the_floor() {
         let (width, height) = (300, 250);
@@ -202,7 +196,9 @@ mod tests {
             plane.iter_mut().for_each(|v| *v = if rng.uniform() < 0.3 { 0.01 } else { rng.uniform() * 0.02 });
         }
         image.channels[2][7] = f32::NAN;
-        let dark = too_dark(&image, 0.01);
+        let mut dark = vec![false; 2 * width * height];
+        too_dark_into(&image, 0.01, &mut dark);
+        assert_eq!(dark.len(), width * height);
         for (p, dark) in dark.iter().enumerate() {
             assert_eq!(*dark, image.channels.iter().all(|plane| plane[p] <= 0.01), "pixel {p}");
         }

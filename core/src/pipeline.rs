@@ -518,7 +518,8 @@ pub fn estimate_into(
         }
     });
     // Pixels without a usable measurement: clipped in some frame, or no light above the noise.
-    // Into the planes of the last estimate where `out` holds them, as the lights are.
+    // Into the last estimate's flags where `out` holds them (their allocation reused, as the
+    // lights' planes are).
     let mut unusable = std::mem::take(&mut out.unusable);
     clip::too_dark_into(reflectance, 3.0 * noise.read, &mut unusable);
     if let Some(clipped) = &options.clipped {

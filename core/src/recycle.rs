@@ -1,6 +1,6 @@
 //! Working buffers recycled between the strips a thread runs.
 //!
-//! The noise-aware estimate runs strip by strip ([`crate::window`]), and each strip makes a
+//! The noise-aware estimate runs strip by strip ([`crate::window`]), and each strip makes two
 //! dozen buffers of its rows or of a few rows of windows: about 12 MB at 4K. Made fresh, each
 //! of the large ones is mapped, faulted in page by page and zeroed by the kernel, then unmapped
 //! when the strip ends, for every strip: the first 4K estimate of a process took 52 thousand
@@ -13,7 +13,8 @@
 
 use std::cell::RefCell;
 
-/// The most buffers a thread keeps (a strip holds about fifteen).
+/// The most buffers a thread keeps (a filtered strip holds 24: each of five window sums' ring,
+/// sums and column row, two row rings, three halo planes, the weights and `S`'s variance).
 const KEPT: usize = 32;
 
 thread_local! {

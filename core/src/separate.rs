@@ -159,10 +159,11 @@ fn strip_rows(width: usize) -> usize {
 
 widest! {
     /// [`estimate_strip`], compiled for the widest vectors the CPU has: its row loops sixteen
-    /// f32 to a register with AVX-512, eight with AVX2, not four. What it calls for its rows (the S filter's stages, the window sums,
-    /// the unmixing spans, the separation's row steps) is `#[inline(always)]` for that: a
-    /// function left a call is compiled for the baseline CPU, and so was a closure handed down
-    /// (the window sums take their rows from a slot, not a closure).
+    /// f32 to a register with AVX-512, eight with AVX2, not four. What it calls for its rows
+    /// (the S filter's stages, the window sums, the unmixing spans, the separation's row steps)
+    /// is `#[inline(always)]` for that: a function left a call is compiled for the baseline CPU,
+    /// and so was a closure handed down (the window sums take their rows from a slot, not a
+    /// closure).
     fn estimate_strip_widest, estimate_strip_avx512, estimate_strip_avx2 => estimate_strip(
         view: &View,
         noise: &NoiseModel,

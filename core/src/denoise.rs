@@ -48,6 +48,8 @@ use crate::shrink::shrink;
 use crate::shrink::{cholesky_lanes, semi_definite, shrink_covariance, shrink_each};
 use crate::window::{around, Band, RowRing, RowSums, StripRows, RADIUS};
 #[cfg(test)]
+use crate::window::{Columns, Rows};
+#[cfg(test)]
 use crate::Image;
 
 /// The largest correction, in standard deviations of the sample's own noise: a Wiener step in
@@ -80,17 +82,13 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
         .map(|k| {
             let rows = k * STRIP..((k + 1) * STRIP).min(height);
             let reach = around(&rows, REACH, height);
+            let columns = Columns::whole(width);
             let (noisy, variance) =
-                (Band::of(&noisy, width, height, reach.clone()), Band::of(&variance, width, height, reach));
-            let weights = Band::weights(unusable, width, height, noisy.rows.clone());
-            let mut planes: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; rows.len() * width]);
-            let own = planes.each_mut().map(|plane| plane.as_mut_slice());
-            filter_rows(
-                &noisy,
-                &variance,
-                &weights,
-                &mut StripRows::new(width, height, rows.clone(), rows.clone(), own),
-            );
+                (Band::of(&noisy, &columns, height, reach.clone()), Band::of(&variance, &columns, height, reach));
+            let weights = Band::weights(unusable, &columns, height, noisy.rows.clone());
+            let mut filtered = StripRows::new(width, height, rows.clone());
+            filter_rows(&noisy, &variance, &weights, &mut filtered);
+            let planes = std::array::from_fn(|c| rows.clone().flat_map(|y| filtered.row(c, y).to_vec()).collect());
             (rows, planes)
         })
         .collect();
@@ -114,7 +112,7 @@ pub(crate) fn filter_rows(
     if !variance.planes.iter().any(|plane| plane.iter().any(|v| *v > 0.0)) {
         for y in out.near().clone() {
             for (c, line) in out.line_mut(y).into_iter().enumerate() {
-                line.copy_from_slice(noisy.rows_of(c, &(y..y + 1)));
+                line.copy_from_slice(noisy.line(c, y));
             }
         }
         return;
@@ -132,8 +130,8 @@ const PRODUCTS: usize = 6;
 /// products, which give the pilot row (first step); the pilot's window sums; and the pilot's
 /// centred products, which give the filtered row (second step). The rows a later stage still
 /// reads are kept in rings; nothing the size of the strip is made, and each filtered row goes
-/// where it ends up ([`StripRows`]).
-struct Streams<'a, 'o> {
+/// to the tile's rows ([`StripRows`]).
+struct Streams<'a> {
     noisy: &'a Band<&'a [f32]>,
     variance: &'a Band<&'a [f32]>,
     weights: &'a Band<Vec<f32>>,
@@ -149,16 +147,16 @@ struct Streams<'a, 'o> {
     pilot_products: RowSums,
     /// The rows' whitened samples, and where the filtered rows go.
     gathered: Gathered,
-    filtered: &'a mut StripRows<'o>,
+    filtered: &'a mut StripRows,
 }
 
-impl<'a, 'o> Streams<'a, 'o> {
+impl<'a> Streams<'a> {
     #[inline(always)]
     fn new(
         noisy: &'a Band<&'a [f32]>,
         variance: &'a Band<&'a [f32]>,
         weights: &'a Band<Vec<f32>>,
-        filtered: &'a mut StripRows<'o>,
+        filtered: &'a mut StripRows,
     ) -> Self {
         let (width, height, rows) = (noisy.width, noisy.height, filtered.near().clone());
         let pilot_rows = around(&rows, 2 * RADIUS, height);
@@ -182,7 +180,7 @@ impl<'a, 'o> Streams<'a, 'o> {
         let (noisy, variance, weights) = (self.noisy, self.variance, self.weights);
         while self.moments.needs_samples() {
             let (row, samples) = self.moments.push();
-            moment_samples(noisy, variance, weights.rows_of(0, &(row..row + 1)), row, samples);
+            moment_samples(noisy, variance, weights.line(0, row), row, samples);
             while let Some(row) = self.moments.ready() {
                 self.moments.sum_next_into(self.kept_moments.row_mut(row));
                 self.noisy_products_from(row);
@@ -196,9 +194,9 @@ impl<'a, 'o> Streams<'a, 'o> {
         let (noisy, weights, moments) = (self.noisy, self.weights, self.kept_moments.row(y));
         let count = &moments[..noisy.width];
         let sums: [&[f32]; 3] = std::array::from_fn(|c| &moments[(1 + c) * noisy.width..][..noisy.width]);
-        let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &(y..y + 1)));
+        let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.line(c, y));
         let (row, products) = self.noisy_products.push();
-        centred_products(values, count, sums, weights.rows_of(0, &(row..row + 1)), products);
+        centred_products(values, count, sums, weights.line(0, row), products);
         while let Some(row) = self.noisy_products.ready() {
             self.noisy_products.sum_next();
             let window = (self.kept_moments.row(row), self.noisy_products.sums());
@@ -213,7 +211,7 @@ impl<'a, 'o> Streams<'a, 'o> {
     fn pilot_sums_from(&mut self, y: usize) {
         let (width, pilot) = (self.noisy.width, self.pilot.row(y));
         let (row, samples) = self.pilot_sums.push();
-        let weights = self.weights.rows_of(0, &(row..row + 1));
+        let weights = self.weights.line(0, row);
         for x in 0..width {
             for c in 0..3 {
                 samples[c * width + x] = weights[x] * pilot[c * width + x];
@@ -234,7 +232,7 @@ impl<'a, 'o> Streams<'a, 'o> {
         let sums: [&[f32]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
         let values: [&[f32]; 3] = std::array::from_fn(|c| &pilot[c * width..][..width]);
         let (row, products) = self.pilot_products.push();
-        centred_products(values, count, sums, weights.rows_of(0, &(row..row + 1)), products);
+        centred_products(values, count, sums, weights.line(0, row), products);
         while let Some(row) = self.pilot_products.ready() {
             self.pilot_products.sum_next();
             let window = (self.kept_moments.row(row), self.pilot_products.sums());
@@ -248,9 +246,9 @@ impl<'a, 'o> Streams<'a, 'o> {
 /// `weights`: 1 for a usable sample, else 0).
 #[inline(always)]
 fn moment_samples(noisy: &Band<&[f32]>, variance: &Band<&[f32]>, weights: &[f32], row: usize, samples: &mut [f32]) {
-    let (width, line) = (noisy.width, row..row + 1);
-    let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.rows_of(c, &line));
-    let noise: [&[f32]; 3] = std::array::from_fn(|c| variance.rows_of(c, &line));
+    let width = noisy.width;
+    let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.line(c, row));
+    let noise: [&[f32]; 3] = std::array::from_fn(|c| variance.line(c, row));
     for x in 0..width {
         let w = weights[x];
         samples[x] = w;
@@ -274,7 +272,7 @@ fn centred_products(values: [&[f32]; 3], count: &[f32], sums: [&[f32]; 3], weigh
     for x in 0..width {
         let kept = weights[x] != 0.0 && count[x] != 0.0;
         let inverse = 1.0 / count[x];
-        let h: [f32; 3] = std::array::from_fn(|c| {
+        let h: [f32; 3] = three(|c| {
             let h = values[c][x] - sums[c][x] * inverse;
             if kept {
                 h
@@ -396,11 +394,11 @@ fn correct_row(
     gathered: &mut Gathered,
     mut out: [&mut [f32]; 3],
 ) {
-    let (width, line) = (noisy.width, y..y + 1);
+    let width = noisy.width;
     let row = Row::of_planes(
-        std::array::from_fn(|c| noisy.rows_of(c, &line)),
-        std::array::from_fn(|c| variance.rows_of(c, &line)),
-        weights.rows_of(0, &line),
+        std::array::from_fn(|c| noisy.line(c, y)),
+        std::array::from_fn(|c| variance.line(c, y)),
+        weights.line(0, y),
         (moments, products),
         width,
     );

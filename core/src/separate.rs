@@ -34,7 +34,7 @@ use crate::noise::NoiseModel;
 use crate::noise_estimate::measure;
 use crate::schedule::Schedule;
 use crate::unmix::{reflectance_variance, with_captured_view, View};
-use crate::window::{around, Band, RowSums, Rows, StripRows, RADIUS};
+use crate::window::{around, Band, Columns, RowSums, Rows, StripRows, Tile, RADIUS, TILE_COLUMNS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
 const THRESHOLD: f32 = 3.0;
@@ -112,16 +112,18 @@ pub(crate) fn estimate_by_strips(
     unusable: Option<&[bool]>,
     out: &mut Separation,
 ) {
-    estimate_in_strips(view, noise, filtered, unusable, strip_rows(view.reflectance.width), out)
+    let cut = (strip_rows(view.reflectance.width), TILE_COLUMNS);
+    estimate_in_strips(view, noise, filtered, unusable, cut, out)
 }
 
-/// [`estimate_by_strips`] in strips of `strip` rows (the same for any height).
+/// [`estimate_by_strips`] in strips of `strip` rows, each in tiles of at most `tile` columns
+/// (the same for any).
 fn estimate_in_strips(
     view: &View,
     noise: NoiseModel,
     mut filtered: Option<&mut Image>,
     unusable: Option<&[bool]>,
-    strip: usize,
+    (strip, tile): (usize, usize),
     out: &mut Separation,
 ) {
     let (width, height, n) = (view.reflectance.width, view.reflectance.height, view.schedule.fixtures);
@@ -138,7 +140,7 @@ fn estimate_in_strips(
         .enumerate()
         .map(|(k, mut out)| {
             let rows = k * strip..((k + 1) * strip).min(height);
-            estimate_strip_widest(view, &noise, filter, unusable, rows, &mut out)
+            estimate_strip_widest(view, &noise, filter, unusable, (rows, tile), &mut out)
         })
         .reduce(|| (0.0, 0.0), |(a, b), (c, d)| (a.max(c), b.max(d)));
     out.noise = noise;
@@ -169,21 +171,22 @@ widest! {
         noise: &NoiseModel,
         filter: bool,
         unusable: Option<&[bool]>,
-        rows: Range<usize>,
+        cut: (Range<usize>, usize),
         out: &mut [&mut [f32]],
     ) -> (f32, f32)
 }
 
 /// The estimate of `rows` into `out` (the lights' planes, β's deviation, then with `filter`
-/// the filtered `S`'s, each cut to these rows); returns the largest kept deviation and the
-/// largest |S| (filtered, with `filter`) over the rows: the deviation is told relative to it.
+/// the filtered `S`'s, each cut to these rows), in tiles of at most `tile` columns ([`Tile`]);
+/// returns the largest kept deviation and the largest |S| (filtered, with `filter`) over the
+/// rows: the deviation is told relative to it.
 #[inline(always)]
 fn estimate_strip(
     view: &View,
     noise: &NoiseModel,
     filter: bool,
     unusable: Option<&[bool]>,
-    rows: Range<usize>,
+    (rows, tile): (Range<usize>, usize),
     out: &mut [&mut [f32]],
 ) -> (f32, f32) {
     let (width, height) = (view.reflectance.width, view.reflectance.height);
@@ -191,24 +194,43 @@ fn estimate_strip(
     let near = around(&rows, RADIUS, height);
     let (lights, rest) = out.split_at_mut(3 * view.schedule.fixtures);
     let (beta_sigma, filtered_out) = rest.split_first_mut().expect("β's deviation plane");
-    if !filter {
-        let weights = Band::weights(unusable, width, height, near.clone());
-        let reflectance = Band::of(&reflectance, width, height, near);
-        let brightest = (0..3).map(|c| largest_magnitude(reflectance.rows_of(c, &rows))).fold(0.0, f32::max);
-        let deviation = separate_rows(view, &reflectance, noise, &weights, rows, lights, beta_sigma);
-        weights.recycle();
-        return (deviation, brightest);
+    // A tile's own columns need the separation's window around them, and with `filter` the
+    // filter's reach around that.
+    let halo = if filter { REACH + RADIUS } else { RADIUS };
+    let mut deviation = 0.0f32;
+    for tile in Tile::split(width, halo, tile) {
+        let columns = &tile.columns;
+        let kept = if filter {
+            let reach = around(&near, REACH, height);
+            let weights = Band::weights(unusable, columns, height, reach.clone());
+            let variance = reflectance_variance(view, noise, reach.clone(), columns);
+            let mut filtered = StripRows::new(columns.width(), height, near.clone());
+            filter_rows(&Band::of(&reflectance, columns, height, reach), &variance.borrowed(), &weights, &mut filtered);
+            variance.recycle();
+            for y in rows.clone() {
+                for (c, plane) in filtered_out.iter_mut().enumerate() {
+                    tile.copy_out(filtered.row(c, y), &rows, y, plane);
+                }
+            }
+            let kept = separate_rows(view, &filtered, noise, &weights, &rows, &tile, lights, beta_sigma);
+            weights.recycle();
+            kept
+        } else {
+            let weights = Band::weights(unusable, columns, height, near.clone());
+            let reflectance = Band::of(&reflectance, columns, height, near.clone());
+            let kept = separate_rows(view, &reflectance, noise, &weights, &rows, &tile, lights, beta_sigma);
+            weights.recycle();
+            kept
+        };
+        deviation = deviation.max(kept);
     }
-    let reach = around(&near, REACH, height);
-    let weights = Band::weights(unusable, width, height, reach.clone());
-    let variance = reflectance_variance(view, noise, reach.clone());
-    let [red, green, blue] = filtered_out else { unreachable!("the filtered S is three planes") };
-    let mut filtered = StripRows::new(width, height, rows.clone(), near, [red, green, blue]);
-    filter_rows(&Band::of(&reflectance, width, height, reach), &variance.borrowed(), &weights, &mut filtered);
-    variance.recycle();
-    let brightest = (0..3).map(|c| largest_magnitude(filtered.own(c))).fold(0.0, f32::max);
-    let deviation = separate_rows(view, &filtered, noise, &weights, rows, lights, beta_sigma);
-    weights.recycle();
+    let brightest = match filter {
+        true => filtered_out.iter().map(|plane| largest_magnitude(plane)).fold(0.0, f32::max),
+        false => {
+            let span = rows.start * width..rows.end * width;
+            reflectance.iter().map(|plane| largest_magnitude(&plane[span.clone()])).fold(0.0, f32::max)
+        }
+    };
     (deviation, brightest)
 }
 
@@ -224,16 +246,18 @@ fn largest_magnitude(values: &[f32]) -> f32 {
     largest
 }
 
-/// Separate `rows` around the β model with `reflectance` and the window `weights` (which hold
-/// [`RADIUS`] rows around them) into `lights` and `beta_sigma` (cut to these rows); returns
-/// the largest kept deviation.
+/// Separate `rows` of `tile` around the β model with `reflectance` and the window `weights`
+/// (which hold [`RADIUS`] rows around them, across the tile) into the tile's own columns of
+/// `lights` and `beta_sigma` (cut to these rows); returns the largest kept deviation there.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)] // a tile of a strip: the inputs, where, and the outputs
 fn separate_rows<R: Rows>(
     view: &View,
     reflectance: &R,
     noise: &NoiseModel,
     weights: &Band<Vec<f32>>,
-    rows: Range<usize>,
+    rows: &Range<usize>,
+    tile: &Tile,
     lights: &mut [&mut [f32]],
     beta_sigma: &mut [f32],
 ) -> f32 {
@@ -242,26 +266,27 @@ fn separate_rows<R: Rows>(
     let mut largest = 0.0f32;
     if !noisy {
         for y in rows.clone() {
-            let deviation = separated_row(view, None, reflectance, noise, &rows, y, &mut scratch, lights, beta_sigma);
+            let deviation =
+                separated_row(view, None, reflectance, noise, (rows, tile), y, &mut scratch, lights, beta_sigma);
             largest = largest.max(deviation);
         }
         return largest;
     }
     let mut coherent = Coherent::new(view, width, reflectance.height(), rows.clone());
     while coherent.needs_samples() {
-        coherent.push_row(view, reflectance, noise, weights);
+        coherent.push_row(view, reflectance, noise, weights, &tile.columns);
         while let Some(y) = coherent.ready() {
             coherent.sum_next();
-            let cached = Some(&coherent);
-            let deviation = separated_row(view, cached, reflectance, noise, &rows, y, &mut scratch, lights, beta_sigma);
+            let (cached, at) = (Some(&coherent), (rows, tile));
+            let deviation = separated_row(view, cached, reflectance, noise, at, y, &mut scratch, lights, beta_sigma);
             largest = largest.max(deviation);
         }
     }
     largest
 }
 
-/// [`separate_line`] of row `y` (one of `rows`) into its rows of `lights` and `beta_sigma`
-/// (cut to `rows`); returns the largest kept deviation.
+/// [`separate_line`] of row `y` (one of `rows`) across `tile`, its own columns into their rows
+/// of `lights` and `beta_sigma` (cut to `rows`); returns the largest kept deviation there.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // one row: the inputs, where, and the outputs
 fn separated_row<R: Rows>(
@@ -269,17 +294,20 @@ fn separated_row<R: Rows>(
     coherent: Option<&Coherent>,
     reflectance: &R,
     noise: &NoiseModel,
-    rows: &Range<usize>,
+    (rows, tile): (&Range<usize>, &Tile),
     y: usize,
     scratch: &mut Scratch,
     lights: &mut [&mut [f32]],
     beta_sigma: &mut [f32],
 ) -> f32 {
-    let width = reflectance.width();
-    let cut = (y - rows.start) * width..(y - rows.start + 1) * width;
-    let mut line: Vec<&mut [f32]> = lights.iter_mut().map(|plane| &mut plane[cut.clone()]).collect();
-    let deviation = separate_line(view, coherent, reflectance, noise, y, scratch, &mut line);
-    scratch.beta_sigma_into(&mut beta_sigma[cut]);
+    let mut lines = std::mem::take(&mut scratch.lines);
+    let mut line: Vec<&mut [f32]> = lines.iter_mut().map(Vec::as_mut_slice).collect();
+    let deviation = separate_line(view, coherent, reflectance, noise, (tile, y), scratch, &mut line);
+    for (plane, line) in lights.iter_mut().zip(&lines) {
+        tile.copy_out(line, rows, y, plane);
+    }
+    scratch.lines = lines;
+    scratch.beta_sigma_into(tile.local(), &mut beta_sigma[tile.out(rows, y)]);
     deviation
 }
 
@@ -300,6 +328,8 @@ struct Scratch {
     /// separate): one fixture's separated light and its variance over the row.
     separated: Vec<f32>,
     variance: Vec<f32>,
+    /// Per fixture `i` and channel `c` (plane `3i + c`), the row's lights across the tile.
+    lines: Vec<Vec<f32>>,
 }
 
 impl Scratch {
@@ -316,6 +346,7 @@ impl Scratch {
             total: vec![0.0; width],
             separated: vec![0.0; width],
             variance: vec![0.0; width],
+            lines: planes(3 * fixtures),
         }
     }
 
@@ -328,39 +359,38 @@ impl Scratch {
         }
     }
 
-    /// β's predicted standard deviation at each pixel of the row (the largest over fixtures);
-    /// 1 where no light reaches.
+    /// β's predicted standard deviation at each pixel `columns` of the row (the largest over
+    /// fixtures) into `out`; 1 where no light reaches.
     #[inline(always)]
-    fn beta_sigma_into(&self, out: &mut [f32]) {
+    fn beta_sigma_into(&self, columns: Range<usize>, out: &mut [f32]) {
         // A fixture at a time, then the root where light reaches: loops that vectorise (a
         // pixel at a time over the fixtures was a scalar loop with a scalar root).
         out.fill(0.0);
         for variance in &self.beta_variance {
-            out.iter_mut().zip(variance).for_each(|(largest, v)| *largest = largest.max(*v));
+            out.iter_mut().zip(&variance[columns.clone()]).for_each(|(largest, v)| *largest = largest.max(*v));
         }
-        for (out, den) in out.iter_mut().zip(&self.den) {
+        for (out, den) in out.iter_mut().zip(&self.den[columns]) {
             let sigma = out.sqrt();
             *out = if *den > 0.0 { sigma } else { 1.0 };
         }
     }
 }
 
-/// Estimate row `y` (with `S` from `reflectance`) into `out[3i + c]` (cut to the row), and β's
-/// variance into `scratch`; returns the largest kept deviation. Plane by plane over the row, so
-/// each step is a loop the compiler vectorises; each pixel's arithmetic is in the order a
-/// pixel-at-a-time estimate would do it.
+/// Estimate row `y` across `tile` (with `S` from `reflectance`) into `out[3i + c]` (the row's),
+/// and β's variance into `scratch`; returns the largest kept deviation in the tile's own
+/// columns. Plane by plane over the row, so each step is a loop the compiler vectorises; each
+/// pixel's arithmetic is in the order a pixel-at-a-time estimate would do it.
 #[inline(always)]
 fn separate_line<R: Rows>(
     view: &View,
     coherent: Option<&Coherent>,
     reflectance: &R,
     noise: &NoiseModel,
-    y: usize,
+    (tile, y): (&Tile, usize),
     scratch: &mut Scratch,
     out: &mut [&mut [f32]],
 ) -> f32 {
-    let (n, width) = (view.schedule.fixtures, reflectance.width());
-    let start = y * width;
+    let (n, pixels) = (view.schedule.fixtures, tile.columns.pixels(y));
     let weight = view.schedule.weight;
     let s: [&[f32]; 3] = std::array::from_fn(|c| reflectance.row(c, y));
     // `Σ_c weight_c S_c²` in the order an iterator's `sum()` adds it up, zipped to vectorise.
@@ -378,7 +408,7 @@ fn separate_line<R: Rows>(
         // Only the first 16 fixtures' deviations are kept (β's variance too); the rest keep
         // the β model.
         for i in 0..n {
-            let (plane, beta) = (3 * i + c, &view.beta.channels[i][start..start + width]);
+            let (plane, beta) = (3 * i + c, &view.beta.channels[i][pixels.clone()]);
             for ((o, b), s) in out[plane].iter_mut().zip(beta).zip(s[c]) {
                 *o = b * s;
             }
@@ -388,7 +418,7 @@ fn separate_line<R: Rows>(
             let variance: &[f32] = match cached {
                 Some(coherent) => coherent.variance(plane, y),
                 None => {
-                    view.variance_span(start..start + width, c, i, noise, &mut scratch.variance);
+                    view.variance_span(pixels.clone(), c, i, noise, &mut scratch.variance);
                     &scratch.variance
                 }
             };
@@ -416,7 +446,7 @@ fn separate_line<R: Rows>(
                     }
                 }
                 None => {
-                    view.separated_span(start..start + width, c, i, &mut scratch.separated);
+                    view.separated_span(pixels.clone(), c, i, &mut scratch.separated);
                     let sums = sum.iter_mut().zip(kept.iter_mut());
                     let deviations = scratch.separated.iter().zip(out[plane].iter()).zip(variance);
                     for ((sum, kept), ((separated, light), variance)) in sums.zip(deviations) {
@@ -428,7 +458,7 @@ fn separate_line<R: Rows>(
         }
         if separable {
             let (kept, sum, total) = (&scratch.kept, &mut scratch.sum, &mut scratch.total);
-            largest = largest.max(keep_summing_to_s(kept, sum, s[c], out, c, n, total));
+            largest = largest.max(keep_summing_to_s(kept, sum, s[c], out, (c, n), tile.local(), total));
         }
     }
     largest
@@ -447,7 +477,7 @@ fn add_beta_variance(den: &[f32], reach: &[f32], variance: &[f32], accumulated: 
 
 /// Keep `Σ_i X_i = S` in channel `c`: the kept deviations (`kept[i]`, summing to `sum`) made
 /// to sum to zero over the `n` fixtures, each light kept ≥ 0 (rescaled to `S` where that moved
-/// it). Returns the largest deviation kept. A fixture at a time over the row (`sum` and `total`
+/// it). Returns the largest deviation kept in the pixels `own`. A fixture at a time over the row (`sum` and `total`
 /// are scratch: the mean deviation, then the scale; the lights' sum), each pixel's arithmetic in
 /// the order of a pixel at a time, each loop one that vectorises and stores every value (a
 /// select between a stored value and a new one compiled to a masked store, microcoded on AMD's
@@ -458,8 +488,8 @@ fn keep_summing_to_s(
     sum: &mut [f32],
     s: &[f32],
     out: &mut [&mut [f32]],
-    c: usize,
-    n: usize,
+    (c, n): (usize, usize),
+    own: Range<usize>,
     total: &mut [f32],
 ) -> f32 {
     // Per pixel, the kept deviations' mean (in place of their sum).
@@ -468,7 +498,7 @@ fn keep_summing_to_s(
     let mut largest = 0.0f32;
     total.fill(0.0);
     for (i, kept) in kept.iter().enumerate() {
-        largest = largest.max(largest_difference(kept, mean));
+        largest = largest.max(largest_difference(&kept[own.clone()], &mean[own.clone()]));
         let light = out[3 * i + c].iter_mut().zip(total.iter_mut());
         for ((light, total), (kept, mean)) in light.zip(kept.iter().zip(mean.iter())) {
             let value = (*light + kept - mean).max(0.0);
@@ -552,12 +582,19 @@ impl Coherent {
     /// The next sample row in: its window `weights`, each separable plane's deviation from the
     /// β model (with `S` from `reflectance`) and its variance under `noise`.
     #[inline(always)]
-    fn push_row<R: Rows>(&mut self, view: &View, reflectance: &R, noise: &NoiseModel, weights: &Band<Vec<f32>>) {
+    fn push_row<R: Rows>(
+        &mut self,
+        view: &View,
+        reflectance: &R,
+        noise: &NoiseModel,
+        weights: &Band<Vec<f32>>,
+        columns: &Columns,
+    ) {
         let width = reflectance.width();
         let (v, samples) = self.window.push();
-        let pixels = v * width..(v + 1) * width;
+        let pixels = columns.pixels(v);
         let (row_weights, planes) = samples.split_at_mut(width);
-        row_weights.copy_from_slice(weights.rows_of(0, &(v..v + 1)));
+        row_weights.copy_from_slice(weights.line(0, v));
         for (&plane, planes) in self.separable.iter().zip(planes.chunks_exact_mut((2 * width).max(1))) {
             let (i, c) = (plane / 3, plane % 3);
             let (deviation, variance) = planes.split_at_mut(width);
@@ -669,7 +706,8 @@ mod tests {
                 let strip = |build: Build| {
                     let mut planes = vec![vec![0.0f32; width * height]; 7 + if filter { 3 } else { 0 }];
                     let mut out: Vec<&mut [f32]> = planes.iter_mut().map(Vec::as_mut_slice).collect();
-                    let (rows, usable) = (0..height, Some(&unusable[..]));
+                    // In tiles of 16 columns: the tiles' halos and edges in each build.
+                    let (rows, usable) = ((0..height, 16), Some(&unusable[..]));
                     #[allow(unsafe_code)]
                     // SAFETY: the CPU has AVX2 (tested above), and AVX-512 where it is asked for.
                     let (deviation, brightest) = match build {
@@ -712,10 +750,11 @@ mod tests {
         (schedule, frames, beta, reflectance)
     }
 
-    /// Every strip reads the halo it needs: cut into strips of 64 rows, or of 3 (thinner than
-    /// the halo), the estimate is the whole image's in one strip, bit for bit.
+    /// Every strip and tile reads the halo it needs: cut into strips of 64 rows or of 3 (thinner
+    /// than the halo), in tiles of 16 columns or of 5 (narrower than the halo), the estimate is
+    /// the whole image's in one piece, bit for bit.
     #[test]
-    fn the_estimate_does_not_depend_on_how_the_rows_are_cut() {
+    fn the_estimate_does_not_depend_on_how_the_image_is_cut() {
         let (width, height) = (37, 150);
         let (schedule, frames, beta, reflectance) = noisy_swap(width, height);
         let unusable: Vec<bool> = (0..width * height).map(|p| p % 29 == 4).collect();
@@ -725,22 +764,25 @@ mod tests {
                 // Into fresh planes, and again into the planes of an earlier estimate (stale
                 // values that every sample must overwrite).
                 let (mut reused, mut reused_filtered) = (Separation::empty(), reflectance.clone());
-                let mut estimate = |strip: usize, fresh: bool| {
+                let mut estimate = |cut: (usize, usize), fresh: bool| {
                     let (mut out, mut filtered) = (Separation::empty(), Image::zeros(0, 0, 0));
                     let (out, filtered) = match fresh {
                         true => (&mut out, &mut filtered),
                         false => (&mut reused, &mut reused_filtered),
                     };
-                    estimate_in_strips(view, noise, filter.then_some(&mut *filtered), Some(&unusable), strip, out);
+                    estimate_in_strips(view, noise, filter.then_some(&mut *filtered), Some(&unusable), cut, out);
                     (out.clone(), filter.then(|| filtered.clone()))
                 };
-                let whole = estimate(height, true);
+                let whole = estimate((height, width), true);
                 assert!(
                     whole.0.deviation > 0.0 && whole.1.as_ref().is_none_or(|f| f != &reflectance),
                     "nothing to compare"
                 );
-                for (strip, fresh) in [(64, true), (3, true), (3, false), (64, false)] {
-                    assert_eq!(estimate(strip, fresh), whole, "strips of {strip}, fresh planes: {fresh}");
+                let cuts =
+                    [((64, width), true), ((3, 16), true), ((3, 5), false), ((64, 16), false), ((height, 5), true)];
+                for ((strip, tile), fresh) in cuts {
+                    let cut = format!("strips of {strip} rows, tiles of {tile} columns, fresh planes: {fresh}");
+                    assert_eq!(estimate((strip, tile), fresh), whole, "{cut}");
                 }
             }
         });

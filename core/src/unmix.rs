@@ -11,7 +11,7 @@ use std::ops::Range;
 use crate::image::Image;
 use crate::noise::NoiseModel;
 use crate::schedule::Schedule;
-use crate::window::Band;
+use crate::window::{Band, Columns};
 
 /// The planes of some RGB images, frame-major (`k * 3 + c`).
 pub(crate) fn planes(images: &[Image]) -> Vec<&[f32]> {
@@ -181,24 +181,30 @@ fn empty_sum() -> f32 {
     std::iter::empty::<f32>().sum()
 }
 
-/// Per pixel of `rows` and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under `noise` as
-/// `view` sees the frames: their variances through the schedule's unmixing, summed over
-/// fixtures.
+/// Per pixel of `rows` of the tile `columns` and channel, the variance of `S(c) = Σ_i X_sep,i(c)`
+/// under `noise` as `view` sees the frames: their variances through the schedule's unmixing,
+/// summed over fixtures.
 #[inline(always)]
-pub(crate) fn reflectance_variance(view: &View, noise: &NoiseModel, rows: Range<usize>) -> Band<Vec<f32>> {
-    let (schedule, width, height) = (view.schedule, view.reflectance.width, view.reflectance.height);
+pub(crate) fn reflectance_variance(
+    view: &View,
+    noise: &NoiseModel,
+    rows: Range<usize>,
+    columns: &Columns,
+) -> Band<Vec<f32>> {
+    let (schedule, width, height) = (view.schedule, columns.width(), view.reflectance.height);
     let (n, k) = (schedule.fixtures, schedule.frames);
-    let span = rows.start * width..rows.end * width;
     // A loop, not a closure mapped: the closure was left a call, built for the baseline CPU.
     let mut planes = Vec::with_capacity(3);
     for c in 0..3 {
         let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
         let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
-        let mut plane = crate::recycle::stale(span.len());
-        view.variance_through_span(span.clone(), c, &weights, ambient_weight, noise, &mut plane);
+        let mut plane = crate::recycle::stale(rows.len() * width);
+        for (line, y) in plane.chunks_exact_mut(width.max(1)).zip(rows.clone()) {
+            view.variance_through_span(columns.pixels(y), c, &weights, ambient_weight, noise, line);
+        }
         planes.push(plane);
     }
-    Band { width, height, rows, planes }
+    Band::made(planes, columns, height, rows)
 }
 
 #[cfg(test)]
@@ -250,13 +256,17 @@ mod tests {
                 assert_eq!(variance[q].to_bits(), view.variance(p, c, i, &noise).to_bits(), "var X_{i}({c}) at {p}");
             }
         }
-        let band = reflectance_variance(&view, &noise, 1..4);
-        for c in 0..3 {
-            let weights: Vec<f32> = (0..3).map(|f| (0..3).map(|i| schedule.unmix[c][i * 3 + f]).sum()).collect();
-            let ambient_weight: f32 = schedule.ambient[c][..3].iter().sum();
-            for p in band.pixels() {
-                let want = view.variance_through(p, c, &weights, ambient_weight, &noise);
-                assert_eq!(band.at(c, p).to_bits(), want.to_bits(), "var S({c}) at {p}");
+        let tile = Columns { stride: width, range: 4..17 };
+        for columns in [Columns::whole(width), tile] {
+            let band = reflectance_variance(&view, &noise, 1..4, &columns);
+            for c in 0..3 {
+                let weights: Vec<f32> = (0..3).map(|f| (0..3).map(|i| schedule.unmix[c][i * 3 + f]).sum()).collect();
+                let ambient_weight: f32 = schedule.ambient[c][..3].iter().sum();
+                for (y, x) in (1..4).flat_map(|y| columns.range.clone().map(move |x| (y, x))) {
+                    let want = view.variance_through(y * width + x, c, &weights, ambient_weight, &noise);
+                    let at = band.at(c, x - columns.range.start, y);
+                    assert_eq!(at.to_bits(), want.to_bits(), "var S({c}) at {x},{y} of {columns:?}");
+                }
             }
         }
     }

@@ -3,10 +3,11 @@
 //!
 //! The noise-aware estimate is streamed: each strip of output rows reads its rows of the inputs
 //! and a halo around them, and makes nothing the size of the image that is not an output. A
-//! [`Band`] is such rows of some planes. Within a strip, [`RowSums`] sums a row at a time as
+//! strip is worked a [`Tile`] of columns at a time (with a halo of columns), and a [`Band`] is
+//! such rows of some planes across a tile. Within a tile, [`RowSums`] sums a row at a time as
 //! its samples come in (weighted, where some pixels are left out), and [`RowRing`] keeps the few
 //! rows a later stage still reads, so a chain of windowed stages (the S filter's two steps, then
-//! the separation's deviations) runs in a few rows of cache.
+//! the separation's deviations) runs in a few rows of cache: a tile's, not the image's.
 //!
 //! Sums are direct (columns, then rows), never running: a running sum keeps the rounding
 //! residue of every large value it has seen, and next to a bright edge that residue can
@@ -28,25 +29,44 @@ use crate::recycle::{keep, stale};
 /// generated sets at every noise level from 0.0005 to 0.01).
 pub const RADIUS: usize = 2;
 
-/// Rows `rows` of some planes of an image `width × height`: each plane holds just those rows.
+/// The columns of an image that a tile of a strip covers: the estimate works a tile at a time
+/// (each tile's rows are a few kilobytes, so the rows a chain of windowed stages keeps stay in
+/// the core's own cache), reading row `y` of an image `stride` pixels wide at
+/// [`Self::pixels`].
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) struct Columns {
+    pub(crate) stride: usize,
+    pub(crate) range: Range<usize>,
+}
+
+impl Columns {
+    /// Every column of an image `width` wide.
+    #[cfg(test)]
+    pub(crate) fn whole(width: usize) -> Self {
+        Columns { stride: width, range: 0..width }
+    }
+
+    /// The tile's width.
+    pub(crate) fn width(&self) -> usize {
+        self.range.len()
+    }
+
+    /// Row `y`'s pixels of the tile, as the image's planes index them.
+    pub(crate) fn pixels(&self, y: usize) -> Range<usize> {
+        y * self.stride + self.range.start..y * self.stride + self.range.end
+    }
+}
+
+/// Rows `rows` of some planes of a tile `width` wide of an image `height` rows high: each plane
+/// holds just those rows, a row every `stride` values from `offset` (the image's rows, borrowed,
+/// or the tile's own, made for it).
 pub(crate) struct Band<P> {
     pub(crate) width: usize,
     pub(crate) height: usize,
     pub(crate) rows: Range<usize>,
     pub(crate) planes: Vec<P>,
-}
-
-impl<P> Band<P> {
-    /// Where the image's pixel `p` (one of `rows`) is in each plane.
-    pub(crate) fn index(&self, p: usize) -> usize {
-        p - self.rows.start * self.width
-    }
-
-    /// The image's pixel indices this band holds.
-    #[cfg(test)]
-    pub(crate) fn pixels(&self) -> Range<usize> {
-        self.rows.start * self.width..self.rows.end * self.width
-    }
+    stride: usize,
+    offset: usize,
 }
 
 /// A plane's values, owned or borrowed.
@@ -70,41 +90,61 @@ impl<T: Copy> Plane for &[T] {
 }
 
 impl<P: Plane> Band<P> {
-    /// Plane `plane` at the image's pixel `p` (the tests' reference reads).
+    /// Plane `plane` at the tile's pixel `x` of row `y` (the tests' reference reads).
     #[cfg(test)]
-    pub(crate) fn at(&self, plane: usize, p: usize) -> P::Value {
-        self.planes[plane].values()[self.index(p)]
+    pub(crate) fn at(&self, plane: usize, x: usize, y: usize) -> P::Value {
+        self.line(plane, y)[x]
     }
 
-    /// Plane `plane` over `rows` (some of the band's).
-    pub(crate) fn rows_of(&self, plane: usize, rows: &Range<usize>) -> &[P::Value] {
-        &self.planes[plane].values()[self.index(rows.start * self.width)..][..rows.len() * self.width]
+    /// Plane `plane`'s row `y` (one of `rows`) across the tile.
+    #[inline(always)]
+    pub(crate) fn line(&self, plane: usize, y: usize) -> &[P::Value] {
+        &self.planes[plane].values()[(y - self.rows.start) * self.stride + self.offset..][..self.width]
     }
 }
 
 impl<'a> Band<&'a [f32]> {
-    /// Rows `rows` of full-size planes, borrowed.
-    pub(crate) fn of(planes: &[&'a [f32]], width: usize, height: usize, rows: Range<usize>) -> Self {
-        let span = rows.start * width..rows.end * width;
-        Band { width, height, planes: planes.iter().map(|p| &p[span.clone()]).collect(), rows }
+    /// Rows `rows` of full-size planes of an image `height` rows high, borrowed, over the tile
+    /// `columns`.
+    pub(crate) fn of(planes: &[&'a [f32]], columns: &Columns, height: usize, rows: Range<usize>) -> Self {
+        let span = rows.start * columns.stride..rows.end * columns.stride;
+        Band {
+            width: columns.width(),
+            height,
+            planes: planes.iter().map(|p| &p[span.clone()]).collect(),
+            rows,
+            stride: columns.stride,
+            offset: columns.range.start,
+        }
     }
 }
 
 impl Band<Vec<f32>> {
-    /// Per pixel of `rows` of an image `width × height`, its weight in the windows (one plane):
-    /// 1 for a pixel they count, 0 for one in `unusable` (clipped, or no light), which they
-    /// leave out. As numbers, not flags, so the loops that weight samples by them vectorise.
+    /// Planes made for rows `rows` of the tile `columns` (a row every tile width).
+    pub(crate) fn made(planes: Vec<Vec<f32>>, columns: &Columns, height: usize, rows: Range<usize>) -> Self {
+        let width = columns.width();
+        debug_assert!(planes.iter().all(|plane| plane.len() == rows.len() * width), "the planes are not the rows");
+        Band { width, height, rows, planes, stride: width, offset: 0 }
+    }
+
+    /// Per pixel of `rows` of the tile `columns` of an image `height` rows high, its weight in
+    /// the windows (one plane): 1 for a pixel they count, 0 for one in `unusable` (clipped, or
+    /// no light), which they leave out. As numbers, not flags, so the loops that weight samples
+    /// by them vectorise.
     #[inline(always)]
-    pub(crate) fn weights(unusable: Option<&[bool]>, width: usize, height: usize, rows: Range<usize>) -> Self {
-        let pixels = rows.start * width..rows.end * width;
-        let mut plane = stale(pixels.len());
+    pub(crate) fn weights(unusable: Option<&[bool]>, columns: &Columns, height: usize, rows: Range<usize>) -> Self {
+        let width = columns.width();
+        let mut plane = stale(rows.len() * width);
         match unusable {
             Some(unusable) => {
-                plane.iter_mut().zip(&unusable[pixels]).for_each(|(w, u)| *w = if *u { 0.0 } else { 1.0 })
+                for (line, y) in plane.chunks_exact_mut(width.max(1)).zip(rows.clone()) {
+                    let flags = &unusable[columns.pixels(y)];
+                    line.iter_mut().zip(flags).for_each(|(w, u)| *w = if *u { 0.0 } else { 1.0 });
+                }
             }
             None => plane.fill(1.0),
         }
-        Band { width, height, rows, planes: vec![plane] }
+        Band::made(vec![plane], columns, height, rows)
     }
 
     /// The band's planes kept for a later strip ([`crate::recycle`]).
@@ -115,7 +155,8 @@ impl Band<Vec<f32>> {
     /// The same band, borrowed.
     pub(crate) fn borrowed(&self) -> Band<&[f32]> {
         let planes = self.planes.iter().map(Vec::as_slice).collect();
-        Band { width: self.width, height: self.height, rows: self.rows.clone(), planes }
+        let (stride, offset) = (self.stride, self.offset);
+        Band { width: self.width, height: self.height, rows: self.rows.clone(), planes, stride, offset }
     }
 }
 
@@ -138,78 +179,54 @@ impl<P: Plane<Value = f32>> Rows for Band<P> {
     }
 
     fn row(&self, plane: usize, y: usize) -> &[f32] {
-        self.rows_of(plane, &(y..y + 1))
+        self.line(plane, y)
     }
 }
 
-/// A strip's rows of three planes and the halo around them (`near`), each where it ends up: the
-/// strip's own rows in the caller's planes (the filtered `S` the estimate returns), the halo's
-/// in planes of their own (the rows above the strip's, then those below). Written a row at a
-/// time, so the S filter's rows go straight to the output, with no strip-size band to copy
-/// them from.
-pub(crate) struct StripRows<'a> {
+/// A tile's rows of three planes over `near` (a strip's rows and the halo around them): the S
+/// filter's output, written a row at a time and read a row at a time by the separation, in
+/// planes of the tile's width (its own columns then go to the estimate's output,
+/// [`Tile::copy_out`]).
+pub(crate) struct StripRows {
     width: usize,
     height: usize,
-    rows: Range<usize>,
     near: Range<usize>,
-    own: [&'a mut [f32]; 3],
-    halo: [Vec<f32>; 3],
+    planes: [Vec<f32>; 3],
 }
 
-impl<'a> StripRows<'a> {
-    /// Rows `near` of an image `width × height`, those of `rows` (among them) in `own` (its
-    /// planes cut to `rows`).
-    pub(crate) fn new(
-        width: usize,
-        height: usize,
-        rows: Range<usize>,
-        near: Range<usize>,
-        own: [&'a mut [f32]; 3],
-    ) -> Self {
-        assert!(near.start <= rows.start && rows.end <= near.end, "rows {rows:?} are not among {near:?}");
-        assert!(own.iter().all(|plane| plane.len() == rows.len() * width), "the strip's planes are not its rows");
-        let halo = std::array::from_fn(|_| stale((near.len() - rows.len()) * width));
-        StripRows { width, height, rows, near, own, halo }
+impl StripRows {
+    /// Rows `near` of a tile `width` wide of an image `height` rows high (stale until written).
+    pub(crate) fn new(width: usize, height: usize, near: Range<usize>) -> Self {
+        let planes = std::array::from_fn(|_| stale(near.len() * width));
+        StripRows { width, height, near, planes }
     }
 
-    /// The rows held: the strip's and its halo.
+    /// The rows held.
     pub(crate) fn near(&self) -> &Range<usize> {
         &self.near
     }
 
-    /// Plane `plane` over the strip's own rows.
-    pub(crate) fn own(&self, plane: usize) -> &[f32] {
-        self.own[plane]
-    }
-
-    /// Where row `y` starts: in the strip's planes (`Ok`), or in the halo's (`Err`).
-    fn start(&self, y: usize) -> Result<usize, usize> {
+    /// Where row `y` starts in the planes.
+    fn start(&self, y: usize) -> usize {
         assert!(self.near.contains(&y), "row {y} is not among {:?}", self.near);
-        match y {
-            y if self.rows.contains(&y) => Ok((y - self.rows.start) * self.width),
-            y if y < self.rows.start => Err((y - self.near.start) * self.width),
-            y => Err((self.rows.start - self.near.start + y - self.rows.end) * self.width),
-        }
+        (y - self.near.start) * self.width
     }
 
     /// Row `y` of each plane, to write.
     pub(crate) fn line_mut(&mut self, y: usize) -> [&mut [f32]; 3] {
-        let width = self.width;
-        let [red, green, blue] = match self.start(y) {
-            Ok(start) => self.own.each_mut().map(|plane| &mut plane[start..]),
-            Err(start) => self.halo.each_mut().map(|plane| &mut plane[start..]),
-        };
+        let (start, width) = (self.start(y), self.width);
+        let [red, green, blue] = self.planes.each_mut().map(|plane| &mut plane[start..]);
         [&mut red[..width], &mut green[..width], &mut blue[..width]]
     }
 }
 
-impl Drop for StripRows<'_> {
+impl Drop for StripRows {
     fn drop(&mut self) {
-        self.halo.iter_mut().for_each(|buffer| keep(std::mem::take(buffer)));
+        self.planes.iter_mut().for_each(|buffer| keep(std::mem::take(buffer)));
     }
 }
 
-impl Rows for StripRows<'_> {
+impl Rows for StripRows {
     fn width(&self) -> usize {
         self.width
     }
@@ -219,12 +236,68 @@ impl Rows for StripRows<'_> {
     }
 
     fn row(&self, plane: usize, y: usize) -> &[f32] {
-        match self.start(y) {
-            Ok(start) => &self.own[plane][start..][..self.width],
-            Err(start) => &self.halo[plane][start..][..self.width],
-        }
+        &self.planes[plane][self.start(y)..][..self.width]
     }
 }
+
+/// Columns per tile, at most: the rows that the estimate's chain of windowed stages keeps (a
+/// few rows of ~40 planes) are then ~2 MB for a thread, mostly within its core's own cache,
+/// where a 4K row's were ~6 MB, read back from the shared cache (simulated with a 1.25 MB
+/// cache, a 3840-wide band's misses fell by 63%, for 1% more instructions). Each tile reads
+/// a halo of columns each side of its own, so narrower tiles repeat more work: tiles of 1280
+/// and 960 were the fastest on a Xeon, 640 slower again; a 4K frame is three tiles.
+pub(crate) const TILE_COLUMNS: usize = 1280;
+
+/// One tile of a strip: its own columns, which it writes, and those it reads (`columns`: its
+/// own and a halo each side, within the image).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) struct Tile {
+    pub(crate) own: Range<usize>,
+    pub(crate) columns: Columns,
+}
+
+impl Tile {
+    /// The tiles of an image `width` wide, in order, each reading at least `halo` columns each
+    /// side of its own: `width` in tiles of at most `columns` (see [`TILE_COLUMNS`]) own
+    /// columns, of equal widths (give or take one).
+    pub(crate) fn split(width: usize, halo: usize, columns: usize) -> Vec<Tile> {
+        let count = width.div_ceil(columns.max(1)).max(1);
+        (0..count)
+            .map(|k| {
+                let own = k * width / count..(k + 1) * width / count;
+                let mut range = around(&own, halo, width);
+                // Widened to whole vectors where the image has the columns: a row's loops
+                // then end with no pixels left over, a pixel at a time.
+                let whole = range.len().next_multiple_of(LANES).min(width);
+                range.end = (range.start + whole).min(width);
+                range.start = range.end - whole;
+                Tile { own, columns: Columns { stride: width, range } }
+            })
+            .collect()
+    }
+
+    /// The own columns among the tile's (tile-local).
+    pub(crate) fn local(&self) -> Range<usize> {
+        self.own.start - self.columns.range.start..self.own.end - self.columns.range.start
+    }
+
+    /// The own columns of `line` (the tile's row `y` of a strip `rows`) into `out`, the strip's
+    /// rows of an image's plane.
+    #[inline(always)]
+    pub(crate) fn copy_out(&self, line: &[f32], rows: &Range<usize>, y: usize, out: &mut [f32]) {
+        out[self.out(rows, y)].copy_from_slice(&line[self.local()]);
+    }
+
+    /// Where the own columns of row `y` of a strip `rows` are in the strip's rows of an image's
+    /// plane.
+    pub(crate) fn out(&self, rows: &Range<usize>, y: usize) -> Range<usize> {
+        let start = (y - rows.start) * self.columns.stride + self.own.start;
+        start..start + self.own.len()
+    }
+}
+
+/// The widest vectors' f32 lanes (AVX-512's sixteen).
+const LANES: usize = 16;
 
 /// `rows` widened by `by` rows each side, within an image `height` rows high.
 pub(crate) fn around(rows: &Range<usize>, by: usize, height: usize) -> Range<usize> {
@@ -510,37 +583,32 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    /// A strip's rows written a row at a time read back as written, the strip's own in the
-    /// caller's planes (in order) and the halo's apart, at the image's edges and inside it.
+    /// Tiles cover every column once, in order; each reads at least the halo asked for each side
+    /// of its own (within the image), in whole vectors where the image has the columns; and a
+    /// tile's row goes to its own columns of the strip's rows, nowhere else.
     #[test]
-    fn strip_rows_keep_the_strips_rows_in_its_planes_and_the_halo_apart() {
-        let (width, height) = (3, 20);
-        let value = |c: usize, y: usize, x: usize| (100 * c + 10 * y + x) as f32;
-        for rows in [0..4, 6..11, 17..20] {
-            let near = around(&rows, 2, height);
-            let mut planes: [Vec<f32>; 3] = std::array::from_fn(|_| vec![-1.0; rows.len() * width]);
-            let mut strip =
-                StripRows::new(width, height, rows.clone(), near.clone(), planes.each_mut().map(|p| p.as_mut_slice()));
-            for y in near.clone().rev() {
-                for (c, line) in strip.line_mut(y).into_iter().enumerate() {
-                    line.iter_mut().enumerate().for_each(|(x, v)| *v = value(c, y, x));
-                }
+    fn tiles_cover_each_column_once_and_read_their_halo() {
+        for (width, halo, columns) in
+            [(1, 10, 768), (37, 10, 5), (37, 2, 16), (100, 0, 7), (1920, 10, 768), (3840, 10, 768)]
+        {
+            let mut next = 0;
+            for tile in Tile::split(width, halo, columns) {
+                let (own, range) = (&tile.own, &tile.columns.range);
+                assert!(own.start == next && !own.is_empty() && own.len() <= columns, "{width}: {tile:?}");
+                next = own.end;
+                assert!(range.start <= own.start.saturating_sub(halo) && range.end >= (own.end + halo).min(width));
+                assert!(range.end <= width && (range.len() % LANES == 0 || range.len() == width), "{width}: {tile:?}");
+                assert_eq!(tile.columns.stride, width);
             }
-            for y in near.clone() {
-                for c in 0..3 {
-                    assert_eq!(
-                        strip.row(c, y),
-                        (0..width).map(|x| value(c, y, x)).collect::<Vec<_>>(),
-                        "{rows:?} row {y}"
-                    );
-                }
-            }
-            drop(strip);
-            for (c, plane) in planes.iter().enumerate() {
-                let want: Vec<f32> = rows.clone().flat_map(|y| (0..width).map(move |x| value(c, y, x))).collect();
-                assert_eq!(*plane, want, "{rows:?}");
-            }
+            assert_eq!(next, width, "every column of {width}");
         }
+        let tile = Tile::split(40, 3, 20).remove(1);
+        assert_eq!(tile.own, 20..40);
+        let line: Vec<f32> = tile.columns.range.clone().map(|x| x as f32).collect();
+        let mut out = vec![-1.0; 2 * 40];
+        tile.copy_out(&line, &(5..7), 6, &mut out);
+        let want: Vec<f32> = (0..80).map(|p| if p >= 60 { (p - 40) as f32 } else { -1.0 }).collect();
+        assert_eq!(out, want);
     }
 
     /// Weighted window sums are the direct sums of `weight · value` over each pixel's window

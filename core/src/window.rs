@@ -240,12 +240,13 @@ impl Rows for StripRows {
     }
 }
 
-/// Columns per tile, at most: the rows that the estimate's chain of windowed stages keeps (a
-/// few rows of ~40 planes) are then ~2 MB for a thread, mostly within its core's own cache,
-/// where a 4K row's were ~6 MB, read back from the shared cache (simulated with a 1.25 MB
-/// cache, a 3840-wide band's misses fell by 63%, for 1% more instructions). Each tile reads
-/// a halo of columns each side of its own, so narrower tiles repeat more work: tiles of 1280
-/// and 960 were the fastest on a Xeon, 640 slower again; a 4K frame is three tiles.
+/// Columns per tile, at most: the rows that the estimate's chain of windowed stages keeps (253
+/// rows of planes: five of each stage's window, nine of the moments) are then ~1.3 MB for a
+/// thread, about its core's own cache, where a 4K frame's were ~4 MB, read back from the shared
+/// cache (simulated with a 1.25 MB cache, a 3840-wide band's misses fell by 63%, for 1% more
+/// instructions). Each tile reads a halo of columns each side of its own, so narrower tiles
+/// repeat more work: tiles of 1280 and 960 were the fastest on a Xeon, 640 slower again; a 4K
+/// frame is three tiles.
 pub(crate) const TILE_COLUMNS: usize = 1280;
 
 /// One tile of a strip: its own columns, which it writes, and those it reads (`columns`: its

@@ -125,7 +125,8 @@ widest! {
     )
 }
 
-/// [`too_dark_into`] of the pixels from `start` on (as many as `dark` holds), into `dark` (all true).
+/// [`too_dark_into`] of the pixels from `start` on (as many as `dark` holds), into `dark` (all
+/// true).
 #[inline(always)]
 fn too_dark_chunk(planes: &[Vec<f32>], start: usize, floor: f32, dark: &mut [bool]) {
     for plane in planes {

@@ -1,20 +1,23 @@
-//! Working buffers recycled between the strips a thread runs.
+//! Working buffers recycled between the strips (and their tiles) a thread runs.
 //!
-//! The noise-aware estimate runs strip by strip ([`crate::window`]), and each strip makes two
-//! dozen buffers of its rows or of a few rows of windows: about 12 MB at 4K. Made fresh, each
-//! of the large ones is mapped, faulted in page by page and zeroed by the kernel, then unmapped
-//! when the strip ends, for every strip: the first 4K estimate of a process took 52 thousand
-//! page faults for them (its outputs took 83 thousand). Kept per thread and handed to the next
-//! strip, they are faulted in once.
+//! The noise-aware estimate runs strip by strip, a tile of columns at a time
+//! ([`crate::window`]), and each tile makes two dozen buffers of its rows or of a few rows of
+//! windows: about 12 MB for a whole 4K strip. Made fresh, each of the large ones is mapped,
+//! faulted in page by page and zeroed by the kernel, then unmapped when its strip ends, for
+//! every strip: the first 4K estimate of a process took 52 thousand page faults for them (its
+//! outputs took 83 thousand). Kept per thread and handed to the next tile, they are faulted in
+//! once.
 //!
-//! A buffer taken here holds stale values (what the strip before left, zero when new), for a
+//! A buffer taken here holds stale values (what the tile before left, zero when new), for a
 //! caller that writes every value before it reads it; the tests that cut an image into strips
-//! of other heights and estimate into stale planes would see a value read before it is written.
+//! and tiles of other sizes and estimate into stale planes would see a value read before it is
+//! written.
 
 use std::cell::RefCell;
 
-/// The most buffers a thread keeps (a filtered strip holds 24: each of five window sums' ring,
-/// sums and column row, two row rings, three halo planes, the weights and `S`'s variance).
+/// The most buffers a thread keeps (a filtered tile holds 24: each of five window sums' ring,
+/// sums and column row, two row rings, the filtered rows' three planes, the weights and `S`'s
+/// variance).
 const KEPT: usize = 32;
 
 thread_local! {

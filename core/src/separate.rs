@@ -197,31 +197,29 @@ fn estimate_strip(
     // A tile's own columns need the separation's window around them, and with `filter` the
     // filter's reach around that.
     let halo = if filter { REACH + RADIUS } else { RADIUS };
+    // The rows the windows weigh: the filter's reach, else the separation's.
+    let reach = if filter { around(&near, REACH, height) } else { near.clone() };
     let mut deviation = 0.0f32;
     for tile in Tile::split(width, halo, tile) {
         let columns = &tile.columns;
+        let weights = Band::weights(unusable, columns, height, reach.clone());
         let kept = if filter {
-            let reach = around(&near, REACH, height);
-            let weights = Band::weights(unusable, columns, height, reach.clone());
             let variance = reflectance_variance(view, noise, reach.clone(), columns);
             let mut filtered = StripRows::new(columns.width(), height, near.clone());
-            filter_rows(&Band::of(&reflectance, columns, height, reach), &variance.borrowed(), &weights, &mut filtered);
+            let noisy = Band::of(&reflectance, columns, height, reach.clone());
+            filter_rows(&noisy, &variance.borrowed(), &weights, &mut filtered);
             variance.recycle();
             for y in rows.clone() {
                 for (c, plane) in filtered_out.iter_mut().enumerate() {
                     tile.copy_out(filtered.row(c, y), &rows, y, plane);
                 }
             }
-            let kept = separate_rows(view, &filtered, noise, &weights, &rows, &tile, lights, beta_sigma);
-            weights.recycle();
-            kept
+            separate_rows(view, &filtered, noise, &weights, &rows, &tile, lights, beta_sigma)
         } else {
-            let weights = Band::weights(unusable, columns, height, near.clone());
             let reflectance = Band::of(&reflectance, columns, height, near.clone());
-            let kept = separate_rows(view, &reflectance, noise, &weights, &rows, &tile, lights, beta_sigma);
-            weights.recycle();
-            kept
+            separate_rows(view, &reflectance, noise, &weights, &rows, &tile, lights, beta_sigma)
         };
+        weights.recycle();
         deviation = deviation.max(kept);
     }
     let brightest = match filter {
@@ -477,11 +475,11 @@ fn add_beta_variance(den: &[f32], reach: &[f32], variance: &[f32], accumulated: 
 
 /// Keep `Σ_i X_i = S` in channel `c`: the kept deviations (`kept[i]`, summing to `sum`) made
 /// to sum to zero over the `n` fixtures, each light kept ≥ 0 (rescaled to `S` where that moved
-/// it). Returns the largest deviation kept in the pixels `own`. A fixture at a time over the row (`sum` and `total`
-/// are scratch: the mean deviation, then the scale; the lights' sum), each pixel's arithmetic in
-/// the order of a pixel at a time, each loop one that vectorises and stores every value (a
-/// select between a stored value and a new one compiled to a masked store, microcoded on AMD's
-/// cores).
+/// it). Returns the largest deviation kept in the pixels `own`. A fixture at a time over the row
+/// (`sum` and `total` are scratch: the mean deviation, then the scale; the lights' sum), each
+/// pixel's arithmetic in the order of a pixel at a time, each loop one that vectorises and
+/// stores every value (a select between a stored value and a new one compiled to a masked
+/// store, microcoded on AMD's cores).
 #[inline(always)]
 fn keep_summing_to_s(
     kept: &[Vec<f32>],
@@ -535,12 +533,12 @@ fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// Per fixture `i` and separable channel `c` (plane `3i + c`): the deviation `d` from the β
-/// model and its variance under the noise model, streamed down a strip a row at a time (its
-/// rows and [`RADIUS`] around them), and for each of the strip's rows their window sums and
-/// the inverse of the window's count, which make the window means where they are read (the
-/// mean's variance: the mean variance over the count). Only the window's rows are
-/// held: a strip's worth of these planes was tens of megabytes written once and read once
-/// from memory, in pages the kernel zeroed first.
+/// model and its variance under the noise model, streamed down a tile of a strip a row at a
+/// time (its rows and [`RADIUS`] around them), and for each of the strip's rows their window
+/// sums and the inverse of the window's count, which make the window means where they are read
+/// (the mean's variance: the mean variance over the count). Only the window's rows are held: a
+/// strip's worth of these planes was tens of megabytes written once and read once from memory,
+/// in pages the kernel zeroed first.
 struct Coherent {
     /// The planes `3i + c` of the separable channels, in the order the window holds them.
     separable: Vec<usize>,

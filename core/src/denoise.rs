@@ -43,6 +43,7 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use crate::lanes::{three, widest, Element, Lanes, Mask};
+use crate::recycle::Buffer;
 #[cfg(doc)]
 use crate::shrink::shrink;
 use crate::shrink::{cholesky_lanes, semi_definite, shrink_covariance, shrink_each};
@@ -103,12 +104,7 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
 /// window `weights` ([`Band::weights`]), which hold [`REACH`] rows around them (clipped to the
 /// image). The identity where every variance is 0.
 #[inline(always)]
-pub(crate) fn filter_rows(
-    noisy: &Band<&[f32]>,
-    variance: &Band<&[f32]>,
-    weights: &Band<Vec<f32>>,
-    out: &mut StripRows,
-) {
+pub(crate) fn filter_rows(noisy: &Band<&[f32]>, variance: &Band<&[f32]>, weights: &Band<Buffer>, out: &mut StripRows) {
     if !variance.planes.iter().any(|plane| plane.iter().any(|v| *v > 0.0)) {
         for y in out.near().clone() {
             for (c, line) in out.line_mut(y).into_iter().enumerate() {
@@ -134,7 +130,7 @@ const PRODUCTS: usize = 6;
 struct Streams<'a> {
     noisy: &'a Band<&'a [f32]>,
     variance: &'a Band<&'a [f32]>,
-    weights: &'a Band<Vec<f32>>,
+    weights: &'a Band<Buffer>,
     /// Over the pilot's rows and [`RADIUS`] around them: the second step's windows' moments
     /// are among the first step's.
     moments: RowSums,
@@ -155,7 +151,7 @@ impl<'a> Streams<'a> {
     fn new(
         noisy: &'a Band<&'a [f32]>,
         variance: &'a Band<&'a [f32]>,
-        weights: &'a Band<Vec<f32>>,
+        weights: &'a Band<Buffer>,
         filtered: &'a mut StripRows,
     ) -> Self {
         let (width, height, rows) = (noisy.width, noisy.height, filtered.near().clone());
@@ -387,7 +383,7 @@ impl<'a> Row<'a> {
 fn correct_row(
     noisy: &Band<&[f32]>,
     variance: &Band<&[f32]>,
-    weights: &Band<Vec<f32>>,
+    weights: &Band<Buffer>,
     (moments, products): (&[f32], &[f32]),
     first_step: bool,
     y: usize,

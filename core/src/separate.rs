@@ -32,6 +32,7 @@ use crate::image::{chunk_planes_mut, Image};
 use crate::lanes::widest;
 use crate::noise::NoiseModel;
 use crate::noise_estimate::measure;
+use crate::recycle::Buffer;
 use crate::schedule::Schedule;
 use crate::unmix::{reflectance_variance, with_captured_view, View};
 use crate::window::{around, Band, Columns, RowSums, Rows, StripRows, Tile, RADIUS, TILE_COLUMNS};
@@ -199,7 +200,7 @@ fn estimate_strip(
     let halo = if filter { REACH + RADIUS } else { RADIUS };
     // The rows the windows weigh: the filter's reach, else the separation's.
     let reach = if filter { around(&near, REACH, height) } else { near.clone() };
-    let mut deviation = 0.0f32;
+    let (mut deviation, mut brightest) = (0.0f32, 0.0f32);
     for tile in Tile::split(width, halo, tile) {
         let columns = &tile.columns;
         let weights = Band::weights(unusable, columns, height, reach.clone());
@@ -209,9 +210,12 @@ fn estimate_strip(
             let noisy = Band::of(&reflectance, columns, height, reach.clone());
             filter_rows(&noisy, &variance.borrowed(), &weights, &mut filtered);
             variance.recycle();
+            // The brightest |S| found as its rows go out (a maximum: the same in any order).
             for y in rows.clone() {
                 for (c, plane) in filtered_out.iter_mut().enumerate() {
-                    tile.copy_out(filtered.row(c, y), &rows, y, plane);
+                    let line = filtered.row(c, y);
+                    brightest = brightest.max(largest_magnitude(&line[tile.local()]));
+                    tile.copy_out(line, &rows, y, plane);
                 }
             }
             separate_rows(view, &filtered, noise, &weights, &rows, &tile, lights, beta_sigma)
@@ -222,13 +226,10 @@ fn estimate_strip(
         weights.recycle();
         deviation = deviation.max(kept);
     }
-    let brightest = match filter {
-        true => filtered_out.iter().map(|plane| largest_magnitude(plane)).fold(0.0, f32::max),
-        false => {
-            let span = rows.start * width..rows.end * width;
-            reflectance.iter().map(|plane| largest_magnitude(&plane[span.clone()])).fold(0.0, f32::max)
-        }
-    };
+    if !filter {
+        let span = rows.start * width..rows.end * width;
+        brightest = reflectance.iter().map(|plane| largest_magnitude(&plane[span.clone()])).fold(0.0, f32::max);
+    }
     (deviation, brightest)
 }
 
@@ -253,7 +254,7 @@ fn separate_rows<R: Rows>(
     view: &View,
     reflectance: &R,
     noise: &NoiseModel,
-    weights: &Band<Vec<f32>>,
+    weights: &Band<Buffer>,
     rows: &Range<usize>,
     tile: &Tile,
     lights: &mut [&mut [f32]],
@@ -299,7 +300,7 @@ fn separated_row<R: Rows>(
     beta_sigma: &mut [f32],
 ) -> f32 {
     let mut lines = std::mem::take(&mut scratch.lines);
-    let mut line: Vec<&mut [f32]> = lines.iter_mut().map(Vec::as_mut_slice).collect();
+    let mut line: Vec<&mut [f32]> = lines.iter_mut().map(|line| &mut line[..]).collect();
     let deviation = separate_line(view, coherent, reflectance, noise, (tile, y), scratch, &mut line);
     for (plane, line) in lights.iter_mut().zip(&lines) {
         tile.copy_out(line, rows, y, plane);
@@ -313,37 +314,37 @@ fn separated_row<R: Rows>(
 struct Scratch {
     /// Per fixture (at most 16), the deviation kept at each pixel of the row (one channel at a
     /// time), and β's variance summed over channels.
-    kept: Vec<Vec<f32>>,
-    beta_variance: Vec<Vec<f32>>,
+    kept: Vec<Buffer>,
+    beta_variance: Vec<Buffer>,
     /// Per pixel, the kept deviations' sum over fixtures, and `Σ_c weight_c S_c²`.
-    sum: Vec<f32>,
-    den: Vec<f32>,
+    sum: Buffer,
+    den: Buffer,
     /// Per pixel of the channel, `(weight_c S_c / den)²`: how a fixture's variance in the
     /// channel reaches β's (the same for every fixture). And the lights' total over fixtures.
-    reach: Vec<f32>,
-    total: Vec<f32>,
+    reach: Buffer,
+    total: Buffer,
     /// Where no window statistics are kept (no noise, or a channel the schedule does not
     /// separate): one fixture's separated light and its variance over the row.
-    separated: Vec<f32>,
-    variance: Vec<f32>,
+    separated: Buffer,
+    variance: Buffer,
     /// Per fixture `i` and channel `c` (plane `3i + c`), the row's lights across the tile.
-    lines: Vec<Vec<f32>>,
+    lines: Vec<Buffer>,
 }
 
 impl Scratch {
     #[inline(always)]
     fn new(fixtures: usize, width: usize) -> Self {
-        let planes = |count: usize| vec![vec![0.0f32; width]; count];
+        let planes = |count: usize| (0..count).map(|_| Buffer::zeros(width)).collect();
         let counted = fixtures.min(16);
         Scratch {
             kept: planes(counted),
             beta_variance: planes(counted),
-            sum: vec![0.0; width],
-            den: vec![0.0; width],
-            reach: vec![0.0; width],
-            total: vec![0.0; width],
-            separated: vec![0.0; width],
-            variance: vec![0.0; width],
+            sum: Buffer::zeros(width),
+            den: Buffer::zeros(width),
+            reach: Buffer::zeros(width),
+            total: Buffer::zeros(width),
+            separated: Buffer::zeros(width),
+            variance: Buffer::zeros(width),
             lines: planes(3 * fixtures),
         }
     }
@@ -482,7 +483,7 @@ fn add_beta_variance(den: &[f32], reach: &[f32], variance: &[f32], accumulated: 
 /// store, microcoded on AMD's cores).
 #[inline(always)]
 fn keep_summing_to_s(
-    kept: &[Vec<f32>],
+    kept: &[Buffer],
     sum: &mut [f32],
     s: &[f32],
     out: &mut [&mut [f32]],
@@ -548,7 +549,7 @@ struct Coherent {
     /// its variance.
     window: RowSums,
     /// Per pixel of the row last summed, its window count's inverse (0 for none).
-    inverse: Vec<f32>,
+    inverse: Buffer,
     width: usize,
 }
 
@@ -569,7 +570,7 @@ impl Coherent {
         let mut slot = vec![None; planes];
         separable.iter().enumerate().for_each(|(j, &plane)| slot[plane] = Some(j));
         let window = RowSums::weighted(width, height, rows, 1 + 2 * separable.len());
-        let inverse = vec![0.0; width];
+        let inverse = Buffer::zeros(width);
         Coherent { inverse, separable, slot, window, width }
     }
 
@@ -585,7 +586,7 @@ impl Coherent {
         view: &View,
         reflectance: &R,
         noise: &NoiseModel,
-        weights: &Band<Vec<f32>>,
+        weights: &Band<Buffer>,
         columns: &Columns,
     ) {
         let width = reflectance.width();

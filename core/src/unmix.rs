@@ -10,6 +10,7 @@ use std::ops::Range;
 
 use crate::image::Image;
 use crate::noise::NoiseModel;
+use crate::recycle::Buffer;
 use crate::schedule::Schedule;
 use crate::window::{Band, Columns};
 
@@ -190,7 +191,7 @@ pub(crate) fn reflectance_variance(
     noise: &NoiseModel,
     rows: Range<usize>,
     columns: &Columns,
-) -> Band<Vec<f32>> {
+) -> Band<Buffer> {
     let (schedule, width, height) = (view.schedule, columns.width(), view.reflectance.height);
     let (n, k) = (schedule.fixtures, schedule.frames);
     // A loop, not a closure mapped: the closure was left a call, built for the baseline CPU.

@@ -23,7 +23,7 @@
 
 use std::ops::Range;
 
-use crate::recycle::{keep, stale};
+use crate::recycle::{keep, stale, Buffer};
 
 /// The window is `2 · RADIUS + 1` pixels square (5 × 5: measured best of 3, 5 and 7 on the
 /// generated sets at every noise level from 0.0005 to 0.01).
@@ -82,6 +82,13 @@ impl<T: Copy> Plane for Vec<T> {
     }
 }
 
+impl Plane for Buffer {
+    type Value = f32;
+    fn values(&self) -> &[f32] {
+        self
+    }
+}
+
 impl<T: Copy> Plane for &[T] {
     type Value = T;
     fn values(&self) -> &[T] {
@@ -119,9 +126,9 @@ impl<'a> Band<&'a [f32]> {
     }
 }
 
-impl Band<Vec<f32>> {
+impl Band<Buffer> {
     /// Planes made for rows `rows` of the tile `columns` (a row every tile width).
-    pub(crate) fn made(planes: Vec<Vec<f32>>, columns: &Columns, height: usize, rows: Range<usize>) -> Self {
+    pub(crate) fn made(planes: Vec<Buffer>, columns: &Columns, height: usize, rows: Range<usize>) -> Self {
         let width = columns.width();
         debug_assert!(planes.iter().all(|plane| plane.len() == rows.len() * width), "the planes are not the rows");
         Band { width, height, rows, planes, stride: width, offset: 0 }
@@ -154,7 +161,7 @@ impl Band<Vec<f32>> {
 
     /// The same band, borrowed.
     pub(crate) fn borrowed(&self) -> Band<&[f32]> {
-        let planes = self.planes.iter().map(Vec::as_slice).collect();
+        let planes = self.planes.iter().map(|plane| &plane[..]).collect();
         let (stride, offset) = (self.stride, self.offset);
         Band { width: self.width, height: self.height, rows: self.rows.clone(), planes, stride, offset }
     }
@@ -191,7 +198,7 @@ pub(crate) struct StripRows {
     width: usize,
     height: usize,
     near: Range<usize>,
-    planes: [Vec<f32>; 3],
+    planes: [Buffer; 3],
 }
 
 impl StripRows {
@@ -335,10 +342,10 @@ pub(crate) struct RowSums {
     /// Sample rows from `around(wanted, RADIUS)`'s start up to (not including) `pushed` are in;
     /// row `v` is kept at slot `v % (2 · RADIUS + 1)`.
     pushed: usize,
-    ring: Vec<f32>,
-    columns: Vec<f32>,
+    ring: Buffer,
+    columns: Buffer,
     /// The last row summed.
-    sums: Vec<f32>,
+    sums: Buffer,
 }
 
 impl RowSums {
@@ -471,7 +478,7 @@ impl Drop for RowSums {
 pub(crate) struct RowRing {
     size: usize,
     rows: Vec<Option<usize>>,
-    values: Vec<f32>,
+    values: Buffer,
 }
 
 impl RowRing {

@@ -274,8 +274,11 @@ impl Tile {
             .map(|k| {
                 let own = k * width / count..(k + 1) * width / count;
                 let mut range = around(&own, halo, width);
-                // Widened to whole vectors where the image has the columns: a row's loops
-                // then end with no pixels left over, a pixel at a time.
+                // Starting on a whole vector, and widened to whole vectors where the image has
+                // the columns: a row's loops then end with no pixels left over, a pixel at a
+                // time, and an image's rows (a multiple of the lanes wide, on a cache line)
+                // are read a cache line at a time.
+                range.start -= range.start % LANES;
                 let whole = range.len().next_multiple_of(LANES).min(width);
                 range.end = (range.start + whole).min(width);
                 range.start = range.end - whole;
@@ -606,6 +609,7 @@ mod tests {
                 next = own.end;
                 assert!(range.start <= own.start.saturating_sub(halo) && range.end >= (own.end + halo).min(width));
                 assert!(range.end <= width && (range.len() % LANES == 0 || range.len() == width), "{width}: {tile:?}");
+                assert!(range.start % LANES == 0 || range.end == width, "{width}: {tile:?} starts within a vector");
                 assert_eq!(tile.columns.stride, width);
             }
             assert_eq!(next, width, "every column of {width}");

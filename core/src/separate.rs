@@ -518,16 +518,19 @@ fn keep_summing_to_s(
     largest
 }
 
-/// The largest `|a − b|` (0 for none; NaNs ignored, as `f32::max` does), eight lanes at a
-/// time: a maximum is the same in any order.
+/// The largest `|a − b|` (0 for none; NaNs ignored, as `f32::max` does), sixteen lanes at a
+/// time: a maximum is the same in any order. Each lane keeps the larger by a comparison (a NaN
+/// compares false, so it is passed over): one vector maximum, where `f32::max`'s NaN rule took
+/// three more instructions a vector.
 #[inline(always)]
 fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
-    let mut lanes = [0.0f32; 8];
-    let (whole_a, whole_b) = (a.chunks_exact(8), b.chunks_exact(8));
+    let mut lanes = [0.0f32; 16];
+    let (whole_a, whole_b) = (a.chunks_exact(16), b.chunks_exact(16));
     let rest = whole_a.remainder().iter().zip(whole_b.remainder());
     for (a, b) in whole_a.zip(whole_b) {
-        for l in 0..8 {
-            lanes[l] = lanes[l].max((a[l] - b[l]).abs());
+        for l in 0..16 {
+            let difference = (a[l] - b[l]).abs();
+            lanes[l] = if difference > lanes[l] { difference } else { lanes[l] };
         }
     }
     rest.fold(lanes.into_iter().fold(0.0, f32::max), |m, (a, b)| m.max((a - b).abs()))

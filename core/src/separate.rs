@@ -601,8 +601,7 @@ impl Coherent {
             let (i, c) = (plane / 3, plane % 3);
             let (deviation, variance) = planes.split_at_mut(width);
             let (s, beta) = (reflectance.row(c, v), &view.beta.channels[i][pixels.clone()]);
-            view.separated_span(pixels.clone(), c, i, deviation);
-            deviation.iter_mut().zip(beta).zip(s).for_each(|((d, b), s)| *d -= b * s);
+            view.deviation_span(pixels.clone(), (c, i), (beta, s), deviation);
             view.variance_span(pixels.clone(), c, i, noise, variance);
         }
     }

@@ -129,6 +129,45 @@ impl View<'_> {
         }
     }
 
+    /// [`Self::separated_span`] less the β model's `β·S` (`beta` and `s` over the span): the
+    /// deviation from it, the subtraction made in the last pass over the span (as a pass after
+    /// it would, to the bit: the same operations in the same order), not in a pass of its own.
+    #[inline(always)]
+    pub(crate) fn deviation_span(
+        &self,
+        span: Range<usize>,
+        (c, i): (usize, usize),
+        (beta, s): (&[f32], &[f32]),
+        out: &mut [f32],
+    ) {
+        let (k, frames) = (self.schedule.frames, self.frames);
+        assert_eq!((out.len(), beta.len(), s.len()), (span.len(), span.len(), span.len()), "the deviation's span");
+        let model = beta.iter().zip(s);
+        // The pass the subtraction joins: the ambient's, else the last frame's.
+        let last = if self.ambient.is_some() { None } else { k.checked_sub(1) };
+        if k == 0 {
+            out.fill(empty_sum());
+        }
+        for (f, u) in self.schedule.unmix[c][i * k..(i + 1) * k].iter().enumerate() {
+            let pixels = out.iter_mut().zip(&frames[f * 3 + c][span.clone()]);
+            match (f, Some(f) == last) {
+                (0, false) => pixels.for_each(|(x, sample)| *x = u * sample),
+                (0, true) => pixels.zip(model.clone()).for_each(|((x, sample), (b, s))| *x = u * sample - b * s),
+                (_, false) => pixels.for_each(|(x, sample)| *x += u * sample),
+                (_, true) => pixels.zip(model.clone()).for_each(|((x, sample), (b, s))| *x = (*x + u * sample) - b * s),
+            }
+        }
+        match self.ambient {
+            Some(ambient) => {
+                let weight = self.schedule.ambient[c][i];
+                let pixels = out.iter_mut().zip(&ambient[c][span]).zip(model);
+                pixels.for_each(|((x, a), (b, s))| *x = (*x - weight * a) - b * s);
+            }
+            None if k == 0 => out.iter_mut().zip(model).for_each(|(x, (b, s))| *x -= b * s),
+            None => {}
+        }
+    }
+
     /// [`View::variance`] over the pixels `span`, into `out` (as long as `span`).
     #[inline(always)]
     pub(crate) fn variance_span(&self, span: Range<usize>, c: usize, i: usize, noise: &NoiseModel, out: &mut [f32]) {
@@ -249,12 +288,22 @@ mod tests {
         let noise = NoiseModel { read: 0.01, shot: 0.003 };
         let span = 7..width * height - 3;
         let (mut separated, mut variance) = (vec![0.0; span.len()], vec![0.0; span.len()]);
+        let mut deviation = vec![0.0; span.len()];
         for (c, i) in (0..3).flat_map(|c| (0..3).map(move |i| (c, i))) {
             view.separated_span(span.clone(), c, i, &mut separated);
             view.variance_span(span.clone(), c, i, &noise, &mut variance);
             for (q, p) in span.clone().enumerate() {
                 assert_eq!(separated[q].to_bits(), view.separated(p, c, i).to_bits(), "X_{i}({c}) at {p}");
                 assert_eq!(variance[q].to_bits(), view.variance(p, c, i, &noise).to_bits(), "var X_{i}({c}) at {p}");
+            }
+            // The deviation from the β model, with the dark frame and without it.
+            for view in [View { ..view }, View { ambient: None, ..view }] {
+                let model = (&beta.channels[i][span.clone()], &reflectance.channels[c][span.clone()]);
+                view.deviation_span(span.clone(), (c, i), model, &mut deviation);
+                for (q, p) in span.clone().enumerate() {
+                    let want = view.separated(p, c, i) - beta.channels[i][p] * reflectance.channels[c][p];
+                    assert_eq!(deviation[q].to_bits(), want.to_bits(), "d_{i}({c}) at {p}");
+                }
             }
         }
         let tile = Columns { stride: width, range: 4..17 };

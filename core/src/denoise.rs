@@ -493,7 +493,7 @@ struct Statistics<const N: usize> {
     /// 0 to the rounding of its own (tiny) deviations, not of the values squared.
     covariance: [[Lane<N>; 3]; 3],
     /// Per lane, whether the window holds two usable samples or more and everything above is
-    /// finite.
+    /// finite (their sum is).
     valid: Mask<N, f32>,
 }
 
@@ -511,8 +511,12 @@ impl<const N: usize> Statistics<N> {
         let [xx, yy, zz, xy, xz, yz] = [product(0), product(1), product(2), product(3), product(4), product(5)];
         let mean = |first: usize| -> [Lane<N>; 3] { three(|c| plane(moments, first + c) * inverse) };
         let (mean, noise, covariance) = (mean(1), mean(4), [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]);
-        let valid = count.ge(Lanes::splat(2.0)).and_finite(&mean).and_finite(&noise);
-        let valid = valid.and_finite(&covariance[0]).and_finite(&covariance[1]).and_finite(&covariance[2]);
+        // The twelve finite when their sum is (a NaN or an infinity makes it neither): one test,
+        // not twelve. A sum past f32's range fails it too, and that window's sample is kept as
+        // it is, as a window with an infinity is.
+        let sum = mean[0] + mean[1] + mean[2] + noise[0] + noise[1] + noise[2];
+        let sum = sum + xx + yy + zz + xy + xz + yz;
+        let valid = count.ge(Lanes::splat(2.0)) & sum.finite();
         Statistics { mean, noise, covariance, valid }
     }
 }

@@ -653,6 +653,75 @@ mod tests {
         image
     }
 
+    /// A window with a statistic that is not finite (a NaN, or an infinity of either sign, in
+    /// any of its means, noise means or products), or whose statistics add up past f32's range,
+    /// leaves its sample as it is and is not gathered; its neighbours are corrected.
+    #[test]
+    fn a_window_whose_statistics_are_not_finite_leaves_its_sample() {
+        let (width, mut rng) = (96, Rng(31));
+        let (mut moments, mut products) = (vec![0.0; MOMENTS * width], vec![0.0; PRODUCTS * width]);
+        let (mut values, mut noise) = (vec![vec![0.0f32; width]; 3], vec![vec![0.0f32; width]; 3]);
+        let poisons = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 3.3e38];
+        // Every other pixel poisoned: one of its 12 statistics (a plane of moments 1..7 or of
+        // the products) set to one of the poisons (the huge one in three).
+        let poisoned = |x: usize| (x % 2 == 1).then(|| (x / 2 % 12, poisons[x / 2 % poisons.len()]));
+        for x in 0..width {
+            let level = [0.4f32, 0.2, 0.1];
+            let samples: Vec<[f32; 3]> =
+                (0..25).map(|_| std::array::from_fn(|c| level[c] * (1.0 + 0.05 * rng.gaussian()))).collect();
+            let mean: [f32; 3] = std::array::from_fn(|c| samples.iter().map(|s| s[c]).sum::<f32>() / 25.0);
+            moments[x] = 25.0;
+            for c in 0..3 {
+                moments[(1 + c) * width + x] = mean[c] * 25.0;
+                noise[c][x] = 4e-4;
+                moments[(4 + c) * width + x] = 4e-4 * 25.0;
+                values[c][x] = samples[0][c] + 0.03;
+            }
+            for (k, (a, b)) in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)].into_iter().enumerate() {
+                products[k * width + x] = samples.iter().map(|s| (s[a] - mean[a]) * (s[b] - mean[b])).sum();
+            }
+            if let Some((statistic, poison)) = poisoned(x) {
+                // The huge one in three statistics of a window of two samples: each mean
+                // finite (1.65e38), their sum not.
+                let statistics = match poison == 3.3e38 {
+                    true => (0..3).map(|k| (statistic + k) % 12).collect(),
+                    false => vec![statistic],
+                };
+                if poison == 3.3e38 {
+                    moments[x] = 2.0;
+                }
+                for statistic in statistics {
+                    match statistic < 6 {
+                        true => moments[(1 + statistic) * width + x] = poison,
+                        false => products[(statistic - 6) * width + x] = poison,
+                    }
+                }
+            }
+        }
+        let weights = vec![1.0f32; width];
+        let row = Row::of_planes(
+            std::array::from_fn(|c| values[c].as_slice()),
+            std::array::from_fn(|c| noise[c].as_slice()),
+            &weights,
+            (&moments, &products),
+            width,
+        );
+        for first_step in [true, false] {
+            let (mut gathered, mut out) = (Gathered::default(), vec![0.0f32; 3 * width]);
+            let planes = &mut planes_mut(&mut out, width);
+            correct_pixels_widest(&row, first_step, &mut gathered, planes);
+            gathered.shrink_into(first_step, planes);
+            for x in 0..width {
+                let kept = (0..3).all(|c| out[c * width + x].to_bits() == values[c][x].to_bits());
+                match poisoned(x) {
+                    Some(poison) => assert!(kept, "first step {first_step}: pixel {x} ({poison:?}) moved"),
+                    None => assert!(!kept, "first step {first_step}: pixel {x} was not corrected"),
+                }
+            }
+            assert!(gathered.samples.iter().all(|(x, _)| poisoned(*x).is_none()), "a poisoned window was gathered");
+        }
+    }
+
     /// The AVX-512 and AVX2 builds of a row's correction are the portable one to the bit (CI's
     /// machines take the widest in every other test): a row of windows of 25 random samples
     /// each, some noise-free, flat, unusable or not finite, through both steps.

@@ -653,6 +653,18 @@ mod tests {
         image
     }
 
+    /// The row of a test's planes: its samples and their noise (three planes each), weights,
+    /// and the windows' moments and products (plane after plane).
+    fn test_row<'a>(
+        values: &'a [Vec<f32>],
+        noise: &'a [Vec<f32>],
+        weights: &'a [f32],
+        window: (&'a [f32], &'a [f32]),
+    ) -> Row<'a> {
+        let rows = |planes: &'a [Vec<f32>]| std::array::from_fn(|c| planes[c].as_slice());
+        Row::of_planes(rows(values), rows(noise), weights, window, weights.len())
+    }
+
     /// A window with a statistic that is not finite (a NaN, or an infinity of either sign, in
     /// any of its means, noise means or products), or whose statistics add up past f32's range,
     /// leaves its sample as it is and is not gathered; its neighbours are corrected.
@@ -699,13 +711,7 @@ mod tests {
             }
         }
         let weights = vec![1.0f32; width];
-        let row = Row::of_planes(
-            std::array::from_fn(|c| values[c].as_slice()),
-            std::array::from_fn(|c| noise[c].as_slice()),
-            &weights,
-            (&moments, &products),
-            width,
-        );
+        let row = test_row(&values, &noise, &weights, (&moments, &products));
         for first_step in [true, false] {
             let (mut gathered, mut out) = (Gathered::default(), vec![0.0f32; 3 * width]);
             let planes = &mut planes_mut(&mut out, width);
@@ -755,13 +761,7 @@ mod tests {
             }
         }
         let weights: Vec<f32> = (0..width).map(|x| if x % 11 == 2 { 0.0 } else { 1.0 }).collect();
-        let row = Row::of_planes(
-            std::array::from_fn(|c| values[c].as_slice()),
-            std::array::from_fn(|c| noise[c].as_slice()),
-            &weights,
-            (&moments, &products),
-            width,
-        );
+        let row = test_row(&values, &noise, &weights, (&moments, &products));
         for first_step in [true, false] {
             let correct = |build: Build| {
                 let (mut gathered, mut out) = (Gathered::default(), vec![0.0f32; 3 * width]);

@@ -109,24 +109,7 @@ impl View<'_> {
     /// arithmetic in the same order, a frame at a time, so the loops vectorise.
     #[inline(always)]
     pub(crate) fn separated_span(&self, span: Range<usize>, c: usize, i: usize, out: &mut [f32]) {
-        let (k, frames) = (self.schedule.frames, self.frames);
-        assert_eq!(out.len(), span.len(), "the separated light's span");
-        if k == 0 {
-            out.fill(empty_sum());
-        }
-        for (f, u) in self.schedule.unmix[c][i * k..(i + 1) * k].iter().enumerate() {
-            let pixels = out.iter_mut().zip(&frames[f * 3 + c][span.clone()]);
-            // The sum's first term written, not added to the empty sum's −0: `−0 + v` is `v`
-            // to the bit, and the span is not filled first.
-            match f {
-                0 => pixels.for_each(|(x, sample)| *x = u * sample),
-                _ => pixels.for_each(|(x, sample)| *x += u * sample),
-            }
-        }
-        if let Some(ambient) = self.ambient {
-            let weight = self.schedule.ambient[c][i];
-            out.iter_mut().zip(&ambient[c][span]).for_each(|(x, a)| *x -= weight * a);
-        }
+        self.unmixed_span(span, (c, i), None, out)
     }
 
     /// [`Self::separated_span`] less the β model's `β·S` (`beta` and `s` over the span): the
@@ -140,31 +123,58 @@ impl View<'_> {
         (beta, s): (&[f32], &[f32]),
         out: &mut [f32],
     ) {
+        assert_eq!((beta.len(), s.len()), (span.len(), span.len()), "the β model's span");
+        self.unmixed_span(span, (c, i), Some((beta, s)), out)
+    }
+
+    /// `β·S` a pixel at a time.
+    #[inline(always)]
+    fn products<'a>((beta, s): (&'a [f32], &'a [f32])) -> impl Iterator<Item = f32> + 'a {
+        beta.iter().zip(s).map(|(b, s)| b * s)
+    }
+
+    /// Fixture `i`'s separated light in channel `c` over `span` into `out`, less `β·S` where
+    /// `model` gives them: the one loop of [`Self::separated_span`] and [`Self::deviation_span`].
+    #[inline(always)]
+    fn unmixed_span(
+        &self,
+        span: Range<usize>,
+        (c, i): (usize, usize),
+        model: Option<(&[f32], &[f32])>,
+        out: &mut [f32],
+    ) {
         let (k, frames) = (self.schedule.frames, self.frames);
-        assert_eq!((out.len(), beta.len(), s.len()), (span.len(), span.len(), span.len()), "the deviation's span");
-        let model = beta.iter().zip(s);
-        // The pass the subtraction joins: the ambient's, else the last frame's.
+        assert_eq!(out.len(), span.len(), "the separated light's span");
+        // The pass `β·S` is taken off in: the ambient's, else the last frame's.
         let last = if self.ambient.is_some() { None } else { k.checked_sub(1) };
         if k == 0 {
             out.fill(empty_sum());
         }
         for (f, u) in self.schedule.unmix[c][i * k..(i + 1) * k].iter().enumerate() {
             let pixels = out.iter_mut().zip(&frames[f * 3 + c][span.clone()]);
-            match (f, Some(f) == last) {
-                (0, false) => pixels.for_each(|(x, sample)| *x = u * sample),
-                (0, true) => pixels.zip(model.clone()).for_each(|((x, sample), (b, s))| *x = u * sample - b * s),
-                (_, false) => pixels.for_each(|(x, sample)| *x += u * sample),
-                (_, true) => pixels.zip(model.clone()).for_each(|((x, sample), (b, s))| *x = (*x + u * sample) - b * s),
+            // The sum's first term written, not added to the empty sum's −0: `−0 + v` is `v`
+            // to the bit, and the span is not filled first.
+            match (f, model.filter(|_| Some(f) == last)) {
+                (0, None) => pixels.for_each(|(x, sample)| *x = u * sample),
+                (0, Some(model)) => pixels.zip(Self::products(model)).for_each(|((x, sample), m)| *x = u * sample - m),
+                (_, None) => pixels.for_each(|(x, sample)| *x += u * sample),
+                (_, Some(model)) => {
+                    pixels.zip(Self::products(model)).for_each(|((x, sample), m)| *x = (*x + u * sample) - m)
+                }
             }
         }
-        match self.ambient {
-            Some(ambient) => {
+        match (self.ambient, model) {
+            (Some(ambient), None) => {
                 let weight = self.schedule.ambient[c][i];
-                let pixels = out.iter_mut().zip(&ambient[c][span]).zip(model);
-                pixels.for_each(|((x, a), (b, s))| *x = (*x - weight * a) - b * s);
+                out.iter_mut().zip(&ambient[c][span]).for_each(|(x, a)| *x -= weight * a);
             }
-            None if k == 0 => out.iter_mut().zip(model).for_each(|(x, (b, s))| *x -= b * s),
-            None => {}
+            (Some(ambient), Some(model)) => {
+                let weight = self.schedule.ambient[c][i];
+                let pixels = out.iter_mut().zip(&ambient[c][span]).zip(Self::products(model));
+                pixels.for_each(|((x, a), m)| *x = (*x - weight * a) - m);
+            }
+            (None, Some(model)) if k == 0 => out.iter_mut().zip(Self::products(model)).for_each(|(x, m)| *x -= m),
+            (None, _) => {}
         }
     }
 

@@ -75,13 +75,6 @@ pub(crate) trait Plane {
     fn values(&self) -> &[Self::Value];
 }
 
-impl<T: Copy> Plane for Vec<T> {
-    type Value = T;
-    fn values(&self) -> &[T] {
-        self
-    }
-}
-
 impl Plane for Buffer {
     type Value = f32;
     fn values(&self) -> &[f32] {

@@ -113,7 +113,8 @@ pub(crate) fn estimate_by_strips(
     unusable: Option<&[bool]>,
     out: &mut Separation,
 ) {
-    let cut = (strip_rows(view.reflectance.width), TILE_COLUMNS);
+    let (width, height) = (view.reflectance.width, view.reflectance.height);
+    let cut = (strip_rows(width, height, rayon::current_num_threads()), TILE_COLUMNS);
     estimate_in_strips(view, noise, filtered, unusable, cut, out)
 }
 
@@ -150,14 +151,19 @@ fn estimate_in_strips(
 }
 
 /// Pixels per work item, about: each strip reads a halo of rows around its own (the S filter's
-/// window moments cover `2 · REACH` more rows than the strip), so short strips of a narrow image
-/// repeat work (64 rows of a 1080p frame were 9% slower, the same outputs), and long strips of a
-/// wide one hold more memory (a strip's bands are ~40 planes of its pixels).
-const STRIP_PIXELS: usize = 1 << 18;
+/// window moments cover `2 · REACH` more rows than the strip, its first step `4 · RADIUS` more),
+/// so short strips repeat work: a 4K frame in strips of 68 rows took 5% more instructions than
+/// in strips of 273, for the same outputs. What a strip holds beyond the rings of its stages is
+/// seven planes of a tile's rows (the window weights, the variance of `S`, the filtered `S`):
+/// ~6 MB a thread at a million pixels.
+const STRIP_PIXELS: usize = 1 << 20;
 
-/// Rows per work item for an image `width` wide: [`STRIP_PIXELS`] over the width, at least 64.
-fn strip_rows(width: usize) -> usize {
-    (STRIP_PIXELS / width.max(1)).max(64)
+/// Rows per work item for an image `width × height` on `threads` threads: [`STRIP_PIXELS`] over
+/// the width, but no more than gives every thread two strips (a 1080p frame is not cut in two
+/// for sixteen threads), and at least 64.
+fn strip_rows(width: usize, height: usize, threads: usize) -> usize {
+    let shared = height.div_ceil(2 * threads.max(1));
+    (STRIP_PIXELS / width.max(1)).min(shared).max(64)
 }
 
 widest! {
@@ -754,6 +760,17 @@ mod tests {
     /// Every strip and tile reads the halo it needs: cut into strips of 64 rows or of 3 (thinner
     /// than the halo), in tiles of 16 columns or of 5 (narrower than the halo), the estimate is
     /// the whole image's in one piece, bit for bit.
+    /// A wide frame's strips are about a megapixel; a frame with fewer than two such strips a
+    /// thread is cut so that every thread has two, and no strip is under 64 rows.
+    #[test]
+    fn strips_are_a_megapixel_unless_the_threads_want_more_of_them() {
+        assert_eq!(strip_rows(3840, 2160, 2), 273);
+        assert_eq!(strip_rows(1920, 1080, 2), 270);
+        assert_eq!(strip_rows(1920, 1080, 16), 64);
+        assert_eq!(strip_rows(7680, 4320, 2), 136);
+        assert_eq!(strip_rows(0, 5, 0), 64);
+    }
+
     #[test]
     fn the_estimate_does_not_depend_on_how_the_image_is_cut() {
         let (width, height) = (37, 150);

@@ -204,18 +204,24 @@ impl View<'_> {
         }
         for (f, u) in weights.iter().enumerate() {
             let (frame, scale) = (&self.frames[f * 3 + c][span.clone()], self.noise.scale[f]);
-            let term = |sample: f32| scale * (read + noise.shot * sample.max(0.0));
-            // The first term written, not added to the empty sum's −0 (the same bits).
-            let pixels = out.iter_mut().zip(frame);
-            match (self.noise.resampling[f], f) {
-                (Some(resampling), 0) => pixels
-                    .zip(&resampling.channels[c][span.clone()])
-                    .for_each(|((v, sample), r)| *v = u * u * (term(*sample) + r)),
-                (Some(resampling), _) => pixels
-                    .zip(&resampling.channels[c][span.clone()])
-                    .for_each(|((v, sample), r)| *v += u * u * (term(*sample) + r)),
-                (None, 0) => pixels.for_each(|(v, sample)| *v = u * u * (term(*sample) + 0.0)),
-                (None, _) => pixels.for_each(|(v, sample)| *v += u * u * (term(*sample) + 0.0)),
+            let (shot, frame) = (noise.shot, &frame[..out.len()]);
+            // The first term written, not added to the empty sum's −0 (the same bits). Indexed
+            // loops, not `for_each` over a zip: that was left a call, built for the baseline
+            // CPU (four lanes, where the estimate around it has sixteen).
+            match self.noise.resampling[f] {
+                Some(resampling) => {
+                    let resampling = &resampling.channels[c][span.clone()][..out.len()];
+                    for x in 0..out.len() {
+                        let v = u * u * (scale * (read + shot * frame[x].max(0.0)) + resampling[x]);
+                        out[x] = if f == 0 { v } else { out[x] + v };
+                    }
+                }
+                None => {
+                    for x in 0..out.len() {
+                        let v = u * u * (scale * (read + shot * frame[x].max(0.0)) + 0.0);
+                        out[x] = if f == 0 { v } else { out[x] + v };
+                    }
+                }
             }
         }
         if let Some(ambient) = self.ambient {

@@ -509,7 +509,9 @@ impl Drop for RowRing {
 /// summed in, so interior and edge pixels, and either way of summing, round alike.
 #[inline(always)]
 fn window_sum<'a>(mut rows: impl Iterator<Item = &'a [f32]>, columns: &mut [f32], out: &mut [f32]) {
-    let full: [Option<&[f32]>; 2 * RADIUS + 1] = std::array::from_fn(|_| rows.next());
+    // The window's rows taken one by one, not by `array::from_fn`, whose closure was left a
+    // call (built for the baseline CPU, once per plane and row).
+    let full: [Option<&[f32]>; 2 * RADIUS + 1] = [rows.next(), rows.next(), rows.next(), rows.next(), rows.next()];
     match (full, rows.next()) {
         // A whole window's rows (all but the image's edge rows): summed in one pass, each
         // column from 0 down the rows as below.
@@ -539,7 +541,7 @@ fn weighted_window_sum<'a>(
     out: &mut [f32],
 ) {
     let width = columns.len();
-    let whole = (std::array::from_fn(|_| rows.next()), rows.next());
+    let whole = ([rows.next(), rows.next(), rows.next(), rows.next(), rows.next()], rows.next());
     if let ([Some(a), Some(b), Some(c), Some(d), Some(e)], None) = whole {
         let (a, b, c, d, e) = (cut(a, width), cut(b, width), cut(c, width), cut(d, width), cut(e, width));
         let weighted = |(w, v): (&[f32], &[f32]), x: usize| w[x] * v[x];

@@ -419,15 +419,17 @@ impl RowSums {
             self.next
         );
         let every = !self.weighted || window.clone().all(|v| self.every_weight_one(v));
+        // The ring as a slice once, not through its `Deref` for each row of each plane.
+        let (ring, columns): (&[f32], &mut [f32]) = (&self.ring, &mut self.columns);
         for q in 0..self.planes {
-            let rows = window.clone().map(|v| &self.ring[v % Self::SLOTS * size + q * width..][..width]);
+            let rows = window.clone().map(|v| &ring[v % Self::SLOTS * size + q * width..][..width]);
             let out = &mut sums[q * width..][..width];
             if q == 0 || every {
                 // Every weight 1: `1 · v` is `v`, to the bit.
-                window_sum(rows, &mut self.columns, out);
+                window_sum(rows, columns, out);
             } else {
-                let weights = window.clone().map(|v| &self.ring[v % Self::SLOTS * size..][..width]);
-                weighted_window_sum(weights.zip(rows), &mut self.columns, out);
+                let weights = window.clone().map(|v| &ring[v % Self::SLOTS * size..][..width]);
+                weighted_window_sum(weights.zip(rows), columns, out);
             }
         }
         self.next += 1;

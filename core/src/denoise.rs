@@ -440,32 +440,31 @@ impl<'a, const N: usize> Groups<'a, N> {
     #[inline(always)]
     fn of(row: &Row<'a>, pixels: Range<usize>) -> Self {
         let len = pixels.len() / N;
-        let groups = |plane: &'a [f32]| -> &'a [[f32; N]] { &plane[pixels.clone()].as_chunks().0[..len] };
         Groups {
-            values: three(|c| groups(row.values[c])),
-            noise: three(|c| groups(row.noise[c])),
-            weights: groups(row.weights),
-            moments: [
-                groups(row.moments[0]),
-                groups(row.moments[1]),
-                groups(row.moments[2]),
-                groups(row.moments[3]),
-                groups(row.moments[4]),
-                groups(row.moments[5]),
-                groups(row.moments[6]),
-            ],
-            products: [
-                groups(row.products[0]),
-                groups(row.products[1]),
-                groups(row.products[2]),
-                groups(row.products[3]),
-                groups(row.products[4]),
-                groups(row.products[5]),
-            ],
+            values: grouped(&row.values, &pixels, len),
+            noise: grouped(&row.noise, &pixels, len),
+            weights: grouped(&[row.weights], &pixels, len)[0],
+            moments: grouped(&row.moments, &pixels, len),
+            products: grouped(&row.products, &pixels, len),
             start: pixels.start,
             len,
         }
     }
+}
+
+/// The pixels `pixels` of each of `planes` as `len` groups of `N`: a loop, not `array::map`,
+/// whose closure's results the compiler kept apart (each length checked again at every group).
+#[inline(always)]
+fn grouped<'a, const N: usize, const P: usize>(
+    planes: &[&'a [f32]; P],
+    pixels: &Range<usize>,
+    len: usize,
+) -> [&'a [[f32; N]]; P] {
+    let mut groups: [&[[f32; N]]; P] = [&[]; P];
+    for k in 0..P {
+        groups[k] = &planes[k][pixels.clone()].as_chunks().0[..len];
+    }
+    groups
 }
 
 /// Group `g` of each of `planes`, as lanes.

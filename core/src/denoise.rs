@@ -36,6 +36,7 @@
 //! what the model says is noise: the grain left is the frames' own, no longer amplified unevenly
 //! by the schedule's colours.
 
+#[cfg(test)]
 use std::ops::Range;
 
 #[cfg(test)]
@@ -354,6 +355,22 @@ impl<'a> Row<'a> {
             (std::array::from_fn(|k| plane(moments, k)), std::array::from_fn(|k| plane(products, k)));
         Row { values, noise, weights, moments, products, width }
     }
+
+    /// The same row with every plane cut to its width, where it is read: a lane group's loads at
+    /// `x` (with `x + N` at most the width, the loop's own test) then need no bounds checks,
+    /// which were a tenth of the estimate's instructions.
+    #[inline(always)]
+    fn cut(&self) -> Self {
+        let width = self.width;
+        Row {
+            values: three(|c| &self.values[c][..width]),
+            noise: three(|c| &self.noise[c][..width]),
+            weights: &self.weights[..width],
+            moments: [0, 1, 2, 3, 4, 5, 6].map(|k| &self.moments[k][..width]),
+            products: [0, 1, 2, 3, 4, 5].map(|k| &self.products[k][..width]),
+            width,
+        }
+    }
 }
 
 /// Row `y` of `noisy` corrected by its windows (`moments` and the signal's centred `products`
@@ -397,84 +414,21 @@ widest! {
     )
 }
 
-/// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time (the row's last
-/// few one at a time).
+/// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time.
 #[inline(always)]
 fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mut [&mut [f32]; 3]) {
-    let width = row.width;
-    let whole = width - width % PIXELS;
+    let (width, row) = (row.width, row.cut());
     let [red, green, blue] = out;
-    let (red, green, blue) = (&mut red[..width], &mut green[..width], &mut blue[..width]);
-    let (red, rest_red) = red.split_at_mut(whole);
-    let (green, rest_green) = green.split_at_mut(whole);
-    let (blue, rest_blue) = blue.split_at_mut(whole);
-    let groups = Groups::<PIXELS>::of(row, 0..whole);
-    let mut out = [red.as_chunks_mut().0, green.as_chunks_mut().0, blue.as_chunks_mut().0];
-    for g in 0..groups.len {
-        correct_at(&groups, g, first_step, gathered, &mut out);
+    let mut out = [&mut red[..width], &mut green[..width], &mut blue[..width]];
+    let mut x = 0;
+    while x + PIXELS <= width {
+        correct_at::<PIXELS>(&row, first_step, x, gathered, &mut out);
+        x += PIXELS;
     }
-    let rest = Groups::<1>::of(row, whole..width);
-    let mut out = [rest_red.as_chunks_mut().0, rest_green.as_chunks_mut().0, rest_blue.as_chunks_mut().0];
-    for g in 0..rest.len {
-        correct_at(&rest, g, first_step, gathered, &mut out);
+    while x < width {
+        correct_at::<1>(&row, first_step, x, gathered, &mut out);
+        x += 1;
     }
-}
-
-/// A row's pixels `start..` as groups of `N`, each plane's group a fixed-size array: every plane
-/// holds `len` groups, so the group index is checked once against one length, where slicing
-/// each of the twenty planes at `x..x + N` was two checks a plane (and their lengths, held
-/// apart, spilled from the registers).
-struct Groups<'a, const N: usize> {
-    values: [&'a [[f32; N]]; 3],
-    noise: [&'a [[f32; N]]; 3],
-    weights: &'a [[f32; N]],
-    moments: [&'a [[f32; N]]; MOMENTS],
-    products: [&'a [[f32; N]]; PRODUCTS],
-    /// The first group's pixel in the row, and the groups.
-    start: usize,
-    len: usize,
-}
-
-impl<'a, const N: usize> Groups<'a, N> {
-    /// The pixels `pixels` of `row` (as many as a whole number of groups) in groups of `N`.
-    #[inline(always)]
-    fn of(row: &Row<'a>, pixels: Range<usize>) -> Self {
-        let len = pixels.len() / N;
-        Groups {
-            values: grouped(&row.values, &pixels, len),
-            noise: grouped(&row.noise, &pixels, len),
-            weights: grouped(&[row.weights], &pixels, len)[0],
-            moments: grouped(&row.moments, &pixels, len),
-            products: grouped(&row.products, &pixels, len),
-            start: pixels.start,
-            len,
-        }
-    }
-}
-
-/// The pixels `pixels` of each of `planes` as `len` groups of `N`: a loop, not `array::map`,
-/// whose closure's results the compiler kept apart (each length checked again at every group).
-#[inline(always)]
-fn grouped<'a, const N: usize, const P: usize>(
-    planes: &[&'a [f32]; P],
-    pixels: &Range<usize>,
-    len: usize,
-) -> [&'a [[f32; N]]; P] {
-    let mut groups: [&[[f32; N]]; P] = [&[]; P];
-    for k in 0..P {
-        groups[k] = &planes[k][pixels.clone()].as_chunks().0[..len];
-    }
-    groups
-}
-
-/// Group `g` of each of `planes`, as lanes.
-#[inline(always)]
-fn lanes_at<const N: usize, const P: usize>(planes: &[&[[f32; N]]; P], g: usize) -> [Lane<N>; P] {
-    let mut lanes = [Lanes([0.0; N]); P];
-    for k in 0..P {
-        lanes[k] = Lanes(planes[k][g]);
-    }
-    lanes
 }
 
 /// A row of three planes held plane after plane (`3 · width` values), as the three planes' rows.
@@ -484,20 +438,21 @@ fn planes_mut(row: &mut [f32], width: usize) -> [&mut [f32]; 3] {
     [red, green, blue]
 }
 
-/// Group `g` of `groups` corrected into `out` (its three planes' groups), or gathered (their
+/// Pixels `x..x + N` of `row` corrected into `out` (its three planes), or gathered (their
 /// samples kept in `out` until [`Gathered::shrink_into`]).
 #[inline(always)]
 fn correct_at<const N: usize>(
-    groups: &Groups<N>,
-    g: usize,
+    row: &Row,
     first_step: bool,
+    x: usize,
     gathered: &mut Gathered,
-    out: &mut [&mut [[f32; N]]; 3],
+    out: &mut [&mut [f32]; 3],
 ) {
-    let value = lanes_at(&groups.values, g);
-    let window = Statistics::<N>::of(lanes_at(&groups.moments, g), lanes_at(&groups.products, g));
-    let whitened = Whitened::of(value, lanes_at(&groups.noise, g), &window, first_step);
-    let usable = Lanes(groups.weights[g]).gt(Lanes::splat(0.0));
+    let samples = |planes: &[&[f32]; 3]| -> [Lane<N>; 3] { three(|c| Lanes::load(&planes[c][x..x + N], |v| v)) };
+    let value = samples(&row.values);
+    let window = Statistics::<N>::at(&row.moments, &row.products, x);
+    let whitened = Whitened::of(value, samples(&row.noise), &window, first_step);
+    let usable = Lane::<N>::load(&row.weights[x..x + N], |w| w).gt(Lanes::splat(0.0));
     let open = window.valid & whitened.valid & usable;
     // The first step takes Cholesky's solve where `K` passes Sylvester's test; the second
     // (a covariance: semi-definite but for rounding) where the solve is finite.
@@ -514,11 +469,10 @@ fn correct_at<const N: usize>(
     let done = tried & solved & finite;
     let corrected = whitened.corrected(value, shrunk);
     for c in 0..3 {
-        out[c][g] = Lanes::select(done, corrected[c], value[c]).0;
+        out[c][x..x + N].copy_from_slice(&Lanes::select(done, corrected[c], value[c]).0);
     }
     let left = open & !done;
     if left.any() {
-        let x = groups.start + g * N;
         for l in (0..N).filter(|l| left.lane(*l)) {
             gathered.samples.push((x + l, whitened.unwhitening(value, l)));
             gathered.k.push(whitened.k.map(|row| Lanes::lane(&row, l).map(f64::from)));
@@ -544,17 +498,18 @@ struct Statistics<const N: usize> {
 }
 
 impl<const N: usize> Statistics<N> {
-    /// The statistics of `N` windows from their `moments` and `products` (as the planes hold
-    /// them). Made as the pixels are filtered, not kept: kept for a whole strip they were the
+    /// The statistics of the windows at `x..x + N` of a row (`moments` and `products` its
+    /// planes). Made as the pixels are filtered, not kept: kept for a whole strip they were the
     /// filter's largest buffer (128 bytes a pixel).
     #[inline(always)]
-    fn of(moments: [Lane<N>; MOMENTS], products: [Lane<N>; PRODUCTS]) -> Self {
-        let count = moments[0];
+    fn at(moments: &[&[f32]; MOMENTS], products: &[&[f32]; PRODUCTS], x: usize) -> Self {
+        let plane = |planes: &[&[f32]], k: usize| Lane::<N>::load(&planes[k][x..x + N], |v| v);
+        let count = plane(moments, 0);
         // Twelve means of one count: one division (the filter is bound by its divisions).
         let inverse = Lanes::splat(1.0) / count;
-        let product = |k: usize| products[k] * inverse;
+        let product = |k: usize| plane(products, k) * inverse;
         let [xx, yy, zz, xy, xz, yz] = [product(0), product(1), product(2), product(3), product(4), product(5)];
-        let mean = |first: usize| -> [Lane<N>; 3] { three(|c| moments[first + c] * inverse) };
+        let mean = |first: usize| -> [Lane<N>; 3] { three(|c| plane(moments, first + c) * inverse) };
         let (mean, noise, covariance) = (mean(1), mean(4), [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]);
         // The twelve finite when their sum is (a NaN or an infinity makes it neither): one test,
         // not twelve. A sum past f32's range fails it too, and that window's sample is kept as

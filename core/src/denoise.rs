@@ -47,7 +47,7 @@ use crate::recycle::Buffer;
 #[cfg(doc)]
 use crate::shrink::shrink;
 use crate::shrink::{cholesky_lanes, semi_definite, shrink_covariance, shrink_each};
-use crate::window::{around, Band, RowRing, RowSums, StripRows, RADIUS};
+use crate::window::{around, Band, NoiseRows, RowRing, RowSums, StripRows, RADIUS};
 #[cfg(test)]
 use crate::window::{Columns, Rows};
 #[cfg(test)]
@@ -100,12 +100,17 @@ pub fn wiener_rgb(image: &mut Image, variance: &Image, unusable: Option<&[bool]>
     }
 }
 
-/// The filtered RGB of `out`'s rows into it, from `noisy`, its `variance` and the pixels'
-/// window `weights` ([`Band::weights`]), which hold [`REACH`] rows around them (clipped to the
-/// image). The identity where every variance is 0.
+/// The filtered RGB of `out`'s rows into it, from `noisy`, its `variance` (made a row at a time
+/// as the filter reads it) and the pixels' window `weights` ([`Band::weights`]), which hold
+/// [`REACH`] rows around them (clipped to the image). The identity where every variance is 0.
 #[inline(always)]
-pub(crate) fn filter_rows(noisy: &Band<&[f32]>, variance: &Band<&[f32]>, weights: &Band<Buffer>, out: &mut StripRows) {
-    if !variance.planes.iter().any(|plane| plane.iter().any(|v| *v > 0.0)) {
+pub(crate) fn filter_rows<V: NoiseRows>(
+    noisy: &Band<&[f32]>,
+    variance: &V,
+    weights: &Band<Buffer>,
+    out: &mut StripRows,
+) {
+    if variance.none() {
         for y in out.near().clone() {
             for (c, line) in out.line_mut(y).into_iter().enumerate() {
                 line.copy_from_slice(noisy.line(c, y));
@@ -127,9 +132,12 @@ const PRODUCTS: usize = 6;
 /// centred products, which give the filtered row (second step). The rows a later stage still
 /// reads are kept in rings; nothing the size of the strip is made, and each filtered row goes
 /// to the tile's rows ([`StripRows`]).
-struct Streams<'a> {
+struct Streams<'a, V> {
     noisy: &'a Band<&'a [f32]>,
-    variance: &'a Band<&'a [f32]>,
+    variance: &'a V,
+    /// The noise variances' rows, from the newest sample row back to the second step's
+    /// (`4 · RADIUS` rows behind).
+    noise: RowRing,
     weights: &'a Band<Buffer>,
     /// Over the pilot's rows and [`RADIUS`] around them: the second step's windows' moments
     /// are among the first step's.
@@ -146,11 +154,11 @@ struct Streams<'a> {
     filtered: &'a mut StripRows,
 }
 
-impl<'a> Streams<'a> {
+impl<'a, V: NoiseRows> Streams<'a, V> {
     #[inline(always)]
     fn new(
         noisy: &'a Band<&'a [f32]>,
-        variance: &'a Band<&'a [f32]>,
+        variance: &'a V,
         weights: &'a Band<Buffer>,
         filtered: &'a mut StripRows,
     ) -> Self {
@@ -159,6 +167,7 @@ impl<'a> Streams<'a> {
         Streams {
             noisy,
             variance,
+            noise: RowRing::new(4 * RADIUS + 1, 3 * width),
             weights,
             moments: RowSums::new(width, height, around(&pilot_rows, RADIUS, height), MOMENTS),
             kept_moments: RowRing::new(4 * RADIUS + 1, MOMENTS * width),
@@ -176,7 +185,8 @@ impl<'a> Streams<'a> {
         let (noisy, variance, weights) = (self.noisy, self.variance, self.weights);
         while self.moments.needs_samples() {
             let (row, samples) = self.moments.push();
-            moment_samples(noisy, variance, weights.line(0, row), row, samples);
+            variance.row_into(row, self.noise.row_mut(row));
+            moment_samples(noisy, self.noise.row(row), weights.line(0, row), row, samples);
             while let Some(row) = self.moments.ready() {
                 self.moments.sum_next_into(self.kept_moments.row_mut(row));
                 self.noisy_products_from(row);
@@ -197,7 +207,8 @@ impl<'a> Streams<'a> {
             self.noisy_products.sum_next();
             let window = (self.kept_moments.row(row), self.noisy_products.sums());
             let pilot = planes_mut(self.pilot.row_mut(row), self.noisy.width);
-            correct_row(self.noisy, self.variance, self.weights, window, true, row, &mut self.gathered, pilot);
+            let noise = self.noise.row(row);
+            correct_row(self.noisy, noise, self.weights, window, true, row, &mut self.gathered, pilot);
             self.pilot_sums_from(row);
         }
     }
@@ -233,18 +244,19 @@ impl<'a> Streams<'a> {
             self.pilot_products.sum_next();
             let window = (self.kept_moments.row(row), self.pilot_products.sums());
             let line = self.filtered.line_mut(row);
-            correct_row(self.noisy, self.variance, self.weights, window, false, row, &mut self.gathered, line);
+            let noise = self.noise.row(row);
+            correct_row(self.noisy, noise, self.weights, window, false, row, &mut self.gathered, line);
         }
     }
 }
 
 /// Row `row`'s window-moment samples (planes `[w, w·x₀..x₂, w·n₀..n₂]`, `w` the row's
-/// `weights`: 1 for a usable sample, else 0).
+/// `weights`: 1 for a usable sample, else 0; `variance` the row's three planes of noise).
 #[inline(always)]
-fn moment_samples(noisy: &Band<&[f32]>, variance: &Band<&[f32]>, weights: &[f32], row: usize, samples: &mut [f32]) {
+fn moment_samples(noisy: &Band<&[f32]>, variance: &[f32], weights: &[f32], row: usize, samples: &mut [f32]) {
     let width = noisy.width;
     let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.line(c, row));
-    let noise: [&[f32]; 3] = std::array::from_fn(|c| variance.line(c, row));
+    let noise: [&[f32]; 3] = std::array::from_fn(|c| &variance[c * width..][..width]);
     for x in 0..width {
         let w = weights[x];
         samples[x] = w;
@@ -382,7 +394,7 @@ impl<'a> Row<'a> {
 #[allow(clippy::too_many_arguments)] // one row of one step: the inputs, where, and the scratch
 fn correct_row(
     noisy: &Band<&[f32]>,
-    variance: &Band<&[f32]>,
+    variance: &[f32],
     weights: &Band<Buffer>,
     (moments, products): (&[f32], &[f32]),
     first_step: bool,
@@ -393,7 +405,7 @@ fn correct_row(
     let width = noisy.width;
     let row = Row::of_planes(
         std::array::from_fn(|c| noisy.line(c, y)),
-        std::array::from_fn(|c| variance.line(c, y)),
+        std::array::from_fn(|c| &variance[c * width..][..width]),
         weights.line(0, y),
         (moments, products),
         width,

@@ -71,9 +71,9 @@ impl DerefMut for Buffer {
     }
 }
 
-/// The most buffers a thread keeps (a filtered tile holds 24: each of five window sums' ring,
-/// sums and column row, two row rings, the filtered rows' three planes, the weights and `S`'s
-/// variance).
+/// The most buffers a thread keeps (a filtered tile holds 22: each of five window sums' ring,
+/// sums and column row, three row rings (the moments, the pilot, the noise variances), the
+/// filtered rows' three planes, the weights).
 const KEPT: usize = 32;
 
 thread_local! {

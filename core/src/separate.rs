@@ -34,7 +34,7 @@ use crate::noise::NoiseModel;
 use crate::noise_estimate::measure;
 use crate::recycle::Buffer;
 use crate::schedule::Schedule;
-use crate::unmix::{reflectance_variance, with_captured_view, View};
+use crate::unmix::{with_captured_view, ReflectanceNoise, View};
 use crate::window::{around, Band, Columns, RowSums, Rows, StripRows, Tile, RADIUS, TILE_COLUMNS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
@@ -154,8 +154,9 @@ fn estimate_in_strips(
 /// window moments cover `2 · REACH` more rows than the strip, its first step `4 · RADIUS` more),
 /// so short strips repeat work: a 4K frame in strips of 68 rows took 5% more instructions than
 /// in strips of 273, for the same outputs. What a strip holds beyond the rings of its stages is
-/// seven planes of a tile's rows (the window weights, the variance of `S`, the filtered `S`):
-/// ~6 MB a thread at a million pixels.
+/// four planes of a tile's rows (the window weights and the filtered `S`): ~4 MB a thread at a
+/// million pixels. (The variance of `S` is made a row at a time as the filter reads it: made
+/// for a whole strip ahead, it had left the core's cache when its rows were read.)
 const STRIP_PIXELS: usize = 1 << 20;
 
 /// Rows per work item for an image `width × height` on `threads` threads: [`STRIP_PIXELS`] over
@@ -211,11 +212,10 @@ fn estimate_strip(
         let columns = &tile.columns;
         let weights = Band::weights(unusable, columns, height, reach.clone());
         let kept = if filter {
-            let variance = reflectance_variance(view, noise, reach.clone(), columns);
+            let variance = ReflectanceNoise::new(view, noise, columns);
             let mut filtered = StripRows::new(columns.width(), height, near.clone());
             let noisy = Band::of(&reflectance, columns, height, reach.clone());
-            filter_rows(&noisy, &variance.borrowed(), &weights, &mut filtered);
-            variance.recycle();
+            filter_rows(&noisy, &variance, &weights, &mut filtered);
             // The brightest |S| found as its rows go out (a maximum: the same in any order).
             for y in rows.clone() {
                 for (c, plane) in filtered_out.iter_mut().enumerate() {

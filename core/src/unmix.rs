@@ -10,9 +10,8 @@ use std::ops::Range;
 
 use crate::image::Image;
 use crate::noise::NoiseModel;
-use crate::recycle::Buffer;
 use crate::schedule::Schedule;
-use crate::window::{Band, Columns};
+use crate::window::{Columns, NoiseRows};
 
 /// The planes of some RGB images, frame-major (`k * 3 + c`).
 pub(crate) fn planes(images: &[Image]) -> Vec<&[f32]> {
@@ -237,30 +236,46 @@ fn empty_sum() -> f32 {
     std::iter::empty::<f32>().sum()
 }
 
-/// Per pixel of `rows` of the tile `columns` and channel, the variance of `S(c) = Σ_i X_sep,i(c)`
-/// under `noise` as `view` sees the frames: their variances through the schedule's unmixing,
-/// summed over fixtures.
-#[inline(always)]
-pub(crate) fn reflectance_variance(
-    view: &View,
-    noise: &NoiseModel,
-    rows: Range<usize>,
-    columns: &Columns,
-) -> Band<Buffer> {
-    let (schedule, width, height) = (view.schedule, columns.width(), view.reflectance.height);
-    let (n, k) = (schedule.fixtures, schedule.frames);
-    // A loop, not a closure mapped: the closure was left a call, built for the baseline CPU.
-    let mut planes = Vec::with_capacity(3);
-    for c in 0..3 {
-        let weights: Vec<f32> = (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect();
-        let ambient_weight: f32 = schedule.ambient[c][..n].iter().sum();
-        let mut plane = crate::recycle::stale(rows.len() * width);
-        for (line, y) in plane.chunks_exact_mut(width.max(1)).zip(rows.clone()) {
-            view.variance_through_span(columns.pixels(y), c, &weights, ambient_weight, noise, line);
-        }
-        planes.push(plane);
+/// Per pixel of a tile `columns` and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under
+/// `noise` as `view` sees the frames (their variances through the schedule's unmixing, summed
+/// over fixtures), made a row at a time where the S filter reads it
+/// ([`crate::denoise::NoiseRows`]): a strip's band of it, made ahead, was out of the core's
+/// cache by the time the filter read its rows.
+pub(crate) struct ReflectanceNoise<'a> {
+    view: &'a View<'a>,
+    noise: &'a NoiseModel,
+    columns: &'a Columns,
+    /// Per channel, each frame's weight in `S`, and the dark frame's.
+    weights: [Vec<f32>; 3],
+    ambient: [f32; 3],
+}
+
+impl<'a> ReflectanceNoise<'a> {
+    pub(crate) fn new(view: &'a View<'a>, noise: &'a NoiseModel, columns: &'a Columns) -> Self {
+        let schedule = view.schedule;
+        let (n, k) = (schedule.fixtures, schedule.frames);
+        let weights =
+            std::array::from_fn(|c| (0..k).map(|f| (0..n).map(|i| schedule.unmix[c][i * k + f]).sum()).collect());
+        let ambient = std::array::from_fn(|c| schedule.ambient[c][..n].iter().sum());
+        ReflectanceNoise { view, noise, columns, weights, ambient }
     }
-    Band::made(planes, columns, height, rows)
+}
+
+impl NoiseRows for ReflectanceNoise<'_> {
+    /// Every variance is 0 where the model has no noise and no frame was resampled.
+    fn none(&self) -> bool {
+        let (noise, resampled) = (self.noise, self.view.noise.resampling.iter().any(Option::is_some));
+        noise.read == 0.0 && noise.shot == 0.0 && !resampled
+    }
+
+    #[inline(always)]
+    fn row_into(&self, y: usize, out: &mut [f32]) {
+        let width = self.columns.width();
+        for (c, line) in out.chunks_exact_mut(width.max(1)).take(3).enumerate() {
+            let (weights, ambient) = (&self.weights[c], self.ambient[c]);
+            self.view.variance_through_span(self.columns.pixels(y), c, weights, ambient, self.noise, line);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -324,13 +339,15 @@ mod tests {
         }
         let tile = Columns { stride: width, range: 4..17 };
         for columns in [Columns::whole(width), tile] {
-            let band = reflectance_variance(&view, &noise, 1..4, &columns);
+            let rows = ReflectanceNoise::new(&view, &noise, &columns);
+            let mut line = vec![0.0; 3 * columns.width()];
             for c in 0..3 {
                 let weights: Vec<f32> = (0..3).map(|f| (0..3).map(|i| schedule.unmix[c][i * 3 + f]).sum()).collect();
                 let ambient_weight: f32 = schedule.ambient[c][..3].iter().sum();
                 for (y, x) in (1..4).flat_map(|y| columns.range.clone().map(move |x| (y, x))) {
                     let want = view.variance_through(y * width + x, c, &weights, ambient_weight, &noise);
-                    let at = band.at(c, x - columns.range.start, y);
+                    rows.row_into(y, &mut line);
+                    let at = line[c * columns.width() + x - columns.range.start];
                     assert_eq!(at.to_bits(), want.to_bits(), "var S({c}) at {x},{y} of {columns:?}");
                 }
             }

@@ -90,12 +90,6 @@ impl<T: Copy> Plane for &[T] {
 }
 
 impl<P: Plane> Band<P> {
-    /// Plane `plane` at the tile's pixel `x` of row `y` (the tests' reference reads).
-    #[cfg(test)]
-    pub(crate) fn at(&self, plane: usize, x: usize, y: usize) -> P::Value {
-        self.line(plane, y)[x]
-    }
-
     /// Plane `plane`'s row `y` (one of `rows`) across the tile.
     #[inline(always)]
     pub(crate) fn line(&self, plane: usize, y: usize) -> &[P::Value] {
@@ -151,13 +145,6 @@ impl Band<Buffer> {
     pub(crate) fn recycle(self) {
         self.planes.into_iter().for_each(keep);
     }
-
-    /// The same band, borrowed.
-    pub(crate) fn borrowed(&self) -> Band<&[f32]> {
-        let planes = self.planes.iter().map(|plane| &plane[..]).collect();
-        let (stride, offset) = (self.stride, self.offset);
-        Band { width: self.width, height: self.height, rows: self.rows.clone(), planes, stride, offset }
-    }
 }
 
 /// Rows of three planes of an image, a row of one plane at a time: what the separation reads
@@ -180,6 +167,28 @@ impl<P: Plane<Value = f32>> Rows for Band<P> {
 
     fn row(&self, plane: usize, y: usize) -> &[f32] {
         self.line(plane, y)
+    }
+}
+
+/// Where the S filter takes each row's noise variances from, a row at a time: three planes of a
+/// tile's width (plane `c` at `c · width` of a row).
+pub(crate) trait NoiseRows {
+    /// Whether every variance is 0, so the filter is the identity (false where that cannot be
+    /// told without making them: the filter then finds it out pixel by pixel).
+    fn none(&self) -> bool;
+    /// Row `y`'s variances into `out` (three planes of the tile's width).
+    fn row_into(&self, y: usize, out: &mut [f32]);
+}
+
+impl NoiseRows for Band<&[f32]> {
+    fn none(&self) -> bool {
+        !self.planes.iter().any(|plane| plane.iter().any(|v| *v > 0.0))
+    }
+
+    fn row_into(&self, y: usize, out: &mut [f32]) {
+        for (c, line) in out.chunks_exact_mut(self.width.max(1)).take(3).enumerate() {
+            line.copy_from_slice(self.line(c, y));
+        }
     }
 }
 

@@ -236,8 +236,7 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
     fn pilot_products_from(&mut self, y: usize) {
         let (width, weights) = (self.noisy.width, self.weights);
         let (sums, pilot, count) = (self.pilot_sums.sums(), self.pilot.row(y), &self.kept_moments.row(y)[..width]);
-        let sums: [&[f32]; 3] = std::array::from_fn(|c| &sums[c * width..][..width]);
-        let values: [&[f32]; 3] = std::array::from_fn(|c| &pilot[c * width..][..width]);
+        let (sums, values) = (planes(sums, width), planes(pilot, width));
         let (row, products) = self.pilot_products.push();
         centred_products(values, count, sums, weights.line(0, row), products);
         while let Some(row) = self.pilot_products.ready() {
@@ -256,7 +255,7 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
 fn moment_samples(noisy: &Band<&[f32]>, variance: &[f32], weights: &[f32], row: usize, samples: &mut [f32]) {
     let width = noisy.width;
     let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.line(c, row));
-    let noise: [&[f32]; 3] = std::array::from_fn(|c| &variance[c * width..][..width]);
+    let noise = planes(variance, width);
     for x in 0..width {
         let w = weights[x];
         samples[x] = w;
@@ -405,7 +404,7 @@ fn correct_row(
     let width = noisy.width;
     let row = Row::of_planes(
         std::array::from_fn(|c| noisy.line(c, y)),
-        std::array::from_fn(|c| &variance[c * width..][..width]),
+        planes(variance, width),
         weights.line(0, y),
         (moments, products),
         width,
@@ -444,6 +443,11 @@ fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mu
 }
 
 /// A row of three planes held plane after plane (`3 · width` values), as the three planes' rows.
+fn planes(row: &[f32], width: usize) -> [&[f32]; 3] {
+    std::array::from_fn(|c| &row[c * width..][..width])
+}
+
+/// [`planes`], to write.
 fn planes_mut(row: &mut [f32], width: usize) -> [&mut [f32]; 3] {
     let (red, rest) = row[..3 * width].split_at_mut(width);
     let (green, blue) = rest.split_at_mut(width);

@@ -154,8 +154,8 @@ fn estimate_in_strips(
 /// window moments cover `2 · REACH` more rows than the strip, its first step `4 · RADIUS` more),
 /// so short strips repeat work: a 4K frame in strips of 68 rows took 5% more instructions than
 /// in strips of 273, for the same outputs. What a strip holds beyond the rings of its stages is
-/// four planes of a tile's rows (the window weights and the filtered `S`): ~4 MB a thread at a
-/// million pixels. (The variance of `S` is made a row at a time as the filter reads it: made
+/// four planes of a tile's rows (the window weights and the filtered `S`): ~6 MB a thread for a
+/// 4K frame's tile of 1296 columns. (The variance of `S` is made a row at a time as the filter reads it: made
 /// for a whole strip ahead, it had left the core's cache when its rows were read.)
 const STRIP_PIXELS: usize = 1 << 20;
 
@@ -757,9 +757,6 @@ mod tests {
         (schedule, frames, beta, reflectance)
     }
 
-    /// Every strip and tile reads the halo it needs: cut into strips of 64 rows or of 3 (thinner
-    /// than the halo), in tiles of 16 columns or of 5 (narrower than the halo), the estimate is
-    /// the whole image's in one piece, bit for bit.
     /// A wide frame's strips are about a megapixel; a frame with fewer than two such strips a
     /// thread is cut so that every thread has two, and no strip is under 64 rows.
     #[test]
@@ -771,6 +768,9 @@ mod tests {
         assert_eq!(strip_rows(0, 5, 0), 64);
     }
 
+    /// Every strip and tile reads the halo it needs: cut into strips of 64 rows or of 3 (thinner
+    /// than the halo), in tiles of 16 columns or of 5 (narrower than the halo), the estimate is
+    /// the whole image's in one piece, bit for bit.
     #[test]
     fn the_estimate_does_not_depend_on_how_the_image_is_cut() {
         let (width, height) = (37, 150);

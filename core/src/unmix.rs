@@ -239,7 +239,7 @@ fn empty_sum() -> f32 {
 /// Per pixel of a tile `columns` and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under
 /// `noise` as `view` sees the frames (their variances through the schedule's unmixing, summed
 /// over fixtures), made a row at a time where the S filter reads it
-/// ([`crate::denoise::NoiseRows`]): a strip's band of it, made ahead, was out of the core's
+/// ([`NoiseRows`], for [`crate::denoise`]): a strip's band of it, made ahead, was out of the core's
 /// cache by the time the filter read its rows.
 pub(crate) struct ReflectanceNoise<'a> {
     view: &'a View<'a>,
@@ -341,12 +341,13 @@ mod tests {
         for columns in [Columns::whole(width), tile] {
             let rows = ReflectanceNoise::new(&view, &noise, &columns);
             let mut line = vec![0.0; 3 * columns.width()];
-            for c in 0..3 {
-                let weights: Vec<f32> = (0..3).map(|f| (0..3).map(|i| schedule.unmix[c][i * 3 + f]).sum()).collect();
-                let ambient_weight: f32 = schedule.ambient[c][..3].iter().sum();
-                for (y, x) in (1..4).flat_map(|y| columns.range.clone().map(move |x| (y, x))) {
+            for y in 1..4 {
+                rows.row_into(y, &mut line);
+                for (c, x) in (0..3).flat_map(|c| columns.range.clone().map(move |x| (c, x))) {
+                    let weights: Vec<f32> =
+                        (0..3).map(|f| (0..3).map(|i| schedule.unmix[c][i * 3 + f]).sum()).collect();
+                    let ambient_weight: f32 = schedule.ambient[c][..3].iter().sum();
                     let want = view.variance_through(y * width + x, c, &weights, ambient_weight, &noise);
-                    rows.row_into(y, &mut line);
                     let at = line[c * columns.width() + x - columns.range.start];
                     assert_eq!(at.to_bits(), want.to_bits(), "var S({c}) at {x},{y} of {columns:?}");
                 }

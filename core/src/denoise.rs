@@ -131,7 +131,10 @@ const PRODUCTS: usize = 6;
 /// products, which give the pilot row (first step); the pilot's window sums; and the pilot's
 /// centred products, which give the filtered row (second step). The rows a later stage still
 /// reads are kept in rings; nothing the size of the strip is made, and each filtered row goes
-/// to the tile's rows ([`StripRows`]).
+/// to the tile's rows ([`StripRows`]). The moments and the pilot's sums are summed from the
+/// rows where they already are (the noisy band, the noise and pilot rings, weighted as they
+/// are summed: [`RowSums::held`]): copied into rings of their own first (weighted), they were
+/// ten planes more written a row, and the filter 3% slower.
 struct Streams<'a, V> {
     noisy: &'a Band<&'a [f32]>,
     variance: &'a V,
@@ -139,8 +142,9 @@ struct Streams<'a, V> {
     /// (`4 · RADIUS` rows behind).
     noise: RowRing,
     weights: &'a Band<Buffer>,
-    /// Over the pilot's rows and [`RADIUS`] around them: the second step's windows' moments
-    /// are among the first step's.
+    /// Over the pilot's rows and [`RADIUS`] around them (the second step's windows' moments
+    /// are among the first step's): planes `[w, w·x₀..x₂, w·n₀..n₂]`, `w` the weights (1 for
+    /// a usable sample, else 0), `x` the noisy samples, `n` their noise variances.
     moments: RowSums,
     /// Moment rows from the newest back to the second step's (`3 · RADIUS` rows behind).
     kept_moments: RowRing,
@@ -169,11 +173,11 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
             variance,
             noise: RowRing::new(4 * RADIUS + 1, 3 * width),
             weights,
-            moments: RowSums::new(width, height, around(&pilot_rows, RADIUS, height), MOMENTS),
+            moments: RowSums::held(width, height, around(&pilot_rows, RADIUS, height), MOMENTS, true),
             kept_moments: RowRing::new(4 * RADIUS + 1, MOMENTS * width),
             noisy_products: RowSums::new(width, height, pilot_rows, PRODUCTS),
             pilot: RowRing::new(2 * RADIUS + 1, 3 * width),
-            pilot_sums: RowSums::new(width, height, around(&rows, RADIUS, height), 3),
+            pilot_sums: RowSums::held(width, height, around(&rows, RADIUS, height), 3, false),
             pilot_products: RowSums::new(width, height, rows, PRODUCTS),
             gathered: Gathered::default(),
             filtered,
@@ -184,11 +188,15 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
     fn run(mut self) {
         let (noisy, variance, weights) = (self.noisy, self.variance, self.weights);
         while self.moments.needs_samples() {
-            let (row, samples) = self.moments.push();
+            let row = self.moments.push_held();
             variance.row_into(row, self.noise.row_mut(row));
-            moment_samples(noisy, self.noise.row(row), weights.line(0, row), row, samples);
             while let Some(row) = self.moments.ready() {
-                self.moments.sum_next_into(self.kept_moments.row_mut(row));
+                let (noise, width) = (&self.noise, noisy.width);
+                let samples = |q: usize, v: usize| match q {
+                    1..=3 => noisy.line(q - 1, v),
+                    _ => &noise.row(v)[(q - 4) * width..][..width],
+                };
+                self.moments.sum_held_into(weights, samples, Some(self.kept_moments.row_mut(row)));
                 self.noisy_products_from(row);
             }
         }
@@ -216,16 +224,12 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
     /// Pilot row `y`'s samples in, and the rows of the pilot's window sums they complete out.
     #[inline(always)]
     fn pilot_sums_from(&mut self, y: usize) {
-        let (width, pilot) = (self.noisy.width, self.pilot.row(y));
-        let (row, samples) = self.pilot_sums.push();
-        let weights = self.weights.line(0, row);
-        for x in 0..width {
-            for c in 0..3 {
-                samples[c * width + x] = weights[x] * pilot[c * width + x];
-            }
-        }
+        let pushed = self.pilot_sums.push_held();
+        debug_assert_eq!(pushed, y, "the pilot's rows in order");
         while let Some(row) = self.pilot_sums.ready() {
-            self.pilot_sums.sum_next();
+            // Planes `w·p₀..p₂` (`p` the pilot), summed from the pilot's rows.
+            let (pilot, width) = (&self.pilot, self.noisy.width);
+            self.pilot_sums.sum_held_into(self.weights, |q, v| &pilot.row(v)[q * width..][..width], None);
             self.pilot_products_from(row);
         }
     }
@@ -245,23 +249,6 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
             let line = self.filtered.line_mut(row);
             let noise = self.noise.row(row);
             correct_row(self.noisy, noise, self.weights, window, false, row, &mut self.gathered, line);
-        }
-    }
-}
-
-/// Row `row`'s window-moment samples (planes `[w, w·x₀..x₂, w·n₀..n₂]`, `w` the row's
-/// `weights`: 1 for a usable sample, else 0; `variance` the row's three planes of noise).
-#[inline(always)]
-fn moment_samples(noisy: &Band<&[f32]>, variance: &[f32], weights: &[f32], row: usize, samples: &mut [f32]) {
-    let width = noisy.width;
-    let values: [&[f32]; 3] = std::array::from_fn(|c| noisy.line(c, row));
-    let noise = planes(variance, width);
-    for x in 0..width {
-        let w = weights[x];
-        samples[x] = w;
-        for c in 0..3 {
-            samples[(1 + c) * width + x] = w * values[c][x];
-            samples[(4 + c) * width + x] = w * noise[c][x];
         }
     }
 }

@@ -35,7 +35,7 @@ use crate::noise_estimate::measure;
 use crate::recycle::Buffer;
 use crate::schedule::Schedule;
 use crate::unmix::{with_captured_view, ReflectanceNoise, View};
-use crate::window::{around, Band, Columns, RowSums, Rows, StripRows, Tile, RADIUS, TILE_COLUMNS};
+use crate::window::{around, Band, Columns, RowRing, RowSums, Rows, StripRows, Tile, RADIUS, TILE_COLUMNS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
 const THRESHOLD: f32 = 3.0;
@@ -279,9 +279,9 @@ fn separate_rows<R: Rows>(
     }
     let mut coherent = Coherent::new(view, width, reflectance.height(), rows.clone());
     while coherent.needs_samples() {
-        coherent.push_row(view, reflectance, noise, weights, &tile.columns);
+        coherent.push_row(view, reflectance, noise, &tile.columns);
         while let Some(y) = coherent.ready() {
-            coherent.sum_next();
+            coherent.sum_next(weights);
             let (cached, at) = (Some(&coherent), (rows, tile));
             let deviation = separated_row(view, cached, reflectance, noise, at, y, &mut scratch, lights, beta_sigma);
             largest = largest.max(deviation);
@@ -554,8 +554,12 @@ struct Coherent {
     separable: Vec<usize>,
     /// Per plane `3i + c`, where it is among `separable`.
     slot: Vec<Option<usize>>,
-    /// Per sample row: the usable pixels' weights, then per separable plane its deviation and
-    /// its variance.
+    /// Per sample row in the window, per separable plane its deviation and its variance.
+    samples: RowRing,
+    /// Their window sums, weighted by the usable pixels' weights (summed from the weights'
+    /// band and `samples`, where they are: copied into a ring of their own, the weights were
+    /// a plane more written a row): the counts, then per separable plane its deviation's and
+    /// its variance's.
     window: RowSums,
     /// Per pixel of the row last summed, its window count's inverse (0 for none).
     inverse: Buffer,
@@ -578,31 +582,24 @@ impl Coherent {
         let separable: Vec<usize> = (0..planes).filter(|plane| view.schedule.separable[plane % 3]).collect();
         let mut slot = vec![None; planes];
         separable.iter().enumerate().for_each(|(j, &plane)| slot[plane] = Some(j));
-        let window = RowSums::weighted(width, height, rows, 1 + 2 * separable.len());
+        let window = RowSums::held(width, height, rows, 1 + 2 * separable.len(), true);
+        let samples = RowRing::new(2 * RADIUS + 1, 2 * separable.len() * width);
         let inverse = Buffer::zeros(width);
-        Coherent { inverse, separable, slot, window, width }
+        Coherent { inverse, separable, slot, samples, window, width }
     }
 
     fn needs_samples(&self) -> bool {
         self.window.needs_samples()
     }
 
-    /// The next sample row in: its window `weights`, each separable plane's deviation from the
-    /// β model (with `S` from `reflectance`) and its variance under `noise`.
+    /// The next sample row in: each separable plane's deviation from the β model (with `S`
+    /// from `reflectance`) and its variance under `noise`.
     #[inline(always)]
-    fn push_row<R: Rows>(
-        &mut self,
-        view: &View,
-        reflectance: &R,
-        noise: &NoiseModel,
-        weights: &Band<Buffer>,
-        columns: &Columns,
-    ) {
+    fn push_row<R: Rows>(&mut self, view: &View, reflectance: &R, noise: &NoiseModel, columns: &Columns) {
         let width = reflectance.width();
-        let (v, samples) = self.window.push();
+        let v = self.window.push_held();
         let pixels = columns.pixels(v);
-        let (row_weights, planes) = samples.split_at_mut(width);
-        row_weights.copy_from_slice(weights.line(0, v));
+        let planes = self.samples.row_mut(v);
         for (&plane, planes) in self.separable.iter().zip(planes.chunks_exact_mut((2 * width).max(1))) {
             let (i, c) = (plane / 3, plane % 3);
             let (deviation, variance) = planes.split_at_mut(width);
@@ -617,10 +614,12 @@ impl Coherent {
         self.window.ready()
     }
 
-    /// The window sums of the row [`Self::ready`] names, and its counts' inverses.
+    /// The window sums of the row [`Self::ready`] names (the samples weighted by `weights`),
+    /// and its counts' inverses.
     #[inline(always)]
-    fn sum_next(&mut self) {
-        self.window.sum_next();
+    fn sum_next(&mut self, weights: &Band<Buffer>) {
+        let (samples, width) = (&self.samples, self.width);
+        self.window.sum_held_into(weights, |q, v| &samples.row(v)[(q - 1) * width..][..width], None);
         let count = &self.window.sums()[..self.width];
         // One division a pixel for all its planes' means (the separation's rows were bound by
         // their divisions, three for each plane).
@@ -632,7 +631,7 @@ impl Coherent {
     /// Row `y`'s samples of plane `plane`'s deviation and its variance (`y` still in the window).
     fn samples(&self, plane: usize, y: usize) -> (&[f32], &[f32]) {
         let (j, width) = (self.slot[plane].expect("a separable plane"), self.width);
-        self.window.samples(y)[(1 + 2 * j) * width..][..2 * width].split_at(width)
+        self.samples.row(y)[2 * j * width..][..2 * width].split_at(width)
     }
 
     fn deviation(&self, plane: usize, y: usize) -> &[f32] {

@@ -329,23 +329,25 @@ fn cut<'a>((w, v): (&'a [f32], &'a [f32]), width: usize) -> (&'a [f32], &'a [f32
 /// rows of cache: summed a band at a time, a 64-row strip's samples and sums were tens of
 /// megabytes, each written once and read once from memory, in buffers the kernel zeroed first.
 ///
-/// A row holds `planes` planes of `width` values, plane `q` at `q · width`. [`Self::weighted`]
-/// sums take plane 0 for per-pixel weights (1 for a pixel a window counts, 0 for one it leaves
-/// out) and weight the other planes' samples by it as they are summed, so the samples stay as
-/// they were pushed, for the stage that reads the row itself ([`Self::samples`]).
+/// A row holds `planes` planes of `width` values, plane `q` at `q · width`. Its samples are
+/// either pushed into the stage's own ring ([`Self::new`], [`Self::push`]: values a stage
+/// makes) or read where they already are ([`Self::held`]: an image's band, another stage's
+/// ring), each weighted as it is summed by a band of per-pixel weights (1 for a pixel a window
+/// counts, 0 for one it leaves out), whose own sums can be plane 0: the windows' counts.
 pub(crate) struct RowSums {
     width: usize,
     height: usize,
     planes: usize,
-    weighted: bool,
-    /// Per slot, the row it held when its weights were last looked at, and whether every one
-    /// was 1 (the usual row: its sums need no weighting).
+    /// Held rows only: whether plane 0's sums are the weights' (the counts).
+    counted: bool,
+    /// Held rows only: per slot, the row whose weights were last looked at there, and whether
+    /// every one was 1 (the usual row: its sums need no weighting).
     every: Vec<Option<(usize, bool)>>,
     /// The rows whose sums are wanted, and the next of them to come out.
     wanted: Range<usize>,
     next: usize,
     /// Sample rows from `around(wanted, RADIUS)`'s start up to (not including) `pushed` are in;
-    /// row `v` is kept at slot `v % (2 · RADIUS + 1)`.
+    /// row `v` is kept at slot `v % (2 · RADIUS + 1)` (of an empty ring for held rows).
     pushed: usize,
     ring: Buffer,
     columns: Buffer,
@@ -356,34 +358,24 @@ pub(crate) struct RowSums {
 impl RowSums {
     const SLOTS: usize = 2 * RADIUS + 1;
 
-    /// Sums of `planes` planes over the rows `wanted` of an image `width × height`; the
-    /// samples go in over `around(wanted, RADIUS, height)`.
+    /// Sums of `planes` planes over the rows `wanted` of an image `width × height`, of sample
+    /// rows pushed into a ring ([`Self::push`]) over `around(wanted, RADIUS, height)`.
     pub(crate) fn new(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
-        let pushed = around(&wanted, RADIUS, height).start;
         // Stale: each sample row is filled before it is summed, each sum row written whole.
-        let (ring, sums, columns) = (stale(Self::SLOTS * planes * width), stale(planes * width), stale(width));
-        let every = vec![None; Self::SLOTS];
-        RowSums {
-            width,
-            height,
-            planes,
-            weighted: false,
-            every,
-            next: wanted.start,
-            wanted,
-            pushed,
-            ring,
-            columns,
-            sums,
-        }
+        Self::of(width, height, wanted, planes, stale(Self::SLOTS * planes * width), false)
     }
 
-    /// [`Self::new`], the planes after the first weighted by it as they are summed; the first's
-    /// sums are the windows' counts.
-    pub(crate) fn weighted(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
-        let mut sums = Self::new(width, height, wanted, planes);
-        sums.weighted = true;
-        sums
+    /// [`Self::new`] for sample rows held elsewhere, weighted as they are summed
+    /// ([`Self::sum_held_into`]): nothing is copied into a ring. With `counted`, plane 0's sums
+    /// are the weights' (the windows' counts).
+    pub(crate) fn held(width: usize, height: usize, wanted: Range<usize>, planes: usize, counted: bool) -> Self {
+        Self::of(width, height, wanted, planes, Buffer::zeros(0), counted)
+    }
+
+    fn of(width: usize, height: usize, wanted: Range<usize>, planes: usize, ring: Buffer, counted: bool) -> Self {
+        let pushed = around(&wanted, RADIUS, height).start;
+        let (sums, columns, every) = (stale(planes * width), stale(width), vec![None; Self::SLOTS]);
+        RowSums { width, height, planes, counted, every, next: wanted.start, wanted, pushed, ring, columns, sums }
     }
 
     /// Whether sample rows are still to come (they go in over `around(wanted, RADIUS)`).
@@ -402,6 +394,13 @@ impl RowSums {
         (row, &mut self.ring[row % Self::SLOTS * size..][..size])
     }
 
+    /// The next sample row is in, held by the caller ([`Self::held`]); returns it.
+    pub(crate) fn push_held(&mut self) -> usize {
+        debug_assert!(self.needs_samples() && self.ring.is_empty(), "sample row {} is past the window", self.pushed);
+        self.pushed += 1;
+        self.pushed - 1
+    }
+
     /// The next row whose sums are due and whose window's samples are all in.
     pub(crate) fn ready(&self) -> Option<usize> {
         let due = self.next < self.wanted.end;
@@ -417,54 +416,71 @@ impl RowSums {
     }
 
     /// Sum the row [`Self::ready`] names into `sums` (its planes, as [`Self::sums`] holds
-    /// them): for a stage that keeps the rows, with no copy.
+    /// them), from the ring: for a stage that keeps the rows, with no copy.
     #[inline(always)]
     pub(crate) fn sum_next_into(&mut self, sums: &mut [f32]) {
         let (width, size) = (self.width, self.planes * self.width);
         let window = around(&(self.next..self.next + 1), RADIUS, self.height);
         debug_assert!(
-            self.ready().is_some() && window.start + Self::SLOTS >= self.pushed,
+            self.ready().is_some() && window.start + Self::SLOTS >= self.pushed && !self.ring.is_empty(),
             "row {} is not in",
             self.next
         );
-        let every = !self.weighted || window.clone().all(|v| self.every_weight_one(v));
         // The ring as a slice once, not through its `Deref` for each row of each plane.
         let (ring, columns): (&[f32], &mut [f32]) = (&self.ring, &mut self.columns);
         for q in 0..self.planes {
             let rows = window.clone().map(|v| &ring[v % Self::SLOTS * size + q * width..][..width]);
-            let out = &mut sums[q * width..][..width];
-            if q == 0 || every {
-                // Every weight 1: `1 · v` is `v`, to the bit.
-                window_sum(rows, columns, out);
-            } else {
-                let weights = window.clone().map(|v| &ring[v % Self::SLOTS * size..][..width]);
-                weighted_window_sum(weights.zip(rows), columns, out);
-            }
+            window_sum(rows, columns, &mut sums[q * width..][..width]);
         }
         self.next += 1;
     }
 
-    /// Whether every weight of sample row `v` (in the ring) is 1, looked at once per row.
-    fn every_weight_one(&mut self, v: usize) -> bool {
+    /// Sum the row [`Self::ready`] names into `sums` (or, with `None`, into [`Self::sums`])
+    /// from rows held elsewhere ([`Self::held`]): plane `q`'s sample row `v` is `row(q, v)`
+    /// (but a counted plane 0's), weighted by `weights`' row `v`. The sums of the same
+    /// products pushed into a ring, to the bit: each product made as a pushed sample would be,
+    /// and none where every weight of the window is 1 (`1 · v` is `v`).
+    #[inline(always)]
+    pub(crate) fn sum_held_into<'a>(
+        &mut self,
+        weights: &Band<Buffer>,
+        row: impl Fn(usize, usize) -> &'a [f32],
+        sums: Option<&mut [f32]>,
+    ) {
+        let width = self.width;
+        let window = around(&(self.next..self.next + 1), RADIUS, self.height);
+        debug_assert!(self.ready().is_some() && self.ring.is_empty(), "row {} is not in", self.next);
+        let every = window.clone().all(|v| self.every_weight_one(weights, v));
+        let mut own = std::mem::take(&mut self.sums);
+        let sums = sums.unwrap_or(&mut own);
+        let columns: &mut [f32] = &mut self.columns;
+        for q in 0..self.planes {
+            let out = &mut sums[q * width..][..width];
+            if q == 0 && self.counted {
+                window_sum(window.clone().map(|v| weights.line(0, v)), columns, out);
+            } else if every {
+                window_sum(window.clone().map(|v| row(q, v)), columns, out);
+            } else {
+                let rows = window.clone().map(|v| (weights.line(0, v), row(q, v)));
+                weighted_window_sum(rows, columns, out);
+            }
+        }
+        self.sums = own;
+        self.next += 1;
+    }
+
+    /// Whether every weight of `weights`' row `v` is 1, looked at once per row.
+    fn every_weight_one(&mut self, weights: &Band<Buffer>, v: usize) -> bool {
         let slot = v % Self::SLOTS;
         match self.every[slot] {
             Some((row, every)) if row == v => every,
             _ => {
-                let size = self.planes * self.width;
                 // Every weight looked at, no early exit: a loop that vectorises.
-                let every = self.ring[slot * size..][..self.width].iter().fold(true, |every, w| every & (*w == 1.0));
+                let every = weights.line(0, v).iter().fold(true, |every, w| every & (*w == 1.0));
                 self.every[slot] = Some((v, every));
                 every
             }
         }
-    }
-
-    /// Sample row `v` as pushed, while it is still in the ring (up to `2 · RADIUS` rows behind
-    /// the newest).
-    pub(crate) fn samples(&self, v: usize) -> &[f32] {
-        assert!(v < self.pushed && v + Self::SLOTS >= self.pushed, "sample row {v} is no longer (or not yet) kept");
-        let size = self.planes * self.width;
-        &self.ring[v % Self::SLOTS * size..][..size]
     }
 
     /// The planes of the row last summed.
@@ -629,10 +645,17 @@ mod tests {
         assert_eq!(out, want);
     }
 
-    /// Weighted window sums are the direct sums of `weight · value` over each pixel's window
-    /// (clipped to the image), at every edge, in a band of the image or the whole of it, where
-    /// every weight is 1 (the image's top half) and where some are 0; the counts are the
-    /// weights' sums, and each row's samples read back as pushed.
+    /// A band of weights for a test: `weights`, a tile the image's width.
+    fn weight_band(weights: &[f32], width: usize, height: usize) -> Band<Buffer> {
+        let mut plane = Buffer::zeros(width * height);
+        plane.copy_from_slice(weights);
+        Band::made(vec![plane], &Columns::whole(width), height, 0..height)
+    }
+
+    /// Weighted window sums of held rows are the direct sums of `weight · value` over each
+    /// pixel's window (clipped to the image), at every edge, in a band of the image or the
+    /// whole of it, where every weight is 1 (the image's top half) and where some are 0; the
+    /// counts are the weights' sums.
     #[test]
     fn weighted_window_sums_match_a_direct_sum_at_every_edge_and_band() {
         let mut rng = Rng(5);
@@ -640,17 +663,15 @@ mod tests {
             let values: Vec<f32> = (0..width * height).map(|_| rng.uniform() - 0.3).collect();
             let left_out = |p: usize| p % 7 == 3 && p / width >= height / 2;
             let weights: Vec<f32> = (0..width * height).map(|p| if left_out(p) { 0.0 } else { 1.0 }).collect();
+            let band = weight_band(&weights, width, height);
             for rows in [0..height, height / 2..height, 0..height.div_ceil(3)] {
-                let mut window = RowSums::weighted(width, height, rows.clone(), 2);
+                let mut window = RowSums::held(width, height, rows.clone(), 2, true);
                 let mut summed = rows.clone();
                 while window.needs_samples() {
-                    let (v, samples) = window.push();
-                    samples[..width].copy_from_slice(&weights[v * width..][..width]);
-                    samples[width..].copy_from_slice(&values[v * width..][..width]);
+                    window.push_held();
                     while let Some(y) = window.ready() {
                         assert_eq!(Some(y), summed.next());
-                        window.sum_next();
-                        assert_eq!(window.samples(y)[width..], values[y * width..][..width]);
+                        window.sum_held_into(&band, |_, v| &values[v * width..][..width], None);
                         let (count, sums) = window.sums().split_at(width);
                         for x in 0..width {
                             let (mut want, mut magnitude, mut want_count) = (0.0f64, 0.0f64, 0.0);
@@ -669,6 +690,51 @@ mod tests {
                     }
                 }
                 assert_eq!(summed.next(), None, "every row of {rows:?} summed");
+            }
+        }
+    }
+
+    /// Sums of held rows, weighted as they are summed, are the sums of the same products
+    /// pushed into a ring, to the bit (as the S filter summed its moments before it read them
+    /// where they are), counted or not, in bands of the image and the whole of it, where every
+    /// weight is 1 (the top half) and where some are 0.
+    #[test]
+    fn held_rows_sum_as_their_products_pushed_into_a_ring_do_to_the_bit() {
+        let mut rng = Rng(9);
+        for (width, height) in [(1usize, 1usize), (4, 3), (13, 40), (37, 21)] {
+            let planes: Vec<Vec<f32>> =
+                (0..2).map(|_| (0..width * height).map(|_| rng.uniform() - 0.3).collect()).collect();
+            let left_out = |p: usize| p % 5 == 1 && p / width >= height / 2;
+            let weights: Vec<f32> = (0..width * height).map(|p| if left_out(p) { 0.0 } else { 1.0 }).collect();
+            let band = weight_band(&weights, width, height);
+            let held = |q: usize, v: usize| &planes[q][v * width..][..width];
+            for rows in [0..height, height / 2..height, 0..height.div_ceil(3)] {
+                let mut ring = RowSums::new(width, height, rows.clone(), 3);
+                let (mut counted, mut uncounted) = (
+                    RowSums::held(width, height, rows.clone(), 3, true),
+                    RowSums::held(width, height, rows.clone(), 2, false),
+                );
+                while ring.needs_samples() {
+                    let (v, samples) = ring.push();
+                    let w = &weights[v * width..][..width];
+                    samples[..width].copy_from_slice(w);
+                    for q in 0..2 {
+                        let products = samples[(1 + q) * width..][..width].iter_mut().zip(held(q, v).iter().zip(w));
+                        products.for_each(|(sample, (value, weight))| *sample = weight * value);
+                    }
+                    assert_eq!((counted.push_held(), uncounted.push_held()), (v, v));
+                    while let Some(y) = ring.ready() {
+                        assert_eq!((counted.ready(), uncounted.ready()), (Some(y), Some(y)));
+                        ring.sum_next();
+                        let mut sums = vec![f32::NAN; 3 * width];
+                        counted.sum_held_into(&band, |q, v| held(q - 1, v), Some(&mut sums));
+                        uncounted.sum_held_into(&band, held, None);
+                        let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(bits(&sums), bits(ring.sums()), "{width}×{height}, row {y} of {rows:?}");
+                        assert_eq!(bits(uncounted.sums()), bits(&ring.sums()[width..]), "{width}×{height}, row {y}");
+                    }
+                }
+                assert_eq!((counted.ready(), uncounted.ready(), counted.needs_samples()), (None, None, false));
             }
         }
     }

@@ -144,6 +144,21 @@ impl View<'_> {
     ) {
         let (k, frames) = (self.schedule.frames, self.frames);
         assert_eq!(out.len(), span.len(), "the separated light's span");
+        if k == 2 && self.ambient.is_none() {
+            // A pair (the swap): both frames in one pass, the same operations in the same order.
+            let (u, n) = (&self.schedule.unmix[c][i * k..(i + 1) * k], out.len());
+            let (first, second) = (&frames[c][span.clone()][..n], &frames[3 + c][span][..n]);
+            match model {
+                Some((beta, s)) => {
+                    let (beta, s) = (&beta[..n], &s[..n]);
+                    for x in 0..n {
+                        out[x] = (u[0] * first[x] + u[1] * second[x]) - beta[x] * s[x];
+                    }
+                }
+                None => (0..n).for_each(|x| out[x] = u[0] * first[x] + u[1] * second[x]),
+            }
+            return;
+        }
         // The pass `β·S` is taken off in: the ambient's, else the last frame's.
         let last = if self.ambient.is_some() { None } else { k.checked_sub(1) };
         if k == 0 {
@@ -198,27 +213,39 @@ impl View<'_> {
     ) {
         let read = noise.read * noise.read;
         assert_eq!(out.len(), span.len(), "the variance's span");
-        if weights.is_empty() {
-            out.fill(empty_sum());
-        }
-        for (f, u) in weights.iter().enumerate() {
-            let (frame, scale) = (&self.frames[f * 3 + c][span.clone()], self.noise.scale[f]);
-            let (shot, frame) = (noise.shot, &frame[..out.len()]);
-            // The first term written, not added to the empty sum's −0 (the same bits). Indexed
-            // loops, not `for_each` over a zip: that was left a call, built for the baseline
-            // CPU (four lanes, where the estimate around it has sixteen).
-            match self.noise.resampling[f] {
-                Some(resampling) => {
-                    let resampling = &resampling.channels[c][span.clone()][..out.len()];
-                    for x in 0..out.len() {
-                        let v = u * u * (scale * (read + shot * frame[x].max(0.0)) + resampling[x]);
-                        out[x] = if f == 0 { v } else { out[x] + v };
+        if let ([u0, u1], [None, None]) = (weights, self.noise.resampling) {
+            // A pair of frames not resampled (the swap): both in one pass, the same operations
+            // in the same order as a frame at a time.
+            let n = out.len();
+            let (first, second) = (&self.frames[c][span.clone()][..n], &self.frames[3 + c][span.clone()][..n]);
+            let (shot, scale) = (noise.shot, self.noise.scale);
+            for x in 0..n {
+                let v0 = u0 * u0 * (scale[0] * (read + shot * first[x].max(0.0)) + 0.0);
+                out[x] = v0 + u1 * u1 * (scale[1] * (read + shot * second[x].max(0.0)) + 0.0);
+            }
+        } else {
+            if weights.is_empty() {
+                out.fill(empty_sum());
+            }
+            for (f, u) in weights.iter().enumerate() {
+                let (frame, scale) = (&self.frames[f * 3 + c][span.clone()], self.noise.scale[f]);
+                let (shot, frame) = (noise.shot, &frame[..out.len()]);
+                // The first term written, not added to the empty sum's −0 (the same bits). Indexed
+                // loops, not `for_each` over a zip: that was left a call, built for the baseline
+                // CPU (four lanes, where the estimate around it has sixteen).
+                match self.noise.resampling[f] {
+                    Some(resampling) => {
+                        let resampling = &resampling.channels[c][span.clone()][..out.len()];
+                        for x in 0..out.len() {
+                            let v = u * u * (scale * (read + shot * frame[x].max(0.0)) + resampling[x]);
+                            out[x] = if f == 0 { v } else { out[x] + v };
+                        }
                     }
-                }
-                None => {
-                    for x in 0..out.len() {
-                        let v = u * u * (scale * (read + shot * frame[x].max(0.0)) + 0.0);
-                        out[x] = if f == 0 { v } else { out[x] + v };
+                    None => {
+                        for x in 0..out.len() {
+                            let v = u * u * (scale * (read + shot * frame[x].max(0.0)) + 0.0);
+                            out[x] = if f == 0 { v } else { out[x] + v };
+                        }
                     }
                 }
             }
@@ -283,6 +310,55 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
     use crate::ResolvedManifest;
+
+    /// A swap's spans (both frames in one pass) unmix as its pixels do, bit for bit: with a
+    /// dark frame and without one, frames whose noise is scaled, one resampled or none.
+    #[test]
+    fn a_pairs_spans_unmix_as_its_pixels_do() {
+        let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg", "fixtures": ["key", "fill"],
+            "ambient": "dark.exr",
+            "frames": [{"image": "0.exr", "emit": {"key": [0.77, 0.11, 0.19], "fill": [0.07, 0.08, 0.23]}},
+                       {"image": "1.exr", "emit": {"key": [0.07, 0.08, 0.23], "fill": [0.77, 0.11, 0.19]}}]});
+        let schedule =
+            Schedule::compile(&ResolvedManifest::parse(&text.to_string(), "t.json".as_ref()).unwrap()).unwrap();
+        let (width, height) = (37, 4);
+        let mut rng = Rng(43);
+        let mut image = || Image {
+            width,
+            height,
+            channels: (0..3).map(|_| (0..width * height).map(|_| rng.uniform() * 1.2 - 0.1).collect()).collect(),
+        };
+        let frames = [image(), image()];
+        let (ambient, beta, reflectance, resampled) = (image(), image(), image(), image());
+        let (inputs, ambient_planes) = (planes(&frames), planes(std::slice::from_ref(&ambient)));
+        let noise = NoiseModel { read: 0.01, shot: 0.003 };
+        let span = 5..width * height - 2;
+        let mut out = vec![0.0; span.len()];
+        for (dark, resampling) in [(true, [None, None]), (false, [None, None]), (false, [Some(&resampled), None])] {
+            let view = View {
+                schedule: &schedule,
+                frames: &inputs,
+                ambient: dark.then_some(&ambient_planes[..]),
+                noise: FrameNoise { scale: &[1.0, 1.6], resampling: &resampling },
+                beta: &beta,
+                reflectance: &reflectance,
+            };
+            let case = format!("dark frame {dark}, resampled {}", resampling[0].is_some());
+            for (c, i) in (0..3).flat_map(|c| (0..2).map(move |i| (c, i))) {
+                let bits = |out: &[f32], want: &dyn Fn(usize) -> f32| {
+                    span.clone().enumerate().all(|(q, p)| out[q].to_bits() == want(p).to_bits())
+                };
+                view.separated_span(span.clone(), c, i, &mut out);
+                assert!(bits(&out, &|p| view.separated(p, c, i)), "X_{i}({c}), {case}");
+                view.variance_span(span.clone(), c, i, &noise, &mut out);
+                assert!(bits(&out, &|p| view.variance(p, c, i, &noise)), "var X_{i}({c}), {case}");
+                let model = (&beta.channels[i][span.clone()], &reflectance.channels[c][span.clone()]);
+                view.deviation_span(span.clone(), (c, i), model, &mut out);
+                let deviation = |p: usize| view.separated(p, c, i) - beta.channels[i][p] * reflectance.channels[c][p];
+                assert!(bits(&out, &deviation), "d_{i}({c}), {case}");
+            }
+        }
+    }
 
     /// The span versions of the separated light and its variance are the per-pixel ones, bit
     /// for bit: three fixtures on a cyclic schedule with a dark frame, frames whose noise is

@@ -469,7 +469,9 @@ impl RowSums {
         self.next += 1;
     }
 
-    /// Whether every weight of `weights`' row `v` is 1, looked at once per row.
+    /// Whether every weight of `weights`' row `v` is 1, looked at once per row (inlined: left
+    /// a call, its loop was built for the baseline CPU, 1.3% of the estimate).
+    #[inline(always)]
     fn every_weight_one(&mut self, weights: &Band<Buffer>, v: usize) -> bool {
         let slot = v % Self::SLOTS;
         match self.every[slot] {

@@ -450,7 +450,12 @@ impl RowSums {
         let width = self.width;
         let window = around(&(self.next..self.next + 1), RADIUS, self.height);
         debug_assert!(self.ready().is_some() && self.ring.is_empty(), "row {} is not in", self.next);
-        let every = window.clone().all(|v| self.every_weight_one(weights, v));
+        // A loop, not `Iterator::all`: its `try_fold` was left a call (built for the baseline
+        // CPU, the weights' test inside it).
+        let mut every = true;
+        for v in window.clone() {
+            every &= self.every_weight_one(weights, v);
+        }
         let mut own = std::mem::take(&mut self.sums);
         let sums = sums.unwrap_or(&mut own);
         let columns: &mut [f32] = &mut self.columns;

@@ -104,11 +104,12 @@ pub fn solve_surviving_channels(
 }
 
 /// Pixels too dark to carry information: every channel of `S` at or below `floor`, into `dark`
-/// (resized; its allocation reused where it holds the pixels). A plane at a time over chunks of
-/// pixels, so each comparison is a loop that vectorises.
+/// (resized; its allocation reused where it holds the pixels). Over chunks of pixels, the three
+/// planes' comparisons in one loop that vectorises (a plane at a time, each chunk's flags were
+/// written three times, after a fill).
 pub fn too_dark_into(reflectance: &Image, floor: f32, dark: &mut Vec<bool>) {
     const CHUNK: usize = 1 << 16;
-    dark.clear();
+    // Every flag is written below: the fill only sizes a larger or new vector.
     dark.resize(reflectance.pixel_count(), true);
     let planes = &reflectance.channels;
     dark.par_chunks_mut(CHUNK).enumerate().for_each(|(k, dark)| too_dark_chunk_widest(planes, k * CHUNK, floor, dark));
@@ -125,12 +126,23 @@ widest! {
     )
 }
 
-/// [`too_dark_into`] of the pixels from `start` on (as many as `dark` holds), into `dark` (all
-/// true).
+/// [`too_dark_into`] of the pixels from `start` on (as many as `dark` holds), into `dark`.
 #[inline(always)]
 fn too_dark_chunk(planes: &[Vec<f32>], start: usize, floor: f32, dark: &mut [bool]) {
-    for plane in planes {
-        dark.iter_mut().zip(&plane[start..]).for_each(|(dark, v)| *dark &= *v <= floor);
+    match planes {
+        [red, green, blue] => {
+            let n = dark.len();
+            let (red, green, blue) = (&red[start..][..n], &green[start..][..n], &blue[start..][..n]);
+            for x in 0..n {
+                dark[x] = (red[x] <= floor) & (green[x] <= floor) & (blue[x] <= floor);
+            }
+        }
+        _ => {
+            dark.fill(true);
+            for plane in planes {
+                dark.iter_mut().zip(&plane[start..]).for_each(|(dark, v)| *dark &= *v <= floor);
+            }
+        }
     }
 }
 

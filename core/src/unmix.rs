@@ -220,8 +220,8 @@ impl View<'_> {
             let (first, second) = (&self.frames[c][span.clone()][..n], &self.frames[3 + c][span.clone()][..n]);
             let (shot, scale) = (noise.shot, self.noise.scale);
             for x in 0..n {
-                let v0 = u0 * u0 * (scale[0] * (read + shot * first[x].max(0.0)) + 0.0);
-                out[x] = v0 + u1 * u1 * (scale[1] * (read + shot * second[x].max(0.0)) + 0.0);
+                let v0 = frame_variance(*u0, scale[0], (read, shot), first[x], 0.0);
+                out[x] = v0 + frame_variance(*u1, scale[1], (read, shot), second[x], 0.0);
             }
         } else {
             if weights.is_empty() {
@@ -237,13 +237,13 @@ impl View<'_> {
                     Some(resampling) => {
                         let resampling = &resampling.channels[c][span.clone()][..out.len()];
                         for x in 0..out.len() {
-                            let v = u * u * (scale * (read + shot * frame[x].max(0.0)) + resampling[x]);
+                            let v = frame_variance(*u, scale, (read, shot), frame[x], resampling[x]);
                             out[x] = if f == 0 { v } else { out[x] + v };
                         }
                     }
                     None => {
                         for x in 0..out.len() {
-                            let v = u * u * (scale * (read + shot * frame[x].max(0.0)) + 0.0);
+                            let v = frame_variance(*u, scale, (read, shot), frame[x], 0.0);
                             out[x] = if f == 0 { v } else { out[x] + v };
                         }
                     }
@@ -261,6 +261,15 @@ impl View<'_> {
 /// the per-pixel ones).
 fn empty_sum() -> f32 {
     std::iter::empty::<f32>().sum()
+}
+
+/// One frame's term of an unmixed sum's variance at a pixel: the frame's `sample` weighted `u`,
+/// its noise (`read` variance, `shot` per unit of signal) scaled by `scale`, plus what its
+/// resampling added (0 for none: `+ 0.0` kept, so both cases round alike). The one expression
+/// of the span loops, so a swap's pass and a frame at a time agree to the bit.
+#[inline(always)]
+fn frame_variance(u: f32, scale: f32, (read, shot): (f32, f32), sample: f32, resampled: f32) -> f32 {
+    u * u * (scale * (read + shot * sample.max(0.0)) + resampled)
 }
 
 /// Per pixel of a tile `columns` and channel, the variance of `S(c) = Σ_i X_sep,i(c)` under

@@ -267,7 +267,7 @@ fn separate_rows<R: Rows>(
     beta_sigma: &mut [f32],
 ) -> f32 {
     let (width, noisy) = (reflectance.width(), noise.read > 0.0 || noise.shot > 0.0);
-    let mut scratch = Scratch::new(view.schedule.fixtures, width);
+    let mut scratch = Scratch::new(view.schedule.fixtures, tile.own.len());
     let mut largest = 0.0f32;
     if !noisy {
         for y in rows.clone() {
@@ -290,8 +290,8 @@ fn separate_rows<R: Rows>(
     largest
 }
 
-/// [`separate_line`] of row `y` (one of `rows`) across `tile`, its own columns into their rows
-/// of `lights` and `beta_sigma` (cut to `rows`); returns the largest kept deviation there.
+/// [`separate_line`] of row `y` (one of `rows`) of `tile`'s own columns, into their rows of
+/// `lights` and `beta_sigma` (cut to `rows`) where they are; returns the largest kept deviation.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // one row: the inputs, where, and the outputs
 fn separated_row<R: Rows>(
@@ -305,18 +305,20 @@ fn separated_row<R: Rows>(
     lights: &mut [&mut [f32]],
     beta_sigma: &mut [f32],
 ) -> f32 {
+    let out = tile.out(rows, y);
     let mut lines = std::mem::take(&mut scratch.lines);
     let mut line: Vec<&mut [f32]> = lines.iter_mut().map(|line| &mut line[..]).collect();
     let deviation = separate_line(view, coherent, reflectance, noise, (tile, y), scratch, &mut line);
     for (plane, line) in lights.iter_mut().zip(&lines) {
-        tile.copy_out(line, rows, y, plane);
+        plane[out.clone()].copy_from_slice(line);
     }
     scratch.lines = lines;
-    scratch.beta_sigma_into(tile.local(), &mut beta_sigma[tile.out(rows, y)]);
+    scratch.beta_sigma_into(&mut beta_sigma[out]);
     deviation
 }
 
-/// One row's per-pixel working planes in [`separate_line`], kept across the rows of a strip.
+/// One row's per-pixel working planes in [`separate_line`] (over a tile's own columns: the
+/// halo's are read by the windows, not estimated), kept across the rows of a strip.
 struct Scratch {
     /// Per fixture (at most 16), the deviation kept at each pixel of the row (one channel at a
     /// time), and β's variance summed over channels.
@@ -333,7 +335,7 @@ struct Scratch {
     /// separate): one fixture's separated light and its variance over the row.
     separated: Buffer,
     variance: Buffer,
-    /// Per fixture `i` and channel `c` (plane `3i + c`), the row's lights across the tile.
+    /// Per fixture `i` and channel `c` (plane `3i + c`), the row's lights.
     lines: Vec<Buffer>,
 }
 
@@ -364,27 +366,29 @@ impl Scratch {
         }
     }
 
-    /// β's predicted standard deviation at each pixel `columns` of the row (the largest over
-    /// fixtures) into `out`; 1 where no light reaches.
+    /// β's predicted standard deviation at each pixel of the row (the largest over fixtures)
+    /// into `out`; 1 where no light reaches.
     #[inline(always)]
-    fn beta_sigma_into(&self, columns: Range<usize>, out: &mut [f32]) {
+    fn beta_sigma_into(&self, out: &mut [f32]) {
         // A fixture at a time, then the root where light reaches: loops that vectorise (a
         // pixel at a time over the fixtures was a scalar loop with a scalar root).
         out.fill(0.0);
         for variance in &self.beta_variance {
-            out.iter_mut().zip(&variance[columns.clone()]).for_each(|(largest, v)| *largest = largest.max(*v));
+            out.iter_mut().zip(variance.iter()).for_each(|(largest, v)| *largest = largest.max(*v));
         }
-        for (out, den) in out.iter_mut().zip(&self.den[columns]) {
+        for (out, den) in out.iter_mut().zip(self.den.iter()) {
             let sigma = out.sqrt();
             *out = if *den > 0.0 { sigma } else { 1.0 };
         }
     }
 }
 
-/// Estimate row `y` across `tile` (with `S` from `reflectance`) into `out[3i + c]` (the row's),
-/// and β's variance into `scratch`; returns the largest kept deviation in the tile's own
-/// columns. Plane by plane over the row, so each step is a loop the compiler vectorises; each
-/// pixel's arithmetic is in the order a pixel-at-a-time estimate would do it.
+/// Estimate row `y` of `tile`'s own columns (with `S` from `reflectance`, which holds the tile's
+/// halo too) into `out[3i + c]` (the row's own columns), and β's variance into `scratch`;
+/// returns the largest kept deviation. The halo's columns are read by the windows and not
+/// estimated: they are another tile's own. Plane by plane over the row, so each step is a loop
+/// the compiler vectorises; each pixel's arithmetic is in the order a pixel-at-a-time estimate
+/// would do it.
 #[inline(always)]
 fn separate_line<R: Rows>(
     view: &View,
@@ -395,9 +399,11 @@ fn separate_line<R: Rows>(
     scratch: &mut Scratch,
     out: &mut [&mut [f32]],
 ) -> f32 {
-    let (n, pixels) = (view.schedule.fixtures, tile.columns.pixels(y));
+    let (n, own) = (view.schedule.fixtures, tile.local());
+    let row = tile.columns.pixels(y).start;
+    let pixels = row + own.start..row + own.end;
     let weight = view.schedule.weight;
-    let s: [&[f32]; 3] = std::array::from_fn(|c| reflectance.row(c, y));
+    let s: [&[f32]; 3] = std::array::from_fn(|c| &reflectance.row(c, y)[own.clone()]);
     // `Σ_c weight_c S_c²` in the order an iterator's `sum()` adds it up, zipped to vectorise.
     let empty: f32 = std::iter::empty::<f32>().sum();
     for (den, ((r, g), b)) in scratch.den.iter_mut().zip(s[0].iter().zip(s[1]).zip(s[2])) {
@@ -421,7 +427,7 @@ fn separate_line<R: Rows>(
                 continue;
             }
             let variance: &[f32] = match cached {
-                Some(coherent) => coherent.variance(plane, y),
+                Some(coherent) => &coherent.variance(plane, y)[own.clone()],
                 None => {
                     view.variance_span(pixels.clone(), c, i, noise, &mut scratch.variance);
                     &scratch.variance
@@ -436,8 +442,10 @@ fn separate_line<R: Rows>(
             let (kept, sum) = (&mut scratch.kept[i], &mut scratch.sum);
             match cached {
                 Some(coherent) => {
-                    let (d, (sums_of_d, sums_of_variance), inverse) =
-                        (coherent.deviation(plane, y), coherent.window_sums(plane), coherent.inverse());
+                    let (d, (sums_of_d, sums_of_variance)) =
+                        (coherent.deviation(plane, y), coherent.window_sums(plane));
+                    let (d, inverse) = (&d[own.clone()], &coherent.inverse()[own.clone()]);
+                    let (sums_of_d, sums_of_variance) = (&sums_of_d[own.clone()], &sums_of_variance[own.clone()]);
                     let sums = sum.iter_mut().zip(kept.iter_mut());
                     let windows = sums_of_d.iter().zip(sums_of_variance).zip(inverse);
                     let deviations = d.iter().zip(variance).zip(windows);
@@ -463,7 +471,7 @@ fn separate_line<R: Rows>(
         }
         if separable {
             let (kept, sum, total) = (&scratch.kept, &mut scratch.sum, &mut scratch.total);
-            largest = largest.max(keep_summing_to_s(kept, sum, s[c], out, (c, n), tile.local(), total));
+            largest = largest.max(keep_summing_to_s(kept, sum, s[c], out, (c, n), total));
         }
     }
     largest
@@ -482,11 +490,11 @@ fn add_beta_variance(den: &[f32], reach: &[f32], variance: &[f32], accumulated: 
 
 /// Keep `Σ_i X_i = S` in channel `c`: the kept deviations (`kept[i]`, summing to `sum`) made
 /// to sum to zero over the `n` fixtures, each light kept ≥ 0 (rescaled to `S` where that moved
-/// it). Returns the largest deviation kept in the pixels `own`. A fixture at a time over the row
-/// (`sum` and `total` are scratch: the mean deviation, then the scale; the lights' sum), each
-/// pixel's arithmetic in the order of a pixel at a time, each loop one that vectorises and
-/// stores every value (a select between a stored value and a new one compiled to a masked
-/// store, microcoded on AMD's cores).
+/// it). Returns the largest deviation kept. A fixture at a time over the row (`sum` and
+/// `total` are scratch: the mean deviation, then the scale; the lights' sum), each pixel's
+/// arithmetic in the order of a pixel at a time, each loop one that vectorises and stores every
+/// value (a select between a stored value and a new one compiled to a masked store, microcoded
+/// on AMD's cores).
 #[inline(always)]
 fn keep_summing_to_s(
     kept: &[Buffer],
@@ -494,7 +502,6 @@ fn keep_summing_to_s(
     s: &[f32],
     out: &mut [&mut [f32]],
     (c, n): (usize, usize),
-    own: Range<usize>,
     total: &mut [f32],
 ) -> f32 {
     // Per pixel, the kept deviations' mean (in place of their sum).
@@ -503,7 +510,7 @@ fn keep_summing_to_s(
     let mut largest = 0.0f32;
     total.fill(0.0);
     for (i, kept) in kept.iter().enumerate() {
-        largest = largest.max(largest_difference(&kept[own.clone()], &mean[own.clone()]));
+        largest = largest.max(largest_difference(kept, mean));
         let light = out[3 * i + c].iter_mut().zip(total.iter_mut());
         for ((light, total), (kept, mean)) in light.zip(kept.iter().zip(mean.iter())) {
             let value = (*light + kept - mean).max(0.0);

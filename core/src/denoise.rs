@@ -47,7 +47,7 @@ use crate::recycle::Buffer;
 #[cfg(doc)]
 use crate::shrink::shrink;
 use crate::shrink::{cholesky_lanes, semi_definite, shrink_covariance, shrink_each};
-use crate::window::{around, Band, NoiseRows, RowRing, RowSums, StripRows, RADIUS};
+use crate::window::{around, Band, HeldSums, NoiseRows, RowRing, RowSums, StripRows, RADIUS};
 #[cfg(test)]
 use crate::window::{Columns, Rows};
 #[cfg(test)]
@@ -133,7 +133,7 @@ const PRODUCTS: usize = 6;
 /// reads are kept in rings; nothing the size of the strip is made, and each filtered row goes
 /// to the tile's rows ([`StripRows`]). The moments and the pilot's sums are summed from the
 /// rows where they already are (the noisy band, the noise and pilot rings, weighted as they
-/// are summed: [`RowSums::held`]): copied into rings of their own first (weighted), they were
+/// are summed: [`HeldSums`]): copied into rings of their own first (weighted), they were
 /// ten planes more written a row, and the filter 3% slower.
 struct Streams<'a, V> {
     noisy: &'a Band<&'a [f32]>,
@@ -145,13 +145,13 @@ struct Streams<'a, V> {
     /// Over the pilot's rows and [`RADIUS`] around them (the second step's windows' moments
     /// are among the first step's): planes `[w, w·x₀..x₂, w·n₀..n₂]`, `w` the weights (1 for
     /// a usable sample, else 0), `x` the noisy samples, `n` their noise variances.
-    moments: RowSums,
+    moments: HeldSums,
     /// Moment rows from the newest back to the second step's (`3 · RADIUS` rows behind).
     kept_moments: RowRing,
     noisy_products: RowSums,
     /// Pilot rows back to the one the pilot's products read (`RADIUS` behind).
     pilot: RowRing,
-    pilot_sums: RowSums,
+    pilot_sums: HeldSums,
     pilot_products: RowSums,
     /// The rows' whitened samples, and where the filtered rows go.
     gathered: Gathered,
@@ -173,11 +173,11 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
             variance,
             noise: RowRing::new(4 * RADIUS + 1, 3 * width),
             weights,
-            moments: RowSums::held(width, height, around(&pilot_rows, RADIUS, height), MOMENTS, true),
+            moments: HeldSums::new(width, height, around(&pilot_rows, RADIUS, height), MOMENTS, true),
             kept_moments: RowRing::new(4 * RADIUS + 1, MOMENTS * width),
             noisy_products: RowSums::new(width, height, pilot_rows, PRODUCTS),
             pilot: RowRing::new(2 * RADIUS + 1, 3 * width),
-            pilot_sums: RowSums::held(width, height, around(&rows, RADIUS, height), 3, false),
+            pilot_sums: HeldSums::new(width, height, around(&rows, RADIUS, height), 3, false),
             pilot_products: RowSums::new(width, height, rows, PRODUCTS),
             gathered: Gathered::default(),
             filtered,
@@ -188,7 +188,7 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
     fn run(mut self) {
         let (noisy, variance, weights) = (self.noisy, self.variance, self.weights);
         while self.moments.needs_samples() {
-            let row = self.moments.push_held();
+            let row = self.moments.push();
             variance.row_into(row, self.noise.row_mut(row));
             while let Some(row) = self.moments.ready() {
                 let (noise, width) = (&self.noise, noisy.width);
@@ -196,7 +196,7 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
                     1..=3 => noisy.line(q - 1, v),
                     _ => &noise.row(v)[(q - 4) * width..][..width],
                 };
-                self.moments.sum_held_into(weights, samples, Some(self.kept_moments.row_mut(row)));
+                self.moments.sum_into(weights, samples, Some(self.kept_moments.row_mut(row)));
                 self.noisy_products_from(row);
             }
         }
@@ -224,12 +224,12 @@ impl<'a, V: NoiseRows> Streams<'a, V> {
     /// Pilot row `y`'s samples in, and the rows of the pilot's window sums they complete out.
     #[inline(always)]
     fn pilot_sums_from(&mut self, y: usize) {
-        let pushed = self.pilot_sums.push_held();
+        let pushed = self.pilot_sums.push();
         debug_assert_eq!(pushed, y, "the pilot's rows in order");
         while let Some(row) = self.pilot_sums.ready() {
             // Planes `w·p₀..p₂` (`p` the pilot), summed from the pilot's rows.
             let (pilot, width) = (&self.pilot, self.noisy.width);
-            self.pilot_sums.sum_held_into(self.weights, |q, v| &pilot.row(v)[q * width..][..width], None);
+            self.pilot_sums.sum_into(self.weights, |q, v| &pilot.row(v)[q * width..][..width], None);
             self.pilot_products_from(row);
         }
     }

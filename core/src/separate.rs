@@ -35,7 +35,7 @@ use crate::noise_estimate::measure;
 use crate::recycle::Buffer;
 use crate::schedule::Schedule;
 use crate::unmix::{with_captured_view, ReflectanceNoise, View};
-use crate::window::{around, Band, Columns, RowRing, RowSums, Rows, StripRows, Tile, RADIUS, TILE_COLUMNS};
+use crate::window::{around, Band, Columns, HeldSums, RowRing, Rows, StripRows, Tile, RADIUS, TILE_COLUMNS};
 
 /// Deviations smaller than this many standard deviations are taken for noise.
 const THRESHOLD: f32 = 3.0;
@@ -567,7 +567,7 @@ struct Coherent {
     /// band and `samples`, where they are: copied into a ring of their own, the weights were
     /// a plane more written a row): the counts, then per separable plane its deviation's and
     /// its variance's.
-    window: RowSums,
+    window: HeldSums,
     /// Per pixel of the row last summed, its window count's inverse (0 for none).
     inverse: Buffer,
     width: usize,
@@ -589,7 +589,7 @@ impl Coherent {
         let separable: Vec<usize> = (0..planes).filter(|plane| view.schedule.separable[plane % 3]).collect();
         let mut slot = vec![None; planes];
         separable.iter().enumerate().for_each(|(j, &plane)| slot[plane] = Some(j));
-        let window = RowSums::held(width, height, rows, 1 + 2 * separable.len(), true);
+        let window = HeldSums::new(width, height, rows, 1 + 2 * separable.len(), true);
         let samples = RowRing::new(2 * RADIUS + 1, 2 * separable.len() * width);
         let inverse = Buffer::zeros(width);
         Coherent { inverse, separable, slot, samples, window, width }
@@ -604,7 +604,7 @@ impl Coherent {
     #[inline(always)]
     fn push_row<R: Rows>(&mut self, view: &View, reflectance: &R, noise: &NoiseModel, columns: &Columns) {
         let width = reflectance.width();
-        let v = self.window.push_held();
+        let v = self.window.push();
         let pixels = columns.pixels(v);
         let planes = self.samples.row_mut(v);
         for (&plane, planes) in self.separable.iter().zip(planes.chunks_exact_mut((2 * width).max(1))) {
@@ -626,7 +626,7 @@ impl Coherent {
     #[inline(always)]
     fn sum_next(&mut self, weights: &Band<Buffer>) {
         let (samples, width) = (&self.samples, self.width);
-        self.window.sum_held_into(weights, |q, v| &samples.row(v)[(q - 1) * width..][..width], None);
+        self.window.sum_into(weights, |q, v| &samples.row(v)[(q - 1) * width..][..width], None);
         let count = &self.window.sums()[..self.width];
         // One division a pixel for all its planes' means (the separation's rows were bound by
         // their divisions, three for each plane).

@@ -5,8 +5,9 @@
 //! and a halo around them, and makes nothing the size of the image that is not an output. A
 //! strip is worked a [`Tile`] of columns at a time (with a halo of columns), and a [`Band`] is
 //! such rows of some planes across a tile. Within a tile, [`RowSums`] sums a row at a time as
-//! its samples come in (weighted, where some pixels are left out), and [`RowRing`] keeps the few
-//! rows a later stage still reads, so a chain of windowed stages (the S filter's two steps, then
+//! a stage pushes its samples in, [`HeldSums`] the rows that are already somewhere, where they
+//! are (weighted, where some pixels are left out), and [`RowRing`] keeps the few rows a later
+//! stage still reads, so a chain of windowed stages (the S filter's two steps, then
 //! the separation's deviations) runs in a few rows of cache: a tile's, not the image's.
 //!
 //! Sums are direct (columns, then rows), never running: a running sum keeps the rounding
@@ -323,88 +324,91 @@ fn cut<'a>((w, v): (&'a [f32], &'a [f32]), width: usize) -> (&'a [f32], &'a [f32
     (&w[..width], &v[..width])
 }
 
-/// Window sums streamed down an image: sample rows go in top to bottom, and a row's sums come
-/// out as soon as the last row its window reaches is in. Only the window's `2 · RADIUS + 1`
-/// sample rows are kept, so a filter made of such stages ([`crate::denoise`]) works in a few
-/// rows of cache: summed a band at a time, a 64-row strip's samples and sums were tens of
-/// megabytes, each written once and read once from memory, in buffers the kernel zeroed first.
-///
-/// A row holds `planes` planes of `width` values, plane `q` at `q · width`. Its samples are
-/// either pushed into the stage's own ring ([`Self::new`], [`Self::push`]: values a stage
-/// makes) or read where they already are ([`Self::held`]: an image's band, another stage's
-/// ring), each weighted as it is summed by a band of per-pixel weights (1 for a pixel a window
-/// counts, 0 for one it leaves out), whose own sums can be plane 0: the windows' counts.
-pub(crate) struct RowSums {
-    width: usize,
+/// Where a window-summing stage is as its sample rows go in top to bottom: rows go in over
+/// `around(wanted, RADIUS)`, and a wanted row's sums are due as soon as the last row its window
+/// reaches is in.
+struct Progress {
     height: usize,
-    planes: usize,
-    /// Held rows only: whether plane 0's sums are the weights' (the counts).
-    counted: bool,
-    /// Held rows only: per slot, the row whose weights were last looked at there, and whether
-    /// every one was 1 (the usual row: its sums need no weighting).
-    every: Vec<Option<(usize, bool)>>,
     /// The rows whose sums are wanted, and the next of them to come out.
     wanted: Range<usize>,
     next: usize,
-    /// Sample rows from `around(wanted, RADIUS)`'s start up to (not including) `pushed` are in;
-    /// row `v` is kept at slot `v % (2 · RADIUS + 1)` (of an empty ring for held rows).
+    /// Sample rows from `around(wanted, RADIUS)`'s start up to (not including) `pushed` are in.
     pushed: usize,
+}
+
+impl Progress {
+    fn new(height: usize, wanted: Range<usize>) -> Self {
+        let pushed = around(&wanted, RADIUS, height).start;
+        Progress { height, next: wanted.start, wanted, pushed }
+    }
+
+    fn needs_samples(&self) -> bool {
+        self.pushed < around(&self.wanted, RADIUS, self.height).end
+    }
+
+    /// The next sample row, now in.
+    fn push(&mut self) -> usize {
+        debug_assert!(self.needs_samples(), "sample row {} is past the window", self.pushed);
+        self.pushed += 1;
+        self.pushed - 1
+    }
+
+    fn ready(&self) -> Option<usize> {
+        let due = self.next < self.wanted.end;
+        (due && self.pushed >= (self.next + RADIUS + 1).min(self.height)).then_some(self.next)
+    }
+
+    /// The sample rows of the window of the row [`Self::ready`] names, which is then summed.
+    fn window(&self) -> Range<usize> {
+        debug_assert!(self.ready().is_some(), "row {} is not in", self.next);
+        around(&(self.next..self.next + 1), RADIUS, self.height)
+    }
+}
+
+/// Window sums streamed down an image, of sample rows a stage makes and pushes into the sums'
+/// own ring: a row's sums come out as soon as the last row its window reaches is in. Only the
+/// window's `2 · RADIUS + 1` sample rows are kept, so a filter made of such stages
+/// ([`crate::denoise`]) works in a few rows of cache: summed a band at a time, a 64-row strip's
+/// samples and sums were tens of megabytes, each written once and read once from memory, in
+/// buffers the kernel zeroed first. (Rows that are already somewhere are summed where they
+/// are: [`HeldSums`].)
+///
+/// A row holds `planes` planes of `width` values, plane `q` at `q · width`.
+pub(crate) struct RowSums {
+    width: usize,
+    planes: usize,
+    progress: Progress,
+    /// Sample row `v` at slot `v % (2 · RADIUS + 1)`.
     ring: Buffer,
     columns: Buffer,
     /// The last row summed.
     sums: Buffer,
 }
 
-impl RowSums {
-    const SLOTS: usize = 2 * RADIUS + 1;
+/// The window's sample rows a [`RowSums`] keeps.
+const SLOTS: usize = 2 * RADIUS + 1;
 
+impl RowSums {
     /// Sums of `planes` planes over the rows `wanted` of an image `width × height`, of sample
     /// rows pushed into a ring ([`Self::push`]) over `around(wanted, RADIUS, height)`.
     pub(crate) fn new(width: usize, height: usize, wanted: Range<usize>, planes: usize) -> Self {
         // Stale: each sample row is filled before it is summed, each sum row written whole.
-        Self::of(width, height, wanted, planes, stale(Self::SLOTS * planes * width), false)
-    }
-
-    /// [`Self::new`] for sample rows held elsewhere, weighted as they are summed
-    /// ([`Self::sum_held_into`]): nothing is copied into a ring. With `counted`, plane 0's sums
-    /// are the weights' (the windows' counts).
-    pub(crate) fn held(width: usize, height: usize, wanted: Range<usize>, planes: usize, counted: bool) -> Self {
-        Self::of(width, height, wanted, planes, Buffer::zeros(0), counted)
-    }
-
-    fn of(width: usize, height: usize, wanted: Range<usize>, planes: usize, ring: Buffer, counted: bool) -> Self {
-        let pushed = around(&wanted, RADIUS, height).start;
-        let (sums, columns, every) = (stale(planes * width), stale(width), vec![None; Self::SLOTS]);
-        RowSums { width, height, planes, counted, every, next: wanted.start, wanted, pushed, ring, columns, sums }
-    }
-
-    /// Whether sample rows are still to come (they go in over `around(wanted, RADIUS)`).
-    pub(crate) fn needs_samples(&self) -> bool {
-        self.pushed < around(&self.wanted, RADIUS, self.height).end
+        let (ring, sums, columns) = (stale(SLOTS * planes * width), stale(planes * width), stale(width));
+        RowSums { width, planes, progress: Progress::new(height, wanted), ring, columns, sums }
     }
 
     /// The next sample row and its planes (zeroed or stale), for the caller to fill before it
     /// asks for sums: a slot, not a closure, so the filling inlines where it is called.
     #[inline(always)]
     pub(crate) fn push(&mut self) -> (usize, &mut [f32]) {
-        let row = self.pushed;
-        debug_assert!(self.needs_samples(), "sample row {row} is past the window");
+        let row = self.progress.push();
         let size = self.planes * self.width;
-        self.pushed += 1;
-        (row, &mut self.ring[row % Self::SLOTS * size..][..size])
-    }
-
-    /// The next sample row is in, held by the caller ([`Self::held`]); returns it.
-    pub(crate) fn push_held(&mut self) -> usize {
-        debug_assert!(self.needs_samples() && self.ring.is_empty(), "sample row {} is past the window", self.pushed);
-        self.pushed += 1;
-        self.pushed - 1
+        (row, &mut self.ring[row % SLOTS * size..][..size])
     }
 
     /// The next row whose sums are due and whose window's samples are all in.
     pub(crate) fn ready(&self) -> Option<usize> {
-        let due = self.next < self.wanted.end;
-        (due && self.pushed >= (self.next + RADIUS + 1).min(self.height)).then_some(self.next)
+        self.progress.ready()
     }
 
     /// Sum the row [`Self::ready`] names (then read by [`Self::sums`]; [`window_sum`]).
@@ -420,36 +424,94 @@ impl RowSums {
     #[inline(always)]
     pub(crate) fn sum_next_into(&mut self, sums: &mut [f32]) {
         let (width, size) = (self.width, self.planes * self.width);
-        let window = around(&(self.next..self.next + 1), RADIUS, self.height);
-        debug_assert!(
-            self.ready().is_some() && window.start + Self::SLOTS >= self.pushed && !self.ring.is_empty(),
-            "row {} is not in",
-            self.next
-        );
+        let window = self.progress.window();
+        debug_assert!(window.start + SLOTS >= self.progress.pushed, "row {} is overwritten", window.start);
         // The ring as a slice once, not through its `Deref` for each row of each plane.
         let (ring, columns): (&[f32], &mut [f32]) = (&self.ring, &mut self.columns);
         for q in 0..self.planes {
-            let rows = window.clone().map(|v| &ring[v % Self::SLOTS * size + q * width..][..width]);
+            let rows = window.clone().map(|v| &ring[v % SLOTS * size + q * width..][..width]);
             window_sum(rows, columns, &mut sums[q * width..][..width]);
         }
-        self.next += 1;
+        self.progress.next += 1;
     }
 
-    /// Sum the row [`Self::ready`] names into `sums` (or, with `None`, into [`Self::sums`])
-    /// from rows held elsewhere ([`Self::held`]): plane `q`'s sample row `v` is `row(q, v)`
-    /// (but a counted plane 0's), weighted by `weights`' row `v`. The sums of the same
-    /// products pushed into a ring, to the bit: each product made as a pushed sample would be,
-    /// and none where every weight of the window is 1 (`1 · v` is `v`).
+    /// The planes of the row last summed.
+    pub(crate) fn sums(&self) -> &[f32] {
+        &self.sums
+    }
+}
+
+impl Drop for RowSums {
+    fn drop(&mut self) {
+        [&mut self.ring, &mut self.sums, &mut self.columns].into_iter().for_each(|buffer| keep(std::mem::take(buffer)));
+    }
+}
+
+/// [`RowSums`] of sample rows held elsewhere (an image's band, another stage's ring), read
+/// where they are and weighted as they are summed by a band of per-pixel weights (1 for a pixel
+/// a window counts, 0 for one it leaves out), whose own sums can be plane 0: the windows'
+/// counts. Nothing is copied into a ring: copied first, the filter's moments and the
+/// separation's window were eleven planes more written a row.
+pub(crate) struct HeldSums {
+    width: usize,
+    planes: usize,
+    progress: Progress,
+    /// Whether plane 0's sums are the weights' (the counts).
+    counted: bool,
+    /// Per slot, the row whose weights were last looked at there, and whether every one was 1
+    /// (the usual row: its sums need no weighting).
+    every: [Option<(usize, bool)>; SLOTS],
+    columns: Buffer,
+    /// The last row summed.
+    sums: Buffer,
+}
+
+impl HeldSums {
+    /// Sums of `planes` planes over the rows `wanted` of an image `width × height`, of sample
+    /// rows held elsewhere over `around(wanted, RADIUS, height)` ([`Self::sum_into`]). With
+    /// `counted`, plane 0's sums are the weights' (the windows' counts).
+    pub(crate) fn new(width: usize, height: usize, wanted: Range<usize>, planes: usize, counted: bool) -> Self {
+        let (sums, columns) = (stale(planes * width), stale(width));
+        HeldSums {
+            width,
+            planes,
+            progress: Progress::new(height, wanted),
+            counted,
+            every: [None; SLOTS],
+            columns,
+            sums,
+        }
+    }
+
+    /// Whether sample rows are still to come (they go in over `around(wanted, RADIUS)`).
+    pub(crate) fn needs_samples(&self) -> bool {
+        self.progress.needs_samples()
+    }
+
+    /// The next sample row is in, held by the caller; returns it.
+    pub(crate) fn push(&mut self) -> usize {
+        self.progress.push()
+    }
+
+    /// The next row whose sums are due and whose window's samples are all in.
+    pub(crate) fn ready(&self) -> Option<usize> {
+        self.progress.ready()
+    }
+
+    /// Sum the row [`Self::ready`] names into `sums` (or, with `None`, into [`Self::sums`]):
+    /// plane `q`'s sample row `v` is `row(q, v)` (but a counted plane 0's), weighted by
+    /// `weights`' row `v`. The sums of the same products pushed into a [`RowSums`], to the
+    /// bit: each product made as a pushed sample would be, and none where every weight of the
+    /// window is 1 (`1 · v` is `v`).
     #[inline(always)]
-    pub(crate) fn sum_held_into<'a>(
+    pub(crate) fn sum_into<'a>(
         &mut self,
         weights: &Band<Buffer>,
         row: impl Fn(usize, usize) -> &'a [f32],
         sums: Option<&mut [f32]>,
     ) {
         let width = self.width;
-        let window = around(&(self.next..self.next + 1), RADIUS, self.height);
-        debug_assert!(self.ready().is_some() && self.ring.is_empty(), "row {} is not in", self.next);
+        let window = self.progress.window();
         // A loop, not `Iterator::all`: its `try_fold` was left a call (built for the baseline
         // CPU, the weights' test inside it).
         let mut every = true;
@@ -471,14 +533,14 @@ impl RowSums {
             }
         }
         self.sums = own;
-        self.next += 1;
+        self.progress.next += 1;
     }
 
     /// Whether every weight of `weights`' row `v` is 1, looked at once per row (inlined: left
     /// a call, its loop was built for the baseline CPU, 1.3% of the estimate).
     #[inline(always)]
     fn every_weight_one(&mut self, weights: &Band<Buffer>, v: usize) -> bool {
-        let slot = v % Self::SLOTS;
+        let slot = v % SLOTS;
         match self.every[slot] {
             Some((row, every)) if row == v => every,
             _ => {
@@ -496,9 +558,9 @@ impl RowSums {
     }
 }
 
-impl Drop for RowSums {
+impl Drop for HeldSums {
     fn drop(&mut self) {
-        [&mut self.ring, &mut self.sums, &mut self.columns].into_iter().for_each(|buffer| keep(std::mem::take(buffer)));
+        [&mut self.sums, &mut self.columns].into_iter().for_each(|buffer| keep(std::mem::take(buffer)));
     }
 }
 
@@ -672,13 +734,13 @@ mod tests {
             let weights: Vec<f32> = (0..width * height).map(|p| if left_out(p) { 0.0 } else { 1.0 }).collect();
             let band = weight_band(&weights, width, height);
             for rows in [0..height, height / 2..height, 0..height.div_ceil(3)] {
-                let mut window = RowSums::held(width, height, rows.clone(), 2, true);
+                let mut window = HeldSums::new(width, height, rows.clone(), 2, true);
                 let mut summed = rows.clone();
                 while window.needs_samples() {
-                    window.push_held();
+                    window.push();
                     while let Some(y) = window.ready() {
                         assert_eq!(Some(y), summed.next());
-                        window.sum_held_into(&band, |_, v| &values[v * width..][..width], None);
+                        window.sum_into(&band, |_, v| &values[v * width..][..width], None);
                         let (count, sums) = window.sums().split_at(width);
                         for x in 0..width {
                             let (mut want, mut magnitude, mut want_count) = (0.0f64, 0.0f64, 0.0);
@@ -718,10 +780,10 @@ mod tests {
             for rows in [0..height, height / 2..height, 0..height.div_ceil(3)] {
                 let mut ring = RowSums::new(width, height, rows.clone(), 3);
                 let (mut counted, mut uncounted) = (
-                    RowSums::held(width, height, rows.clone(), 3, true),
-                    RowSums::held(width, height, rows.clone(), 2, false),
+                    HeldSums::new(width, height, rows.clone(), 3, true),
+                    HeldSums::new(width, height, rows.clone(), 2, false),
                 );
-                while ring.needs_samples() {
+                while counted.needs_samples() {
                     let (v, samples) = ring.push();
                     let w = &weights[v * width..][..width];
                     samples[..width].copy_from_slice(w);
@@ -729,13 +791,13 @@ mod tests {
                         let products = samples[(1 + q) * width..][..width].iter_mut().zip(held(q, v).iter().zip(w));
                         products.for_each(|(sample, (value, weight))| *sample = weight * value);
                     }
-                    assert_eq!((counted.push_held(), uncounted.push_held()), (v, v));
+                    assert_eq!((counted.push(), uncounted.push()), (v, v));
                     while let Some(y) = ring.ready() {
                         assert_eq!((counted.ready(), uncounted.ready()), (Some(y), Some(y)));
                         ring.sum_next();
                         let mut sums = vec![f32::NAN; 3 * width];
-                        counted.sum_held_into(&band, |q, v| held(q - 1, v), Some(&mut sums));
-                        uncounted.sum_held_into(&band, held, None);
+                        counted.sum_into(&band, |q, v| held(q - 1, v), Some(&mut sums));
+                        uncounted.sum_into(&band, held, None);
                         let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
                         assert_eq!(bits(&sums), bits(ring.sums()), "{width}×{height}, row {y} of {rows:?}");
                         assert_eq!(bits(uncounted.sums()), bits(&ring.sums()[width..]), "{width}×{height}, row {y}");

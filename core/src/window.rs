@@ -358,10 +358,15 @@ impl Progress {
         (due && self.pushed >= (self.next + RADIUS + 1).min(self.height)).then_some(self.next)
     }
 
-    /// The sample rows of the window of the row [`Self::ready`] names, which is then summed.
-    fn window(&self) -> Range<usize> {
+    /// The sample rows of the window of the row [`Self::ready`] names, whose sums the caller
+    /// makes now: the row after it is the next due. Its rows are the last `SLOTS` in at most
+    /// (a ring of them has not overwritten one).
+    fn sum_next(&mut self) -> Range<usize> {
         debug_assert!(self.ready().is_some(), "row {} is not in", self.next);
-        around(&(self.next..self.next + 1), RADIUS, self.height)
+        let window = around(&(self.next..self.next + 1), RADIUS, self.height);
+        debug_assert!(window.start + SLOTS >= self.pushed, "row {} is overwritten", window.start);
+        self.next += 1;
+        window
     }
 }
 
@@ -424,15 +429,13 @@ impl RowSums {
     #[inline(always)]
     pub(crate) fn sum_next_into(&mut self, sums: &mut [f32]) {
         let (width, size) = (self.width, self.planes * self.width);
-        let window = self.progress.window();
-        debug_assert!(window.start + SLOTS >= self.progress.pushed, "row {} is overwritten", window.start);
+        let window = self.progress.sum_next();
         // The ring as a slice once, not through its `Deref` for each row of each plane.
         let (ring, columns): (&[f32], &mut [f32]) = (&self.ring, &mut self.columns);
         for q in 0..self.planes {
             let rows = window.clone().map(|v| &ring[v % SLOTS * size + q * width..][..width]);
             window_sum(rows, columns, &mut sums[q * width..][..width]);
         }
-        self.progress.next += 1;
     }
 
     /// The planes of the row last summed.
@@ -511,7 +514,7 @@ impl HeldSums {
         sums: Option<&mut [f32]>,
     ) {
         let width = self.width;
-        let window = self.progress.window();
+        let window = self.progress.sum_next();
         // A loop, not `Iterator::all`: its `try_fold` was left a call (built for the baseline
         // CPU, the weights' test inside it).
         let mut every = true;
@@ -533,7 +536,6 @@ impl HeldSums {
             }
         }
         self.sums = own;
-        self.progress.next += 1;
     }
 
     /// Whether every weight of `weights`' row `v` is 1, looked at once per row (inlined: left

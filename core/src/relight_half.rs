@@ -176,10 +176,11 @@ enum Stores {
 
 impl Stores {
     /// Outputs of at least this many bytes are streamed. Measured on a 32 MiB-L3 host, two
-    /// fixtures, each size timed in a loop (so its planes stay as cached as they can): streamed
-    /// took 0.6–0.8 of the cached time from 960×540 (3 MB of half out) to 4K. Below 8 MiB an
-    /// output fits the caches of any host that runs this, and a reader that follows soon finds it
-    /// there.
+    /// fixtures, each size timed in a loop (so its planes stay as cached as they can): with half
+    /// out, streamed took 0.55–0.85 of the cached time at every size from 960×540 (3 MB out) to
+    /// 4K; with float out at 960×540 (6 MB) it was no faster, and from 1280×720 (11 MB) on it
+    /// was. Below 8 MiB an output fits the caches of any host that runs this, and a reader that
+    /// follows soon finds it there.
     const STREAMED_BYTES: usize = 8 << 20;
 
     /// The stores for an output of `samples` samples of `O`.

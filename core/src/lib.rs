@@ -55,8 +55,9 @@
 //! ```
 // Unsafe code is denied except where a module allows it: the cxx bridges (`colour::ocio`,
 // `io::oiio`), the F16C conversions of the half-float relight (`relight_half`: two
-// intrinsics and the one call that checks the CPU has them), and the run-time AVX-512 and
-// AVX2 builds (`lanes::widest!`: the calls after the checks).
+// intrinsics and the one call that checks the CPU has them), the relight's register loop
+// (`relight_avx`: AVX and F16C loads and stores, cached or non-temporal, after the CPU check),
+// and the run-time AVX-512 and AVX2 builds (`lanes::widest!`: the calls after the checks).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -83,6 +84,7 @@ pub mod io;
 
 // Kernels.
 mod relight;
+mod relight_avx;
 mod relight_half;
 mod solve;
 mod unmix;

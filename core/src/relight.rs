@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use crate::colour::{ColourResult, ColourSystem};
 use crate::image::{chunk_planes_mut, window};
 use crate::manifest::{Manifest, ResolvedManifest};
+use crate::relight_avx::{planes_from, relight_registers, Stores};
 use crate::{Error, Image, Result, Solved};
 
 const CHUNK: usize = 4096;
@@ -137,7 +138,9 @@ impl Coefficients {
     }
 }
 
-/// The kernel on bare planes (`beta[i]`, `reflectance[c]`, `ambient[c]`, `out[c]`).
+/// The kernel on bare planes (`beta[i]`, `reflectance[c]`, `ambient[c]`, `out[c]`), in parallel
+/// chunks; an output of 8 MiB or more (a 720p frame's) is written in non-temporal stores, around
+/// the caches (`crate::relight_avx::Stores`).
 pub fn relight_planes(
     coefficients: &Coefficients,
     beta: &[&[f32]],
@@ -145,6 +148,7 @@ pub fn relight_planes(
     ambient: Option<&[&[f32]]>,
     out: &mut [Vec<f32>],
 ) {
+    let stores = Stores::for_output::<f32>(out.iter().map(Vec::len).sum());
     let outputs = chunk_planes_mut(out.iter_mut(), CHUNK);
     outputs.into_par_iter().enumerate().for_each(|(chunk, mut out)| {
         let (start, len) = (chunk * CHUNK, out[0].len());
@@ -152,13 +156,48 @@ pub fn relight_planes(
         let reflectance = window(reflectance, start, len);
         let ambient = ambient.map(|a| window(a, start, len));
         let [r, g, b] = &mut out[..] else { unreachable!("three output planes") };
-        relight_span(coefficients, &beta, &reflectance, ambient.as_deref(), [&mut **r, &mut **g, &mut **b]);
+        let out = [&mut **r, &mut **g, &mut **b];
+        relight_span_with(coefficients, &beta, &reflectance, ambient.as_deref(), out, stores);
     });
 }
 
 /// The kernel on one span of pixels, serially (callers parallelise over spans); the OpenFX
 /// plugin calls it on the rows of a render window, so it and the CLI share arithmetic.
 pub fn relight_span(
+    coefficients: &Coefficients,
+    beta: &[&[f32]],
+    reflectance: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    out: [&mut [f32]; 3],
+) {
+    relight_span_with(coefficients, beta, reflectance, ambient, out, Stores::Cached);
+}
+
+/// [`relight_span`] with the stores chosen: the register loop's pixels (`crate::relight_avx`,
+/// where the CPU has AVX), then the rest (the last few, other rigs, other CPUs) by the loops
+/// below, which the compiler vectorises for the baseline CPU.
+fn relight_span_with(
+    coefficients: &Coefficients,
+    beta: &[&[f32]],
+    reflectance: &[&[f32]],
+    ambient: Option<&[&[f32]]>,
+    mut out: [&mut [f32]; 3],
+    stores: Stores,
+) {
+    let (k, gain) = (&coefficients.per_fixture, coefficients.ambient);
+    let done = relight_registers(k, gain, beta, reflectance, ambient, &mut out, stores);
+    if done == out[0].len() {
+        return;
+    }
+    let rest = |planes| planes_from(planes, done);
+    let (beta, reflectance, ambient) = (rest(beta), rest(reflectance), ambient.map(rest));
+    let [r, g, b] = out;
+    let out = [&mut r[done..], &mut g[done..], &mut b[done..]];
+    relight_loops(coefficients, &beta, &reflectance, ambient.as_deref(), out);
+}
+
+/// The kernel's portable loops.
+fn relight_loops(
     coefficients: &Coefficients,
     beta: &[&[f32]],
     reflectance: &[&[f32]],

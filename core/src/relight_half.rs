@@ -1,18 +1,19 @@
 //! The relight kernel on half-float planes: β and `S` as a solved EXR and an OpenFX host hold
 //! them (16 bits a sample), relit into half or float.
 //!
-//! Where the CPU has F16C (checked at run time; the only `unsafe` outside the cxx bridges), the
-//! common rigs (2–4 fixtures) are relit eight pixels at a time in AVX registers: each half
-//! loaded and widened, relit with the float kernel's operations in its order, and narrowed
-//! straight into the output (in non-temporal stores where the output is larger than the caches
-//! hold: [`Stores`]). Other rigs, the last pixels of a span, and CPUs without F16C go
-//! through small f32 buffers: widened, relit by [`relight_span`], the float kernel, and
-//! narrowed (F16C, or the `half` crate's slice conversions, [`Portable`]). Every path gives the
-//! float kernel's result on the widened samples, bit for bit, and what streams through memory is
-//! the half planes alone (16 bytes a pixel for two fixtures, against 32 for float). Measured at
-//! 4K, two fixtures, half out, on an AMD EPYC (25 December): 3.5–4.3 ms fused with streamed
-//! stores (0.8–1.0× the copy floor of its bytes in the same run), 4.4–5.2 ms with cached ones;
-//! on an earlier host, 8.5 ms through the buffers with F16C and 14 ms through the `half` crate.
+//! Where the CPU has AVX and F16C (checked at run time), the common rigs (2–4 fixtures) are
+//! relit eight pixels at a time by the register loop the float kernel shares
+//! (`crate::relight_avx`): each half loaded and widened, relit with the float kernel's
+//! operations in its order, and narrowed straight into the output (in non-temporal stores where
+//! the output is larger than the caches hold). Other rigs, the last pixels of a span, and CPUs
+//! without F16C go through small f32 buffers: widened, relit by [`relight_span`], the float
+//! kernel, and narrowed (F16C, or the `half` crate's slice conversions, [`Portable`]). Every
+//! path gives the float kernel's result on the widened samples, bit for bit, and what streams
+//! through memory is the half planes alone (16 bytes a pixel for two fixtures, against 32 for
+//! float). Measured at 4K, two fixtures, half out, on an AMD EPYC (25 December): 3.5–4.3 ms
+//! fused with streamed stores (0.8–1.0× the copy floor of its bytes in the same run), 4.4–5.2
+//! ms with cached ones; on an earlier host, 8.5 ms through the buffers with F16C and 14 ms
+//! through the `half` crate.
 
 use half::f16;
 use half::slice::HalfFloatSliceExt;
@@ -20,6 +21,7 @@ use rayon::prelude::*;
 
 use crate::image::window;
 use crate::relight::{relight_span, Coefficients};
+use crate::relight_avx::{planes_from, relight_registers, Stores};
 
 /// Pixels per widened span: the f32 buffers of a four-fixture span (4 β, 3 `S`, 3 ambient,
 /// 3 out) take 26 KiB, inside a 32 KiB L1.
@@ -33,24 +35,10 @@ const CHUNK: usize = 16 * SPAN;
 const STACK_FIXTURES: usize = 8;
 
 /// A sample type the half kernel writes: half (as the file and the host hold it) or float.
-/// Sealed: these two are what the fused kernel's stores know.
-pub trait OutputSample: Copy + Default + Send + Sync + sealed::Registers {
+/// Sealed: these two are what the register loop's stores know.
+pub trait OutputSample: Copy + Default + Send + Sync + crate::relight_avx::Sample {
     /// Narrow (by `C`) or copy `src` into `dst`, of equal length.
     fn store<C: Conversions>(dst: &mut [Self], src: &[f32]);
-}
-
-#[allow(unsafe_code)]
-mod sealed {
-    /// How the fused kernel writes a register of eight results as this sample type.
-    pub trait Registers: Sized {
-        /// Narrow (or keep) `value` into the eight samples at `dst`: in non-temporal stores if
-        /// `STREAM`, which write around the caches (no read of the lines they fill).
-        ///
-        /// # Safety
-        /// `dst` holds eight samples, 16-byte aligned if `STREAM`, and the CPU has AVX and F16C.
-        #[cfg(target_arch = "x86_64")]
-        unsafe fn eight<const STREAM: bool>(dst: *mut Self, value: std::arch::x86_64::__m256);
-    }
 }
 
 impl OutputSample for f32 {
@@ -66,48 +54,6 @@ impl OutputSample for f16 {
         C::narrow(src, dst);
     }
 }
-
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-impl sealed::Registers for f32 {
-    #[inline(always)]
-    unsafe fn eight<const STREAM: bool>(dst: *mut f32, value: std::arch::x86_64::__m256) {
-        use std::arch::x86_64::{_mm256_castps256_ps128, _mm256_extractf128_ps, _mm256_storeu_ps, _mm_stream_ps};
-        // SAFETY: as the caller promises (two aligned halves of 16 bytes where streamed: a
-        // 32-byte aligned stream would ask more of the planes than their allocator gives).
-        unsafe {
-            if STREAM {
-                _mm_stream_ps(dst, _mm256_castps256_ps128(value));
-                _mm_stream_ps(dst.add(4), _mm256_extractf128_ps::<1>(value));
-            } else {
-                _mm256_storeu_ps(dst, value);
-            }
-        }
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-impl sealed::Registers for f16 {
-    #[inline(always)]
-    unsafe fn eight<const STREAM: bool>(dst: *mut f16, value: std::arch::x86_64::__m256) {
-        use std::arch::x86_64::{__m128i, _mm256_cvtps_ph, _mm_storeu_si128, _mm_stream_si128};
-        // SAFETY: as the caller promises; rounding mode 0 is round to nearest even.
-        unsafe {
-            let halves = _mm256_cvtps_ph::<0>(value);
-            if STREAM {
-                _mm_stream_si128(dst.cast::<__m128i>(), halves);
-            } else {
-                _mm_storeu_si128(dst.cast::<__m128i>(), halves);
-            }
-        }
-    }
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-impl sealed::Registers for f32 {}
-#[cfg(not(target_arch = "x86_64"))]
-impl sealed::Registers for f16 {}
 
 /// How a span's samples are widened and narrowed.
 pub trait Conversions {
@@ -164,55 +110,35 @@ pub fn relight_half_span<O: OutputSample>(
     span_any(coefficients, beta, reflectance, ambient, out, Stores::Cached);
 }
 
-/// How the fused kernel writes its results.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Stores {
-    /// Through the caches, as a caller that reads them back soon wants.
-    Cached,
-    /// Non-temporal, around the caches. A cached store first reads the line it fills, so an
-    /// output that will not stay in the caches anyway costs its bytes twice.
-    Streamed,
-}
-
-impl Stores {
-    /// Outputs of at least this many bytes are streamed. Measured on a 32 MiB-L3 host, two
-    /// fixtures, each size timed in a loop (so its planes stay as cached as they can): with half
-    /// out, streamed took 0.55–0.85 of the cached time at every size from 960×540 (3 MB out) to
-    /// 4K; with float out at 960×540 (6 MB) it was no faster, and from 1280×720 (11 MB) on it
-    /// was. Below 8 MiB an output fits the caches of any host that runs this, and a reader that
-    /// follows soon finds it there.
-    const STREAMED_BYTES: usize = 8 << 20;
-
-    /// The stores for an output of `samples` samples of `O`.
-    fn for_output<O>(samples: usize) -> Stores {
-        if samples * std::mem::size_of::<O>() >= Self::STREAMED_BYTES {
-            Stores::Streamed
-        } else {
-            Stores::Cached
-        }
-    }
-}
-
-/// [`relight_half_span`] with the stores chosen.
+/// [`relight_half_span`] with the stores chosen: the register loop's pixels, then the rest
+/// through the buffers.
 fn span_any<O: OutputSample>(
     coefficients: &Coefficients,
     beta: &[&[f16]],
     reflectance: &[&[f16]],
     ambient: Option<&[&[f16]]>,
-    out: [&mut [O]; 3],
+    mut out: [&mut [O]; 3],
     stores: Stores,
 ) {
+    let (k, gain) = (&coefficients.per_fixture, coefficients.ambient);
+    let done = relight_registers(k, gain, beta, reflectance, ambient, &mut out, stores);
+    let [r, g, b] = out;
+    if done == r.len() {
+        return;
+    }
+    let rest = |planes| planes_from(planes, done);
+    let (beta, reflectance, ambient) = (rest(beta), rest(reflectance), ambient.map(rest));
+    let out = [&mut r[done..], &mut g[done..], &mut b[done..]];
     #[cfg(target_arch = "x86_64")]
     if f16c::available() {
         // SAFETY: the CPU has AVX and F16C, all that `span_f16c` asks of it beyond safe code.
         #[allow(unsafe_code)]
         unsafe {
-            span_f16c(coefficients, beta, reflectance, ambient, out, stores)
+            span_f16c(coefficients, &beta, &reflectance, ambient.as_deref(), out)
         };
         return;
     }
-    let _ = stores; // the portable path's stores are the compiler's
-    span::<O, Portable>(coefficients, beta, reflectance, ambient, out);
+    span::<O, Portable>(coefficients, &beta, &reflectance, ambient.as_deref(), out);
 }
 
 /// [`span`] compiled for AVX and F16C: conversions eight samples an instruction.
@@ -223,31 +149,9 @@ fn span_f16c<O: OutputSample>(
     beta: &[&[f16]],
     reflectance: &[&[f16]],
     ambient: Option<&[&[f16]]>,
-    mut out: [&mut [O]; 3],
-    stores: Stores,
+    out: [&mut [O]; 3],
 ) {
-    let stream = stores == Stores::Streamed;
-    // The common rigs fused in registers, the rest (and the last pixels) through the buffers.
-    // SAFETY (each call): the CPU has AVX and F16C, as this function's own features say.
-    #[allow(unsafe_code)]
-    let done = unsafe {
-        match beta.len() {
-            2 => f16c::fused::<2, O>(coefficients, beta, reflectance, ambient, &mut out, stream),
-            3 => f16c::fused::<3, O>(coefficients, beta, reflectance, ambient, &mut out, stream),
-            4 => f16c::fused::<4, O>(coefficients, beta, reflectance, ambient, &mut out, stream),
-            _ => 0,
-        }
-    };
-    let [r, g, b] = out;
-    if done == r.len() {
-        return;
-    }
-    fn rest<'a>(planes: &[&'a [f16]], done: usize) -> Vec<&'a [f16]> {
-        planes.iter().map(|p| &p[done.min(p.len())..]).collect()
-    }
-    let (beta, reflectance, ambient) = (rest(beta, done), rest(reflectance, done), ambient.map(|a| rest(a, done)));
-    let out = [&mut r[done..], &mut g[done..], &mut b[done..]];
-    span::<O, f16c::F16c>(coefficients, &beta, &reflectance, ambient.as_deref(), out);
+    span::<O, f16c::F16c>(coefficients, beta, reflectance, ambient, out);
 }
 
 #[inline(always)]
@@ -299,108 +203,13 @@ fn span<O: OutputSample, C: Conversions>(
 #[allow(unsafe_code)]
 mod f16c {
     use std::arch::x86_64::{
-        __m128i, __m256, _mm256_add_ps, _mm256_cvtph_ps, _mm256_cvtps_ph, _mm256_loadu_ps, _mm256_mul_ps,
-        _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm_loadu_si128, _mm_sfence, _mm_storeu_si128,
+        __m128i, _mm256_cvtph_ps, _mm256_cvtps_ph, _mm256_loadu_ps, _mm256_storeu_ps, _mm_loadu_si128, _mm_storeu_si128,
     };
 
     use half::f16;
     use half::slice::HalfFloatSliceExt;
 
-    use super::OutputSample;
-    use crate::relight::Coefficients;
-
-    /// The relight of `crate::relight::relight_pixel` (and the ambient term) for `N` fixtures,
-    /// eight pixels a step in AVX registers: each input loaded and widened, relit, and narrowed
-    /// or stored without a buffer between (the buffered path costs a third more at 4K). The
-    /// same operations in the same order as the float kernel, so its result bit for bit.
-    /// With `stream`, and every output plane 16-byte aligned, the results go out in
-    /// non-temporal stores (see [`Stores`]). Returns how many pixels it relit (a multiple of
-    /// eight; the caller relights the rest).
-    ///
-    /// # Safety
-    /// The CPU has AVX and F16C.
-    #[target_feature(enable = "avx,f16c")]
-    pub(super) unsafe fn fused<const N: usize, O: OutputSample>(
-        coefficients: &Coefficients,
-        beta: &[&[f16]],
-        reflectance: &[&[f16]],
-        ambient: Option<&[&[f16]]>,
-        out: &mut [&mut [O]; 3],
-        stream: bool,
-    ) -> usize {
-        let len = out.iter().map(|o| o.len()).min().unwrap_or(0);
-        let inputs = beta.iter().chain(reflectance).chain(ambient.into_iter().flatten());
-        let len = inputs.fold(len, |len, plane| len.min(plane.len()));
-        let planes = Planes {
-            whole: len - len % 8,
-            beta: std::array::from_fn(|i| beta[i].as_ptr()),
-            reflectance: std::array::from_fn(|c| reflectance[c].as_ptr()),
-            ambient: ambient.map(|a| std::array::from_fn(|c| a[c].as_ptr())),
-            out: std::array::from_fn(|c| out[c].as_mut_ptr()),
-        };
-        let stream = stream && planes.out.iter().all(|o| o.cast::<u8>().align_offset(16) == 0);
-        // SAFETY (each call): the planes hold `whole` samples each, and the CPU has AVX and F16C.
-        unsafe {
-            match (planes.ambient.is_some(), stream) {
-                (false, false) => relight::<N, O, false, false>(coefficients, &planes),
-                (false, true) => relight::<N, O, false, true>(coefficients, &planes),
-                (true, false) => relight::<N, O, true, false>(coefficients, &planes),
-                (true, true) => relight::<N, O, true, true>(coefficients, &planes),
-            }
-        }
-        planes.whole
-    }
-
-    /// [`fused`]'s planes as pointers, each holding at least `whole` samples: the loop
-    /// indexes them without a bounds check or a slice's length to reload.
-    struct Planes<const N: usize, O> {
-        whole: usize,
-        beta: [*const f16; N],
-        reflectance: [*const f16; 3],
-        ambient: Option<[*const f16; 3]>,
-        out: [*mut O; 3],
-    }
-
-    /// [`fused`]'s loop, with or without the ambient term and streaming stores (constants, so
-    /// neither is a branch in the loop).
-    ///
-    /// # Safety
-    /// Every plane holds `planes.whole` samples (`ambient` is `Some` if `AMBIENT`, and the
-    /// outputs are 16-byte aligned if `STREAM`), and the CPU has AVX and F16C.
-    #[target_feature(enable = "avx,f16c")]
-    unsafe fn relight<const N: usize, O: OutputSample, const AMBIENT: bool, const STREAM: bool>(
-        coefficients: &Coefficients,
-        planes: &Planes<N, O>,
-    ) {
-        let k = coefficients.fixed::<N>();
-        let k: [[__m256; N]; 3] = std::array::from_fn(|c| k[c].map(|k| _mm256_set1_ps(k)));
-        let gain = _mm256_set1_ps(coefficients.ambient);
-        let ambient = planes.ambient.unwrap_or(planes.reflectance);
-        // SAFETY (each load and store): eight samples at `p < whole`, inside every plane.
-        let load = |plane: *const f16, p: usize| unsafe { _mm256_cvtph_ps(_mm_loadu_si128(plane.add(p).cast())) };
-        for p in (0..planes.whole).step_by(8) {
-            let shares: [__m256; N] = std::array::from_fn(|i| load(planes.beta[i], p));
-            for c in 0..3 {
-                let mut light = _mm256_setzero_ps();
-                for (k, share) in k[c].iter().zip(shares) {
-                    light = _mm256_add_ps(light, _mm256_mul_ps(*k, share));
-                }
-                let mut value = _mm256_mul_ps(light, load(planes.reflectance[c], p));
-                if AMBIENT {
-                    value = _mm256_add_ps(value, _mm256_mul_ps(gain, load(ambient[c], p)));
-                }
-                // SAFETY: as for the loads; aligned where streamed.
-                unsafe { O::eight::<STREAM>(planes.out[c].add(p), value) };
-            }
-        }
-        if STREAM {
-            // The streamed stores are weakly ordered: done before the caller (or the thread
-            // that joins this one) reads the planes.
-            _mm_sfence();
-        }
-    }
-
-    /// Whether this CPU has AVX and F16C (inlined: a cached flag, read per store in [`fused`]).
+    /// Whether this CPU has AVX and F16C (inlined: a cached flag).
     #[inline(always)]
     pub fn available() -> bool {
         std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("f16c")

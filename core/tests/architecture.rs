@@ -18,7 +18,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ),
     ("data", &["noise", "manifest", "schedule", "solved"]),
     ("edges", &["io", "eval"]),
-    ("kernels", &["solve", "relight", "relight_half", "unmix"]),
+    ("kernels", &["solve", "relight_avx", "relight", "relight_half", "unmix"]),
     (
         "stages",
         &[
@@ -43,7 +43,7 @@ const LAYERS: &[(&str, &[&str])] = &[
 const LONGEST_FUNCTION: usize = 80;
 
 /// Modules whose functions may be longer: the per-pixel kernels.
-const KERNELS: &[&str] = &["solve", "relight", "relight_half", "unmix"];
+const KERNELS: &[&str] = &["solve", "relight_avx", "relight", "relight_half", "unmix"];
 
 const BEGIN: &str = "<!-- module graph: begin -->";
 const END: &str = "<!-- module graph: end -->";

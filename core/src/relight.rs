@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::colour::{ColourResult, ColourSystem};
 use crate::image::{chunk_planes_mut, window};
 use crate::manifest::{Manifest, ResolvedManifest};
-use crate::relight_avx::{planes_from, relight_registers, Stores};
+use crate::relight_avx::{relight_registers_then, Stores};
 use crate::{Error, Image, Result, Solved};
 
 const CHUNK: usize = 4096;
@@ -181,19 +181,13 @@ fn relight_span_with(
     beta: &[&[f32]],
     reflectance: &[&[f32]],
     ambient: Option<&[&[f32]]>,
-    mut out: [&mut [f32]; 3],
+    out: [&mut [f32]; 3],
     stores: Stores,
 ) {
-    let (k, gain) = (&coefficients.per_fixture, coefficients.ambient);
-    let done = relight_registers(k, gain, beta, reflectance, ambient, &mut out, stores);
-    if done == out[0].len() {
-        return;
-    }
-    let rest = |planes| planes_from(planes, done);
-    let (beta, reflectance, ambient) = (rest(beta), rest(reflectance), ambient.map(rest));
-    let [r, g, b] = out;
-    let out = [&mut r[done..], &mut g[done..], &mut b[done..]];
-    relight_loops(coefficients, &beta, &reflectance, ambient.as_deref(), out);
+    let look = (&coefficients.per_fixture, coefficients.ambient);
+    relight_registers_then(look, beta, reflectance, ambient, out, stores, |(beta, reflectance, ambient, out)| {
+        relight_loops(coefficients, beta, reflectance, ambient, out)
+    });
 }
 
 /// The kernel's portable loops.

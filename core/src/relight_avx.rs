@@ -147,9 +147,29 @@ pub(crate) fn relight_registers<I: Sample, O: Sample>(
     0
 }
 
-/// Each plane from sample `done` on: what is left for the caller's loops.
-pub(crate) fn planes_from<'a, T>(planes: &[&'a [T]], done: usize) -> Vec<&'a [T]> {
-    planes.iter().map(|p| &p[done.min(p.len())..]).collect()
+/// The planes' pixels that the register loop leaves, for a caller's own loops.
+pub(crate) type Rest<'a, 'b, I, O> = (&'b [&'a [I]], &'b [&'a [I]], Option<&'b [&'a [I]]>, [&'b mut [O]; 3]);
+
+/// [`relight_registers`], then `loops` on what it left (each plane from the first pixel it did
+/// not relight; nothing is called when it relit them all).
+#[allow(clippy::too_many_arguments)] // the look, the inputs, the outputs, the stores, the rest
+pub(crate) fn relight_registers_then<'a, I: Sample, O: Sample>(
+    (per_fixture, ambient_gain): (&[Vec<f32>; 3], f32),
+    beta: &[&'a [I]],
+    reflectance: &[&'a [I]],
+    ambient: Option<&[&'a [I]]>,
+    mut out: [&mut [O]; 3],
+    stores: Stores,
+    loops: impl FnOnce(Rest<'_, '_, I, O>),
+) {
+    let done = relight_registers(per_fixture, ambient_gain, beta, reflectance, ambient, &mut out, stores);
+    let [r, g, b] = out;
+    if done == r.len() {
+        return;
+    }
+    let rest = |planes: &[&'a [I]]| -> Vec<&'a [I]> { planes.iter().map(|p| &p[done.min(p.len())..]).collect() };
+    let (beta, reflectance, ambient) = (rest(beta), rest(reflectance), ambient.map(rest));
+    loops((&beta, &reflectance, ambient.as_deref(), [&mut r[done..], &mut g[done..], &mut b[done..]]));
 }
 
 #[cfg(target_arch = "x86_64")]

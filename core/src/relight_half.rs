@@ -21,7 +21,7 @@ use rayon::prelude::*;
 
 use crate::image::window;
 use crate::relight::{relight_span, Coefficients};
-use crate::relight_avx::{planes_from, relight_registers, Stores};
+use crate::relight_avx::{relight_registers_then, Stores};
 
 /// Pixels per widened span: the f32 buffers of a four-fixture span (4 β, 3 `S`, 3 ambient,
 /// 3 out) take 26 KiB, inside a 32 KiB L1.
@@ -117,28 +117,22 @@ fn span_any<O: OutputSample>(
     beta: &[&[f16]],
     reflectance: &[&[f16]],
     ambient: Option<&[&[f16]]>,
-    mut out: [&mut [O]; 3],
+    out: [&mut [O]; 3],
     stores: Stores,
 ) {
-    let (k, gain) = (&coefficients.per_fixture, coefficients.ambient);
-    let done = relight_registers(k, gain, beta, reflectance, ambient, &mut out, stores);
-    let [r, g, b] = out;
-    if done == r.len() {
-        return;
-    }
-    let rest = |planes| planes_from(planes, done);
-    let (beta, reflectance, ambient) = (rest(beta), rest(reflectance), ambient.map(rest));
-    let out = [&mut r[done..], &mut g[done..], &mut b[done..]];
-    #[cfg(target_arch = "x86_64")]
-    if f16c::available() {
-        // SAFETY: the CPU has AVX and F16C, all that `span_f16c` asks of it beyond safe code.
-        #[allow(unsafe_code)]
-        unsafe {
-            span_f16c(coefficients, &beta, &reflectance, ambient.as_deref(), out)
-        };
-        return;
-    }
-    span::<O, Portable>(coefficients, &beta, &reflectance, ambient.as_deref(), out);
+    let look = (&coefficients.per_fixture, coefficients.ambient);
+    relight_registers_then(look, beta, reflectance, ambient, out, stores, |(beta, reflectance, ambient, out)| {
+        #[cfg(target_arch = "x86_64")]
+        if f16c::available() {
+            // SAFETY: the CPU has AVX and F16C, all that `span_f16c` asks of it beyond safe code.
+            #[allow(unsafe_code)]
+            unsafe {
+                span_f16c(coefficients, beta, reflectance, ambient, out)
+            };
+            return;
+        }
+        span::<O, Portable>(coefficients, beta, reflectance, ambient, out);
+    });
 }
 
 /// [`span`] compiled for AVX and F16C: conversions eight samples an instruction.

@@ -301,3 +301,54 @@ fn relight_lights(lights: &Image, per_fixture: &[Vec<f32>; 3], ambient_gain: f32
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// A span relights every pixel as [`relight_pixel`] and the ambient term do, bit for bit:
+    /// the register loop's pixels, the last few it leaves (lengths that end mid-vector), and
+    /// the rigs it does not take (1 and 5 fixtures), with and without a dark frame.
+    #[test]
+    fn a_span_relights_each_pixel_as_relight_pixel_does() {
+        fn check<const N: usize>(rng: &mut Rng, len: usize, with_dark: bool) {
+            let plane = |rng: &mut Rng, scale: f32| (0..len).map(|_| scale * rng.uniform()).collect::<Vec<f32>>();
+            let beta: Vec<Vec<f32>> = (0..N).map(|_| plane(rng, 1.0)).collect();
+            let s: Vec<Vec<f32>> = (0..3).map(|_| plane(rng, 2.0)).collect();
+            let dark: Vec<Vec<f32>> = (0..3).map(|_| plane(rng, 0.1)).collect();
+            let look = Look {
+                colours: (0..N).map(|i| [0.2 + 0.1 * i as f32, 0.6, 0.9 - 0.1 * i as f32]).collect(),
+                gains: vec![1.3; N],
+                ambient: with_dark,
+            };
+            let coefficients = Coefficients::new(&look, 0.7);
+            fn refs(planes: &[Vec<f32>]) -> Vec<&[f32]> {
+                planes.iter().map(Vec::as_slice).collect()
+            }
+            let (beta_refs, s_refs, dark_refs) = (refs(&beta), refs(&s), refs(&dark));
+            let mut out = vec![vec![f32::NAN; len]; 3];
+            let [r, g, b] = &mut out[..] else { unreachable!() };
+            let ambient = with_dark.then_some(&dark_refs[..]);
+            relight_span(&coefficients, &beta_refs, &s_refs, ambient, [&mut r[..], &mut g[..], &mut b[..]]);
+            let k = coefficients.fixed::<N>();
+            for p in 0..len {
+                let shares: [f32; N] = std::array::from_fn(|i| beta[i][p]);
+                let mut want = relight_pixel(&k, &shares, [s[0][p], s[1][p], s[2][p]]);
+                if with_dark {
+                    (0..3).for_each(|c| want[c] += coefficients.ambient * dark[c][p]);
+                }
+                let got = [out[0][p], out[1][p], out[2][p]];
+                assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "{N} fixtures, pixel {p} of {len}");
+            }
+        }
+        let mut rng = Rng(17);
+        for (len, with_dark) in [(8 * 5 + 3, false), (8 * 5 + 3, true), (5, true), (64, false)] {
+            check::<1>(&mut rng, len, with_dark);
+            check::<2>(&mut rng, len, with_dark);
+            check::<3>(&mut rng, len, with_dark);
+            check::<4>(&mut rng, len, with_dark);
+            check::<5>(&mut rng, len, with_dark);
+        }
+    }
+}

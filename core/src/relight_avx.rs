@@ -37,6 +37,14 @@ impl Stores {
     }
 }
 
+/// Whether this CPU has AVX and F16C, what the register loop (and the half kernel's
+/// conversions) are built for: a cached flag, inlined.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) fn has_avx_f16c() -> bool {
+    std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("f16c")
+}
+
 /// A sample type the register loop reads and writes: f32 or half. Public in a private module, so
 /// a public trait can require it (`crate::relight_half::OutputSample`) and nothing outside the
 /// crate can implement it.
@@ -113,6 +121,9 @@ impl Sample for f32 {}
 #[cfg(not(target_arch = "x86_64"))]
 impl Sample for half::f16 {}
 
+/// The most fixtures the register loop relights (its rigs are 2 to this).
+const REGISTER_FIXTURES: usize = 4;
+
 /// Relight what the register loop can of `out` (`per_fixture[c][i]` the look's multipliers,
 /// `ambient_gain` the dark frame's): `out[c] = S(c) · Σ_i per_fixture[c][i] · β_i (+ gain ·
 /// ambient(c))`, as `crate::relight::relight_pixel` computes it. Returns how many pixels it
@@ -129,7 +140,7 @@ pub(crate) fn relight_registers<I: Sample, O: Sample>(
     stores: Stores,
 ) -> usize {
     #[cfg(target_arch = "x86_64")]
-    if avx::available() {
+    if has_avx_f16c() {
         let look = (per_fixture, ambient_gain);
         let stream = stores == Stores::Streamed;
         // SAFETY (each call): the CPU has AVX and F16C.
@@ -138,7 +149,9 @@ pub(crate) fn relight_registers<I: Sample, O: Sample>(
             match beta.len() {
                 2 => avx::fused::<2, I, O>(look, beta, reflectance, ambient, out, stream),
                 3 => avx::fused::<3, I, O>(look, beta, reflectance, ambient, out, stream),
-                4 => avx::fused::<4, I, O>(look, beta, reflectance, ambient, out, stream),
+                REGISTER_FIXTURES => {
+                    avx::fused::<REGISTER_FIXTURES, I, O>(look, beta, reflectance, ambient, out, stream)
+                }
                 _ => 0,
             }
         };
@@ -151,7 +164,10 @@ pub(crate) fn relight_registers<I: Sample, O: Sample>(
 pub(crate) type Rest<'a, 'b, I, O> = (&'b [&'a [I]], &'b [&'a [I]], Option<&'b [&'a [I]]>, [&'b mut [O]; 3]);
 
 /// [`relight_registers`], then `loops` on what it left (each plane from the first pixel it did
-/// not relight; nothing is called when it relit them all).
+/// not relight; nothing is called when it relit them all). Nothing is allocated: the planes
+/// are handed on as they are where it relit none, and cut on the stack where it relit some
+/// (a rig of at most [`REGISTER_FIXTURES`]), so a caller's row at a time (the OpenFX plugin's)
+/// costs what the loops cost.
 #[allow(clippy::too_many_arguments)] // the look, the inputs, the outputs, the stores, the rest
 pub(crate) fn relight_registers_then<'a, I: Sample, O: Sample>(
     (per_fixture, ambient_gain): (&[Vec<f32>; 3], f32),
@@ -167,9 +183,17 @@ pub(crate) fn relight_registers_then<'a, I: Sample, O: Sample>(
     if done == r.len() {
         return;
     }
-    let rest = |planes: &[&'a [I]]| -> Vec<&'a [I]> { planes.iter().map(|p| &p[done.min(p.len())..]).collect() };
-    let (beta, reflectance, ambient) = (rest(beta), rest(reflectance), ambient.map(rest));
-    loops((&beta, &reflectance, ambient.as_deref(), [&mut r[done..], &mut g[done..], &mut b[done..]]));
+    if done == 0 {
+        return loops((beta, reflectance, ambient, [r, g, b]));
+    }
+    assert!(beta.len() <= REGISTER_FIXTURES, "the register loop relit a rig of {} fixtures", beta.len());
+    let from = |plane: &&'a [I]| -> &'a [I] { &plane[done.min(plane.len())..] };
+    let mut shares: [&[I]; REGISTER_FIXTURES] = [&[]; REGISTER_FIXTURES];
+    shares.iter_mut().zip(beta).for_each(|(share, plane)| *share = from(plane));
+    let reflectance: [&[I]; 3] = std::array::from_fn(|c| from(&reflectance[c]));
+    let ambient: Option<[&[I]; 3]> = ambient.map(|a| std::array::from_fn(|c| from(&a[c])));
+    let out = [&mut r[done..], &mut g[done..], &mut b[done..]];
+    loops((&shares[..beta.len()], &reflectance, ambient.as_ref().map(|a| &a[..]), out));
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -178,12 +202,6 @@ mod avx {
     use std::arch::x86_64::{__m256, _mm256_add_ps, _mm256_mul_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm_sfence};
 
     use super::Sample;
-
-    /// Whether this CPU has AVX and F16C (a cached flag).
-    #[inline(always)]
-    pub(super) fn available() -> bool {
-        std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("f16c")
-    }
 
     /// [`super::relight_registers`] for `N` fixtures. With `stream`, and every output plane
     /// 16-byte aligned, the results go out in non-temporal stores.
@@ -390,10 +408,8 @@ mod tests {
         }
     }
 
+    #[cfg(not(target_arch = "x86_64"))]
     fn has_avx_f16c() -> bool {
-        #[cfg(target_arch = "x86_64")]
-        return avx::available();
-        #[cfg(not(target_arch = "x86_64"))]
         false
     }
 }

@@ -123,7 +123,7 @@ fn span_any<O: OutputSample>(
     let look = (&coefficients.per_fixture, coefficients.ambient);
     relight_registers_then(look, beta, reflectance, ambient, out, stores, |(beta, reflectance, ambient, out)| {
         #[cfg(target_arch = "x86_64")]
-        if f16c::available() {
+        if crate::relight_avx::has_avx_f16c() {
             // SAFETY: the CPU has AVX and F16C, all that `span_f16c` asks of it beyond safe code.
             #[allow(unsafe_code)]
             unsafe {
@@ -203,11 +203,7 @@ mod f16c {
     use half::f16;
     use half::slice::HalfFloatSliceExt;
 
-    /// Whether this CPU has AVX and F16C (inlined: a cached flag).
-    #[inline(always)]
-    pub fn available() -> bool {
-        std::arch::is_x86_feature_detected!("avx") && std::arch::is_x86_feature_detected!("f16c")
-    }
+    use crate::relight_avx::has_avx_f16c;
 
     /// The F16C conversions. Each call checks the CPU (a cached flag); inlined into
     /// `span_f16c`, compiled for AVX and F16C, the intrinsics inline with it.
@@ -216,14 +212,14 @@ mod f16c {
     impl super::Conversions for F16c {
         #[inline(always)]
         fn widen(src: &[f16], dst: &mut [f32]) {
-            assert!(available(), "F16C conversions on a CPU without AVX and F16C");
+            assert!(has_avx_f16c(), "F16C conversions on a CPU without AVX and F16C");
             // SAFETY: the CPU has AVX and F16C (asserted above).
             unsafe { widen(src, dst) }
         }
 
         #[inline(always)]
         fn narrow(src: &[f32], dst: &mut [f16]) {
-            assert!(available(), "F16C conversions on a CPU without AVX and F16C");
+            assert!(has_avx_f16c(), "F16C conversions on a CPU without AVX and F16C");
             // SAFETY: as for `widen`.
             unsafe { narrow(src, dst) }
         }
@@ -309,7 +305,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_f16c_conversions_agree_with_the_half_crate() {
-        if f16c::available() {
+        if crate::relight_avx::has_avx_f16c() {
             conversions_agree_with_the_half_crate::<f16c::F16c>();
         } else {
             eprintln!("skipped: this CPU has no F16C");

@@ -306,6 +306,14 @@ fn separated_row<R: Rows>(
     beta_sigma: &mut [f32],
 ) -> f32 {
     let out = tile.out(rows, y);
+    if let Some(coherent) = coherent.filter(|_| fused_allowed()) {
+        let at = (tile, y, out.clone());
+        if let Some(deviation) =
+            separated_row_fused(view, coherent, reflectance, noise, at, scratch, lights, beta_sigma)
+        {
+            return deviation;
+        }
+    }
     let mut lines = std::mem::take(&mut scratch.lines);
     let mut line: Vec<&mut [f32]> = lines.iter_mut().map(|line| &mut line[..]).collect();
     let deviation = separate_line(view, coherent, reflectance, noise, (tile, y), scratch, &mut line);
@@ -475,6 +483,248 @@ fn separate_line<R: Rows>(
         }
     }
     largest
+}
+
+/// [`separated_row`] where the windows' statistics are at hand, for the common rigs (2 to 4
+/// fixtures): [`GROUP`] pixels at a time through every channel, the fixtures' values in
+/// registers, written where they go. The general loops make a pass over the row for each
+/// step of each fixture in each channel (β·S, β's variance, the kept deviation, the
+/// deviations' mean, the non-negative lights and their sum, the rescale), then copy the row
+/// out. Each pixel's arithmetic is in the order of those loops: the same bits. `None` for
+/// other rigs (the general loops then run).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // one row: the inputs, where, and the outputs
+fn separated_row_fused<R: Rows>(
+    view: &View,
+    coherent: &Coherent,
+    reflectance: &R,
+    noise: &NoiseModel,
+    at: (&Tile, usize, Range<usize>),
+    scratch: &mut Scratch,
+    lights: &mut [&mut [f32]],
+    beta_sigma: &mut [f32],
+) -> Option<f32> {
+    let planes = (lights, beta_sigma);
+    match view.schedule.fixtures {
+        2 => Some(separated_row_of::<2, R>(view, coherent, reflectance, noise, at, scratch, planes)),
+        3 => Some(separated_row_of::<3, R>(view, coherent, reflectance, noise, at, scratch, planes)),
+        4 => Some(separated_row_of::<4, R>(view, coherent, reflectance, noise, at, scratch, planes)),
+        _ => None,
+    }
+}
+
+/// Whether [`separated_row_fused`] may run: always, but while a test holds it to the general
+/// loops (which it then asks for; any other test running meanwhile gets the same bits).
+#[inline(always)]
+fn fused_allowed() -> bool {
+    #[cfg(test)]
+    return !tests::GENERAL_LOOPS.load(std::sync::atomic::Ordering::Relaxed);
+    #[cfg(not(test))]
+    true
+}
+
+/// Pixels [`separated_row_fused`] takes at a time: sixteen f32, an AVX-512 register (two AVX2).
+const GROUP: usize = 16;
+
+/// [`separated_row_fused`] for `N` fixtures.
+#[inline(always)]
+fn separated_row_of<const N: usize, R: Rows>(
+    view: &View,
+    coherent: &Coherent,
+    reflectance: &R,
+    noise: &NoiseModel,
+    (tile, y, out): (&Tile, usize, Range<usize>),
+    scratch: &mut Scratch,
+    (lights, beta_sigma): (&mut [&mut [f32]], &mut [f32]),
+) -> f32 {
+    let (own, len) = (tile.local(), tile.local().len());
+    let row = tile.columns.pixels(y).start;
+    let pixels = row + own.start..row + own.end;
+    let separable = view.schedule.separable;
+    // A channel the schedule does not separate keeps the β model; its variances (β's) go
+    // through the lines the general loops write the row's lights to.
+    for c in (0..3).filter(|c| !separable[*c]) {
+        for i in 0..N {
+            view.variance_span(pixels.clone(), c, i, noise, &mut scratch.lines[3 * i + c]);
+        }
+    }
+    let mut planes = RowPlanes::<N> {
+        weight: view.schedule.weight,
+        s: [&[][..]; 3],
+        inverse: &coherent.inverse()[own.clone()][..len],
+        beta: [&[][..]; N],
+        channels: [ChannelPlanes::default(); 3],
+    };
+    for (c, channel) in planes.channels.iter_mut().enumerate() {
+        planes.s[c] = &reflectance.row(c, y)[own.clone()][..len];
+        channel.separable = separable[c];
+        for i in 0..N {
+            let plane = 3 * i + c;
+            if channel.separable {
+                let ((d, v), (sums_of_d, sums_of_variance)) = (coherent.samples(plane, y), coherent.window_sums(plane));
+                (channel.deviation[i], channel.variance[i]) = (&d[own.clone()][..len], &v[own.clone()][..len]);
+                channel.sums_of_d[i] = &sums_of_d[own.clone()][..len];
+                channel.sums_of_variance[i] = &sums_of_variance[own.clone()][..len];
+            } else {
+                channel.variance[i] = &scratch.lines[plane][..len];
+            }
+        }
+    }
+    for i in 0..N {
+        planes.beta[i] = &view.beta.channels[i][pixels.clone()][..len];
+    }
+    let mut lights = lights.iter_mut().map(|plane| &mut plane[out.clone()]);
+    let mut lights: [[&mut [f32]; 3]; N] =
+        std::array::from_fn(|_| std::array::from_fn(|_| lights.next().expect("a fixture's light in a channel")));
+    let beta_sigma = &mut beta_sigma[out.clone()];
+    let mut largest = [0.0f32; GROUP];
+    let mut x = 0;
+    while x + GROUP <= len {
+        planes.separate_at::<GROUP>(x, &mut lights, beta_sigma, &mut largest);
+        x += GROUP;
+    }
+    while x < len {
+        planes.separate_at::<1>(x, &mut lights, beta_sigma, &mut largest);
+        x += 1;
+    }
+    largest.into_iter().fold(0.0, f32::max)
+}
+
+/// What [`separated_row_fused`] reads of a row, each plane cut to the row's own pixels: `S`,
+/// the windows' inverse counts, each fixture's β, and per channel its planes.
+struct RowPlanes<'a, const N: usize> {
+    weight: [f32; 3],
+    s: [&'a [f32]; 3],
+    inverse: &'a [f32],
+    beta: [&'a [f32]; N],
+    channels: [ChannelPlanes<'a, N>; 3],
+}
+
+/// Per fixture in a channel, the deviations and their variances and window sums where the
+/// schedule separates the channel (else only the variances, and the β model kept).
+#[derive(Clone, Copy)]
+struct ChannelPlanes<'a, const N: usize> {
+    separable: bool,
+    deviation: [&'a [f32]; N],
+    variance: [&'a [f32]; N],
+    sums_of_d: [&'a [f32]; N],
+    sums_of_variance: [&'a [f32]; N],
+}
+
+impl<const N: usize> Default for ChannelPlanes<'_, N> {
+    fn default() -> Self {
+        let none = [&[][..]; N];
+        ChannelPlanes { separable: false, deviation: none, variance: none, sums_of_d: none, sums_of_variance: none }
+    }
+}
+
+/// `L` values of `plane` from `x`.
+#[inline(always)]
+fn group<const L: usize>(plane: &[f32], x: usize) -> [f32; L] {
+    plane[x..x + L].try_into().expect("a group of the row")
+}
+
+impl<const N: usize> RowPlanes<'_, N> {
+    /// Pixels `x..x + L`: each fixture's light in each channel and β's deviation out, and the
+    /// largest kept deviation into `largest` (lane by lane). Each step a loop over the lanes,
+    /// one vector operation.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // a lane or a fixture indexes several arrays at once
+    fn separate_at<const L: usize>(
+        &self,
+        x: usize,
+        lights: &mut [[&mut [f32]; 3]; N],
+        beta_sigma: &mut [f32],
+        largest: &mut [f32; GROUP],
+    ) {
+        let s = [group::<L>(self.s[0], x), group::<L>(self.s[1], x), group::<L>(self.s[2], x)];
+        let inverse = group::<L>(self.inverse, x);
+        let beta: [[f32; L]; N] = std::array::from_fn(|i| group::<L>(self.beta[i], x));
+        // `Σ_c weight_c S_c²` in the order an iterator's `sum()` adds it up, as the general loop.
+        let (empty, weight): (f32, _) = (std::iter::empty::<f32>().sum(), self.weight);
+        let mut den = [0.0f32; L];
+        for l in 0..L {
+            den[l] =
+                empty + weight[0] * s[0][l] * s[0][l] + weight[1] * s[1][l] * s[1][l] + weight[2] * s[2][l] * s[2][l];
+        }
+        let (mut beta_variance, mut most) = ([[0.0f32; L]; N], [0.0f32; L]);
+        for (c, channel) in self.channels.iter().enumerate() {
+            let mut reach = [0.0f32; L];
+            for l in 0..L {
+                let w = weight[c] * s[c][l] / den[l];
+                reach[l] = w * w;
+            }
+            let mut model = [[0.0f32; L]; N];
+            for i in 0..N {
+                let variance = group::<L>(channel.variance[i], x);
+                for l in 0..L {
+                    model[i][l] = beta[i][l] * s[c][l];
+                    beta_variance[i][l] += if den[l] > 0.0 { reach[l] * variance[l] } else { 0.0 };
+                }
+            }
+            if channel.separable {
+                channel.keep_deviations(x, &s[c], &inverse, &mut model, &mut most);
+            }
+            for (i, light) in model.iter().enumerate() {
+                lights[i][c][x..x + L].copy_from_slice(light);
+            }
+        }
+        let mut sigma = [0.0f32; L];
+        for l in 0..L {
+            let variance = beta_variance.iter().fold(0.0f32, |largest, v| largest.max(v[l]));
+            sigma[l] = if den[l] > 0.0 { variance.sqrt() } else { 1.0 };
+        }
+        beta_sigma[x..x + L].copy_from_slice(&sigma);
+        for l in 0..L {
+            largest[l] = if most[l] > largest[l] { most[l] } else { largest[l] };
+        }
+    }
+}
+
+impl<const N: usize> ChannelPlanes<'_, N> {
+    /// The β model's lights `model` of pixels `x..x + L` in a separated channel (`S` there
+    /// `s`, the windows' inverse counts `inverse`) moved by the deviations kept, as
+    /// [`separate_line`] and [`keep_summing_to_s`] move them; the largest kept into `most`.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // a lane or a fixture indexes several arrays at once
+    fn keep_deviations<const L: usize>(
+        &self,
+        x: usize,
+        s: &[f32; L],
+        inverse: &[f32; L],
+        model: &mut [[f32; L]; N],
+        most: &mut [f32; L],
+    ) {
+        let (mut kept, mut sum) = ([[0.0f32; L]; N], [0.0f32; L]);
+        for i in 0..N {
+            let (d, variance) = (group::<L>(self.deviation[i], x), group::<L>(self.variance[i], x));
+            let (sums_of_d, sums_of_variance) =
+                (group::<L>(self.sums_of_d[i], x), group::<L>(self.sums_of_variance[i], x));
+            for l in 0..L {
+                let (mean, mean_variance) = (sums_of_d[l] * inverse[l], sums_of_variance[l] * inverse[l] * inverse[l]);
+                kept[i][l] =
+                    soft(mean, THRESHOLD * mean_variance.sqrt()) + soft(d[l] - mean, THRESHOLD * variance[l].sqrt());
+                sum[l] += kept[i][l];
+            }
+        }
+        let mut total = [0.0f32; L];
+        for i in 0..N {
+            for l in 0..L {
+                let mean = sum[l] / N as f32;
+                let difference = (kept[i][l] - mean).abs();
+                most[l] = if difference > most[l] { difference } else { most[l] };
+                model[i][l] = (model[i][l] + kept[i][l] - mean).max(0.0);
+                total[l] += model[i][l];
+            }
+        }
+        for l in 0..L {
+            let (apply, rescale) = ((total[l] > 0.0) & (s[l] > 0.0), s[l] / total[l]);
+            let scale = if apply { rescale } else { 1.0 };
+            for light in model.iter_mut() {
+                light[l] *= scale;
+            }
+        }
+    }
 }
 
 /// A fixture's `variance` in a channel through its `reach` added to β's `accumulated` variance,
@@ -739,6 +989,101 @@ mod tests {
                 }
             }
         });
+    }
+
+    /// Set while [`the_fused_row_is_the_general_loops_to_the_bit`] runs the general loops.
+    pub(super) static GENERAL_LOOPS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+    /// The fused row ([`separated_row_fused`]) is the general loops' row to the bit: 2, 3 and 4
+    /// fixtures (and 5, which it leaves to them), every channel separated or one kept to the β
+    /// model, rows of 37 pixels (two groups and a tail), some pixels unusable and some black,
+    /// the S filter on and off; and each case keeps deviations, so the fused arithmetic runs.
+    #[test]
+    fn the_fused_row_is_the_general_loops_to_the_bit() {
+        use std::sync::atomic::Ordering::Relaxed;
+        let (width, height) = (37, 24);
+        let mut rng = crate::rng::Rng(23);
+        for (n, blue_shared) in [(2, false), (2, true), (3, false), (3, true), (4, false), (5, false)] {
+            // Frame k lights fixture i in a colour of its own; with `blue_shared`, every
+            // fixture's blue the same in every frame (the channel tells none apart). Drawn until
+            // the schedule separates every other channel.
+            let names: Vec<String> = (0..n).map(|i| format!("f{i}")).collect();
+            let (colours, schedule) = (0..100)
+                .find_map(|_| {
+                    // Each frame's own fixture bright, the others dim (one light at a time, nearly).
+                    let mut channel =
+                        |own: bool| if own { 0.6 + 0.3 * rng.uniform() } else { 0.05 + 0.1 * rng.uniform() };
+                    let colours: Vec<Vec<[f32; 3]>> = (0..n)
+                        .map(|k| {
+                            (0..n)
+                                .map(|i| {
+                                    [channel(i == k), channel(i == k), if blue_shared { 0.3 } else { channel(i == k) }]
+                                })
+                                .collect()
+                        })
+                        .collect();
+                    let frames: Vec<serde_json::Value> = colours
+                        .iter()
+                        .enumerate()
+                        .map(|(k, frame)| {
+                            let emit: serde_json::Map<_, _> =
+                                names.iter().zip(frame).map(|(name, c)| (name.clone(), serde_json::json!(c))).collect();
+                            serde_json::json!({"image": format!("{k}.exr"), "emit": emit})
+                        })
+                        .collect();
+                    let text = serde_json::json!({"symlight": 1, "name": "t", "colorspace": "ACEScg",
+                        "fixtures": names, "frames": frames});
+                    let manifest = ResolvedManifest::parse(&text.to_string(), "t.json".as_ref()).unwrap();
+                    let schedule = Schedule::compile(&manifest).ok()?;
+                    (schedule.separable == [true, true, !blue_shared]).then_some((colours, schedule))
+                })
+                .expect("a schedule that separates the channels asked");
+            let mut spec = SceneSpec::two_fixtures(width, height, 5);
+            spec.specular = 1.0;
+            spec.lights = (0..n)
+                .map(|i| crate::scene::PointLight {
+                    position: [0.3 + 0.25 * i as f32, 0.2 + 0.15 * i as f32, 0.5],
+                    intensity: 0.3,
+                })
+                .collect();
+            let scene = render(&spec);
+            let frames: Vec<Image> = colours
+                .iter()
+                .enumerate()
+                .map(|(k, frame)| {
+                    let mut image = compose(&scene, frame, false, 1.0);
+                    add_sensor_noise(&mut image, 0.001, 0.0005, 40 + k as u64);
+                    // Some pixels black in every frame: no light reaches them (`S` = 0).
+                    for plane in &mut image.channels {
+                        plane.iter_mut().skip(3).step_by(41).for_each(|v| *v = 0.0);
+                    }
+                    image
+                })
+                .collect();
+            let (mut beta, mut reflectance) = (Image::zeros(width, height, n), Image::zeros(width, height, 3));
+            let planes = crate::unmix::planes(&frames);
+            crate::solve::solve_planes(&schedule, &planes, None, &mut beta.channels, &mut reflectance.channels);
+            let unusable: Vec<bool> = (0..width * height).map(|p| p % 31 == 7).collect();
+            let noise = NoiseModel { read: 0.001, shot: 0.0005 };
+            with_captured_view(&schedule, &frames, None, &beta, &reflectance, |view| {
+                for filter in [true, false] {
+                    let strip = |general: bool| {
+                        GENERAL_LOOPS.store(general, Relaxed);
+                        let mut planes = vec![vec![0.0f32; width * height]; 3 * n + 1 + if filter { 3 } else { 0 }];
+                        let mut out: Vec<&mut [f32]> = planes.iter_mut().map(Vec::as_mut_slice).collect();
+                        let cut = (0..height, 64);
+                        let (deviation, brightest) =
+                            estimate_strip_widest(view, &noise, filter, Some(&unusable), cut, &mut out);
+                        GENERAL_LOOPS.store(false, Relaxed);
+                        let bits: Vec<u32> = planes.iter().flatten().map(|v| v.to_bits()).collect();
+                        (deviation.to_bits(), brightest.to_bits(), bits)
+                    };
+                    let (fused, general) = (strip(false), strip(true));
+                    assert!(f32::from_bits(general.0) > 0.0, "{n} fixtures: no deviation kept");
+                    assert!(fused == general, "{n} fixtures, blue shared: {blue_shared}, filter: {filter}");
+                }
+            });
+        }
     }
 
     /// A noisy rendered swap, `width × height`, solved: its schedule, frames, β and `S`.

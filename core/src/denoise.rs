@@ -314,16 +314,34 @@ impl Gathered {
     fn shrink_into(&mut self, first_step: bool, out: &mut [&mut [f32]; 3]) {
         let Gathered { samples, k, e, shrunk } = self;
         shrunk.resize(k.len(), [0.0; 3]);
-        if first_step {
-            shrink_each(k, e, shrunk);
-        } else {
-            shrunk.iter_mut().zip(k.iter().zip(e.iter())).for_each(|(s, (k, e))| *s = shrink_covariance(k, *e));
-        }
+        shrink_gathered_widest(first_step, k, e, shrunk);
         for ((x, unwhitening), shrunk) in samples.iter().zip(shrunk.iter()) {
             for (c, v) in unwhitening.corrected(*shrunk).into_iter().enumerate() {
                 out[c][*x] = v as f32;
             }
         }
+    }
+}
+
+widest! {
+    /// [`shrink_gathered`], compiled for the widest vectors the CPU has: the first step's
+    /// indefinite windows four to an f64 register (AVX2), where the baseline build took two.
+    fn shrink_gathered_widest, shrink_gathered_avx512, shrink_gathered_avx2 => shrink_gathered(
+        first_step: bool,
+        k: &[[[f64; 3]; 3]],
+        e: &[[f64; 3]],
+        shrunk: &mut [[f64; 3]],
+    )
+}
+
+/// The gathered windows' `e` shrunk by their `k` into `shrunk`: the first step's with
+/// [`shrink_each`] (most are indefinite), the second's (covariances) with [`shrink_covariance`].
+#[inline(always)]
+fn shrink_gathered(first_step: bool, k: &[[[f64; 3]; 3]], e: &[[f64; 3]], shrunk: &mut [[f64; 3]]) {
+    if first_step {
+        shrink_each(k, e, shrunk);
+    } else {
+        shrunk.iter_mut().zip(k.iter().zip(e.iter())).for_each(|(s, (k, e))| *s = shrink_covariance(k, *e));
     }
 }
 
@@ -733,7 +751,8 @@ mod tests {
 
     /// The AVX-512 and AVX2 builds of a row's correction are the portable one to the bit (CI's
     /// machines take the widest in every other test): a row of windows of 25 random samples
-    /// each, some noise-free, flat, unusable or not finite, through both steps.
+    /// each, some noise-free, flat, unusable or not finite, through both steps, and the
+    /// windows the lanes leave shrunk by each build of [`shrink_gathered`].
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_avx512_and_avx2_corrections_are_the_portable_one_to_the_bit() {
@@ -787,6 +806,20 @@ mod tests {
                 let wide = correct(build);
                 assert_eq!(bits(&portable.1), bits(&wide.1), "{build:?}, first step: {first_step}");
                 assert_eq!(gathered(&portable.0), gathered(&wide.0), "{build:?}, first step: {first_step}");
+                // And the windows gathered, shrunk by each build.
+                let shrunk = |build: Build| {
+                    let Gathered { k, e, .. } = &portable.0;
+                    let mut shrunk = vec![[0.0f64; 3]; k.len()];
+                    #[allow(unsafe_code)]
+                    // SAFETY: the CPU has AVX2 (tested above), and AVX-512 where it is asked for.
+                    match build {
+                        Build::Avx512 => unsafe { shrink_gathered_avx512(first_step, k, e, &mut shrunk) },
+                        Build::Avx2 => unsafe { shrink_gathered_avx2(first_step, k, e, &mut shrunk) },
+                        Build::Portable => shrink_gathered(first_step, k, e, &mut shrunk),
+                    }
+                    shrunk.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>()
+                };
+                assert_eq!(shrunk(Build::Portable), shrunk(build), "{build:?} shrinking, first step: {first_step}");
             }
             // Both ways taken: windows solved in the lanes, and (the first step's indefinite
             // ones) gathered.

@@ -17,6 +17,7 @@ use crate::numeric::jacobi;
 /// gives the same; elsewhere the eigenvalues are clamped explicitly, on the closed-form
 /// eigen-decomposition ([`eigen_closed_form`]; the Jacobi iteration, five times slower and a
 /// third of a noisy capture's estimate, only where that fails).
+#[inline(always)]
 pub(crate) fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
     if positive_semi_definite(k) {
         if let Some(x) = cholesky_solve(k, e) {
@@ -33,6 +34,7 @@ pub(crate) fn shrink(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
 /// (~1e-16 of its largest; a third of a pilot's windows fail the test on them, flat windows
 /// whose determinant rounds below 0), so `I + K` is positive definite and its solve that of
 /// `I + K⁺` to the same rounding; `k` not finite goes through [`shrink`].
+#[inline(always)]
 pub(crate) fn shrink_covariance(k: &[[f64; 3]; 3], e: [f64; 3]) -> [f64; 3] {
     cholesky_solve(k, e).filter(|x| x.iter().all(|v| v.is_finite())).unwrap_or_else(|| shrink(k, e))
 }
@@ -42,6 +44,7 @@ const LANES: usize = 4;
 
 /// [`shrink`] of each `k[i]` and `e[i]` into `out[i]`, the indefinite ones [`LANES`] at a time
 /// (the same to the bit as one at a time).
+#[inline(always)]
 pub(crate) fn shrink_each(k: &[[[f64; 3]; 3]], e: &[[f64; 3]], out: &mut [[f64; 3]]) {
     let mut indefinite = Vec::with_capacity(k.len());
     for i in 0..k.len() {
@@ -66,6 +69,7 @@ pub(crate) fn shrink_each(k: &[[[f64; 3]; 3]], e: &[[f64; 3]], out: &mut [[f64; 
 /// for a lane it does not (as [`eigen_closed_form`] decides), which [`shrink`] then takes
 /// alone. What the first step of the S filter does at almost every pixel (93% of a noisy 1080p
 /// capture's windows are indefinite there).
+#[inline(always)]
 fn shrink_indefinite<const N: usize>(k: &[[[f64; 3]; 3]; N], e: &[[f64; 3]; N]) -> [Option<[f64; 3]>; N] {
     let matrix: [[Lanes<N>; 3]; 3] =
         std::array::from_fn(|i| std::array::from_fn(|j| Lanes(std::array::from_fn(|l| k[l][i][j]))));
@@ -99,6 +103,7 @@ fn shrunk_by<const N: usize>(values: [Lanes<N>; 3], vectors: [[Lanes<N>; 3]; 3],
 /// The eigenvalues and eigenvectors (columns) of a symmetric 3 × 3 matrix in closed form
 /// ([`closed_form`]); `None` where it does not serve (a matrix of zeros or of equal
 /// eigenvalues is answered here; something not finite is for Jacobi).
+#[inline(always)]
 fn eigen_closed_form(k: &[[f64; 3]; 3]) -> Option<([f64; 3], [[f64; 3]; 3])> {
     let closed = closed_form(&lanes_of(k));
     let scale = closed.scale.0[0];
@@ -230,6 +235,7 @@ fn normalised<const N: usize>(x: [Lanes<N>; 3]) -> [Lanes<N>; 3] {
 /// Whether every principal minor of the symmetric `k` is non-negative (Sylvester's criterion
 /// for semi-definiteness). Rounding may call a barely indefinite matrix semi-definite; `I + K`
 /// is then still positive definite and the solve the same to rounding.
+#[inline(always)]
 fn positive_semi_definite(k: &[[f64; 3]; 3]) -> bool {
     semi_definite(&lanes_of(k)).lane(0)
 }
@@ -251,6 +257,7 @@ pub(crate) fn semi_definite<const N: usize, T: Element>(k: &[[Lanes<N, T>; 3]; 3
 
 /// Solve `(I + K) x = e` by Cholesky in its root-free form, `L D Lᵀ` (`None` if a pivot is
 /// not positive: `I + K` is then not positive definite).
+#[inline(always)]
 fn cholesky_solve(k: &[[f64; 3]; 3], e: [f64; 3]) -> Option<[f64; 3]> {
     let (x, solved) = cholesky_lanes(&lanes_of(k), e.map(|v| Lanes([v])));
     solved.lane(0).then(|| Lanes::lane(&x, 0))
@@ -289,6 +296,7 @@ pub(crate) fn cholesky_lanes<const N: usize, T: Element>(
     ([x0, x1, x2], solved)
 }
 
+#[inline(always)]
 fn lanes_of(k: &[[f64; 3]; 3]) -> [[Lanes<1>; 3]; 3] {
     k.map(|row| row.map(|v| Lanes([v])))
 }

@@ -537,7 +537,8 @@ fn separated_row_of<const N: usize, R: Rows>(
     scratch: &mut Scratch,
     (lights, beta_sigma): (&mut [&mut [f32]], &mut [f32]),
 ) -> f32 {
-    let (own, len) = (tile.local(), tile.local().len());
+    let own = tile.local();
+    let len = own.len();
     let row = tile.columns.pixels(y).start;
     let pixels = row + own.start..row + own.end;
     let separable = view.schedule.separable;
@@ -707,13 +708,17 @@ impl<const N: usize> ChannelPlanes<'_, N> {
                 sum[l] += kept[i][l];
             }
         }
+        // The kept deviations' mean over the fixtures, taken off each (so they sum to zero).
+        let mut mean_kept = [0.0f32; L];
+        for l in 0..L {
+            mean_kept[l] = sum[l] / N as f32;
+        }
         let mut total = [0.0f32; L];
         for i in 0..N {
             for l in 0..L {
-                let mean = sum[l] / N as f32;
-                let difference = (kept[i][l] - mean).abs();
+                let difference = (kept[i][l] - mean_kept[l]).abs();
                 most[l] = if difference > most[l] { difference } else { most[l] };
-                model[i][l] = (model[i][l] + kept[i][l] - mean).max(0.0);
+                model[i][l] = (model[i][l] + kept[i][l] - mean_kept[l]).max(0.0);
                 total[l] += model[i][l];
             }
         }

@@ -124,15 +124,13 @@ impl Sample for half::f16 {}
 /// The most fixtures the register loop relights (its rigs are 2 to this).
 const REGISTER_FIXTURES: usize = 4;
 
-/// Relight what the register loop can of `out` (`per_fixture[c][i]` the look's multipliers,
-/// `ambient_gain` the dark frame's): `out[c] = S(c) · Σ_i per_fixture[c][i] · β_i (+ gain ·
-/// ambient(c))`, as `crate::relight::relight_pixel` computes it. Returns how many pixels it
+/// Relight what the register loop can of `out` (`look`: `per_fixture[c][i]` the look's
+/// multipliers and `ambient_gain` the dark frame's): `out[c] = S(c) · Σ_i per_fixture[c][i] ·
+/// β_i (+ gain · ambient(c))`, as `crate::relight::relight_pixel` computes it. Returns how many pixels it
 /// relit from the start: a multiple of eight, or 0 where the CPU lacks AVX or F16C or the rig
 /// is not 2–4 fixtures (the caller relights the rest).
-#[allow(clippy::too_many_arguments)] // the look, the inputs, the outputs, the stores
 pub(crate) fn relight_registers<I: Sample, O: Sample>(
-    per_fixture: &[Vec<f32>; 3],
-    ambient_gain: f32,
+    look: (&[Vec<f32>; 3], f32),
     beta: &[&[I]],
     reflectance: &[&[I]],
     ambient: Option<&[&[I]]>,
@@ -141,7 +139,6 @@ pub(crate) fn relight_registers<I: Sample, O: Sample>(
 ) -> usize {
     #[cfg(target_arch = "x86_64")]
     if has_avx_f16c() {
-        let look = (per_fixture, ambient_gain);
         let stream = stores == Stores::Streamed;
         // SAFETY (each call): the CPU has AVX and F16C.
         #[allow(unsafe_code)]
@@ -156,7 +153,7 @@ pub(crate) fn relight_registers<I: Sample, O: Sample>(
             }
         };
     }
-    let _ = (per_fixture, ambient_gain, beta, reflectance, ambient, out, stores);
+    let _ = (look, beta, reflectance, ambient, out, stores);
     0
 }
 
@@ -170,7 +167,7 @@ pub(crate) type Rest<'a, 'b, I, O> = (&'b [&'a [I]], &'b [&'a [I]], Option<&'b [
 /// costs what the loops cost.
 #[allow(clippy::too_many_arguments)] // the look, the inputs, the outputs, the stores, the rest
 pub(crate) fn relight_registers_then<'a, I: Sample, O: Sample>(
-    (per_fixture, ambient_gain): (&[Vec<f32>; 3], f32),
+    look: (&[Vec<f32>; 3], f32),
     beta: &[&'a [I]],
     reflectance: &[&'a [I]],
     ambient: Option<&[&'a [I]]>,
@@ -178,7 +175,7 @@ pub(crate) fn relight_registers_then<'a, I: Sample, O: Sample>(
     stores: Stores,
     loops: impl FnOnce(Rest<'_, '_, I, O>),
 ) {
-    let done = relight_registers(per_fixture, ambient_gain, beta, reflectance, ambient, &mut out, stores);
+    let done = relight_registers(look, beta, reflectance, ambient, &mut out, stores);
     let [r, g, b] = out;
     if done == r.len() {
         return;
@@ -342,7 +339,7 @@ mod tests {
             |p: &[O]| p.as_ptr().cast::<u8>().align_offset(16) / std::mem::size_of::<O>() + usize::from(off_grid);
         let (r0, g0, b0) = (start(r), start(g), start(b));
         let mut out = [&mut r[r0..r0 + len], &mut g[g0..g0 + len], &mut b[b0..b0 + len]];
-        let done = relight_registers(look.0, look.1, beta, s, ambient, &mut out, stores);
+        let done = relight_registers(look, beta, s, ambient, &mut out, stores);
         (out.iter().map(|o| o.to_vec()).collect(), done)
     }
 

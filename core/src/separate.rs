@@ -640,7 +640,13 @@ impl<const N: usize> RowPlanes<'_, N> {
     ) {
         let s = [group::<L>(self.s[0], x), group::<L>(self.s[1], x), group::<L>(self.s[2], x)];
         let inverse = group::<L>(self.inverse, x);
-        let beta: [[f32; L]; N] = std::array::from_fn(|i| group::<L>(self.beta[i], x));
+        // Fixture by fixture in a loop, not by `array::from_fn`, whose closure was left a call
+        // (built for the baseline CPU, its sixteen lanes passed back through memory: 5% of the
+        // estimate).
+        let mut beta = [[0.0f32; L]; N];
+        for i in 0..N {
+            beta[i] = group::<L>(self.beta[i], x);
+        }
         // `Σ_c weight_c S_c²` in the order an iterator's `sum()` adds it up, as the general loop.
         let (empty, weight): (f32, _) = (std::iter::empty::<f32>().sum(), self.weight);
         let mut den = [0.0f32; L];

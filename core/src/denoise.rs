@@ -571,15 +571,20 @@ impl<const N: usize> Whitened<N> {
         let whitening = three(|c| sigma[c].max(largest * Lanes::splat(1e-6)));
         // Multiplied by reciprocals: the filter's per-pixel arithmetic is bound by its divisions.
         let inverse = three(|c| one / whitening[c]);
-        let mut k = window.covariance;
-        for a in 0..3 {
-            if first_step {
-                k[a][a] = k[a][a] - window.noise[a];
-            }
-            for b in 0..3 {
-                k[a][b] = k[a][b] * (inverse[a] * inverse[b]);
-            }
-        }
+        // The six entries of a symmetric matrix, each made once and named: made in a loop over
+        // its nine, the rows were packed two to a register and passed through memory in halves,
+        // whose reads then waited for the writes (a sixth of the filter's correction).
+        let (c, noise) = (&window.covariance, &window.noise);
+        let diagonal = |a: usize| if first_step { c[a][a] - noise[a] } else { c[a][a] };
+        let (d0, d1, d2) = (diagonal(0), diagonal(1), diagonal(2));
+        let (k00, k11, k22) =
+            (d0 * (inverse[0] * inverse[0]), d1 * (inverse[1] * inverse[1]), d2 * (inverse[2] * inverse[2]));
+        let (k01, k02, k12) = (
+            c[0][1] * (inverse[0] * inverse[1]),
+            c[0][2] * (inverse[0] * inverse[2]),
+            c[1][2] * (inverse[1] * inverse[2]),
+        );
+        let k = [[k00, k01, k02], [k01, k11, k12], [k02, k12, k22]];
         let e = three(|c| (value[c] - window.mean[c]) * inverse[c]);
         Whitened { k, e, sigma, whitening, valid }
     }

@@ -67,6 +67,27 @@ fn truncated_frame_is_named() {
     solve_fails(dir.path(), &manifest, &["B.exr", "not a readable"]);
 }
 
+/// A failed ingest leaves nothing behind: no set folder, no staging folder, and not the `--out`
+/// folders it made to put them in (an `--out` that was there stays, as it was).
+#[test]
+fn a_failed_ingest_leaves_no_folder_it_made() {
+    let (dir, manifest) = good_capture();
+    let b = dir.path().join("B.exr");
+    let bytes = fs::read(&b).unwrap();
+    fs::write(&b, &bytes[..bytes.len() / 2]).unwrap();
+    let before = snapshot(dir.path());
+    let ingest =
+        |out: &Path| fails(&symlight([OsStr::new("ingest"), manifest.as_os_str(), "--out".as_ref(), out.as_os_str()]));
+    let stderr = ingest(&dir.path().join("shots").join("day1"));
+    assert!(stderr.contains("B.exr"), "the error names the truncated frame: {stderr}");
+    assert!(!dir.path().join("shots").exists(), "the failed ingest left the folders it made for --out");
+    assert_eq!(snapshot(dir.path()), before, "the failed ingest changed the capture's folder");
+    let kept = dir.path().join("kept");
+    fs::create_dir(&kept).unwrap();
+    ingest(&kept);
+    assert_eq!(fs::read_dir(&kept).unwrap().count(), 0, "the failed ingest left something in an existing --out");
+}
+
 #[test]
 fn garbage_frame_is_named() {
     let (dir, manifest) = good_capture();

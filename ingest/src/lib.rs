@@ -80,7 +80,7 @@ pub struct IngestOptions {
 /// The folder is replaced as a unit: the job writes into a hidden staging folder beside it,
 /// which is renamed into place only when every output is written, so no file of an earlier run
 /// (a look no longer in the looks file) survives beside the new rig, and a failed ingest leaves
-/// the earlier one untouched.
+/// the earlier one untouched, and takes away the folders of `out` it made (none is left empty).
 ///
 /// ```no_run
 /// use symlight_ingest::{ingest, IngestOptions};
@@ -95,16 +95,38 @@ pub fn ingest(manifest: &Path, out: &Path, options: &IngestOptions) -> Result<Pa
     let name = &capture.manifest.name;
     let dir = out.join(name);
     let io_error = |path: &Path, e| symlight_core::Error::Io { path: path.to_path_buf(), source: e };
-    std::fs::create_dir_all(out).map_err(|e| io_error(out, e))?;
+    let made = make_dirs(out).map_err(|e| io_error(out, e))?;
     let staging = out.join(format!(".{name}.staging-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&staging);
-    if let Err(e) = ingest_into(manifest, &staging, options, default_system()?.as_ref()) {
+    let done = ingest_into(manifest, &staging, options, default_system()?.as_ref())
+        .and_then(|()| swap_in(&staging, &dir).map_err(|e| io_error(&dir, e).into()));
+    if let Err(e) = done {
         let _ = std::fs::remove_dir_all(&staging);
+        unmake_dirs(out, made.as_deref());
         return Err(e);
     }
-    swap_in(&staging, &dir).map_err(|e| io_error(&dir, e))?;
     tracing::info!(capture = %name, folder = %dir.display(), "ingested");
     Ok(dir)
+}
+
+/// `dir` made with the folders above it that are missing; returns the outermost one made
+/// (`None` where `dir` was there), so that a failed ingest takes away what it made.
+fn make_dirs(dir: &Path) -> std::io::Result<Option<PathBuf>> {
+    let missing = dir.ancestors().take_while(|a| !a.as_os_str().is_empty() && !a.exists()).last();
+    let outermost = missing.map(Path::to_path_buf);
+    std::fs::create_dir_all(dir)?;
+    Ok(outermost)
+}
+
+/// The folders [`make_dirs`] made for `dir`, up to `outermost`, removed innermost first, each
+/// only while it is empty (another job's output in one of them keeps it and those above).
+fn unmake_dirs(dir: &Path, outermost: Option<&Path>) {
+    let Some(outermost) = outermost else { return };
+    for folder in dir.ancestors() {
+        if std::fs::remove_dir(folder).is_err() || folder == outermost {
+            return;
+        }
+    }
 }
 
 /// Put the folder `staging` in the place of `dir` (two renames: the old folder aside, the new

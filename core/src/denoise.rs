@@ -281,8 +281,8 @@ fn centred_products(values: [&[f32]; 3], count: &[f32], sums: [&[f32]; 3], weigh
     }
 }
 
-/// Pixels of a row whose windows are corrected at once (the row's last few one at a time):
-/// eight f32 lanes, one AVX2 register.
+/// Pixels of a row whose windows are corrected at once in the AVX2 and portable builds, and
+/// after the AVX-512 build's groups of sixteen: eight f32 lanes, one AVX2 register.
 const PIXELS: usize = 8;
 
 /// The filter's lanes: f32, as its windows' sums are (`crate::window`). Each window's
@@ -420,9 +420,12 @@ fn correct_row(
 }
 
 widest! {
-    /// [`correct_pixels`], compiled for the widest vectors the CPU has: a lane group's eight f32
-    /// in one register, not two (with AVX-512, its selects through mask registers).
-    fn correct_pixels_widest, correct_pixels_avx512, correct_pixels_avx2 => correct_pixels(
+    /// [`correct_pixels`], compiled for the widest vectors the CPU has, a lane group one
+    /// register of f32 in each build: sixteen with AVX-512 (its selects through mask
+    /// registers), eight with AVX2. (Groups of eight in the AVX-512 build were packed two to a
+    /// register by the compiler in some builds of the crate and not in others, through the
+    /// stack: the same source 15% slower in the CLI than in a benchmark harness.)
+    fn correct_pixels_widest, correct_pixels_avx512, correct_pixels_avx2 => correct_pixels::<16, 8>(
         row: &Row,
         first_step: bool,
         gathered: &mut Gathered,
@@ -430,13 +433,18 @@ widest! {
     )
 }
 
-/// Every pixel of `row` corrected into `out` or gathered, [`PIXELS`] at a time.
+/// Every pixel of `row` corrected into `out` or gathered, `P` at a time, then [`PIXELS`],
+/// then one at a time (each pixel to the bit as alone).
 #[inline(always)]
-fn correct_pixels(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mut [&mut [f32]; 3]) {
+fn correct_pixels<const P: usize>(row: &Row, first_step: bool, gathered: &mut Gathered, out: &mut [&mut [f32]; 3]) {
     let (width, row) = (row.width, row.cut());
     let [red, green, blue] = out;
     let mut out = [&mut red[..width], &mut green[..width], &mut blue[..width]];
     let mut x = 0;
+    while x + P <= width {
+        correct_at::<P>(&row, first_step, x, gathered, &mut out);
+        x += P;
+    }
     while x + PIXELS <= width {
         correct_at::<PIXELS>(&row, first_step, x, gathered, &mut out);
         x += PIXELS;
@@ -798,7 +806,7 @@ mod tests {
                 match build {
                     Build::Avx512 => unsafe { correct_pixels_avx512(&row, first_step, &mut gathered, planes) },
                     Build::Avx2 => unsafe { correct_pixels_avx2(&row, first_step, &mut gathered, planes) },
-                    Build::Portable => correct_pixels(&row, first_step, &mut gathered, planes),
+                    Build::Portable => correct_pixels::<PIXELS>(&row, first_step, &mut gathered, planes),
                 }
                 (gathered, out)
             };

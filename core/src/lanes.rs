@@ -299,7 +299,7 @@ impl<const N: usize, T: Element> Lanes<N, T> {
 /// less time than the AVX2 one.) `$avx512` and `$avx2` are there for the tests that hold them
 /// to the portable build.
 macro_rules! widest {
-    ($(#[$attr:meta])* fn $widest:ident, $avx512:ident, $avx2:ident => $portable:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
+    ($(#[$attr:meta])* fn $widest:ident, $avx512:ident, $avx2:ident => $portable:ident $(::<$wide:literal, $narrow:literal>)? ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
         $(#[$attr])*
         fn $widest($($arg: $ty),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
@@ -314,21 +314,21 @@ macro_rules! widest {
                 #[allow(unsafe_code)]
                 return unsafe { $avx2($($arg),*) };
             }
-            $portable($($arg),*)
+            $portable $(::<$narrow>)? ($($arg),*)
         }
 
         #[doc = concat!("[`", stringify!($portable), "`] built for AVX-512 (the caller checks the CPU has it: [`crate::lanes::has_avx512`]).")]
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq,avx512bw")]
         fn $avx512($($arg: $ty),*) $(-> $ret)? {
-            $portable($($arg),*)
+            $portable $(::<$wide>)? ($($arg),*)
         }
 
         #[doc = concat!("[`", stringify!($portable), "`] built for AVX2 (the caller checks the CPU has it).")]
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
         fn $avx2($($arg: $ty),*) $(-> $ret)? {
-            $portable($($arg),*)
+            $portable $(::<$narrow>)? ($($arg),*)
         }
     };
 }

@@ -477,11 +477,10 @@ fn correct_at<const N: usize>(
     gathered: &mut Gathered,
     out: &mut [&mut [f32]; 3],
 ) {
-    let samples = |planes: &[&[f32]; 3]| -> [Lane<N>; 3] { three(|c| Lanes::load(&planes[c][x..x + N], |v| v)) };
-    let value = samples(&row.values);
+    let value = groups::<N>(&row.values, x);
     let window = Statistics::<N>::at(&row.moments, &row.products, x);
-    let whitened = Whitened::of(value, samples(&row.noise), &window, first_step);
-    let usable = Lane::<N>::load(&row.weights[x..x + N], |w| w).gt(Lanes::splat(0.0));
+    let whitened = Whitened::of(value, groups::<N>(&row.noise, x), &window, first_step);
+    let usable = group::<N>(row.weights, x).gt(Lanes::splat(0.0));
     let open = window.valid & whitened.valid & usable;
     // The first step takes Cholesky's solve where `K` passes Sylvester's test; the second
     // (a covariance: semi-definite but for rounding) where the solve is finite.
@@ -510,6 +509,25 @@ fn correct_at<const N: usize>(
     }
 }
 
+/// `N` values of `plane` from `x`, one lane group.
+#[inline(always)]
+fn group<const N: usize>(plane: &[f32], x: usize) -> Lane<N> {
+    Lanes(plane[x..x + N].try_into().expect("a lane group of the row"))
+}
+
+/// [`group`] of each of three planes.
+#[inline(always)]
+fn groups<const N: usize>(planes: &[&[f32]; 3], x: usize) -> [Lane<N>; 3] {
+    [group(planes[0], x), group(planes[1], x), group(planes[2], x)]
+}
+
+/// A sample's noise `σ` from its variance: 0 where that is not finite.
+#[inline(always)]
+fn noise_sigma<const N: usize>(variance: Lane<N>) -> Lane<N> {
+    let zero = Lanes::splat(0.0);
+    Lanes::select(variance.finite(), variance.max(zero).sqrt(), zero)
+}
+
 /// What `N` pixels' windows tell of their neighbourhoods.
 struct Statistics<const N: usize> {
     /// The noisy values' mean.
@@ -532,14 +550,24 @@ impl<const N: usize> Statistics<N> {
     /// filter's largest buffer (128 bytes a pixel).
     #[inline(always)]
     fn at(moments: &[&[f32]; MOMENTS], products: &[&[f32]; PRODUCTS], x: usize) -> Self {
-        let plane = |planes: &[&[f32]], k: usize| Lane::<N>::load(&planes[k][x..x + N], |v| v);
-        let count = plane(moments, 0);
+        // Each plane's group loaded by a function, not a closure: in the CLI's build of the
+        // crate the loading closures were left calls, built for the baseline CPU.
+        let count = group::<N>(moments[0], x);
         // Twelve means of one count: one division (the filter is bound by its divisions).
         let inverse = Lanes::splat(1.0) / count;
-        let product = |k: usize| plane(products, k) * inverse;
-        let [xx, yy, zz, xy, xz, yz] = [product(0), product(1), product(2), product(3), product(4), product(5)];
-        let mean = |first: usize| -> [Lane<N>; 3] { three(|c| plane(moments, first + c) * inverse) };
-        let (mean, noise, covariance) = (mean(1), mean(4), [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]);
+        let [xx, yy, zz, xy, xz, yz] = [
+            group::<N>(products[0], x) * inverse,
+            group::<N>(products[1], x) * inverse,
+            group::<N>(products[2], x) * inverse,
+            group::<N>(products[3], x) * inverse,
+            group::<N>(products[4], x) * inverse,
+            group::<N>(products[5], x) * inverse,
+        ];
+        let [m0, m1, m2] = groups::<N>(&[moments[1], moments[2], moments[3]], x);
+        let [n0, n1, n2] = groups::<N>(&[moments[4], moments[5], moments[6]], x);
+        let mean = [m0 * inverse, m1 * inverse, m2 * inverse];
+        let noise = [n0 * inverse, n1 * inverse, n2 * inverse];
+        let covariance = [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]];
         // The twelve finite when their sum is (a NaN or an infinity makes it neither): one test,
         // not twelve. A sum past f32's range fails it too, and that window's sample is kept as
         // it is, as a window with an infinity is.
@@ -570,21 +598,27 @@ impl<const N: usize> Whitened<N> {
     /// step's, the pilot's.
     #[inline(always)]
     fn of(value: [Lane<N>; 3], own_noise: [Lane<N>; 3], window: &Statistics<N>, first_step: bool) -> Self {
-        let (zero, one) = (Lanes::splat(0.0), Lanes::splat(1.0));
-        let sigma = three(|c| Lanes::select(own_noise[c].finite(), own_noise[c].max(zero).sqrt(), zero));
+        // Channel by channel, written out: no closures, which the CLI's build of the crate left
+        // calls, built for the baseline CPU.
+        let zero = Lanes::splat(0.0);
+        let sigma = [noise_sigma(own_noise[0]), noise_sigma(own_noise[1]), noise_sigma(own_noise[2])];
         let largest = zero.max(sigma[0]).max(sigma[1]).max(sigma[2]);
         let valid = largest.gt(zero).and_finite(&value);
         // A channel without noise is whitened by a tiny σ (it is then known far better than
         // the others, which is what it is) and, bounded by its true σ = 0, never moves.
-        let whitening = three(|c| sigma[c].max(largest * Lanes::splat(1e-6)));
+        let least = largest * Lanes::splat(1e-6);
+        let whitening = [sigma[0].max(least), sigma[1].max(least), sigma[2].max(least)];
         // Multiplied by reciprocals: the filter's per-pixel arithmetic is bound by its divisions.
-        let inverse = three(|c| one / whitening[c]);
+        let one = Lanes::splat(1.0);
+        let inverse = [one / whitening[0], one / whitening[1], one / whitening[2]];
         // The six entries of a symmetric matrix, each made once and named: made in a loop over
         // its nine, the rows were packed two to a register and passed through memory in halves,
         // whose reads then waited for the writes (a sixth of the filter's correction).
         let (c, noise) = (&window.covariance, &window.noise);
-        let diagonal = |a: usize| if first_step { c[a][a] - noise[a] } else { c[a][a] };
-        let (d0, d1, d2) = (diagonal(0), diagonal(1), diagonal(2));
+        let (d0, d1, d2) = match first_step {
+            true => (c[0][0] - noise[0], c[1][1] - noise[1], c[2][2] - noise[2]),
+            false => (c[0][0], c[1][1], c[2][2]),
+        };
         let (k00, k11, k22) =
             (d0 * (inverse[0] * inverse[0]), d1 * (inverse[1] * inverse[1]), d2 * (inverse[2] * inverse[2]));
         let (k01, k02, k12) = (
@@ -593,7 +627,12 @@ impl<const N: usize> Whitened<N> {
             c[1][2] * (inverse[1] * inverse[2]),
         );
         let k = [[k00, k01, k02], [k01, k11, k12], [k02, k12, k22]];
-        let e = three(|c| (value[c] - window.mean[c]) * inverse[c]);
+        let mean = &window.mean;
+        let e = [
+            (value[0] - mean[0]) * inverse[0],
+            (value[1] - mean[1]) * inverse[1],
+            (value[2] - mean[2]) * inverse[2],
+        ];
         Whitened { k, e, sigma, whitening, valid }
     }
 

@@ -273,16 +273,6 @@ impl<const N: usize, T: Element> Lanes<N, T> {
         Lanes::select(low.gt(max), max, low)
     }
 
-    /// The first `N` of `values`, each made a lane's value by `widen`.
-    #[inline(always)]
-    pub(crate) fn load<S: Copy>(values: &[S], widen: impl Fn(S) -> T) -> Self {
-        let mut lanes = [T::of(0.0); N];
-        for (lane, v) in lanes.iter_mut().zip(&values[..N]) {
-            *lane = widen(*v);
-        }
-        Lanes(lanes)
-    }
-
     /// Lane `l` of each.
     #[inline(always)]
     pub(crate) fn lane<const M: usize>(values: &[Self; M], l: usize) -> [T; M] {

@@ -628,11 +628,8 @@ impl<const N: usize> Whitened<N> {
         );
         let k = [[k00, k01, k02], [k01, k11, k12], [k02, k12, k22]];
         let mean = &window.mean;
-        let e = [
-            (value[0] - mean[0]) * inverse[0],
-            (value[1] - mean[1]) * inverse[1],
-            (value[2] - mean[2]) * inverse[2],
-        ];
+        let e =
+            [(value[0] - mean[0]) * inverse[0], (value[1] - mean[1]) * inverse[1], (value[2] - mean[2]) * inverse[2]];
         Whitened { k, e, sigma, whitening, valid }
     }
 

@@ -17,6 +17,12 @@ fn good_capture() -> (tempfile::TempDir, std::path::PathBuf) {
     (dir, manifest)
 }
 
+/// The file cut to its first half (a copy interrupted, a card pulled early).
+fn truncate(path: &Path) {
+    let bytes = fs::read(path).unwrap();
+    fs::write(path, &bytes[..bytes.len() / 2]).unwrap();
+}
+
 fn edit_manifest(manifest: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
     let mut value: serde_json::Value = serde_json::from_str(&fs::read_to_string(manifest).unwrap()).unwrap();
     edit(&mut value);
@@ -61,9 +67,7 @@ fn missing_frame_is_named() {
 #[test]
 fn truncated_frame_is_named() {
     let (dir, manifest) = good_capture();
-    let b = dir.path().join("B.exr");
-    let bytes = fs::read(&b).unwrap();
-    fs::write(&b, &bytes[..bytes.len() / 2]).unwrap();
+    truncate(&dir.path().join("B.exr"));
     solve_fails(dir.path(), &manifest, &["B.exr", "not a readable"]);
 }
 
@@ -72,9 +76,7 @@ fn truncated_frame_is_named() {
 #[test]
 fn a_failed_ingest_leaves_no_folder_it_made() {
     let (dir, manifest) = good_capture();
-    let b = dir.path().join("B.exr");
-    let bytes = fs::read(&b).unwrap();
-    fs::write(&b, &bytes[..bytes.len() / 2]).unwrap();
+    truncate(&dir.path().join("B.exr"));
     let before = snapshot(dir.path());
     let ingest =
         |out: &Path| fails(&symlight([OsStr::new("ingest"), manifest.as_os_str(), "--out".as_ref(), out.as_os_str()]));

@@ -423,8 +423,8 @@ widest! {
     /// [`correct_pixels`], compiled for the widest vectors the CPU has, a lane group one
     /// register of f32 in each build: sixteen with AVX-512 (its selects through mask
     /// registers), eight with AVX2. (Groups of eight in the AVX-512 build were packed two to a
-    /// register by the compiler in some builds of the crate and not in others, through the
-    /// stack: the same source 15% slower in the CLI than in a benchmark harness.)
+    /// register by the compiler, through the stack, in the CLI's build of the crate and not in
+    /// a benchmark harness's: sixteen were 2–12% faster there.)
     fn correct_pixels_widest, correct_pixels_avx512, correct_pixels_avx2 => correct_pixels::<16, 8>(
         row: &Row,
         first_step: bool,
@@ -480,7 +480,7 @@ fn correct_at<const N: usize>(
     let value = groups::<N>(&row.values, x);
     let window = Statistics::<N>::at(&row.moments, &row.products, x);
     let whitened = Whitened::of(value, groups::<N>(&row.noise, x), &window, first_step);
-    let usable = group::<N>(row.weights, x).gt(Lanes::splat(0.0));
+    let usable = Lane::<N>::group(row.weights, x).gt(Lanes::splat(0.0));
     let open = window.valid & whitened.valid & usable;
     // The first step takes Cholesky's solve where `K` passes Sylvester's test; the second
     // (a covariance: semi-definite but for rounding) where the solve is finite.
@@ -509,16 +509,10 @@ fn correct_at<const N: usize>(
     }
 }
 
-/// `N` values of `plane` from `x`, one lane group.
-#[inline(always)]
-fn group<const N: usize>(plane: &[f32], x: usize) -> Lane<N> {
-    Lanes(plane[x..x + N].try_into().expect("a lane group of the row"))
-}
-
-/// [`group`] of each of three planes.
+/// [`Lanes::group`] of each of three planes.
 #[inline(always)]
 fn groups<const N: usize>(planes: &[&[f32]; 3], x: usize) -> [Lane<N>; 3] {
-    [group(planes[0], x), group(planes[1], x), group(planes[2], x)]
+    [Lanes::group(planes[0], x), Lanes::group(planes[1], x), Lanes::group(planes[2], x)]
 }
 
 /// A sample's noise `σ` from its variance: 0 where that is not finite.
@@ -552,16 +546,16 @@ impl<const N: usize> Statistics<N> {
     fn at(moments: &[&[f32]; MOMENTS], products: &[&[f32]; PRODUCTS], x: usize) -> Self {
         // Each plane's group loaded by a function, not a closure: in the CLI's build of the
         // crate the loading closures were left calls, built for the baseline CPU.
-        let count = group::<N>(moments[0], x);
+        let count = Lane::<N>::group(moments[0], x);
         // Twelve means of one count: one division (the filter is bound by its divisions).
         let inverse = Lanes::splat(1.0) / count;
         let [xx, yy, zz, xy, xz, yz] = [
-            group::<N>(products[0], x) * inverse,
-            group::<N>(products[1], x) * inverse,
-            group::<N>(products[2], x) * inverse,
-            group::<N>(products[3], x) * inverse,
-            group::<N>(products[4], x) * inverse,
-            group::<N>(products[5], x) * inverse,
+            Lane::<N>::group(products[0], x) * inverse,
+            Lane::<N>::group(products[1], x) * inverse,
+            Lane::<N>::group(products[2], x) * inverse,
+            Lane::<N>::group(products[3], x) * inverse,
+            Lane::<N>::group(products[4], x) * inverse,
+            Lane::<N>::group(products[5], x) * inverse,
         ];
         let [m0, m1, m2] = groups::<N>(&[moments[1], moments[2], moments[3]], x);
         let [n0, n1, n2] = groups::<N>(&[moments[4], moments[5], moments[6]], x);

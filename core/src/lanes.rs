@@ -169,6 +169,20 @@ impl<const N: usize, T: Element> BitAnd for Mask<N, T> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Lanes<const N: usize, T: Element = f64>(pub(crate) [T; N]);
 
+/// `L` values of `plane` from `x`: a row's lane group, as an array.
+#[inline(always)]
+pub(crate) fn group<const L: usize>(plane: &[f32], x: usize) -> [f32; L] {
+    plane[x..x + L].try_into().expect("a lane group of the row")
+}
+
+impl<const N: usize> Lanes<N, f32> {
+    /// [`group`] as lanes.
+    #[inline(always)]
+    pub(crate) fn group(plane: &[f32], x: usize) -> Self {
+        Lanes(group(plane, x))
+    }
+}
+
 impl<const N: usize, T: Element> Lanes<N, T> {
     #[inline(always)]
     pub(crate) fn splat(v: T) -> Self {

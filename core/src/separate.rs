@@ -29,7 +29,7 @@ use std::ops::Range;
 
 use crate::denoise::{filter_rows, REACH};
 use crate::image::{chunk_planes_mut, Image};
-use crate::lanes::widest;
+use crate::lanes::{group, widest};
 use crate::noise::NoiseModel;
 use crate::noise_estimate::measure;
 use crate::recycle::Buffer;
@@ -617,12 +617,6 @@ impl<const N: usize> Default for ChannelPlanes<'_, N> {
         let none = [&[][..]; N];
         ChannelPlanes { separable: false, deviation: none, variance: none, sums_of_d: none, sums_of_variance: none }
     }
-}
-
-/// `L` values of `plane` from `x`.
-#[inline(always)]
-fn group<const L: usize>(plane: &[f32], x: usize) -> [f32; L] {
-    plane[x..x + L].try_into().expect("a group of the row")
 }
 
 impl<const N: usize> RowPlanes<'_, N> {
